@@ -1,0 +1,174 @@
+"""The controller's configuration: one frozen, self-validating dataclass.
+
+The field names are the controller node's ROS parameter names (Nav2's names where Nav2 has
+one). Every field has a default; construction validates every field and raises ``ValueError``
+naming the field and the reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from typing import Any, Mapping
+
+
+def _desc(text: str, unit: str = '', lo: float | None = None, hi: float | None = None) -> dict:
+    return {'description': text, 'unit': unit, 'min': lo, 'max': hi}
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Parameters of the linearized-MPC path follower (SI units, radians)."""
+
+    horizon: int = field(default=20, metadata=_desc(
+        'prediction horizon N (steps)', 'steps', 2, 500))
+    controller_frequency: float = field(default=20.0, metadata=_desc(
+        'control rate; the prediction step is 1 / controller_frequency', 'Hz', 0.5, 1000.0))
+    desired_linear_vel: float = field(default=0.5, metadata=_desc(
+        'cruise speed along the path (before curvature and goal slow-downs)', 'm/s', 0.0))
+    min_linear_vel: float = field(default=0.0, metadata=_desc(
+        'lower bound on v when allow_reversing is false', 'm/s'))
+    max_linear_vel: float = field(default=1.0, metadata=_desc(
+        'upper bound on |v|', 'm/s', 0.0))
+    max_angular_vel: float = field(default=2.0, metadata=_desc(
+        'upper bound on |w|', 'rad/s', 0.0))
+    max_linear_accel: float = field(default=1.0, metadata=_desc(
+        'bound on |dv/dt| between consecutive inputs (and against the last command)',
+        'm/s^2', 0.0))
+    max_angular_accel: float = field(default=4.0, metadata=_desc(
+        'bound on |dw/dt| between consecutive inputs', 'rad/s^2', 0.0))
+    max_lateral_accel: float = field(default=1.0, metadata=_desc(
+        'reference speed is limited so that v^2 * curvature stays below this', 'm/s^2', 0.0))
+    min_approach_linear_velocity: float = field(default=0.05, metadata=_desc(
+        'floor of the reference speed used to advance the reference window near the goal '
+        'and at cusps, and of |v| in the linearization (keeps it controllable)', 'm/s', 0.0))
+    state_weights: tuple[float, float, float] = field(default=(10.0, 10.0, 1.0), metadata=_desc(
+        'diagonal of Q: weights on x, y and heading error', ''))
+    input_weights: tuple[float, float] = field(default=(0.1, 0.1), metadata=_desc(
+        'diagonal of R: weights on v - v_ref and w - w_ref', ''))
+    terminal_weight: float = field(default=5.0, metadata=_desc(
+        'multiplier of Q on the last predicted state', '', 0.0))
+    xy_goal_tolerance: float = field(default=0.05, metadata=_desc(
+        'the goal is reached within this distance of the path end', 'm', 0.0))
+    allow_reversing: bool = field(default=False, metadata=_desc(
+        'drive backwards along path sections that go backwards (cusps); v >= -max_linear_vel'))
+    wheel_separation: float = field(default=0.3, metadata=_desc(
+        'distance between the wheels, used by the wheel-speed limit', 'm', 0.0))
+    max_wheel_speed: float = field(default=0.0, metadata=_desc(
+        'limit |v| + |w| * wheel_separation / 2 (0 disables the limit)', 'm/s', 0.0))
+    path_resolution: float = field(default=0.02, metadata=_desc(
+        'arc-length spacing at which the path is resampled on set_path', 'm', 1e-4))
+    max_fallback_steps: int = field(default=3, metadata=_desc(
+        'after a failed solve, apply the previous plan shifted by one step at most this many '
+        'consecutive times, then stop', 'steps', 0, 100))
+    solver_max_iter: int = field(default=400, metadata=_desc(
+        'OSQP iteration limit per tick', '', 10, 100000))
+    solver_eps: float = field(default=1e-4, metadata=_desc(
+        'OSQP absolute and relative tolerance', '', 1e-9, 1e-1))
+
+    def __post_init__(self) -> None:
+        # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
+        object.__setattr__(self, 'state_weights', _tuple(self, 'state_weights', 3))
+        object.__setattr__(self, 'input_weights', _tuple(self, 'input_weights', 2))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type == 'int':
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                        float(value) != int(value):
+                    raise ValueError(f'{f.name}: must be an integer, got {value!r}')
+                object.__setattr__(self, f.name, int(value))
+            elif f.type == 'float':
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f'{f.name}: must be a number, got {value!r}')
+                if not math.isfinite(value):
+                    raise ValueError(f'{f.name}: must be finite, got {value!r}')
+                object.__setattr__(self, f.name, float(value))
+            elif f.type == 'bool' and not isinstance(value, bool):
+                raise ValueError(f'{f.name}: must be true or false, got {value!r}')
+            lo, hi = f.metadata.get('min'), f.metadata.get('max')
+            if lo is not None and getattr(self, f.name) < lo:
+                raise ValueError(f'{f.name}: must be >= {lo}, got {value!r}')
+            if hi is not None and getattr(self, f.name) > hi:
+                raise ValueError(f'{f.name}: must be <= {hi}, got {value!r}')
+        positive = ('desired_linear_vel', 'max_linear_vel', 'max_angular_vel',
+                    'max_linear_accel', 'max_angular_accel', 'max_lateral_accel',
+                    'min_approach_linear_velocity')
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'{name}: must be > 0, got {getattr(self, name)!r}')
+        if self.min_linear_vel > self.max_linear_vel:
+            raise ValueError(
+                f'min_linear_vel: must be <= max_linear_vel ({self.max_linear_vel}), '
+                f'got {self.min_linear_vel}')
+        if self.min_linear_vel < -self.max_linear_vel:
+            raise ValueError(
+                f'min_linear_vel: must be >= -max_linear_vel ({-self.max_linear_vel}), '
+                f'got {self.min_linear_vel}')
+        if self.desired_linear_vel > self.max_linear_vel:
+            raise ValueError(
+                f'desired_linear_vel: must be <= max_linear_vel ({self.max_linear_vel}), '
+                f'got {self.desired_linear_vel}')
+        if not self.allow_reversing and self.desired_linear_vel < self.min_linear_vel:
+            raise ValueError(
+                f'desired_linear_vel: must be >= min_linear_vel ({self.min_linear_vel}), '
+                f'got {self.desired_linear_vel}')
+        if self.min_approach_linear_velocity > self.max_linear_vel:
+            raise ValueError(
+                'min_approach_linear_velocity: must be <= max_linear_vel '
+                f'({self.max_linear_vel}), got {self.min_approach_linear_velocity}')
+        if any(w < 0.0 for w in self.state_weights):
+            raise ValueError(f'state_weights: must all be >= 0, got {self.state_weights}')
+        if self.state_weights[0] + self.state_weights[1] <= 0.0:
+            raise ValueError('state_weights: the x and y weights must not both be 0')
+        if any(w <= 0.0 for w in self.input_weights):
+            raise ValueError(f'input_weights: must all be > 0, got {self.input_weights}')
+        if self.max_wheel_speed > 0.0 and self.wheel_separation <= 0.0:
+            raise ValueError('wheel_separation: must be > 0 when max_wheel_speed is set')
+
+    @property
+    def dt(self) -> float:
+        """Prediction step (s): one controller period."""
+        return 1.0 / self.controller_frequency
+
+    @property
+    def v_lower(self) -> float:
+        """Lower bound on v actually used by the QP."""
+        return -self.max_linear_vel if self.allow_reversing else self.min_linear_vel
+
+    def replace(self, **changes: Any) -> 'MpcConfig':
+        """Return a validated copy with ``changes`` applied (this one is unchanged)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f'{sorted(unknown)[0]}: not an MpcConfig field')
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> 'MpcConfig':
+        """Build from a mapping of field names (unknown keys raise ``ValueError``)."""
+        return cls().replace(**dict(values))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Field values by name (tuples stay tuples)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @staticmethod
+    def describe() -> list[dict[str, Any]]:
+        """Per field: name, default, type name, description, unit, min and max (for docs/ROS)."""
+        out = []
+        for f in dataclasses.fields(MpcConfig):
+            out.append({'name': f.name, 'default': f.default, 'type': f.type, **f.metadata})
+        return out
+
+
+def _tuple(cfg: MpcConfig, name: str, n: int) -> tuple:
+    value = getattr(cfg, name)
+    try:
+        items = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name}: must be a sequence of {n} numbers, got {value!r}') from None
+    if len(items) != n:
+        raise ValueError(f'{name}: must have {n} values, got {len(items)}')
+    if not all(math.isfinite(v) for v in items):
+        raise ValueError(f'{name}: must be finite, got {items}')
+    return items

@@ -1,0 +1,1 @@
+"""Command-line tools of mpc_follower: demo, analyze, recover, benchmark."""

@@ -1,0 +1,44 @@
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'mpc_follower'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml', 'README.md']),
+        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
+    ],
+    # The ROS 2 Python packages (rclpy, *_msgs) are deliberately absent: they come from the
+    # ROS installation (apt, or the ros-jazzy-* wheels of the README's setup), and a pip
+    # requirement here would shadow a system rclpy.
+    install_requires=['setuptools', 'numpy', 'scipy', 'osqp>=1.0', 'mcap>=1.1', 'PyYAML',
+                      'matplotlib'],
+    zip_safe=True,
+    maintainer='mpc_follower maintainers',
+    maintainer_email='maintainers@mpc-follower.org',
+    description='Linearized MPC path follower for differential-drive robots (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    extras_require={
+        'test': ['pytest', 'hypothesis', 'flake8', 'pydocstyle', 'rosbags',
+                 'mcap-ros2-support', 'casadi'],
+    },
+    entry_points={
+        'console_scripts': [
+            'controller = mpc_follower.nodes.controller:main',
+            'sim = mpc_follower.nodes.sim:main',
+            'path_publisher = mpc_follower.nodes.path_publisher:main',
+            'recorder = mpc_follower.nodes.recorder:main',
+            'recover = mpc_follower.tools.recover:main',
+            'analyze = mpc_follower.tools.analyze:main',
+            'demo = mpc_follower.tools.demo:main',
+            'benchmark = mpc_follower.tools.benchmark:main',
+        ],
+    },
+)
