@@ -1,0 +1,96 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Unicycle kinematics: continuous model, discretizations and the seed's linearization."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Wrap angles to [-pi, pi)."""
+    a = np.asarray(angle, dtype=float)
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def unicycle_dynamics(x: ArrayLike, u: ArrayLike) -> FloatArray:
+    """Return xdot = f(x, u) = [v cos(yaw), v sin(yaw), w] (broadcasts over leading axes)."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    v, w, yaw = u[..., 0], u[..., 1], x[..., 2]
+    return np.stack([v * np.cos(yaw), v * np.sin(yaw), w], axis=-1)
+
+
+def euler_step(x: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
+    """One forward-Euler step of the unicycle (the MPC's prediction model)."""
+    return np.asarray(x, dtype=float) + dt * unicycle_dynamics(x, u)
+
+
+def exact_step(x: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
+    """Integrate the unicycle exactly over dt with u held constant (zero-order hold)."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    v, w, yaw = u[..., 0], u[..., 1], x[..., 2]
+    dyaw = w * dt
+    # sin(a + d) - sin(a) = 2 cos(a + d/2) sin(d/2); sinc form stays exact as w -> 0.
+    half = 0.5 * dyaw
+    chord = v * dt * np.sinc(half / np.pi)
+    mid = yaw + half
+    return np.stack([x[..., 0] + chord * np.cos(mid),
+                     x[..., 1] + chord * np.sin(mid),
+                     yaw + dyaw], axis=-1)
+
+
+def linearize(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
+              min_speed: float = 0.0) -> tuple[FloatArray, FloatArray]:
+    """Jacobians of the forward-Euler model at (x_nom[k], u_nom[k]), k = 0..N-1.
+
+    This is the seed's A(k), B(k), evaluated at a nominal trajectory instead of the reference.
+    ``min_speed`` clamps |v| in A's heading column from below (keeping its sign, + for 0) so
+    that the linearization stays controllable where the nominal speed goes to zero.
+    Returns A (N, 3, 3) and B (N, 3, 2).
+    """
+    x_nom = np.atleast_2d(np.asarray(x_nom, dtype=float))
+    u_nom = np.atleast_2d(np.asarray(u_nom, dtype=float))
+    n = x_nom.shape[0]
+    yaw = x_nom[:, 2]
+    v = u_nom[:, 0]
+    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+    c, s = np.cos(yaw), np.sin(yaw)
+    a = np.tile(np.eye(3), (n, 1, 1))
+    a[:, 0, 2] = -v_lin * s * dt
+    a[:, 1, 2] = v_lin * c * dt
+    b = np.zeros((n, 3, 2))
+    b[:, 0, 0] = c * dt
+    b[:, 1, 0] = s * dt
+    b[:, 2, 1] = dt
+    return a, b
+
+
+def rollout_euler(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
+    """Predict states k = 0..N from x0 under inputs u (N, 2) with forward Euler, vectorized."""
+    x0 = np.asarray(x0, dtype=float)
+    u = np.asarray(u, dtype=float)
+    n = u.shape[0]
+    yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(u[:, 1])))
+    out = np.empty((n + 1, 3))
+    out[:, 2] = yaw
+    out[0, :2] = x0[:2]
+    out[1:, 0] = x0[0] + dt * np.cumsum(u[:, 0] * np.cos(yaw[:-1]))
+    out[1:, 1] = x0[1] + dt * np.cumsum(u[:, 0] * np.sin(yaw[:-1]))
+    return out
