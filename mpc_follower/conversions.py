@@ -1,0 +1,273 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Every conversion between ROS messages and numpy arrays (the only module doing this).
+
+Conventions: a pose is ``(3,)`` ``[x, y, yaw]``, a twist or command is ``(v, w)`` (forward
+speed in m/s, yaw rate in rad/s), a path is ``(M, 2)`` ``[x, y]`` or ``(M, 3)``
+``[x, y, yaw]``, SI units and radians throughout.
+
+Nothing here validates values: NaN and infinities pass through unchanged in both directions
+(a NaN in a message comes out as a NaN in the array, and the reverse), so that the caller
+(the controller's ``compute``, the sim's command handler) decides how to treat bad input.
+The one exception is a quaternion with zero or non-finite norm, which has no heading:
+``quaternion_to_yaw`` returns NaN for it rather than an arbitrary angle.
+
+Stamps (``stamp`` arguments) may be a ``builtin_interfaces/Time`` message, an
+``rclpy.time.Time`` (anything with ``to_msg()``), a float in seconds, or None (zero time).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import (PoseStamped, Quaternion, TransformStamped, Twist,
+                               TwistStamped)
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+# Below this norm a quaternion carries no orientation (an all-zero, unset message).
+_MIN_QUATERNION_NORM = 1e-9
+
+
+# --------------------------------------------------------------------------- time
+
+
+def to_time_msg(stamp: Any = None) -> Time:
+    """Return a ``builtin_interfaces/Time`` for a Time message, rclpy Time, seconds or None."""
+    if stamp is None:
+        return Time()
+    if isinstance(stamp, Time):
+        return Time(sec=stamp.sec, nanosec=stamp.nanosec)
+    if hasattr(stamp, 'to_msg'):
+        return stamp.to_msg()
+    seconds = float(stamp)
+    if not math.isfinite(seconds) or seconds < 0.0:
+        raise ValueError(f'stamp: must be a finite time >= 0 s, got {stamp!r}')
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def time_msg_to_seconds(stamp: Time) -> float:
+    """Return a ``builtin_interfaces/Time`` (or ``Duration``) message as float seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+# --------------------------------------------------------------------------- orientation
+
+
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """Return the unit quaternion of a rotation by ``yaw`` about +z (any angle is fine)."""
+    half = 0.5 * float(yaw)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Return the yaw (Z of the ZYX Euler angles) of ``q`` in [-pi, pi].
+
+    The formula is scale invariant, so a non-normalized quaternion gives the heading of its
+    normalized version. A quaternion of zero or non-finite norm gives NaN.
+    """
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    norm_sq = x * x + y * y + z * z + w * w
+    if not math.isfinite(norm_sq) or norm_sq < _MIN_QUATERNION_NORM ** 2:
+        return math.nan
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def _is_unset_orientation(q: Quaternion) -> bool:
+    """Return whether ``q`` says nothing about heading: identity, all zero or non-finite."""
+    values = (float(q.x), float(q.y), float(q.z), float(q.w))
+    if not all(math.isfinite(v) for v in values):
+        return True
+    x, y, z, w = values
+    if x * x + y * y + z * z + w * w < _MIN_QUATERNION_NORM ** 2:
+        return True
+    return x == 0.0 and y == 0.0 and z == 0.0
+
+
+# --------------------------------------------------------------------------- odometry
+
+
+def odometry_to_pose(msg: Odometry) -> FloatArray:
+    """Return the pose of an Odometry message as ``(3,)`` ``[x, y, yaw]``."""
+    p = msg.pose.pose
+    return np.array([p.position.x, p.position.y, quaternion_to_yaw(p.orientation)],
+                    dtype=float)
+
+
+def odometry_to_twist(msg: Odometry) -> tuple[float, float]:
+    """Return ``(v, w)`` of an Odometry message (its twist is in the child frame)."""
+    t = msg.twist.twist
+    return float(t.linear.x), float(t.angular.z)
+
+
+def _covariance(value: ArrayLike | None, name: str) -> FloatArray:
+    """Return a 36-element row-major covariance from None, a 6-diagonal, 36 values or 6x6."""
+    if value is None:
+        return np.zeros(36)
+    a = np.asarray(value, dtype=float)
+    if a.size == 6:
+        return np.diag(a.ravel()).ravel()
+    if a.size == 36:
+        return a.reshape(36).copy()
+    raise ValueError(f'{name}: must have 6 (diagonal) or 36 values, got shape {a.shape}')
+
+
+def pose_twist_to_odometry(pose: ArrayLike, twist: ArrayLike, stamp: Any = None,
+                           frame_id: str = 'odom', child_frame_id: str = 'base_link',
+                           pose_covariance: ArrayLike | None = None,
+                           twist_covariance: ArrayLike | None = None) -> Odometry:
+    """Return an Odometry for pose ``[x, y, yaw]`` and twist ``(v, w)`` (child frame).
+
+    Covariances are None (zeros), the 6 diagonal entries (x, y, z, roll, pitch, yaw /
+    vx, vy, vz, wx, wy, wz) or the full 6x6 row-major matrix.
+    """
+    p = np.asarray(pose, dtype=float).reshape(3)
+    t = np.asarray(twist, dtype=float).reshape(2)
+    msg = Odometry()
+    msg.header.stamp = to_time_msg(stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(p[0])
+    msg.pose.pose.position.y = float(p[1])
+    msg.pose.pose.orientation = yaw_to_quaternion(p[2])
+    msg.pose.covariance = _covariance(pose_covariance, 'pose_covariance')
+    msg.twist.twist.linear.x = float(t[0])
+    msg.twist.twist.angular.z = float(t[1])
+    msg.twist.covariance = _covariance(twist_covariance, 'twist_covariance')
+    return msg
+
+
+def pose_to_transform(pose: ArrayLike, stamp: Any = None, frame_id: str = 'odom',
+                      child_frame_id: str = 'base_link') -> TransformStamped:
+    """Return the TransformStamped ``frame_id -> child_frame_id`` of pose ``[x, y, yaw]``."""
+    p = np.asarray(pose, dtype=float).reshape(3)
+    msg = TransformStamped()
+    msg.header.stamp = to_time_msg(stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.transform.translation.x = float(p[0])
+    msg.transform.translation.y = float(p[1])
+    msg.transform.rotation = yaw_to_quaternion(p[2])
+    return msg
+
+
+# --------------------------------------------------------------------------- paths
+
+
+def tangent_headings(xy: ArrayLike) -> FloatArray:
+    """Return the heading of each point of a polyline ``(M, 2)``, from the next segment.
+
+    The last point takes its incoming segment's heading; repeated points take the heading of
+    the nearest preceding real segment (or the first real one at the start); a path with no
+    length gets zeros.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    m = xy.shape[0]
+    if m < 2:
+        return np.zeros(m)
+    d = np.diff(xy, axis=0)
+    seg = np.arctan2(d[:, 1], d[:, 0])
+    real = np.hypot(d[:, 0], d[:, 1]) > 0.0
+    if not real.any():
+        return np.zeros(m)
+    # Forward fill degenerate segments from the previous real one, back fill the start.
+    idx = np.where(real, np.arange(m - 1), -1)
+    idx = np.maximum.accumulate(idx)
+    idx[idx < 0] = int(np.argmax(real))
+    seg = seg[idx]
+    return np.concatenate([seg, seg[-1:]])
+
+
+def path_to_array(msg: Path) -> tuple[FloatArray, str]:
+    """Return ``(points, frame_id)`` of a Path.
+
+    ``points`` is ``(M, 3)`` ``[x, y, yaw]`` with yaw from each pose's orientation, or
+    ``(M, 2)`` ``[x, y]`` when no pose carries an orientation (every quaternion is the
+    identity, all zero or non-finite), so that the follower derives headings from the
+    tangent. In an ``(M, 3)`` result a zero or non-finite quaternion gives a NaN yaw.
+    An empty path gives ``(0, 2)``.
+    """
+    poses = msg.poses
+    xy = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in poses],
+                  dtype=float).reshape(-1, 2)
+    orientations = [ps.pose.orientation for ps in poses]
+    if all(_is_unset_orientation(q) for q in orientations):
+        return xy, msg.header.frame_id
+    yaw = np.array([quaternion_to_yaw(q) for q in orientations], dtype=float)
+    return np.column_stack([xy, yaw]), msg.header.frame_id
+
+
+def array_to_path(points: ArrayLike, frame_id: str = 'odom', stamp: Any = None) -> Path:
+    """Return a Path of ``(M, 2)`` ``[x, y]`` (yaw from the tangent) or ``(M, 3)`` points.
+
+    Every pose gets the path's header (frame and stamp).
+    """
+    a = np.asarray(points, dtype=float)
+    if a.ndim != 2 or a.shape[1] not in (2, 3):
+        raise ValueError(f'points: must have shape (M, 2) or (M, 3), got {a.shape}')
+    yaw = a[:, 2] if a.shape[1] == 3 else tangent_headings(a)
+    msg = Path()
+    msg.header.stamp = to_time_msg(stamp)
+    msg.header.frame_id = frame_id
+    poses = []
+    for (x, y), heading in zip(a[:, :2], yaw):
+        ps = PoseStamped()
+        ps.header = msg.header
+        ps.pose.position.x = float(x)
+        ps.pose.position.y = float(y)
+        ps.pose.orientation = yaw_to_quaternion(heading)
+        poses.append(ps)
+    msg.poses = poses
+    return msg
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def twist_to_cmd(msg: Twist | TwistStamped) -> tuple[float, float]:
+    """Return ``(v, w)`` = (linear.x, angular.z) of a Twist or TwistStamped."""
+    t = msg.twist if isinstance(msg, TwistStamped) else msg
+    return float(t.linear.x), float(t.angular.z)
+
+
+def cmd_to_twist(v: float, w: float) -> Twist:
+    """Return a Twist with linear.x = v and angular.z = w (everything else zero)."""
+    msg = Twist()
+    msg.linear.x = float(v)
+    msg.angular.z = float(w)
+    return msg
+
+
+def cmd_to_twist_stamped(v: float, w: float, stamp: Any = None,
+                         frame_id: str = 'base_link') -> TwistStamped:
+    """Return a TwistStamped of ``(v, w)`` in ``frame_id``."""
+    msg = TwistStamped()
+    msg.header.stamp = to_time_msg(stamp)
+    msg.header.frame_id = frame_id
+    msg.twist = cmd_to_twist(v, w)
+    return msg
+
+
+def poses_to_array(poses: Sequence[PoseStamped]) -> FloatArray:
+    """Return ``(M, 3)`` ``[x, y, yaw]`` of PoseStamped messages (e.g. a predicted plan)."""
+    return np.array([[ps.pose.position.x, ps.pose.position.y,
+                      quaternion_to_yaw(ps.pose.orientation)] for ps in poses],
+                    dtype=float).reshape(-1, 3)
