@@ -31,9 +31,10 @@ Stamps (``stamp`` arguments) may be a ``builtin_interfaces/Time`` message, an
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (PoseStamped, Quaternion, TransformStamped, Twist,
                                TwistStamped)
 from nav_msgs.msg import Odometry, Path
@@ -271,3 +272,47 @@ def poses_to_array(poses: Sequence[PoseStamped]) -> FloatArray:
     return np.array([[ps.pose.position.x, ps.pose.position.y,
                       quaternion_to_yaw(ps.pose.orientation)] for ps in poses],
                     dtype=float).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- diagnostics
+
+
+def diagnostic_value_text(value: Any) -> str:
+    """Return ``value`` as the text of a diagnostics KeyValue (floats with 6 significant digits).
+
+    Booleans become 'true' / 'false', enums their value, None an empty string.
+    """
+    if value is None:
+        return ''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(getattr(value, 'value', value))
+
+
+def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, Any],
+                     stamp: Any = None, hardware_id: str = '') -> DiagnosticArray:
+    """Return a DiagnosticArray holding one DiagnosticStatus.
+
+    ``level`` is 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE); ``values`` become the key/value
+    pairs in their order, formatted with ``diagnostic_value_text``.
+    """
+    if int(level) not in (0, 1, 2, 3):
+        raise ValueError(f'level: must be 0, 1, 2 or 3, got {level!r}')
+    status = DiagnosticStatus()
+    status.level = bytes([int(level)])
+    status.name = name
+    status.message = message
+    status.hardware_id = hardware_id
+    status.values = [KeyValue(key=str(k), value=diagnostic_value_text(v))
+                     for k, v in values.items()]
+    msg = DiagnosticArray()
+    msg.header.stamp = to_time_msg(stamp)
+    msg.status = [status]
+    return msg
+
+
+def diagnostic_status_values(status: DiagnosticStatus) -> dict[str, str]:
+    """Return the key/value pairs of a DiagnosticStatus as a dict (last key wins)."""
+    return {kv.key: kv.value for kv in status.values}
