@@ -1,0 +1,210 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Simulated differential-drive robot: unicycle kinematics with actuator effects and noise.
+
+One ``UnicycleSim.step(cmd, dt)`` does, in this order:
+
+1. saturate the commanded ``(v, w)`` to ``max_linear_vel`` / ``max_angular_vel``;
+2. first-order actuator lag towards it, ``u += alpha (u_cmd - u)`` with the exact
+   discretization ``alpha = 1 - exp(-dt / tau)`` (``tau = 0``: no lag, ``alpha = 1``);
+3. limit the change of the applied twist to ``max_*_accel * dt``;
+4. hold that twist over ``dt`` and integrate the unicycle exactly (``core.model.exact_step``).
+
+Limits of 0 (or infinity) mean no limit. The true state is never noisy: ``measure()`` returns
+a noisy copy (gaussian, ``pose_noise_std`` on x, y, yaw and ``twist_noise_std`` on v, w)
+drawn from a generator seeded with ``seed``, so runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpc_follower.core.model import exact_step, wrap_angle
+
+FloatArray = NDArray[np.float64]
+
+
+def _frozen(a: ArrayLike, n: int) -> FloatArray:
+    out = np.array(a, dtype=float).reshape(n)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class SimState:
+    """One simulator sample: time (s), pose ``[x, y, yaw]`` and the twist ``(v, w)``.
+
+    ``twist`` is what was actually applied over the last step (after limits and lag). The
+    arrays are read-only.
+    """
+
+    t: float
+    pose: FloatArray
+    twist: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 't', float(self.t))
+        object.__setattr__(self, 'pose', _frozen(self.pose, 3))
+        object.__setattr__(self, 'twist', _frozen(self.twist, 2))
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Actuator and sensor model of the simulated robot (SI units; 0 disables a limit)."""
+
+    max_linear_vel: float = 0.0
+    max_angular_vel: float = 0.0
+    max_linear_accel: float = 0.0
+    max_angular_accel: float = 0.0
+    actuator_time_constant: float = 0.0
+    pose_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    twist_noise_std: tuple[float, float] = (0.0, 0.0)
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ('max_linear_vel', 'max_angular_vel', 'max_linear_accel',
+                     'max_angular_accel', 'actuator_time_constant'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'{name}: must be a number, got {value!r}')
+            value = float(value)
+            if math.isnan(value) or value < 0.0:
+                raise ValueError(f'{name}: must be >= 0, got {value!r}')
+            if name == 'actuator_time_constant' and math.isinf(value):
+                raise ValueError(f'{name}: must be finite, got {value!r}')
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, 'pose_noise_std', _stds(self.pose_noise_std,
+                                                         'pose_noise_std', 3))
+        object.__setattr__(self, 'twist_noise_std', _stds(self.twist_noise_std,
+                                                          'twist_noise_std', 2))
+        if self.seed is not None:
+            if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
+                    or self.seed < 0:
+                raise ValueError(f'seed: must be an integer >= 0 or None, got {self.seed!r}')
+            object.__setattr__(self, 'seed', int(self.seed))
+
+    @property
+    def velocity_limits(self) -> FloatArray:
+        """``(max |v|, max |w|)`` with disabled limits as infinity."""
+        return np.array([_limit(self.max_linear_vel), _limit(self.max_angular_vel)])
+
+    @property
+    def accel_limits(self) -> FloatArray:
+        """``(max |dv/dt|, max |dw/dt|)`` with disabled limits as infinity."""
+        return np.array([_limit(self.max_linear_accel), _limit(self.max_angular_accel)])
+
+    @property
+    def pose_covariance(self) -> FloatArray:
+        """Diagonal of the 6x6 odometry pose covariance (x, y, z, roll, pitch, yaw)."""
+        sx, sy, syaw = self.pose_noise_std
+        return np.array([sx * sx, sy * sy, 0.0, 0.0, 0.0, syaw * syaw])
+
+    @property
+    def twist_covariance(self) -> FloatArray:
+        """Diagonal of the 6x6 odometry twist covariance (vx, vy, vz, wx, wy, wz)."""
+        sv, sw = self.twist_noise_std
+        return np.array([sv * sv, 0.0, 0.0, 0.0, 0.0, sw * sw])
+
+    def replace(self, **changes: Any) -> 'SimParams':
+        """Return a validated copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)
+
+
+def _limit(value: float) -> float:
+    return math.inf if value == 0.0 else value
+
+
+def _stds(value: Any, name: str, n: int) -> tuple[float, ...]:
+    try:
+        a = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    except (TypeError, ValueError):
+        raise ValueError(f'{name}: must be a number or {n} numbers, got {value!r}') from None
+    if not np.all(np.isfinite(a)) or np.any(a < 0.0):
+        raise ValueError(f'{name}: must be finite and >= 0, got {value!r}')
+    return tuple(float(v) for v in a)
+
+
+class UnicycleSim:
+    """Exact unicycle under zero-order-hold commands, with limits, lag and odometry noise."""
+
+    def __init__(self, params: SimParams | None = None,
+                 initial_pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        self._params = params if params is not None else SimParams()
+        self._rng = np.random.default_rng(self._params.seed)
+        self.reset(initial_pose)
+
+    @property
+    def params(self) -> SimParams:
+        """The actuator and sensor model."""
+        return self._params
+
+    @property
+    def state(self) -> SimState:
+        """Return the true state, without noise."""
+        return self._state
+
+    def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0), t: float = 0.0) -> SimState:
+        """Put the robot at rest at ``pose`` (yaw wrapped) at time ``t``; return the state."""
+        p = np.array(pose, dtype=float).reshape(3)
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f'pose: must be finite, got {p}')
+        p[2] = wrap_angle(p[2])
+        self._state = SimState(t=float(t), pose=p, twist=np.zeros(2))
+        return self._state
+
+    def step(self, cmd: ArrayLike, dt: float) -> SimState:
+        """Apply command ``(v, w)`` for ``dt`` seconds; return the new true state.
+
+        Raises ``ValueError`` for a non-finite command or a ``dt`` that is not > 0 (the
+        caller decides what a bad command means, e.g. stop).
+        """
+        u_cmd = np.array(cmd, dtype=float).reshape(2)
+        dt = float(dt)
+        if not np.all(np.isfinite(u_cmd)):
+            raise ValueError(f'cmd: must be finite, got {u_cmd}')
+        if not math.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f'dt: must be finite and > 0, got {dt!r}')
+        p = self._params
+        vel_lim = p.velocity_limits
+        target = np.clip(u_cmd, -vel_lim, vel_lim)
+        u_prev = self._state.twist
+        tau = p.actuator_time_constant
+        alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
+        u = u_prev + alpha * (target - u_prev)
+        max_change = p.accel_limits * dt
+        u = np.clip(u, u_prev - max_change, u_prev + max_change)
+        u = np.clip(u, -vel_lim, vel_lim)
+        pose = exact_step(self._state.pose, u, dt)
+        pose[2] = wrap_angle(pose[2])
+        self._state = SimState(t=self._state.t + dt, pose=pose, twist=u)
+        return self._state
+
+    def measure(self) -> SimState:
+        """Return the state as odometry sees it: pose and twist plus gaussian noise."""
+        p = self._params
+        pose = np.array(self._state.pose, dtype=float)
+        twist = np.array(self._state.twist, dtype=float)
+        if any(p.pose_noise_std):
+            pose = pose + self._rng.normal(0.0, 1.0, 3) * np.asarray(p.pose_noise_std)
+            pose[2] = wrap_angle(pose[2])
+        if any(p.twist_noise_std):
+            twist = twist + self._rng.normal(0.0, 1.0, 2) * np.asarray(p.twist_noise_std)
+        return SimState(t=self._state.t, pose=pose, twist=twist)
