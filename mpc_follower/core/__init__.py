@@ -13,3 +13,10 @@
 # limitations under the License.
 
 """numpy + osqp core of mpc_follower: no ROS imports here (a test enforces it)."""
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.follower import Command, PathFollower, Status
+from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution
+
+__all__ = ['Command', 'LinearMpc', 'MpcConfig', 'MpcProblem', 'MpcSolution', 'PathFollower',
+           'Status']

@@ -76,7 +76,7 @@ class MpcConfig:
     max_fallback_steps: int = field(default=3, metadata=_desc(
         'after a failed solve, apply the previous plan shifted by one step at most this many '
         'consecutive times, then stop', 'steps', 0, 100))
-    solver_max_iter: int = field(default=400, metadata=_desc(
+    solver_max_iter: int = field(default=4000, metadata=_desc(
         'OSQP iteration limit per tick', '', 10, 100000))
     solver_eps: float = field(default=1e-4, metadata=_desc(
         'OSQP absolute and relative tolerance', '', 1e-9, 1e-1))

@@ -1,0 +1,239 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The path follower: progress along the path, the reference window, the MPC and its guards."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import enum
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.model import wrap_angle
+from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem
+from mpc_follower.core.reference import PathReference
+
+FloatArray = NDArray[np.float64]
+
+
+
+def _empty() -> FloatArray:
+    return np.zeros((0, 3))
+
+
+class Status(str, enum.Enum):
+    """What the follower did this tick."""
+
+    OK = 'ok'
+    NO_PATH = 'no_path'
+    INVALID_POSE = 'invalid_pose'
+    GOAL_REACHED = 'goal_reached'
+    FALLBACK = 'fallback'
+    SOLVER_FAILED = 'solver_failed'
+
+    @staticmethod
+    def is_stop(status: 'Status') -> bool:
+        """Whether the status commands v = w = 0."""
+        return status in _STOPS
+
+    def __str__(self) -> str:
+        return self.value
+
+
+_STOPS = frozenset({Status.NO_PATH, Status.INVALID_POSE, Status.GOAL_REACHED,
+                    Status.SOLVER_FAILED})
+
+
+@dataclass(frozen=True)
+class Command:
+    """One tick's result: the command to apply and what the controller saw and planned."""
+
+    v: float
+    w: float
+    status: Status
+    predicted: FloatArray = field(default_factory=_empty)  # (N+1, 3) planned states (empty when stopped)
+    reference: FloatArray = field(default_factory=_empty)  # (N+1, 3) reference states (empty when stopped)
+    solve_time: float = 0.0                 # seconds for the whole tick
+    cross_track_error: float = float('nan')  # signed, positive left of the path (m)
+    progress: float = 0.0                   # arc length of the nearest point (m)
+    path_length: float = 0.0                # m
+    iterations: int = 0
+
+    @property
+    def u(self) -> FloatArray:
+        """Return the command as an array [v, w]."""
+        return np.array([self.v, self.w])
+
+
+class PathFollower:
+    """Follow a path with the linearized MPC; one ``compute`` call per control tick.
+
+    ``solver`` replaces the OSQP MPC by any object with ``solve(MpcProblem) -> MpcSolution``
+    and ``reset()``; it is rebuilt as ``type(solver)(cfg)`` when the configuration changes.
+    """
+
+    def __init__(self, cfg: MpcConfig | None = None, solver: Any = None) -> None:
+        self._cfg = cfg if cfg is not None else MpcConfig()
+        self._solver = solver if solver is not None else LinearMpc(self._cfg)
+        self._ref: PathReference | None = None
+        self._u_prev = np.zeros(2)
+        self._reset_progress()
+
+    @property
+    def config(self) -> MpcConfig:
+        """The configuration in force."""
+        return self._cfg
+
+    @property
+    def reference_path(self) -> PathReference | None:
+        """The preprocessed path, or None."""
+        return self._ref
+
+    @property
+    def goal_reached(self) -> bool:
+        """Whether the current path's goal has been reached."""
+        return self._goal
+
+    def _reset_progress(self) -> None:
+        self._s: float | None = None
+        self._section = 0
+        self._goal = False
+        self._fallbacks = 0
+        self._plan: FloatArray | None = None
+
+    def set_path(self, path: ArrayLike) -> None:
+        """Follow a new path, (M, 2) [x, y] or (M, 3) [x, y, yaw]; progress starts over.
+
+        Raises ``ValueError`` for a non-finite path, a wrong shape, or fewer than two distinct
+        points; the previous path is then kept.
+        """
+        ref = PathReference(path, self._cfg)
+        self._ref = ref
+        self._reset_progress()
+        self._solver.reset()
+
+    def clear_path(self) -> None:
+        """Forget the path: ``compute`` stops until a new one is set."""
+        self._ref = None
+        self._reset_progress()
+        self._solver.reset()
+
+    def reset(self) -> None:
+        """Forget progress, the last command and the warm start; keep the path."""
+        self._reset_progress()
+        self._u_prev = np.zeros(2)
+        self._solver.reset()
+
+    def update_config(self, cfg: MpcConfig) -> None:
+        """Apply a new configuration; the path and the progress along it are kept."""
+        if cfg == self._cfg:
+            return
+        ref = PathReference(self._ref.raw, cfg) if self._ref is not None else None
+        solver = type(self._solver)(cfg)
+        self._cfg, self._ref, self._solver = cfg, ref, solver
+        self._plan = None
+        self._fallbacks = 0
+
+    def compute(self, pose: ArrayLike) -> Command:
+        """Return the command for the robot at ``pose`` = (x, y, yaw); never raises on a pose."""
+        start = time.perf_counter()
+        try:
+            x0 = np.array(pose, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            return self._stop(Status.INVALID_POSE, start)
+        if not np.all(np.isfinite(x0)):
+            return self._stop(Status.INVALID_POSE, start)
+        ref = self._ref
+        if ref is None:
+            return self._stop(Status.NO_PATH, start)
+        x0[2] = float(wrap_angle(x0[2]))
+        cfg = self._cfg
+        proj = self._advance(ref, x0)
+        if self._goal:
+            return self._stop(Status.GOAL_REACHED, start, proj, ref)
+
+        win = ref.window(proj.s, cfg.horizon, cfg.dt, x0[2])
+        sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
+                                            u_prev=self._u_prev.copy()))
+        if sol.ok and np.all(np.isfinite(sol.u)):
+            self._plan, self._fallbacks = sol.u, 0
+            u, status, predicted = sol.u[0], Status.OK, sol.x
+        elif self._plan is not None and self._fallbacks < min(cfg.max_fallback_steps,
+                                                              len(self._plan) - 1):
+            self._fallbacks += 1
+            u, status, predicted = self._plan[self._fallbacks], Status.FALLBACK, sol.x
+        else:
+            self._plan = None
+            return self._stop(Status.SOLVER_FAILED, start, proj, ref)
+        v, w = self._guard(u)
+        self._u_prev = np.array([v, w])
+        return Command(v=v, w=w, status=status, predicted=predicted, reference=win.x_ref,
+                       solve_time=time.perf_counter() - start,
+                       cross_track_error=proj.cross_track, progress=proj.s,
+                       path_length=ref.length, iterations=sol.iterations)
+
+    def _advance(self, ref: PathReference, x0: FloatArray):
+        """Project the robot on the path, move progress and sections on, check the goal."""
+        cfg = self._cfg
+        if self._s is None:
+            proj = ref.project(x0[:2], section=0)
+        else:
+            ahead = max(1.0, 3.0 * cfg.max_linear_vel * cfg.horizon * cfg.dt)
+            proj = ref.project(x0[:2], self._s, self._section, ahead)
+        last = len(ref.sections) - 2
+        section_end = ref.sections[self._section + 1]
+        at_end = proj.s >= section_end - 1e-6 or (
+            proj.s >= section_end - cfg.xy_goal_tolerance and
+            np.hypot(*(x0[:2] - ref.points[np.searchsorted(ref.s, section_end)])) <=
+            cfg.xy_goal_tolerance)
+        if at_end and self._section < last:
+            self._section += 1
+            self._solver.reset()
+            self._plan = None
+            proj = ref.project(x0[:2], section_end, self._section, 1.0)
+        self._s = proj.s
+        if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance and \
+                np.hypot(*(x0[:2] - ref.points[-1])) <= cfg.xy_goal_tolerance:
+            self._goal = True
+        return proj
+
+    def _guard(self, u: FloatArray) -> tuple[float, float]:
+        """Last line of defence: a finite command within every bound, whatever the solver said."""
+        cfg = self._cfg
+        lo, hi = input_bounds(cfg)
+        u = np.where(np.isfinite(u), u, 0.0)
+        step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+        u = np.clip(u, self._u_prev - step, self._u_prev + step)
+        u = np.clip(u, lo, hi)
+        if cfg.max_wheel_speed > 0.0:
+            need = abs(u[0]) + abs(u[1]) * cfg.wheel_separation / 2.0
+            if need > cfg.max_wheel_speed:
+                u = u * (cfg.max_wheel_speed / need)
+        return float(u[0]), float(u[1])
+
+    def _stop(self, status: Status, start: float, proj: Any = None,
+              ref: PathReference | None = None) -> Command:
+        self._u_prev = np.zeros(2)
+        if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
+            self._solver.reset()
+        return Command(
+            v=0.0, w=0.0, status=status, solve_time=time.perf_counter() - start,
+            cross_track_error=proj.cross_track if proj is not None else float('nan'),
+            progress=proj.s if proj is not None else 0.0,
+            path_length=ref.length if ref is not None else 0.0)

@@ -1,0 +1,271 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The linearized MPC as a sparse QP, solved by OSQP with real-time iteration.
+
+Each tick the unicycle is linearized (the seed's A(k), B(k)) about a nominal trajectory: the
+previous plan shifted by one step and rolled out from the current state (on the first tick,
+the reference inputs). The QP's variables are the deviations from that nominal,
+``z = [dx_1 .. dx_N, du_0 .. du_{N-1}]``, so the nominal trajectory is exactly consistent
+(dx_0 = 0) and only the dynamics values, the linear cost and the bounds change between ticks:
+OSQP is set up once per problem shape and ``update()``-d every tick, warm-started.
+
+The cost is the seed's: sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (...),
+e_k = x_k - x_ref_k with the heading error wrapped, Q_N = terminal_weight * Q.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+import osqp
+from scipy import sparse
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.model import linearize, rollout_euler, wrap_angle
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_ACCEPTED = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
+
+
+@dataclass(frozen=True)
+class MpcProblem:
+    """One tick's problem: where the robot is, where it should be, what it did last."""
+
+    x0: FloatArray           # (3,) current state, yaw in (-pi, pi]
+    x_ref: FloatArray        # (N+1, 3) reference states, yaw unwrapped and aligned to x0
+    u_ref: FloatArray        # (N, 2) reference inputs
+    u_prev: FloatArray       # (2,) last applied command
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    """A solver's answer."""
+
+    ok: bool                 # converged to an acceptable solution
+    status: str              # the solver's own status text
+    u: FloatArray            # (N, 2) planned inputs
+    x: FloatArray            # (N+1, 3) predicted states, x[0] == x0
+    solve_time: float        # seconds in the solver
+    iterations: int
+
+
+def solver_status_ok(status_val: int) -> bool:
+    """Whether an OSQP status value is an acceptable solution (the one place this is decided)."""
+    return status_val in _ACCEPTED
+
+
+def input_bounds(cfg: MpcConfig) -> tuple[FloatArray, FloatArray]:
+    """Return the box bounds (lower, upper) on u = [v, w]."""
+    return (np.array([cfg.v_lower, -cfg.max_angular_vel]),
+            np.array([cfg.max_linear_vel, cfg.max_angular_vel]))
+
+
+class LinearMpc:
+    """Linearized MPC over horizon N, solved by OSQP with real-time iteration."""
+
+    def __init__(self, cfg: MpcConfig) -> None:
+        self.cfg = cfg
+        n = cfg.horizon
+        self._n = n
+        self._dt = cfg.dt
+        self._u_lo, self._u_hi = input_bounds(cfg)
+        self._rate = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+        self._wheel = cfg.max_wheel_speed > 0.0
+        self._half_b = 0.5 * cfg.wheel_separation
+        nx, nu = 3 * n, 2 * n
+        self._nz = nx + nu
+        ix = np.arange(nx).reshape(n, 3)          # column of dx_{k+1}[j]
+        iu = nx + np.arange(nu).reshape(n, 2)     # column of du_k[j]
+
+        # Constraint matrix in COO; the entries that change each tick get tags.
+        rows, cols, vals = [], [], []
+
+        def add(r, c, v):
+            r, c = np.broadcast_arrays(np.asarray(r), np.asarray(c))
+            rows.append(r.ravel())
+            cols.append(c.ravel())
+            vals.append(np.broadcast_to(np.asarray(v, dtype=float), r.shape).ravel())
+
+        # Dynamics rows (3N): dx_{k+1} - A_k dx_k - B_k du_k = 0.
+        dyn = np.arange(nx).reshape(n, 3)
+        add(dyn, ix, 1.0)
+        add(dyn[1:], ix[:-1], -1.0)                            # -I part of A_k, k >= 1
+        n_fixed = sum(len(r) for r in rows)
+        # Changing: A_k[0,2], A_k[1,2] (k >= 1) and B_k[0,0], B_k[1,0] (all k).
+        add(dyn[1:, 0], ix[:-1, 2], 0.0)
+        add(dyn[1:, 1], ix[:-1, 2], 0.0)
+        add(dyn[:, 0], iu[:, 0], 0.0)
+        add(dyn[:, 1], iu[:, 0], 0.0)
+        add(dyn[:, 2], iu[:, 1], -cfg.dt)                      # -B_k[2,1], constant
+        r0 = nx
+        # Input box rows (2N).
+        box = r0 + np.arange(nu).reshape(n, 2)
+        add(box, iu, 1.0)
+        r0 += nu
+        # Rate rows (2N): du_k - du_{k-1}; k = 0 against the last command.
+        rate = r0 + np.arange(nu).reshape(n, 2)
+        add(rate, iu, 1.0)
+        add(rate[1:], iu[:-1], -1.0)
+        r0 += nu
+        row_step = [(0, nx, 3), (nx, nx + nu, 2), (nx + nu, r0, 2)]
+        if self._wheel:
+            # Wheel rows (2N): v + b/2 w and v - b/2 w within +-max_wheel_speed.
+            wheel = r0 + np.arange(nu).reshape(n, 2)
+            add(wheel, iu[:, :1], 1.0)
+            add(wheel[:, 0], iu[:, 1], self._half_b)
+            add(wheel[:, 1], iu[:, 1], -self._half_b)
+            row_step.append((r0, r0 + nu, 2))
+            r0 += nu
+        self._nc = r0
+        all_rows = np.concatenate(rows)
+        all_cols = np.concatenate(cols)
+        all_vals = np.concatenate(vals)
+        tags = np.arange(1, len(all_rows) + 1, dtype=float)
+        tagged = sparse.csc_matrix((tags, (all_rows, all_cols)), shape=(self._nc, self._nz))
+        order = tagged.data.astype(np.int64) - 1               # CSC slot -> COO entry
+        self._a_template = sparse.csc_matrix(
+            (all_vals[order], tagged.indices.copy(), tagged.indptr.copy()),
+            shape=(self._nc, self._nz))
+        slot_of = np.empty(len(order), dtype=np.int64)
+        slot_of[order] = np.arange(len(order))
+        m = n - 1
+        base = n_fixed
+        self._slot_a02 = slot_of[base:base + m]
+        self._slot_a12 = slot_of[base + m:base + 2 * m]
+        self._slot_b00 = slot_of[base + 2 * m:base + 2 * m + n]
+        self._slot_b10 = slot_of[base + 2 * m + n:base + 2 * m + 2 * n]
+        self._ax = self._a_template.data.copy()
+
+        q = np.asarray(cfg.state_weights)
+        q_diag = np.tile(q, (n, 1))
+        q_diag[-1] *= cfg.terminal_weight
+        self._q_diag = q_diag                                   # (N, 3)
+        self._r_diag = np.tile(np.asarray(cfg.input_weights), (n, 1))
+        p = sparse.diags(np.concatenate([q_diag.ravel(), self._r_diag.ravel()]), format='csc')
+
+        # Dual warm start shifted by one step, block by block.
+        shift = np.arange(self._nc)
+        for lo, hi, step in row_step:
+            nxt = np.arange(lo, hi) + step
+            nxt[nxt >= hi] -= step
+            shift[lo:hi] = nxt
+        self._y_shift = shift
+
+        self._l = np.zeros(self._nc)
+        self._u = np.zeros(self._nc)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=self._a_template,
+            l=self._l, u=self._u, verbose=False, warm_starting=True, polishing=False,
+            eps_abs=cfg.solver_eps, eps_rel=cfg.solver_eps, max_iter=cfg.solver_max_iter,
+            check_termination=10, adaptive_rho=True)
+        self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
+        self._y: FloatArray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous plan and the warm start."""
+        self._plan = None
+        self._y = None
+
+    def nominal_inputs(self, problem: MpcProblem) -> FloatArray:
+        """Inputs the problem is linearized about: the last plan shifted, or the reference."""
+        if self._plan is None:
+            u = problem.u_ref
+        else:
+            u = np.vstack([self._plan[1:], self._plan[-1:]])
+        # Keep the nominal within reach of the last command under the acceleration bounds, so
+        # that the QP starts from a feasible point (dx = 0, du = 0).
+        reach = self._rate * np.arange(1, self._n + 1)[:, None]
+        u_prev = np.clip(problem.u_prev, self._u_lo, self._u_hi)
+        return np.clip(np.clip(u, u_prev - reach, u_prev + reach), self._u_lo, self._u_hi)
+
+    def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
+                                               FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Build this tick's QP: P, q, A, l, u and the nominal (x_nom, u_nom) it is about.
+
+        The QP minimizes 0.5 z'Pz + q'z subject to l <= Az <= u, z the deviations from the
+        nominal. Used by ``solve``; public so that tests can solve it independently.
+        """
+        u_nom = self.nominal_inputs(problem)
+        x_nom = rollout_euler(problem.x0, u_nom, self._dt)
+        self._fill(problem, x_nom, u_nom)
+        p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
+                         format='csc')
+        a = sparse.csc_matrix((self._ax.copy(), self._a_template.indices,
+                               self._a_template.indptr), shape=self._a_template.shape)
+        return p, self._q.copy(), a, self._l.copy(), self._u.copy(), x_nom, u_nom
+
+    def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray) -> None:
+        n, dt = self._n, self._dt
+        a, b = linearize(x_nom[:-1], u_nom, dt, self.cfg.min_approach_linear_velocity)
+        ax = self._ax
+        ax[self._slot_a02] = -a[1:, 0, 2]
+        ax[self._slot_a12] = -a[1:, 1, 2]
+        ax[self._slot_b00] = -b[:, 0, 0]
+        ax[self._slot_b10] = -b[:, 1, 0]
+
+        err = x_nom[1:] - problem.x_ref[1:]
+        err[:, 2] = wrap_angle(err[:, 2])
+        self._q = np.concatenate([(self._q_diag * err).ravel(),
+                                  (self._r_diag * (u_nom - problem.u_ref)).ravel()])
+        lo, hi = self._l, self._u
+        nx, nu = 3 * n, 2 * n
+        lo[:nx] = 0.0
+        hi[:nx] = 0.0
+        lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
+        hi[nx:nx + nu] = (self._u_hi - u_nom).ravel()
+        prev = np.vstack([np.clip(problem.u_prev, self._u_lo, self._u_hi), u_nom[:-1]])
+        change = u_nom - prev
+        lo[nx + nu:nx + 2 * nu] = (-self._rate - change).ravel()
+        hi[nx + nu:nx + 2 * nu] = (self._rate - change).ravel()
+        if self._wheel:
+            w_max = self.cfg.max_wheel_speed
+            plus = u_nom[:, 0] + self._half_b * u_nom[:, 1]
+            minus = u_nom[:, 0] - self._half_b * u_nom[:, 1]
+            comb = np.column_stack([plus, minus]).ravel()
+            lo[nx + 2 * nu:] = -w_max - comb
+            hi[nx + 2 * nu:] = w_max - comb
+
+    def solve(self, problem: MpcProblem) -> MpcSolution:
+        """Linearize about the nominal, update the QP, solve it and return the plan."""
+        u_nom = self.nominal_inputs(problem)
+        x_nom = rollout_euler(problem.x0, u_nom, self._dt)
+        self._fill(problem, x_nom, u_nom)
+        start = time.perf_counter()
+        self._solver.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
+        if self._y is not None:
+            self._solver.warm_start(x=np.zeros(self._nz), y=self._y[self._y_shift])
+        else:
+            self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._nc))
+        res = self._solver.solve(raise_error=False)
+        elapsed = time.perf_counter() - start
+        ok = solver_status_ok(res.info.status_val) and res.x is not None and \
+            bool(np.all(np.isfinite(res.x)))
+        if ok:
+            du = res.x[3 * self._n:].reshape(self._n, 2)
+            u = np.clip(u_nom + du, self._u_lo, self._u_hi)
+            self._plan = u
+            self._y = res.y.copy()
+        else:
+            u = u_nom
+            self.reset()
+        return MpcSolution(ok=ok, status=str(res.info.status), u=u,
+                           x=rollout_euler(problem.x0, u, self._dt), solve_time=elapsed,
+                           iterations=int(res.info.iter))

@@ -1,0 +1,253 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The reference: a path preprocessed once, and the horizon window sampled from it each tick.
+
+``PathReference`` resamples the path by arc length, derives headings from its tangent (the
+seed's reference headings are all zeros), finds cusps (direction changes) when reversing is
+allowed, and plans a speed profile: the desired speed, limited by curvature (so that
+``v * curvature`` stays within ``max_angular_vel`` and ``v**2 * curvature`` within
+``max_lateral_accel``), ramped down to zero at the path's end and at cusps with
+``max_linear_accel``. It is immutable: per-tick queries (``project``, ``window``) take the
+follower's progress as arguments and cost the same for a path of 1,000 or 100,000 points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.model import wrap_angle
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Share of the angular-velocity bound the reference may use, leaving the rest for feedback.
+_ANGULAR_MARGIN = 0.8
+# Share of the acceleration bound used to plan the reference slow-downs.
+_ACCEL_MARGIN = 0.8
+# Arc length behind the last progress searched for the nearest point (m).
+_SEARCH_BACK = 0.25
+
+
+@dataclass(frozen=True)
+class Projection:
+    """The robot's nearest point on the path."""
+
+    s: float                 # arc length of the nearest point (m)
+    distance: float          # unsigned distance to it (m)
+    cross_track: float       # signed lateral error, positive left of the path (m)
+    point: FloatArray        # (2,) the nearest point
+
+
+@dataclass(frozen=True)
+class ReferenceWindow:
+    """One tick's reference over the horizon."""
+
+    s: FloatArray            # (N+1,) arc length of each reference state
+    x_ref: FloatArray        # (N+1, 3) reference states; yaw unwrapped, aligned to the robot
+    u_ref: FloatArray        # (N, 2) reference inputs [v_ref, w_ref]
+
+
+def validate_path(path: ArrayLike) -> FloatArray:
+    """Return the path as a float (M, 2) or (M, 3) array, or raise ``ValueError``."""
+    try:
+        arr = np.array(path, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError('path: must be a numeric array of shape (M, 2) or (M, 3)') from None
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise ValueError(f'path: must have shape (M, 2) or (M, 3), got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError('path: contains non-finite values')
+    if arr.shape[0] < 2:
+        raise ValueError(f'path: needs at least two distinct points, got {arr.shape[0]} point(s)')
+    step = np.hypot(*np.diff(arr[:, :2], axis=0).T)
+    if not np.any(step > 1e-9):
+        raise ValueError('path: needs at least two distinct points, all points coincide')
+    return arr
+
+
+class PathReference:
+    """A path prepared for the follower: resampled, with headings, curvature and speeds."""
+
+    def __init__(self, path: ArrayLike, cfg: MpcConfig) -> None:
+        arr = validate_path(path)
+        xy = arr[:, :2]
+        keep = np.concatenate(([True], np.hypot(*np.diff(xy, axis=0).T) > 1e-9))
+        xy = xy[keep]
+        given_yaw = arr[keep, 2] if arr.shape[1] == 3 else None
+        seg = np.diff(xy, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        s_orig = np.concatenate(([0.0], np.cumsum(seg_len)))
+        seg_dir = _segment_directions(seg, given_yaw, cfg.allow_reversing)
+        cusp_s = s_orig[1:-1][seg_dir[1:] != seg_dir[:-1]]
+
+        length = float(s_orig[-1])
+        n_grid = int(np.floor(length / cfg.path_resolution)) + 1
+        grid = np.concatenate((np.arange(n_grid) * cfg.path_resolution, cusp_s, [length]))
+        s = np.unique(grid)
+        s = s[np.concatenate(([True], np.diff(s) > 1e-9))]
+        s[-1] = length
+        pts = np.column_stack([np.interp(s, s_orig, xy[:, 0]), np.interp(s, s_orig, xy[:, 1])])
+        # Each resampled segment takes the direction of the original segment at its middle.
+        mid = 0.5 * (s[1:] + s[:-1])
+        gseg_dir = seg_dir[np.clip(np.searchsorted(s_orig, mid) - 1, 0, len(seg_dir) - 1)]
+        gseg = np.diff(pts, axis=0)
+        tangent = np.arctan2(gseg[:, 1], gseg[:, 0])
+        seg_heading = np.unwrap(tangent + np.where(gseg_dir < 0, np.pi, 0.0))
+        # Vertex headings: mean of the adjacent segments' (continuous across cusps by design).
+        heading = np.empty(len(s))
+        heading[0] = seg_heading[0]
+        heading[-1] = seg_heading[-1]
+        heading[1:-1] = 0.5 * (seg_heading[1:] + seg_heading[:-1])
+
+        window = max(4.0 * cfg.path_resolution, 0.1)
+        curvature = (np.interp(s + 0.5 * window, s, heading)
+                     - np.interp(s - 0.5 * window, s, heading)) / window
+        # The window is clipped at the path's ends: rescale there by the real span.
+        span = np.minimum(s + 0.5 * window, length) - np.maximum(s - 0.5 * window, 0.0)
+        curvature *= window / np.maximum(span, 1e-9)
+
+        abs_k = np.abs(curvature)
+        with np.errstate(divide='ignore'):
+            v = np.minimum.reduce([
+                np.full(len(s), cfg.desired_linear_vel),
+                np.where(abs_k > 0, _ANGULAR_MARGIN * cfg.max_angular_vel / abs_k, np.inf),
+                np.where(abs_k > 0, np.sqrt(cfg.max_lateral_accel / abs_k), np.inf),
+            ])
+        if cfg.max_wheel_speed > 0.0:
+            # |v| + |v * k| * b / 2 <= W along the reference.
+            v = np.minimum(v, cfg.max_wheel_speed / (1.0 + abs_k * cfg.wheel_separation / 2.0))
+        stops = np.isin(s, cusp_s) | (s >= length)
+        v[stops] = 0.0
+        v = _limit_acceleration(s, v, _ACCEL_MARGIN * cfg.max_linear_accel)
+
+        self._cfg = cfg
+        self.raw = arr
+        self.s = s
+        self.points = pts
+        self.heading = heading
+        self.curvature = curvature
+        self.speed = v                              # planned |v| along the path
+        self.segment_direction = gseg_dir           # +1 forward, -1 backwards, per segment
+        self.length = length
+        self.cusps = np.sort(cusp_s)
+        # Section bounds in arc length: the robot stops and changes direction between them.
+        self.sections = np.concatenate(([0.0], self.cusps, [length]))
+        # Travel time along the path at the planned speed, floored so the window always moves.
+        v_floor = np.maximum(0.5 * (v[1:] + v[:-1]), cfg.min_approach_linear_velocity)
+        self.time = np.concatenate(([0.0], np.cumsum(np.diff(s) / v_floor)))
+        self._seg = gseg
+        self._seg_len_sq = np.maximum(np.einsum('ij,ij->i', gseg, gseg), 1e-18)
+        self._uniform = cfg.path_resolution
+
+    @property
+    def end_point(self) -> FloatArray:
+        """Return the last point of the path."""
+        return self.points[-1].copy()
+
+    def section_of(self, s: float) -> int:
+        """Index of the section containing arc length ``s`` (sections split at cusps)."""
+        return int(np.clip(np.searchsorted(self.sections, s, side='right') - 1,
+                           0, len(self.sections) - 2))
+
+    def _index(self, s: float) -> int:
+        # The grid is uniform but for inserted cusp points: start from the uniform guess.
+        return int(np.clip(np.searchsorted(self.s, s, side='right') - 1, 0, len(self.s) - 2))
+
+    def project(self, xy: ArrayLike, s_from: float | None = None,
+                section: int | None = None, ahead: float = np.inf) -> Projection:
+        """Nearest point of the path to ``xy``.
+
+        With ``s_from`` the search is local: from ``s_from - 0.25 m`` to ``s_from + ahead``
+        (so a self-crossing path cannot make progress jump at the crossing); without it the
+        whole path (or ``section``) is searched. ``section`` restricts the search to that
+        section, between cusps.
+        """
+        p = np.asarray(xy, dtype=float)[:2]
+        lo_s, hi_s = 0.0, self.length
+        if section is not None:
+            lo_s, hi_s = self.sections[section], self.sections[section + 1]
+        if s_from is not None:
+            lo_s = max(lo_s, s_from - _SEARCH_BACK)
+            hi_s = min(hi_s, s_from + ahead)
+        i0 = self._index(lo_s)
+        i1 = max(self._index(hi_s), i0) + 1
+        a = self.points[i0:i1]
+        d = self._seg[i0:i1]
+        rel = p - a
+        t = np.clip(np.einsum('ij,ij->i', rel, d) / self._seg_len_sq[i0:i1], 0.0, 1.0)
+        near = a + t[:, None] * d
+        dist_sq = np.einsum('ij,ij->i', p - near, p - near)
+        k = int(np.argmin(dist_sq))
+        seg_len = np.sqrt(self._seg_len_sq[i0 + k])
+        cross = (d[k, 0] * rel[k, 1] - d[k, 1] * rel[k, 0]) / seg_len
+        s_near = float(self.s[i0 + k] + t[k] * seg_len)
+        return Projection(s=s_near, distance=float(np.sqrt(dist_sq[k])),
+                          cross_track=float(cross), point=near[k].copy())
+
+    def window(self, s0: float, horizon: int, dt: float, yaw: float) -> ReferenceWindow:
+        """Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
+
+        The states are one step ``dt`` apart in time; the headings are shifted by a multiple
+        of 2 pi so that the first is within pi of the robot's ``yaw``.
+        """
+        t0 = np.interp(s0, self.s, self.time)
+        s_k = np.interp(t0 + dt * np.arange(horizon + 1), self.time, self.s)
+        x = np.interp(s_k, self.s, self.points[:, 0])
+        y = np.interp(s_k, self.s, self.points[:, 1])
+        h = np.interp(s_k, self.s, self.heading)
+        h += (yaw + wrap_angle(h[0] - yaw)) - h[0]
+        idx = np.clip(np.searchsorted(self.s, s_k[:-1], side='right') - 1, 0, len(self._seg) - 1)
+        direction = self.segment_direction[idx]
+        speed = np.interp(s_k[:-1], self.s, self.speed)
+        speed[s_k[:-1] >= self.length] = 0.0
+        k = np.interp(s_k[:-1], self.s, self.curvature)
+        u_ref = np.column_stack([direction * speed, k * speed])
+        return ReferenceWindow(s=s_k, x_ref=np.column_stack([x, y, h]), u_ref=u_ref)
+
+
+def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
+                        allow_reversing: bool) -> FloatArray:
+    """+1 where a segment is driven forwards, -1 where backwards."""
+    n = len(seg)
+    if not allow_reversing:
+        return np.ones(n)
+    tangent = np.arctan2(seg[:, 1], seg[:, 0])
+    if given_yaw is not None:
+        # The path says where the robot faces: backwards where it faces against the tangent.
+        yaw = given_yaw[:-1] + 0.5 * wrap_angle(given_yaw[1:] - given_yaw[:-1])
+        return np.where(np.cos(tangent - yaw) < 0.0, -1.0, 1.0)
+    # No orientation: the first section is forwards, each cusp (a turn of more than 90 degrees
+    # between consecutive segments) flips the direction.
+    flips = np.einsum('ij,ij->i', seg[1:], seg[:-1]) < 0.0
+    return np.concatenate(([1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)))
+
+
+def _limit_acceleration(s: FloatArray, v: FloatArray, accel: float) -> FloatArray:
+    """Limit a speed profile so that it changes at most at ``accel`` along the path.
+
+    The backward pass (slow down in time for the stops ahead), v_i^2 <= v_j^2 + 2 a (s_j - s_i)
+    for j >= i, and the forward pass (speed up from the stops), are each one cumulative minimum.
+    """
+    two_a = 2.0 * accel
+    v2 = v * v
+    back = np.minimum.accumulate((v2 + two_a * s)[::-1])[::-1] - two_a * s
+    # The forward pass starts after the first point: the robot may already be moving there.
+    fwd = np.full(len(v), np.inf)
+    fwd[1:] = np.minimum.accumulate((v2 - two_a * s)[1:]) + two_a * s[1:]
+    return np.sqrt(np.maximum(np.minimum.reduce([v2, back, fwd]), 0.0))
