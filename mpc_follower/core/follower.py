@@ -32,7 +32,6 @@ from mpc_follower.core.reference import PathReference
 FloatArray = NDArray[np.float64]
 
 
-
 def _empty() -> FloatArray:
     return np.zeros((0, 3))
 
@@ -67,8 +66,8 @@ class Command:
     v: float
     w: float
     status: Status
-    predicted: FloatArray = field(default_factory=_empty)  # (N+1, 3) planned states (empty when stopped)
-    reference: FloatArray = field(default_factory=_empty)  # (N+1, 3) reference states (empty when stopped)
+    predicted: FloatArray = field(default_factory=_empty)  # (N+1, 3) plan; empty when stopped
+    reference: FloatArray = field(default_factory=_empty)  # (N+1, 3) reference; empty too
     solve_time: float = 0.0                 # seconds for the whole tick
     cross_track_error: float = float('nan')  # signed, positive left of the path (m)
     progress: float = 0.0                   # arc length of the nearest point (m)
