@@ -1,0 +1,249 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Simulated differential-drive robot node (``unicycle_sim``, console script ``sim``).
+
+Subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``cmd_vel_stamped``),
+integrates the exact unicycle (``core.sim.UnicycleSim``) at ``rate`` Hz and publishes
+``odom`` (nav_msgs/Odometry in ``odom_frame_id``, twist in ``base_frame_id``, covariances
+from the noise std) every step, plus TF ``odom -> base_link`` on ``/tf`` when tf2_msgs is
+installed (it is not on PyPI) and ``publish_tf`` is true.
+
+The robot stops when no command has come for ``cmd_timeout`` s (<= 0 disables the timeout),
+as ros2_control's diff_drive_controller does. A non-finite command is logged (throttled) and
+treated as a stop.
+
+Time: simulated time advances by exactly ``1 / rate`` per step. By default it follows the
+wall clock and odometry is stamped with ROS time. With ``publish_clock`` it is published on
+``/clock`` (start at 0), odometry is stamped with it, and it runs ``real_time_factor`` times
+faster than the wall clock (each wall period of ``1 / rate / real_time_factor`` advances it
+by ``1 / rate``); other nodes then use ``use_sim_time:=true``. The step schedule is kept on
+a steady clock and late ticks catch up (a few steps at most; a longer stall is skipped), so
+the achieved rate does not drift with timer jitter. The command timeout is measured in
+simulated time. This node is its own clock source: it never follows ``use_sim_time``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
+                                      to_time_msg, twist_to_cmd)
+from mpc_follower.core.sim import SimParams, UnicycleSim
+
+try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
+
+# At most this many steps are run in one timer callback to catch up after a late tick.
+MAX_CATCH_UP_STEPS = 5
+
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ('rate', 50.0, 'integration and odometry rate (Hz, simulated time)'),
+    ('cmd_vel_stamped', False, 'subscribe cmd_vel as TwistStamped instead of Twist'),
+    ('odom_frame_id', 'odom', 'frame of the odometry pose (header.frame_id)'),
+    ('base_frame_id', 'base_link', 'robot frame (child_frame_id, frame of the twist)'),
+    ('initial_x', 0.0, 'initial x (m)'),
+    ('initial_y', 0.0, 'initial y (m)'),
+    ('initial_yaw', 0.0, 'initial heading (rad)'),
+    ('cmd_timeout', 0.5, 'stop when no command came for this long (s); <= 0 never'),
+    ('max_linear_vel', 0.0, 'actuator limit on |v| (m/s); 0 = none'),
+    ('max_angular_vel', 0.0, 'actuator limit on |w| (rad/s); 0 = none'),
+    ('max_linear_accel', 0.0, 'actuator limit on |dv/dt| (m/s^2); 0 = none'),
+    ('max_angular_accel', 0.0, 'actuator limit on |dw/dt| (rad/s^2); 0 = none'),
+    ('actuator_time_constant', 0.0, 'first-order lag of the applied twist (s); 0 = none'),
+    ('odom_noise_std', [0.0, 0.0, 0.0], 'odometry pose noise std [x (m), y (m), yaw (rad)] '
+     'or one number for all three'),
+    ('odom_twist_noise_std', [0.0, 0.0], 'odometry twist noise std [v (m/s), w (rad/s)] '
+     'or one number for both'),
+    ('noise_seed', -1, 'seed of the noise generator; < 0 = random'),
+    ('publish_clock', False, 'publish /clock from simulated time and stamp odom with it'),
+    ('real_time_factor', 1.0, 'simulated seconds per wall second (with publish_clock)'),
+    ('publish_tf', True, 'publish odom -> base_link on /tf (needs tf2_msgs)'),
+)
+
+
+class UnicycleSimNode(Node):
+    """ROS adapter of ``UnicycleSim``: cmd_vel in, odom (and /clock, /tf) out."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('unicycle_sim', **kwargs)
+        for name, default, text in PARAMETERS:
+            dynamic = name in ('odom_noise_std', 'odom_twist_noise_std')
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, dynamic_typing=dynamic))
+        p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+        rate = float(p['rate'])
+        if not math.isfinite(rate) or rate <= 0.0:
+            raise ValueError(f'rate: must be > 0 Hz, got {rate!r}')
+        rtf = float(p['real_time_factor'])
+        if not math.isfinite(rtf) or rtf <= 0.0:
+            raise ValueError(f'real_time_factor: must be > 0, got {rtf!r}')
+        if not p['publish_clock'] and rtf != 1.0:
+            self.get_logger().warning(
+                'real_time_factor only applies with publish_clock:=true; running at 1.0')
+            rtf = 1.0
+        seed = int(p['noise_seed'])
+        params = SimParams(
+            max_linear_vel=p['max_linear_vel'], max_angular_vel=p['max_angular_vel'],
+            max_linear_accel=p['max_linear_accel'],
+            max_angular_accel=p['max_angular_accel'],
+            actuator_time_constant=p['actuator_time_constant'],
+            pose_noise_std=p['odom_noise_std'], twist_noise_std=p['odom_twist_noise_std'],
+            seed=seed if seed >= 0 else None)
+        self._sim = UnicycleSim(params, (p['initial_x'], p['initial_y'], p['initial_yaw']))
+        self._rate = rate
+        self._dt = 1.0 / rate
+        self._rtf = rtf
+        self._cmd_timeout = float(p['cmd_timeout'])
+        self._publish_clock = bool(p['publish_clock'])
+        self._odom_frame = str(p['odom_frame_id'])
+        self._base_frame = str(p['base_frame_id'])
+        self._pose_cov = params.pose_covariance
+        self._twist_cov = params.twist_covariance
+
+        self._target = np.zeros(2)
+        self._last_cmd_step: int | None = None
+        self._timed_out = True
+        self._steps = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._resync()
+
+        self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
+            if self._publish_clock else None
+        self._tf_pub = None
+        if p['publish_tf']:
+            if TFMessage is not None:
+                self._tf_pub = self.create_publisher(TFMessage, '/tf', 10)
+            else:
+                self.get_logger().info('tf2_msgs is not installed: not publishing /tf')
+        cmd_type = TwistStamped if p['cmd_vel_stamped'] else Twist
+        self._cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self._on_cmd, 10)
+        self._timer = self.create_timer(self._dt / self._rtf, self._on_timer,
+                                        clock=self._steady)
+        self.get_logger().info(
+            f'unicycle sim at {rate:g} Hz, start pose '
+            f'({p["initial_x"]:g}, {p["initial_y"]:g}, {p["initial_yaw"]:g}), '
+            f'cmd_vel as {cmd_type.__name__}, cmd_timeout {self._cmd_timeout:g} s, '
+            + (f'publishing /clock at {rtf:g}x real time' if self._publish_clock
+               else 'wall-clock time'))
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time (s) since start."""
+        return self._steps * self._dt
+
+    def _resync(self) -> None:
+        """Restart the wall schedule from now (at start, and after a long stall)."""
+        self._base_wall = time.monotonic()
+        self._base_steps = self._steps
+        self._base_ros_ns = self.get_clock().now().nanoseconds
+
+    def _stamp(self) -> Any:
+        """Return the stamp of the current step: simulated or ROS time."""
+        if self._publish_clock:
+            return to_time_msg(self.sim_time)
+        ns = self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9 / self._rate))
+        return to_time_msg(ns * 1e-9)
+
+    def _on_cmd(self, msg: Twist | TwistStamped) -> None:
+        cmd = np.array(twist_to_cmd(msg))
+        if not np.all(np.isfinite(cmd)):
+            self.get_logger().warning(
+                f'ignoring non-finite cmd_vel (v={cmd[0]}, w={cmd[1]}): stopping',
+                throttle_duration_sec=1.0)
+            cmd = np.zeros(2)
+        self._target = cmd
+        self._last_cmd_step = self._steps
+        self._timed_out = False
+
+    def _command(self) -> np.ndarray:
+        """Return the command to apply this step (zero after the command timeout)."""
+        if self._last_cmd_step is None:
+            return np.zeros(2)
+        age = (self._steps - self._last_cmd_step) * self._dt
+        if self._cmd_timeout > 0.0 and age >= self._cmd_timeout - 1e-9:
+            if not self._timed_out:
+                self._timed_out = True
+                self.get_logger().info(
+                    f'no cmd_vel for {self._cmd_timeout:g} s: stopping')
+            return np.zeros(2)
+        return self._target
+
+    def _on_timer(self) -> None:
+        elapsed = time.monotonic() - self._base_wall
+        due = self._base_steps + int(elapsed * self._rate * self._rtf)
+        if due - self._steps > MAX_CATCH_UP_STEPS:
+            # Skip a long stall instead of bursting through it.
+            self._run_step()
+            self._resync()
+            return
+        while self._steps < due:
+            self._run_step()
+
+    def _run_step(self) -> None:
+        self._sim.step(self._command(), self._dt)
+        self._steps += 1
+        stamp = self._stamp()
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+        measured = self._sim.measure()
+        self._odom_pub.publish(pose_twist_to_odometry(
+            measured.pose, measured.twist, stamp, self._odom_frame, self._base_frame,
+            self._pose_cov, self._twist_cov))
+        if self._tf_pub is not None:
+            self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
+                measured.pose, stamp, self._odom_frame, self._base_frame)]))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the simulated robot until SIGINT or SIGTERM (exit code 0; bad parameters 1)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = UnicycleSimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        logger = node.get_logger() if node is not None else rclpy.logging.get_logger(
+            'unicycle_sim')
+        logger.error(f'invalid parameter: {exc}')
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
