@@ -1,0 +1,222 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Record topics to a rosbag2 MCAP bag, as ``ros2 bag record -s mcap`` would.
+
+Messages are taken raw (serialized CDR) and written unchanged. Each topic's type is learnt
+from the ROS graph, polled on a timer, so topics that appear late are recorded too; the
+subscription QoS follows the publishers' (transient-local when every publisher is, so a
+latched path published before the recorder started is still recorded; best-effort when any
+publisher is). The MCAP file is flushed every ``flush_period`` seconds (default 0.25 s) in
+chunks of at most ``chunk_size`` bytes, so a SIGKILL loses at most that much; ``recover``
+repairs such a bag. SIGINT and SIGTERM finish the file and metadata.yaml, and exit 0.
+
+Parameters: ``topics`` (names relative to the node namespace unless absolute),
+``output_dir`` (folder of the bag, default ``bags``), ``bag_name`` (default a timestamp
+``rosbag2_YYYY_MM_DD-HH_MM_SS``), ``flush_period`` (s), ``chunk_size`` (bytes),
+``discovery_period`` (s).
+"""
+
+from __future__ import annotations
+
+import datetime
+from functools import partial
+import importlib
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
+
+from mpc_follower import bagio
+
+DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
+                  '/mpc_follower/reference_path', '/diagnostics']
+# Depth of the recorder's subscriptions: room for a burst between two executor turns.
+SUBSCRIPTION_DEPTH = 100
+
+
+def default_bag_name(now: datetime.datetime | None = None) -> str:
+    """Return rosbag2's default bag name for a time: ``rosbag2_YYYY_MM_DD-HH_MM_SS``."""
+    return (now or datetime.datetime.now()).strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+def offered_qos(profile: QoSProfile) -> dict[str, Any]:
+    """Return a publisher's QoS profile as rosbag2 writes it in a bag's metadata."""
+    return bagio.qos_dict(
+        history=profile.history.name, depth=profile.depth,
+        reliability=profile.reliability.name, durability=profile.durability.name,
+        deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
+        liveliness=profile.liveliness.name,
+        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(publishers: list[QoSProfile]) -> QoSProfile:
+    """Return a subscription QoS that matches every given publisher QoS.
+
+    Best-effort if any publisher is best-effort (else reliable); transient-local if every
+    publisher is transient-local (so their latched messages reach a late recorder), else
+    volatile.
+    """
+    best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
+    latched = bool(publishers) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def message_class(type_name: str) -> Any:
+    """Return the Python class of a message type name ``pkg/msg/Type``."""
+    package, namespace, name = bagio.split_type_name(type_name)
+    return getattr(importlib.import_module(f'{package}.{namespace}'), name)
+
+
+class Recorder(Node):
+    """Subscribe raw to a list of topics and write what arrives to a rosbag2 MCAP bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
+        topics = self.declare_parameter('topics', DEFAULT_TOPICS).value
+        output_dir = self.declare_parameter('output_dir', 'bags').value
+        bag_name = self.declare_parameter('bag_name', '').value or default_bag_name()
+        flush_period = float(self.declare_parameter('flush_period', 0.25).value)
+        chunk_size = int(self.declare_parameter('chunk_size', bagio.DEFAULT_CHUNK_SIZE).value)
+        discovery_period = float(self.declare_parameter('discovery_period', 0.2).value)
+        if not topics or not all(isinstance(t, str) and t for t in topics):
+            raise ValueError(f'topics: must be a non-empty list of names, got {topics!r}')
+        if not 0.0 < flush_period <= 10.0:
+            raise ValueError(f'flush_period: must be in (0, 10] s, got {flush_period}')
+        if not 0.0 < discovery_period <= 10.0:
+            raise ValueError(f'discovery_period: must be in (0, 10] s, got {discovery_period}')
+        if '/' in bag_name or bag_name in ('.', '..'):
+            raise ValueError(f'bag_name: must be a plain folder name, got {bag_name!r}')
+        self._wanted = sorted({self.resolve_topic_name(t) for t in topics})
+        self._subscriptions: dict[str, Any] = {}
+        self._unrecordable: set[str] = set()
+        self.writer = bagio.BagWriter(Path(output_dir) / bag_name, chunk_size=chunk_size)
+        self.get_logger().info(
+            f'recording {", ".join(self._wanted)} to {self.writer.bag_dir} '
+            f'(flush every {flush_period} s, chunks <= {chunk_size} B)')
+        self._discover()
+        self.create_timer(discovery_period, self._discover)
+        self.create_timer(flush_period, self._flush)
+
+    @property
+    def recorded_topics(self) -> list[str]:
+        """Return the topics subscribed so far."""
+        return sorted(self._subscriptions)
+
+    def _discover(self) -> None:
+        """Subscribe to every wanted topic that now has a publisher in the graph."""
+        if self.writer.closed:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for topic in self._wanted:
+            if topic in self._subscriptions or topic in self._unrecordable or topic not in graph:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # only subscribers so far: wait for a publisher to learn its QoS
+            type_name = publishers[0].topic_type
+            others = {p.topic_type for p in publishers} - {type_name}
+            if others:
+                self.get_logger().warning(
+                    f'{topic} is published with several types; recording {type_name}, '
+                    f'not {", ".join(sorted(others))}')
+            same_type = [p for p in publishers if p.topic_type == type_name]
+            type_hash = str(same_type[0].topic_type_hash)
+            try:
+                msg_type = message_class(type_name)
+                self.writer.add_topic(
+                    topic, type_name, [offered_qos(p.qos_profile) for p in same_type],
+                    type_hash=type_hash if type_hash.startswith('RIHS') else None)
+            except (ImportError, AttributeError, LookupError, ValueError, OSError) as exc:
+                self._unrecordable.add(topic)
+                self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
+                continue
+            qos = subscription_qos([p.qos_profile for p in same_type])
+            self._subscriptions[topic] = self.create_subscription(
+                msg_type, topic, partial(self._on_message, topic), qos, raw=True)
+            self.get_logger().info(
+                f'recording {topic} ({type_name}, {qos.reliability.name.lower()}, '
+                f'{qos.durability.name.lower()})')
+
+    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        """Write one serialized message, stamped with its receive and publish times."""
+        if self.writer.closed:
+            return
+        log_time = info.get('received_timestamp') or time.time_ns()
+        publish_time = info.get('source_timestamp') or log_time
+        self.writer.write(topic, data, log_time, publish_time)
+
+    def _flush(self) -> None:
+        self.writer.flush()
+
+    def close(self) -> None:
+        """Finish the bag (MCAP summary and footer, final metadata.yaml); idempotent."""
+        if self.writer.closed:
+            return
+        for subscription in self._subscriptions.values():
+            self.destroy_subscription(subscription)
+        self.writer.close()
+        self.get_logger().info(
+            f'bag {self.writer.bag_dir} closed: {self.writer.message_count} messages on '
+            f'{len(self.writer.topics)} topics')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT or SIGTERM, then finish the bag and return 0."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+
+    def request_stop(signum: int, frame: Any) -> None:
+        stop.append(signum)
+
+    # The signals only set a flag: the bag is finished between two callbacks, never in the
+    # middle of writing a record.
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    recorder = None
+    try:
+        recorder = Recorder()
+        executor = SingleThreadedExecutor()
+        executor.add_node(recorder)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, OSError) as exc:
+        print(f'recorder: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if recorder is not None:
+            recorder.close()
+            recorder.destroy_node()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
