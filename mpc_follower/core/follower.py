@@ -207,9 +207,13 @@ class PathFollower:
             self._plan = None
             proj = ref.project(x0[:2], section_end, self._section, 1.0)
         self._s = proj.s
-        if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance and \
-                np.hypot(*(x0[:2] - ref.points[-1])) <= cfg.xy_goal_tolerance:
-            self._goal = True
+        if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance:
+            # Within tolerance of the end, and either close to it or level with it (so the
+            # robot does not stop at the rim of the tolerance circle while it can do better).
+            to_goal = float(np.hypot(*(x0[:2] - ref.points[-1])))
+            if to_goal <= cfg.xy_goal_tolerance and (
+                    to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
+                self._goal = True
         return proj
 
     def _guard(self, u: FloatArray) -> tuple[float, float]:

@@ -1,0 +1,92 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The closed loop in one process: a PathFollower driving a simulated unicycle.
+
+Used by the tests, the benchmark and plain-Python users to see what the controller does
+without ROS. The plant defaults to the exact zero-order-hold unicycle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.follower import PathFollower, Status
+from mpc_follower.core.metrics import tracking_metrics, TrackingMetrics
+from mpc_follower.core.model import exact_step
+from mpc_follower.core.scenarios import Scenario
+
+FloatArray = NDArray[np.float64]
+Plant = Callable[[FloatArray, FloatArray, float], FloatArray]
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """What happened in a closed-loop run."""
+
+    t: FloatArray                 # (K+1,) time of each state (s)
+    states: FloatArray            # (K+1, 3) robot states
+    commands: FloatArray          # (K, 2) commands applied over [t_k, t_k+1)
+    statuses: tuple[Status, ...]  # (K,)
+    cross_track: FloatArray       # (K,) the follower's own signed cross-track error (m)
+    tick_times: FloatArray        # (K,) whole-tick time of each compute call (s)
+    iterations: FloatArray        # (K,) solver iterations
+    goal_reached: bool
+    metrics: TrackingMetrics      # of the states against the path
+
+    def cross_track_rms_after(self, t_settle: float) -> float:
+        """RMS of the follower's cross-track error over ticks after ``t_settle`` (m)."""
+        sel = self.t[:-1] >= t_settle
+        return float(np.sqrt(np.mean(self.cross_track[sel] ** 2))) if np.any(sel) else 0.0
+
+
+def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration: float,
+                    solver: Any = None, plant: Plant = exact_step,
+                    stop_at_goal: bool = True) -> ClosedLoopResult:
+    """Drive ``plant`` from ``start`` along ``path`` for up to ``duration`` s of sim time."""
+    follower = PathFollower(cfg, solver=solver)
+    follower.set_path(path)
+    x = np.asarray(start, dtype=float).copy()
+    steps = int(round(duration / cfg.dt))
+    states, cmds, statuses, cte, ticks, iters = [x], [], [], [], [], []
+    for _ in range(steps):
+        cmd = follower.compute(x)
+        x = np.asarray(plant(x, cmd.u, cfg.dt), dtype=float)
+        states.append(x)
+        cmds.append(cmd.u)
+        statuses.append(cmd.status)
+        cte.append(cmd.cross_track_error)
+        ticks.append(cmd.solve_time)
+        iters.append(cmd.iterations)
+        if stop_at_goal and cmd.status is Status.GOAL_REACHED:
+            break
+    states_arr = np.array(states)
+    t = cfg.dt * np.arange(len(states_arr))
+    metrics = tracking_metrics(t, states_arr, path, goal_tolerance=cfg.xy_goal_tolerance)
+    return ClosedLoopResult(t=t, states=states_arr, commands=np.array(cmds).reshape(-1, 2),
+                            statuses=tuple(statuses), cross_track=np.array(cte),
+                            tick_times=np.array(ticks), iterations=np.array(iters),
+                            goal_reached=follower.goal_reached, metrics=metrics)
+
+
+def run_scenario(scenario: Scenario, solver: Any = None, plant: Plant = exact_step,
+                 config: MpcConfig | None = None) -> ClosedLoopResult:
+    """Run a named scenario (optionally with another solver, plant or configuration)."""
+    return run_closed_loop(config or scenario.config, scenario.path, scenario.start,
+                           scenario.duration, solver=solver, plant=plant)

@@ -1,0 +1,80 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Named closed-loop scenarios: a path, a start pose, a configuration and a duration.
+
+Shared by the tests, the benchmark and the demo so that they all run the same problems.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpc_follower.core import paths
+from mpc_follower.core.config import MpcConfig
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A closed-loop run to reproduce."""
+
+    name: str
+    description: str
+    path_shape: str          # a core.paths name (the path publisher's `shape`)
+    path: FloatArray         # (M, 2) or (M, 3)
+    start: tuple[float, float, float]
+    config: MpcConfig
+    duration: float          # s of simulated time that is ample to reach the goal
+    settle_time: float       # s after which the robot is expected on the path
+
+
+def seed_config() -> MpcConfig:
+    """Return the seed document's controller: N = 6, Q = diag(1e3, 1e3, 1), R = diag(1, 1)."""
+    return MpcConfig(horizon=6, controller_frequency=20.0, desired_linear_vel=0.09,
+                     min_linear_vel=0.0, max_linear_vel=0.2, max_angular_vel=math.pi / 6.0,
+                     state_weights=(1e3, 1e3, 1.0), input_weights=(1.0, 1.0))
+
+
+def make_scenario(name: str) -> Scenario:
+    """Build a named scenario (see ``SCENARIO_NAMES``)."""
+    if name == 'seed':
+        return Scenario(
+            'seed', "the seed's run: y = sin(x), x in [0, 14.4], 0.09 m/s, start (0, 0.25, "
+            'pi/2)', 'sine', paths.sine_path(), (0.0, 0.25, math.pi / 2.0), seed_config(),
+            250.0, 20.0)
+    if name == 'figure_eight':
+        return Scenario('figure_eight', 'a self-crossing figure-eight at 0.5 m/s, N = 20',
+                        'figure_eight', paths.figure_eight(), (0.0, 0.0, math.pi / 4.0),
+                        MpcConfig(), 60.0, 3.0)
+    if name == 'square':
+        return Scenario('square', 'a 3 m square with 90 degree corners at 0.5 m/s', 'square',
+                        paths.square(), (0.0, 0.0, 0.0), MpcConfig(), 60.0, 3.0)
+    if name == 'far_start':
+        return Scenario('far_start', 'a straight line, the robot 2.5 m off it facing backwards',
+                        'straight_line', paths.straight_line(length=8.0),
+                        (0.0, 2.5, math.pi), MpcConfig(), 60.0, 10.0)
+    if name == 'cusp':
+        return Scenario('cusp', 'forward 3 m, then backwards along a quarter circle '
+                        '(allow_reversing)', 'cusp', paths.cusp_path(), (0.0, 0.0, 0.0),
+                        MpcConfig(allow_reversing=True), 60.0, 2.0)
+    raise ValueError(f'unknown scenario {name!r}; choose one of {SCENARIO_NAMES}')
+
+
+SCENARIO_NAMES = ('seed', 'figure_eight', 'square', 'far_start', 'cusp')
