@@ -1,0 +1,277 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Reference path publisher node (``path_publisher``, console script ``path_publisher``).
+
+Publishes one nav_msgs/Path on ``path`` with reliable, transient-local QoS of depth 1, so a
+subscriber that comes later (with transient-local durability) still receives it. The node
+keeps running to serve it; ``republish_period`` > 0 also publishes it again periodically.
+
+Where the points come from (parameters):
+
+* ``file`` (default ''): when set, a path file, chosen by extension:
+
+  - ``.csv``: columns ``x, y`` or ``x, y, yaw`` (comma separated; ``#`` comments and blank
+    lines skipped). A first row that is not numeric is a header; a header naming ``x``,
+    ``y`` (and ``yaw``) columns selects them by name, in any order, among other columns.
+  - ``.yaml`` / ``.yml``: a list of ``[x, y]``, ``[x, y, yaw]`` or ``{x: .., y: .., yaw: ..}``
+    entries, or a mapping whose ``points`` (or ``poses``) key holds such a list.
+
+  Either every point has a yaw or none has. Values must be finite; at least 2 points.
+* otherwise ``shape`` (default 'sine'): a built-in path of ``core.paths.make_path`` (sine,
+  figure_eight, square, straight_line, circle, cusp), with ``shape_params`` (default ''): a
+  YAML/JSON mapping of that function's keyword arguments, e.g.
+  ``-p shape_params:='{length: 6.0, amplitude: 0.5}'``. One string parameter covers every
+  shape's own arguments without a parameter per argument.
+
+Points without yaw are published with headings along the tangent; points with yaw (the cusp
+path, files with a yaw column) keep theirs. ``offset_x``, ``offset_y``, ``offset_yaw`` move
+the whole path rigidly: rotate by ``offset_yaw`` about the origin, then translate (yaws
+rotate too). The path is in ``frame_id`` (default 'odom').
+
+A bad file, shape or ``shape_params`` is logged as an error naming the problem and the node
+exits with code 1.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+from typing import Any, Mapping
+
+from nav_msgs.msg import Path
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor
+import yaml
+
+from mpc_follower.conversions import array_to_path
+from mpc_follower.core.model import wrap_angle
+from mpc_follower.core.paths import make_path
+
+FloatArray = NDArray[np.float64]
+
+PATH_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ('shape', 'sine', 'built-in path: sine, figure_eight, square, straight_line, circle, cusp'),
+    ('shape_params', '', 'YAML/JSON mapping of keyword arguments of the shape'),
+    ('file', '', 'CSV or YAML path file (overrides shape)'),
+    ('frame_id', 'odom', 'frame of the path'),
+    ('offset_x', 0.0, 'translate the path by this x (m), after the rotation'),
+    ('offset_y', 0.0, 'translate the path by this y (m), after the rotation'),
+    ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
+    ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
+)
+
+
+class PathFileError(ValueError):
+    """A path file that cannot be read or does not hold a valid path."""
+
+
+def _finite_points(rows: list[list[float]], source: str) -> FloatArray:
+    widths = {len(r) for r in rows}
+    if len(widths) > 1:
+        raise PathFileError(f'{source}: either every point has a yaw or none has')
+    a = np.array(rows, dtype=float)
+    if a.ndim != 2 or a.shape[0] < 2 or a.shape[1] not in (2, 3):
+        raise PathFileError(f'{source}: need at least 2 points of [x, y] or [x, y, yaw], '
+                            f'got shape {a.shape}')
+    if not np.all(np.isfinite(a)):
+        bad = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
+        raise PathFileError(f'{source}: point {bad} is not finite: {a[bad].tolist()}')
+    return a
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def load_csv(path: str) -> FloatArray:
+    """Read x, y[, yaw] points from a CSV file (header optional, see the module doc)."""
+    with open(path, newline='', encoding='utf-8') as f:
+        rows = [[c.strip() for c in row] for row in csv.reader(f)]
+    rows = [r for r in rows if r and any(r) and not r[0].startswith('#')]
+    if not rows:
+        raise PathFileError(f'{path}: no points')
+    columns = None
+    first = rows[0]
+    if any(_number(c) is None for c in first):
+        names = [c.lower() for c in first]
+        if 'x' in names and 'y' in names:
+            columns = [names.index('x'), names.index('y')]
+            if 'yaw' in names:
+                columns.append(names.index('yaw'))
+        elif len(first) not in (2, 3):
+            raise PathFileError(f'{path}: header {first} names no x and y columns')
+        rows = rows[1:]
+    points = []
+    for line, row in enumerate(rows, start=2 if columns is not None else 1):
+        cells = [row[i] if i < len(row) else '' for i in columns] if columns else row
+        if columns is None and len(cells) not in (2, 3):
+            raise PathFileError(f'{path}: row {line}: expected x,y or x,y,yaw, got {row}')
+        values = [_number(c) for c in cells]
+        if any(v is None for v in values):
+            raise PathFileError(f'{path}: row {line}: not a number in {row}')
+        points.append(values)
+    return _finite_points(points, path)
+
+
+def load_yaml(path: str) -> FloatArray:
+    """Read points from a YAML file (list of [x, y(, yaw)] or {x, y(, yaw)}, see module doc)."""
+    with open(path, encoding='utf-8') as f:
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as exc:
+            raise PathFileError(f'{path}: not valid YAML: {exc}') from None
+    if isinstance(data, Mapping):
+        key = next((k for k in ('points', 'poses') if k in data), None)
+        if key is None:
+            raise PathFileError(f'{path}: a mapping needs a "points" list')
+        data = data[key]
+    if not isinstance(data, list):
+        raise PathFileError(f'{path}: expected a list of points, got {type(data).__name__}')
+    points = []
+    for i, item in enumerate(data):
+        if isinstance(item, Mapping):
+            if 'x' not in item or 'y' not in item:
+                raise PathFileError(f'{path}: point {i} needs x and y: {item}')
+            values = [item['x'], item['y']] + ([item['yaw']] if 'yaw' in item else [])
+        elif isinstance(item, (list, tuple)) and len(item) in (2, 3):
+            values = list(item)
+        else:
+            raise PathFileError(f'{path}: point {i}: expected [x, y(, yaw)] or '
+                                f'{{x, y(, yaw)}}, got {item!r}')
+        try:
+            points.append([float(v) for v in values])
+        except (TypeError, ValueError):
+            raise PathFileError(f'{path}: point {i}: not a number in {item!r}') from None
+    return _finite_points(points, path)
+
+
+def load_path_file(path: str) -> FloatArray:
+    """Read a CSV or YAML path file by its extension; raise ``PathFileError`` if bad."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in ('.csv', '.yaml', '.yml'):
+        raise PathFileError(f'{path}: unknown path file type {ext!r} (use .csv, .yaml, .yml)')
+    try:
+        return load_csv(path) if ext == '.csv' else load_yaml(path)
+    except OSError as exc:
+        raise PathFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
+    except UnicodeDecodeError:
+        raise PathFileError(f'{path}: not a text file') from None
+
+
+def build_shape(shape: str, shape_params: str = '') -> FloatArray:
+    """Build a built-in path from its name and a YAML/JSON mapping of its keyword arguments."""
+    kwargs: Any = {}
+    if shape_params.strip():
+        try:
+            kwargs = yaml.safe_load(shape_params)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'shape_params: not valid YAML/JSON: {exc}') from None
+        if not isinstance(kwargs, Mapping):
+            raise ValueError(f'shape_params: must be a mapping, got {shape_params!r}')
+    try:
+        points = make_path(shape, **dict(kwargs))
+    except TypeError as exc:
+        raise ValueError(f'shape_params: {exc}') from None
+    return np.asarray(points, dtype=float)
+
+
+def transform_points(points: ArrayLike, offset_x: float = 0.0, offset_y: float = 0.0,
+                     offset_yaw: float = 0.0) -> FloatArray:
+    """Rotate points by ``offset_yaw`` about the origin, then translate; yaw rotates too."""
+    a = np.array(points, dtype=float)
+    c, s = math.cos(offset_yaw), math.sin(offset_yaw)
+    out = a.copy()
+    out[:, 0] = c * a[:, 0] - s * a[:, 1] + offset_x
+    out[:, 1] = s * a[:, 0] + c * a[:, 1] + offset_y
+    if a.shape[1] == 3:
+        out[:, 2] = wrap_angle(a[:, 2] + offset_yaw)
+    return out
+
+
+class PathPublisherNode(Node):
+    """Publish a built-in or file path, latched (transient local)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('path_publisher', **kwargs)
+        for name, default, text in PARAMETERS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+        if p['file']:
+            points = load_path_file(str(p['file']))
+            source = f'file {p["file"]}'
+        else:
+            points = build_shape(str(p['shape']), str(p['shape_params']))
+            source = f'shape {p["shape"]}'
+            if p['shape_params']:
+                source += f' {p["shape_params"]}'
+        if not np.all(np.isfinite(points)) or points.shape[0] < 2:
+            raise ValueError(f'{source}: gives no valid path')
+        for name in ('offset_x', 'offset_y', 'offset_yaw', 'republish_period'):
+            if not math.isfinite(p[name]):
+                raise ValueError(f'{name}: must be finite, got {p[name]!r}')
+        self.points = transform_points(points, p['offset_x'], p['offset_y'], p['offset_yaw'])
+        self._frame_id = str(p['frame_id'])
+        self._pub = self.create_publisher(Path, 'path', PATH_QOS)
+        self.publish()
+        length = float(np.sum(np.hypot(*np.diff(self.points[:, :2], axis=0).T)))
+        self.get_logger().info(
+            f'published {source}: {self.points.shape[0]} points, {length:.2f} m, '
+            f'frame {self._frame_id}' + (' with yaw' if self.points.shape[1] == 3 else ''))
+        period = float(p['republish_period'])
+        self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
+
+    def publish(self) -> None:
+        """Publish the path (stamped now)."""
+        self._pub.publish(array_to_path(self.points, self._frame_id,
+                                        self.get_clock().now()))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PathPublisherNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
