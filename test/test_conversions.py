@@ -1,0 +1,233 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""ROS message <-> ndarray conversions: round trips, yaw wrapping, degenerate inputs."""
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+from rclpy.time import Time as RclpyTime
+
+from mpc_follower.conversions import (array_to_path, cmd_to_twist, cmd_to_twist_stamped,
+                                      odometry_to_pose, odometry_to_twist, path_to_array,
+                                      pose_to_transform, pose_twist_to_odometry,
+                                      poses_to_array, quaternion_to_yaw, tangent_headings,
+                                      time_msg_to_seconds, to_time_msg, twist_to_cmd,
+                                      yaw_to_quaternion)
+
+angles = st.floats(min_value=-50.0, max_value=50.0, allow_nan=False)
+
+
+def angle_diff(a: float, b: float) -> float:
+    return abs(math.remainder(a - b, 2.0 * math.pi))
+
+
+def quat_mul(a, b):
+    """Hamilton product of (w, x, y, z) tuples (independent of the module under test)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles)
+def test_yaw_round_trip_wraps(yaw):
+    q = yaw_to_quaternion(yaw)
+    assert math.isclose(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2, 1.0, rel_tol=1e-12)
+    back = quaternion_to_yaw(q)
+    assert -math.pi <= back <= math.pi
+    assert angle_diff(back, yaw) < 1e-9
+
+
+def test_yaw_at_pi_boundary_and_known_values():
+    assert quaternion_to_yaw(yaw_to_quaternion(0.0)) == 0.0
+    assert math.isclose(quaternion_to_yaw(yaw_to_quaternion(math.pi / 2)), math.pi / 2)
+    assert math.isclose(abs(quaternion_to_yaw(yaw_to_quaternion(math.pi))), math.pi)
+    assert math.isclose(quaternion_to_yaw(yaw_to_quaternion(3 * math.pi / 2)), -math.pi / 2)
+    # q and -q are the same rotation.
+    q = yaw_to_quaternion(1.0)
+    neg = Quaternion(x=-q.x, y=-q.y, z=-q.z, w=-q.w)
+    assert math.isclose(quaternion_to_yaw(neg), 1.0)
+
+
+def test_yaw_of_unnormalized_and_degenerate_quaternions():
+    q = yaw_to_quaternion(0.7)
+    scaled = Quaternion(x=0.0, y=0.0, z=3.0 * q.z, w=3.0 * q.w)
+    assert math.isclose(quaternion_to_yaw(scaled), 0.7, rel_tol=1e-12)
+    assert math.isnan(quaternion_to_yaw(Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)))
+    assert math.isnan(quaternion_to_yaw(Quaternion(x=0.0, y=0.0, z=math.nan, w=1.0)))
+    assert math.isnan(quaternion_to_yaw(Quaternion(x=0.0, y=0.0, z=0.0, w=math.inf)))
+
+
+@settings(max_examples=100, deadline=None)
+@given(angles, st.floats(-1.4, 1.4), st.floats(-3.0, 3.0))
+def test_yaw_of_tilted_quaternion_is_the_zyx_yaw(yaw, pitch, roll):
+    qz = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    qy = (math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0)
+    qx = (math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0)
+    w, x, y, z = quat_mul(quat_mul(qz, qy), qx)
+    assert angle_diff(quaternion_to_yaw(Quaternion(x=x, y=y, z=z, w=w)), yaw) < 1e-9
+
+
+def test_odometry_round_trip_with_frames_stamp_and_covariance():
+    pose = np.array([1.5, -2.0, 4.0])
+    twist = np.array([0.3, -0.8])
+    pose_before, twist_before = pose.copy(), twist.copy()
+    msg = pose_twist_to_odometry(pose, twist, 12.25, 'map', 'robot',
+                                 pose_covariance=[1, 2, 3, 4, 5, 6],
+                                 twist_covariance=np.arange(36.0).reshape(6, 6))
+    np.testing.assert_array_equal(pose, pose_before)
+    np.testing.assert_array_equal(twist, twist_before)
+    assert msg.header.frame_id == 'map' and msg.child_frame_id == 'robot'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 250_000_000)
+    back = odometry_to_pose(msg)
+    np.testing.assert_allclose(back[:2], pose[:2])
+    assert angle_diff(back[2], pose[2]) < 1e-12 and -math.pi <= back[2] <= math.pi
+    assert odometry_to_twist(msg) == pytest.approx((0.3, -0.8))
+    cov = np.asarray(msg.pose.covariance).reshape(6, 6)
+    np.testing.assert_array_equal(cov, np.diag([1.0, 2, 3, 4, 5, 6]))
+    np.testing.assert_array_equal(msg.twist.covariance, np.arange(36.0))
+    default = pose_twist_to_odometry(pose, twist)
+    assert default.header.frame_id == 'odom' and default.child_frame_id == 'base_link'
+    assert not np.any(default.pose.covariance) and default.header.stamp == Time()
+    with pytest.raises(ValueError, match='pose_covariance'):
+        pose_twist_to_odometry(pose, twist, pose_covariance=[1.0, 2.0])
+
+
+def test_non_finite_values_pass_through():
+    msg = pose_twist_to_odometry([math.nan, 1.0, 0.5], [math.inf, math.nan])
+    pose = odometry_to_pose(msg)
+    assert math.isnan(pose[0]) and pose[1] == 1.0
+    v, w = odometry_to_twist(msg)
+    assert v == math.inf and math.isnan(w)
+    v, w = twist_to_cmd(cmd_to_twist(-math.inf, math.nan))
+    assert v == -math.inf and math.isnan(w)
+    pts, _ = path_to_array(array_to_path([[0.0, 0.0], [math.nan, 1.0], [2.0, 2.0]]))
+    assert math.isnan(pts[1, 0]) and pts[2, 0] == 2.0
+
+
+def test_transform_of_pose():
+    tf = pose_to_transform([1.0, 2.0, -1.0], 3.5, 'odom', 'base_link')
+    assert (tf.header.frame_id, tf.child_frame_id) == ('odom', 'base_link')
+    assert (tf.transform.translation.x, tf.transform.translation.y) == (1.0, 2.0)
+    assert math.isclose(quaternion_to_yaw(tf.transform.rotation), -1.0)
+    assert time_msg_to_seconds(tf.header.stamp) == 3.5
+
+
+def test_path_round_trip_with_yaw():
+    pts = np.column_stack([np.linspace(0, 3, 7), np.linspace(0, -1, 7),
+                           np.linspace(-3.0, 3.0, 7)])
+    before = pts.copy()
+    msg = array_to_path(pts, 'map', 2.0)
+    np.testing.assert_array_equal(pts, before)
+    assert msg.header.frame_id == 'map' and len(msg.poses) == 7
+    assert all(ps.header.frame_id == 'map' for ps in msg.poses)
+    back, frame = path_to_array(msg)
+    assert frame == 'map' and back.shape == (7, 3)
+    np.testing.assert_allclose(back[:, :2], pts[:, :2])
+    np.testing.assert_allclose(np.cos(back[:, 2] - pts[:, 2]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(poses_to_array(msg.poses), back)
+
+
+def test_xy_path_gets_tangent_headings():
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 1.0], [0.0, 1.0]])
+    back, _ = path_to_array(array_to_path(xy))
+    assert back.shape == (5, 3)  # the headings are not all zero: they are kept
+    np.testing.assert_allclose(back[:, :2], xy)
+    # The repeated point keeps its incoming heading, its copy takes the outgoing one.
+    expected = [0.0, math.pi / 2, math.pi / 2, math.pi, math.pi]
+    for got, want in zip(back[:, 2], expected):
+        assert angle_diff(got, want) < 1e-12
+
+
+def test_tangent_headings_degenerate_segments():
+    np.testing.assert_allclose(
+        tangent_headings([[0, 0], [0, 0], [1, 1], [2, 2]]), [math.pi / 4] * 4)
+    np.testing.assert_array_equal(tangent_headings([[1, 1], [1, 1]]), [0.0, 0.0])
+    assert tangent_headings(np.zeros((1, 2))).shape == (1,)
+
+
+def make_path_msg(xy, quaternions):
+    msg = Path()
+    msg.header.frame_id = 'odom'
+    for (x, y), q in zip(xy, quaternions):
+        ps = PoseStamped()
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation = q
+        msg.poses.append(ps)
+    return msg
+
+
+@pytest.mark.parametrize('quaternion', [
+    Quaternion(),  # identity
+    Quaternion(x=0.0, y=0.0, z=0.0, w=0.0),
+    Quaternion(x=0.0, y=0.0, z=math.nan, w=1.0),
+])
+def test_path_without_orientations_gives_xy(quaternion):
+    xy = [[0.0, 0.0], [1.0, 1.0], [2.0, 0.5]]
+    back, frame = path_to_array(make_path_msg(xy, [quaternion] * 3))
+    assert back.shape == (3, 2) and frame == 'odom'
+    np.testing.assert_array_equal(back, xy)
+
+
+def test_path_with_some_orientations_keeps_yaw_and_nan_for_degenerate():
+    xy = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
+    quats = [Quaternion(), yaw_to_quaternion(2.0), Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)]
+    back, _ = path_to_array(make_path_msg(xy, quats))
+    assert back.shape == (3, 3)
+    assert back[0, 2] == 0.0 and math.isclose(back[1, 2], 2.0) and math.isnan(back[2, 2])
+
+
+def test_empty_path_and_bad_shapes():
+    back, frame = path_to_array(Path())
+    assert back.shape == (0, 2) and frame == ''
+    for bad in (np.zeros(3), np.zeros((3, 4))):
+        with pytest.raises(ValueError, match='points'):
+            array_to_path(bad)
+
+
+def test_twist_conversions():
+    t = cmd_to_twist(0.4, -1.2)
+    assert isinstance(t, Twist)
+    assert (t.linear.x, t.angular.z) == (0.4, -1.2)
+    assert (t.linear.y, t.linear.z, t.angular.x, t.angular.y) == (0.0, 0.0, 0.0, 0.0)
+    assert twist_to_cmd(t) == (0.4, -1.2)
+    ts = cmd_to_twist_stamped(0.4, -1.2, RclpyTime(seconds=5, nanoseconds=7), 'base')
+    assert isinstance(ts, TwistStamped) and ts.header.frame_id == 'base'
+    assert (ts.header.stamp.sec, ts.header.stamp.nanosec) == (5, 7)
+    assert twist_to_cmd(ts) == (0.4, -1.2)
+    v, w = twist_to_cmd(ts)
+    assert isinstance(v, float) and isinstance(w, float)
+
+
+def test_stamps():
+    assert to_time_msg(None) == Time()
+    t = Time(sec=3, nanosec=9)
+    copy = to_time_msg(t)
+    assert copy == t and copy is not t
+    assert to_time_msg(1.999999999) == Time(sec=1, nanosec=999_999_999)
+    assert to_time_msg(2) == Time(sec=2, nanosec=0)
+    assert time_msg_to_seconds(Time(sec=4, nanosec=500_000_000)) == 4.5
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match='stamp'):
+            to_time_msg(bad)
