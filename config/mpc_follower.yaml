@@ -1,0 +1,83 @@
+# Parameters of the mpc_follower controller node (console script `controller`).
+#
+#   controller --ros-args --params-file config/mpc_follower.yaml
+#
+# ROS 2 parameter-file format. `/**` matches the node under any name or namespace, so the file
+# still applies when the node is remapped (`-r __node:=...`) or namespaced; nodes that do not
+# declare these parameters ignore them. To scope it to one node, replace `/**` with that node's
+# full name (e.g. `/mpc_follower`).
+#
+# Every MpcConfig field (mpc_follower/core/config.py) is a parameter of the same name; values
+# are validated together by MpcConfig at start-up (an invalid file stops the node with the
+# reason) and on every run-time change (`set_parameters` refuses an invalid update with the
+# reason). Units are SI; angles in radians. Write floats with a decimal point (1.0, not 1).
+/**:
+  ros__parameters:
+    # ---------------------------------------------------------------- MPC (MpcConfig)
+    # Prediction horizon N [steps], 2..500.
+    horizon: 20
+    # Control rate [Hz], 0.5..1000; the prediction step is 1 / controller_frequency.
+    controller_frequency: 20.0
+    # Cruise speed along the path, before curvature and goal slow-downs [m/s], > 0,
+    # <= max_linear_vel.
+    desired_linear_vel: 0.5
+    # Lower bound on v when allow_reversing is false [m/s], <= max_linear_vel.
+    min_linear_vel: 0.0
+    # Upper bound on |v| [m/s], > 0.
+    max_linear_vel: 1.0
+    # Upper bound on |w| [rad/s], > 0.
+    max_angular_vel: 2.0
+    # Bound on |dv/dt| between consecutive inputs and against the last command [m/s^2], > 0.
+    max_linear_accel: 1.0
+    # Bound on |dw/dt| between consecutive inputs [rad/s^2], > 0.
+    max_angular_accel: 4.0
+    # The reference speed is limited so that v^2 * curvature stays below this [m/s^2], > 0.
+    max_lateral_accel: 1.0
+    # Floor of the reference speed near the goal and at cusps, and of |v| in the
+    # linearization (keeps it controllable) [m/s], > 0, <= max_linear_vel.
+    min_approach_linear_velocity: 0.05
+    # Diagonal of Q: weights on the x, y and heading errors [-], >= 0 (x and y not both 0).
+    state_weights: [10.0, 10.0, 1.0]
+    # Diagonal of R: weights on v - v_ref and w - w_ref [-], > 0.
+    input_weights: [0.1, 0.1]
+    # Multiplier of Q on the last predicted state [-], >= 0.
+    terminal_weight: 5.0
+    # The goal is reached within this distance of the path end [m], >= 0.
+    xy_goal_tolerance: 0.05
+    # Drive backwards along path sections that go backwards (cusps); then v >= -max_linear_vel.
+    allow_reversing: false
+    # Distance between the wheels, used by the wheel-speed limit [m], >= 0
+    # (> 0 when max_wheel_speed is set).
+    wheel_separation: 0.3
+    # Limit |v| + |w| * wheel_separation / 2 [m/s], >= 0; 0 disables the limit.
+    max_wheel_speed: 0.0
+    # Arc-length spacing at which a new path is resampled [m], >= 0.0001.
+    path_resolution: 0.02
+    # After a failed solve, apply the previous plan shifted by one step at most this many
+    # consecutive times, then stop [steps], 0..100.
+    max_fallback_steps: 3
+    # OSQP iteration limit per tick, 10..100000.
+    solver_max_iter: 4000
+    # OSQP absolute and relative tolerance, 1e-9..0.1.
+    solver_eps: 0.0001
+
+    # ---------------------------------------------------------------- node
+    # Odometry received longer ago than this (by the node clock) is stale: zero velocity until
+    # fresh odometry arrives [s], > 0. Based on the receive time, not the message stamp.
+    odom_timeout: 0.5
+    # Publish cmd_vel as geometry_msgs/TwistStamped (header: node clock stamp,
+    # robot_base_frame) instead of Twist, as Nav2 does. Read-only (fixed at start-up).
+    enable_stamped_cmd_vel: false
+    # Durability of the `path` subscription. Read-only (fixed at start-up).
+    #   transient_local: receives a latched path from a transient-local publisher on
+    #                    connection; a volatile publisher does NOT match (a warning is logged).
+    #   volatile:        matches every reliable publisher, but misses latched paths.
+    path_durability: transient_local
+    # If set, odometry in another frame is ignored, and paths must be in this frame. If empty,
+    # the frame is the odometry's header.frame_id. Paths in another frame are refused (there
+    # is no tf here); a path with an empty frame_id is taken to be in the odometry frame.
+    odom_frame_id: ''
+    # header.frame_id of the stamped cmd_vel (only with enable_stamped_cmd_vel).
+    robot_base_frame: base_link
+    # Publish ~/predicted_path and ~/reference_path (nav_msgs/Path) every tick.
+    publish_predictions: true
