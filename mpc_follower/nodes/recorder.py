@@ -112,7 +112,7 @@ class Recorder(Node):
         if '/' in bag_name or bag_name in ('.', '..'):
             raise ValueError(f'bag_name: must be a plain folder name, got {bag_name!r}')
         self._wanted = sorted({self.resolve_topic_name(t) for t in topics})
-        self._subscriptions: dict[str, Any] = {}
+        self._recording: dict[str, Any] = {}
         self._unrecordable: set[str] = set()
         self.writer = bagio.BagWriter(Path(output_dir) / bag_name, chunk_size=chunk_size)
         self.get_logger().info(
@@ -125,7 +125,7 @@ class Recorder(Node):
     @property
     def recorded_topics(self) -> list[str]:
         """Return the topics subscribed so far."""
-        return sorted(self._subscriptions)
+        return sorted(self._recording)
 
     def _discover(self) -> None:
         """Subscribe to every wanted topic that now has a publisher in the graph."""
@@ -133,7 +133,7 @@ class Recorder(Node):
             return
         graph = dict(self.get_topic_names_and_types())
         for topic in self._wanted:
-            if topic in self._subscriptions or topic in self._unrecordable or topic not in graph:
+            if topic in self._recording or topic in self._unrecordable or topic not in graph:
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
@@ -156,7 +156,7 @@ class Recorder(Node):
                 self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
                 continue
             qos = subscription_qos([p.qos_profile for p in same_type])
-            self._subscriptions[topic] = self.create_subscription(
+            self._recording[topic] = self.create_subscription(
                 msg_type, topic, partial(self._on_message, topic), qos, raw=True)
             self.get_logger().info(
                 f'recording {topic} ({type_name}, {qos.reliability.name.lower()}, '
@@ -177,7 +177,7 @@ class Recorder(Node):
         """Finish the bag (MCAP summary and footer, final metadata.yaml); idempotent."""
         if self.writer.closed:
             return
-        for subscription in self._subscriptions.values():
+        for subscription in self._recording.values():
             self.destroy_subscription(subscription)
         self.writer.close()
         self.get_logger().info(
