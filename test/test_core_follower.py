@@ -1,0 +1,156 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""PathFollower: statuses, the solver fallback, the last line of defence, configuration."""
+
+import numpy as np
+import pytest
+
+from mpc_follower.core import LinearMpc, MpcConfig, MpcSolution, PathFollower, paths, Status
+
+
+class ScriptedSolver:
+    """A solver that fails, or answers garbage, when told to."""
+
+    def __init__(self, cfg, script=None):
+        self.inner = LinearMpc(cfg)
+        self.script = list(script or [])
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+        self.inner.reset()
+
+    def solve(self, problem):
+        sol = self.inner.solve(problem)
+        what = self.script.pop(0) if self.script else 'ok'
+        if what == 'fail':
+            return MpcSolution(ok=False, status='forced failure', u=sol.u, x=sol.x,
+                               solve_time=0.0, iterations=0)
+        if what in ('nan', 'huge'):
+            bad = np.full_like(sol.u, np.nan if what == 'nan' else 1e9)
+            return MpcSolution(ok=True, status='solved', u=bad, x=sol.x, solve_time=0.0,
+                               iterations=1)
+        return sol
+
+
+def _follower(script=None, **changes):
+    cfg = MpcConfig(**changes)
+    f = PathFollower(cfg, solver=ScriptedSolver(cfg, script))
+    f.set_path(paths.straight_line(length=10.0))
+    return f
+
+
+def test_no_path_and_invalid_poses_stop():
+    f = PathFollower()
+    cmd = f.compute([0.0, 0.0, 0.0])
+    assert (cmd.v, cmd.w, cmd.status) == (0.0, 0.0, Status.NO_PATH)
+    f.set_path(paths.straight_line())
+    for pose in ([np.nan, 0, 0], [0, np.inf, 0], [0, 0, -np.inf], [1, 2], 'abc', None):
+        cmd = f.compute(pose)
+        assert (cmd.v, cmd.w, cmd.status) == (0.0, 0.0, Status.INVALID_POSE)
+    assert f.compute([0.0, 0.0, 0.0]).status is Status.OK
+
+
+def test_set_path_refuses_bad_paths_and_keeps_the_old_one():
+    f = _follower()
+    with pytest.raises(ValueError):
+        f.set_path(np.array([[0.0, 0.0], [0.0, 0.0]]))
+    assert f.compute([0.0, 0.0, 0.0]).status is Status.OK
+    f.clear_path()
+    assert f.compute([0.0, 0.0, 0.0]).status is Status.NO_PATH
+
+
+def test_fallback_shifts_the_previous_plan_then_stops():
+    f = _follower(script=['ok', 'ok', 'fail', 'fail', 'fail', 'fail', 'ok'],
+                  max_fallback_steps=3)
+    x = np.array([0.0, 0.05, 0.0])
+    first = f.compute(x)
+    second = f.compute(x)
+    plan = second.predicted
+    assert first.status is Status.OK and second.status is Status.OK and len(plan) > 0
+    statuses = [f.compute(x).status for _ in range(4)]
+    assert statuses == [Status.FALLBACK] * 3 + [Status.SOLVER_FAILED]
+    failed = f.compute(x)
+    assert failed.status is Status.OK
+
+
+def test_fallback_commands_come_from_the_previous_plan():
+    cfg = MpcConfig()
+    solver = ScriptedSolver(cfg, ['ok', 'fail'])
+    f = PathFollower(cfg, solver=solver)
+    f.set_path(paths.straight_line(length=10.0))
+    x = np.array([0.0, 0.05, 0.0])
+    f.compute(x)
+    plan = solver.inner._plan.copy()
+    fb = f.compute(x)
+    assert fb.status is Status.FALLBACK
+    # The plan itself (the guard clips only within the QP's own tolerance).
+    np.testing.assert_allclose([fb.v, fb.w], plan[1], atol=1e-4)
+
+
+@pytest.mark.parametrize('what', ['nan', 'huge'])
+def test_garbage_from_the_solver_never_reaches_the_command(what):
+    cfg = MpcConfig()
+    f = _follower(script=['ok', what, what])
+    x = np.array([0.0, 0.1, 0.0])
+    prev = f.compute(x)
+    for _ in range(2):
+        cmd = f.compute(x)
+        assert np.isfinite(cmd.v) and np.isfinite(cmd.w)
+        assert cfg.v_lower <= cmd.v <= cfg.max_linear_vel
+        assert abs(cmd.w) <= cfg.max_angular_vel
+        assert abs(cmd.v - prev.v) <= cfg.max_linear_accel * cfg.dt + 1e-12
+        prev = cmd
+
+
+def test_goal_reached_stops_and_stays_stopped_until_a_new_path():
+    f = PathFollower(MpcConfig(xy_goal_tolerance=0.05))
+    f.set_path(paths.straight_line(length=1.0))
+    cmd = f.compute([1.0, 0.0, 0.0])
+    assert cmd.status is Status.GOAL_REACHED and (cmd.v, cmd.w) == (0.0, 0.0)
+    assert f.compute([0.5, 0.0, 0.0]).status is Status.GOAL_REACHED
+    f.set_path(paths.straight_line(length=2.0))
+    assert f.compute([1.0, 0.0, 0.0]).status is Status.OK
+
+
+def test_closed_path_start_is_not_the_goal():
+    f = PathFollower()
+    f.set_path(paths.circle())
+    assert f.compute([0.0, 0.0, 0.0]).status is Status.OK
+
+
+def test_update_config_applies_and_keeps_progress():
+    f = _follower()
+    x = np.array([2.0, 0.0, 0.0])
+    for _ in range(30):
+        cmd = f.compute(x)
+    assert cmd.v == pytest.approx(0.5, abs=0.02)
+    f.update_config(f.config.replace(desired_linear_vel=0.2, horizon=12))
+    assert f.config.horizon == 12
+    for _ in range(30):
+        cmd = f.compute(x)
+    assert cmd.progress == pytest.approx(2.0, abs=0.01)
+    assert cmd.v == pytest.approx(0.2, abs=0.02)
+    assert len(cmd.predicted) == 13
+
+
+def test_command_reports_what_the_controller_saw():
+    f = _follower()
+    cmd = f.compute([3.0, 0.2, 0.0])
+    assert cmd.cross_track_error == pytest.approx(0.2)
+    assert cmd.progress == pytest.approx(3.0)
+    assert cmd.path_length == pytest.approx(10.0)
+    assert cmd.predicted.shape == (21, 3) and cmd.reference.shape == (21, 3)
+    assert cmd.solve_time > 0 and cmd.iterations > 0

@@ -1,0 +1,86 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The unicycle model: discretizations and the seed's linearization."""
+
+import numpy as np
+import pytest
+
+from mpc_follower.core.model import (euler_step, exact_step, linearize, rollout_euler,
+                                     unicycle_dynamics, wrap_angle)
+
+
+def _rk4_fine(x, u, dt, steps=2000):
+    h = dt / steps
+    for _ in range(steps):
+        k1 = unicycle_dynamics(x, u)
+        k2 = unicycle_dynamics(x + 0.5 * h * k1, u)
+        k3 = unicycle_dynamics(x + 0.5 * h * k2, u)
+        k4 = unicycle_dynamics(x + h * k3, u)
+        x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@pytest.mark.parametrize('u', [(0.7, 0.0), (0.5, 1.3), (-0.4, -2.0), (0.0, 1.0), (1.0, 1e-9)])
+def test_exact_step_matches_fine_integration(u):
+    x = np.array([0.3, -1.2, 2.9])
+    u = np.array(u)
+    np.testing.assert_allclose(exact_step(x, u, 0.4), _rk4_fine(x, u, 0.4), atol=1e-10)
+
+
+def test_linearization_matches_finite_differences_of_the_discrete_model():
+    rng = np.random.default_rng(3)
+    dt, eps = 0.05, 1e-6
+    for _ in range(20):
+        x = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+        u = rng.uniform([-1, -2], [1, 2])
+        a, b = linearize(x[None], u[None], dt)
+        a_fd = np.column_stack([(euler_step(x + eps * e, u, dt) - euler_step(x - eps * e, u, dt))
+                                / (2 * eps) for e in np.eye(3)])
+        b_fd = np.column_stack([(euler_step(x, u + eps * e, dt) - euler_step(x, u - eps * e, dt))
+                                / (2 * eps) for e in np.eye(2)])
+        np.testing.assert_allclose(a[0], a_fd, atol=1e-8)
+        np.testing.assert_allclose(b[0], b_fd, atol=1e-8)
+
+
+def test_linearization_is_the_seeds_a_and_b():
+    v, th, t = 0.09, 0.7, 0.05
+    a, b = linearize(np.array([[1.0, 2.0, th]]), np.array([[v, 0.3]]), t)
+    np.testing.assert_allclose(a[0], [[1, 0, -v * np.sin(th) * t], [0, 1, v * np.cos(th) * t],
+                                      [0, 0, 1]])
+    np.testing.assert_allclose(b[0], [[np.cos(th) * t, 0], [np.sin(th) * t, 0], [0, t]])
+
+
+def test_linearization_speed_clamp_keeps_heading_coupling():
+    a, _ = linearize(np.zeros((3, 3)), np.array([[0.0, 0], [-0.01, 0], [0.5, 0]]), 0.1, 0.05)
+    np.testing.assert_allclose(a[:, 1, 2], [0.005, -0.005, 0.05])
+
+
+def test_rollout_equals_repeated_euler_steps_and_leaves_inputs_alone():
+    rng = np.random.default_rng(0)
+    x0 = np.array([1.0, -1.0, 0.5])
+    u = rng.uniform(-1, 1, (30, 2))
+    x0_copy, u_copy = x0.copy(), u.copy()
+    out = rollout_euler(x0, u, 0.1)
+    x = x0
+    for k in range(30):
+        x = euler_step(x, u[k], 0.1)
+        np.testing.assert_allclose(out[k + 1], x, atol=1e-12)
+    np.testing.assert_array_equal(x0, x0_copy)
+    np.testing.assert_array_equal(u, u_copy)
+
+
+def test_wrap_angle():
+    np.testing.assert_allclose(wrap_angle([0.0, np.pi / 2, 3 * np.pi, -3.5 * np.pi, 7.0]),
+                               [0.0, np.pi / 2, -np.pi, np.pi / 2, 7.0 - 2 * np.pi])

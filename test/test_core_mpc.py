@@ -1,0 +1,168 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The linearized MPC's QP, checked against an independent solve and known optima."""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem
+from mpc_follower.core.model import euler_step, rollout_euler, wrap_angle
+from mpc_follower.core.mpc import solver_status_ok
+
+
+def _reference(n, dt, v=0.5, w=0.4, x0=(0.0, 0.0, 0.0)):
+    u_ref = np.tile([v, w], (n, 1))
+    return rollout_euler(np.array(x0), u_ref, dt), u_ref
+
+
+def _independent_solution(cfg, problem, x_nom, u_nom):
+    """Solve the same linearized problem by condensing it by hand and calling SLSQP."""
+    n, dt, eps = cfg.horizon, cfg.dt, 1e-7
+    jac_a, jac_b = [], []
+    for k in range(n):
+        f = lambda x, u: euler_step(x, u, dt)  # noqa: E731
+        jac_a.append(np.column_stack([(f(x_nom[k] + eps * e, u_nom[k])
+                                       - f(x_nom[k] - eps * e, u_nom[k])) / (2 * eps)
+                                      for e in np.eye(3)]))
+        jac_b.append(np.column_stack([(f(x_nom[k], u_nom[k] + eps * e)
+                                       - f(x_nom[k], u_nom[k] - eps * e)) / (2 * eps)
+                                      for e in np.eye(2)]))
+    q = np.diag(cfg.state_weights)
+    r = np.diag(cfg.input_weights)
+
+    def predict(uf):
+        u = uf.reshape(n, 2)
+        dx, xs = np.zeros(3), []
+        for k in range(n):
+            dx = jac_a[k] @ dx + jac_b[k] @ (u[k] - u_nom[k])
+            xs.append(x_nom[k + 1] + dx)
+        return np.array(xs), u
+
+    def cost(uf):
+        xs, u = predict(uf)
+        total = 0.0
+        for k in range(n):
+            e = xs[k] - problem.x_ref[k + 1]
+            e[2] = wrap_angle(e[2])
+            weight = cfg.terminal_weight if k == n - 1 else 1.0
+            total += weight * e @ q @ e + (u[k] - problem.u_ref[k]) @ r @ (u[k] - problem.u_ref[k])
+        return total
+
+    rate = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * dt
+
+    def rate_margin(uf):
+        u = uf.reshape(n, 2)
+        du = np.diff(np.vstack([problem.u_prev, u]), axis=0)
+        return np.concatenate([(rate - du).ravel(), (rate + du).ravel()])
+
+    cons = [{'type': 'ineq', 'fun': rate_margin}]
+    if cfg.max_wheel_speed > 0:
+        half = cfg.wheel_separation / 2
+
+        def wheel_margin(uf):
+            u = uf.reshape(n, 2)
+            w = cfg.max_wheel_speed
+            return np.concatenate([w - (u[:, 0] + half * u[:, 1]), w + (u[:, 0] + half * u[:, 1]),
+                                   w - (u[:, 0] - half * u[:, 1]), w + (u[:, 0] - half * u[:, 1])])
+        cons.append({'type': 'ineq', 'fun': wheel_margin})
+    bounds = [(cfg.v_lower, cfg.max_linear_vel), (-cfg.max_angular_vel, cfg.max_angular_vel)] * n
+    res = minimize(cost, np.clip(u_nom, -0.1, 0.1).ravel(), method='SLSQP', bounds=bounds,
+                   constraints=cons, options={'ftol': 1e-12, 'maxiter': 500})
+    assert res.success, res.message
+    return res.x.reshape(n, 2), res.fun
+
+
+@pytest.mark.parametrize('changes', [
+    {},
+    {'max_linear_accel': 0.5, 'max_angular_accel': 1.0},
+    {'max_wheel_speed': 0.45, 'wheel_separation': 0.4},
+    {'max_angular_vel': 0.3},
+])
+def test_qp_matches_an_independent_condensed_solve(changes):
+    cfg = MpcConfig(horizon=8, solver_eps=1e-8, solver_max_iter=100000,
+                    state_weights=(10.0, 10.0, 1.0), input_weights=(0.1, 0.1), **changes)
+    x_ref, u_ref = _reference(cfg.horizon, cfg.dt)
+    # The robot 20 cm to the left of the reference, turned 0.3 rad, moving at 0.4 m/s.
+    problem = MpcProblem(x0=np.array([0.0, 0.2, 0.3]), x_ref=x_ref, u_ref=u_ref,
+                         u_prev=np.array([0.4, 0.0]))
+    mpc = LinearMpc(cfg)
+    p, q, a, lo, hi, x_nom, u_nom = mpc.qp(problem)
+    sol = mpc.solve(problem)
+    assert sol.ok, sol.status
+    u_ind, _ = _independent_solution(cfg, problem, x_nom, u_nom)
+    np.testing.assert_allclose(sol.u, u_ind, atol=2e-4)
+    # The QP's own data agree with its solution: constraints hold at the returned plan.
+    z = np.concatenate([np.zeros(3 * cfg.horizon), (sol.u - u_nom).ravel()])
+    # Recover the state deviations by simulating the QP's dynamics rows.
+    n = cfg.horizon
+    dense = a.toarray()
+    dx = np.linalg.solve(dense[:3 * n, :3 * n], -dense[:3 * n, 3 * n:] @ z[3 * n:])
+    z[:3 * n] = dx
+    assert np.all(dense @ z >= lo - 1e-5) and np.all(dense @ z <= hi + 1e-5)
+
+
+def test_known_optimum_on_a_consistent_reference_is_the_reference():
+    cfg = MpcConfig(horizon=15, solver_eps=1e-7)
+    x_ref, u_ref = _reference(cfg.horizon, cfg.dt, v=0.6, w=-0.5, x0=(1.0, 2.0, 0.4))
+    sol = LinearMpc(cfg).solve(MpcProblem(x0=x_ref[0], x_ref=x_ref, u_ref=u_ref,
+                                          u_prev=u_ref[0]))
+    assert sol.ok
+    np.testing.assert_allclose(sol.u, u_ref, atol=1e-5)
+    np.testing.assert_allclose(sol.x, x_ref, atol=1e-5)
+
+
+def test_saturates_at_the_speed_bound_and_respects_acceleration_from_the_last_command():
+    cfg = MpcConfig(horizon=10, max_linear_vel=1.0, desired_linear_vel=1.0, max_linear_accel=2.0)
+    x_ref, u_ref = _reference(cfg.horizon, cfg.dt, v=3.0, w=0.0)
+    sol = LinearMpc(cfg).solve(MpcProblem(x0=np.zeros(3), x_ref=x_ref, u_ref=u_ref,
+                                          u_prev=np.zeros(2)))
+    assert sol.ok
+    step = cfg.max_linear_accel * cfg.dt
+    assert sol.u[0, 0] == pytest.approx(step, abs=1e-3)
+    assert np.all(np.abs(np.diff(np.concatenate([[0.0], sol.u[:, 0]]))) <= step + 1e-3)
+    assert np.all(sol.u[:, 0] <= cfg.max_linear_vel + 1e-6)
+
+
+def test_heading_error_is_wrapped():
+    # Reference heading pi - 0.05, the robot at -pi + 0.05: 0.1 rad apart, not 2 pi - 0.1.
+    cfg = MpcConfig(horizon=10)
+    n = cfg.horizon
+    x_ref = np.zeros((n + 1, 3))
+    x_ref[:, 2] = np.pi - 0.05
+    sol = LinearMpc(cfg).solve(MpcProblem(x0=np.array([0.0, 0.0, -np.pi + 0.05]), x_ref=x_ref,
+                                          u_ref=np.zeros((n, 2)), u_prev=np.zeros(2)))
+    assert sol.ok
+    # The short way is down through -pi; the long way would ask for the full 2 rad/s.
+    assert -1.0 < sol.u[0, 1] < 0.0
+    assert np.all(np.abs(sol.u[:, 1]) < 1.0)
+
+
+def test_status_helper():
+    import osqp
+    assert solver_status_ok(osqp.SolverStatus.OSQP_SOLVED)
+    assert not solver_status_ok(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+    assert not solver_status_ok(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE)
+
+
+def test_solve_does_not_modify_its_inputs():
+    cfg = MpcConfig(horizon=6)
+    x_ref, u_ref = _reference(cfg.horizon, cfg.dt)
+    problem = MpcProblem(x0=np.array([0.0, 0.1, 0.0]), x_ref=x_ref, u_ref=u_ref,
+                         u_prev=np.zeros(2))
+    copies = [x.copy() for x in (problem.x0, problem.x_ref, problem.u_ref, problem.u_prev)]
+    LinearMpc(cfg).solve(problem)
+    for before, after in zip(copies, (problem.x0, problem.x_ref, problem.u_ref, problem.u_prev)):
+        np.testing.assert_array_equal(before, after)

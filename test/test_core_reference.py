@@ -1,0 +1,135 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The path reference: headings, speeds, cusps, the horizon window and progress search."""
+
+import numpy as np
+import pytest
+
+from mpc_follower.core import MpcConfig, paths
+from mpc_follower.core.model import wrap_angle
+from mpc_follower.core.reference import PathReference, validate_path
+
+
+@pytest.mark.parametrize('bad, why', [
+    (np.zeros((0, 2)), 'at least two'),
+    (np.zeros((1, 2)), 'at least two'),
+    (np.ones((5, 2)), 'coincide'),
+    (np.array([[0.0, 0.0], [np.nan, 1.0]]), 'non-finite'),
+    (np.array([[0.0, 0.0], [np.inf, 1.0]]), 'non-finite'),
+    (np.zeros((4, 4)), 'shape'),
+    (np.zeros(6), 'shape'),
+    ([['a', 'b']], 'numeric'),
+])
+def test_invalid_paths_are_refused(bad, why):
+    with pytest.raises(ValueError, match=why):
+        validate_path(bad)
+
+
+def test_headings_follow_the_tangent_and_are_continuous():
+    ref = PathReference(paths.sine_path(), MpcConfig())
+    x = ref.points[:, 0]
+    inner = slice(10, -10)
+    np.testing.assert_allclose(wrap_angle(ref.heading[inner] - np.arctan(np.cos(x[inner]))), 0,
+                               atol=2e-3)
+    two_laps = PathReference(paths.circle(laps=2.0), MpcConfig())
+    assert np.max(np.abs(np.diff(two_laps.heading))) < 0.05       # unwrapped, no 2 pi jumps
+    assert two_laps.heading[-1] - two_laps.heading[0] == pytest.approx(4 * np.pi, abs=0.05)
+
+
+def test_speed_profile_limits_curvature_and_ramps_to_zero_at_the_end():
+    cfg = MpcConfig(desired_linear_vel=1.0, max_angular_vel=1.0, max_lateral_accel=0.5,
+                    max_linear_accel=0.5)
+    ref = PathReference(paths.circle(radius=1.0), cfg)
+    mid = len(ref.s) // 2
+    # On a 1 m circle: v <= 0.8 * w_max * r = 0.8 and v <= sqrt(a_lat * r) = 0.707.
+    assert ref.speed[mid] == pytest.approx(np.sqrt(0.5), rel=0.02)
+    assert ref.speed[-1] == 0.0
+    # Deceleration to the stop within the planned 0.8 * max_linear_accel.
+    v2 = ref.speed ** 2
+    decel = -np.diff(v2) / (2 * np.diff(ref.s))
+    assert np.max(decel) <= 0.8 * cfg.max_linear_accel + 1e-9
+    line = PathReference(paths.straight_line(length=10.0), cfg)
+    assert line.speed[0] == cfg.desired_linear_vel                  # no ramp at the start
+    assert np.max(line.speed) == pytest.approx(cfg.desired_linear_vel)
+
+
+def test_window_is_spaced_at_the_planned_speed():
+    cfg = MpcConfig(desired_linear_vel=0.4, horizon=10)
+    ref = PathReference(paths.straight_line(length=10.0), cfg)
+    win = ref.window(2.0, cfg.horizon, cfg.dt, 0.0)
+    np.testing.assert_allclose(np.diff(win.x_ref[:, 0]), 0.4 * cfg.dt, rtol=1e-9)
+    np.testing.assert_allclose(win.u_ref, np.tile([0.4, 0.0], (10, 1)), atol=1e-12)
+    # Near the end the window stops at the goal with zero reference speed.
+    end = ref.window(9.99, cfg.horizon, cfg.dt, 0.0)
+    assert end.x_ref[-1, 0] == pytest.approx(10.0)
+    assert end.u_ref[-1, 0] == 0.0
+
+
+def test_window_heading_is_aligned_to_the_robot_and_w_ref_is_v_times_curvature():
+    cfg = MpcConfig(desired_linear_vel=0.5, horizon=10)
+    ref = PathReference(paths.circle(radius=2.0, laps=3.0), cfg)
+    s0 = ref.length * 0.8                 # heading there is about 4.8 pi unwrapped
+    win = ref.window(s0, cfg.horizon, cfg.dt, yaw=0.1)
+    assert abs(win.x_ref[0, 2] - 0.1) <= np.pi
+    np.testing.assert_allclose(win.u_ref[:, 1], win.u_ref[:, 0] / 2.0, rtol=0.02)
+
+
+def test_cusps_from_geometry_and_from_given_yaw():
+    cfg = MpcConfig(allow_reversing=True)
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 0.0], [0.0, 0.1]])
+    ref = PathReference(xy, cfg)
+    np.testing.assert_allclose(ref.cusps, [2.0])
+    assert ref.speed[np.searchsorted(ref.s, 2.0)] == 0.0
+    assert ref.segment_direction[0] == 1 and ref.segment_direction[-1] == -1
+    # Headings stay continuous through the cusp: the robot keeps facing +x.
+    assert np.max(np.abs(wrap_angle(ref.heading))) < 0.2
+    with_yaw = PathReference(paths.cusp_path(), cfg)
+    assert len(with_yaw.cusps) == 1
+    assert with_yaw.cusps[0] == pytest.approx(3.0)
+    # Without reversing the same path is driven forwards throughout.
+    assert len(PathReference(paths.cusp_path(), MpcConfig()).cusps) == 0
+
+
+def test_local_search_does_not_jump_at_a_self_crossing():
+    ref = PathReference(paths.figure_eight(radius=2.0), MpcConfig())
+    # At the crossing (the origin) the path passes at s = 0, L/2 and L.
+    first = ref.project([0.0, 0.0], s_from=ref.length / 2 - 0.05, ahead=1.0)
+    assert first.s == pytest.approx(ref.length / 2, abs=0.1)
+    everywhere = ref.project([0.01, 0.0])
+    assert everywhere.distance < 0.02
+
+
+def test_projection_and_signed_cross_track():
+    ref = PathReference(paths.straight_line(length=4.0), MpcConfig())
+    left = ref.project([1.5, 0.3])
+    right = ref.project([1.5, -0.2])
+    assert left.s == pytest.approx(1.5) and left.cross_track == pytest.approx(0.3)
+    assert right.cross_track == pytest.approx(-0.2) and right.distance == pytest.approx(0.2)
+
+
+def test_large_path_costs_the_same_per_query():
+    dense = PathReference(paths.sine_path(spacing=14.4 / 100_000), MpcConfig())
+    coarse = PathReference(paths.sine_path(spacing=14.4 / 1_000), MpcConfig())
+    # Resampled by arc length: the internal size does not depend on the input's density.
+    assert abs(len(dense.s) - len(coarse.s)) <= 2
+    np.testing.assert_allclose(dense.project([5.0, 0.5], 5.0).s, coarse.project([5.0, 0.5],
+                               5.0).s, atol=1e-3)
+
+
+def test_path_is_not_modified():
+    xy = paths.square()
+    before = xy.copy()
+    PathReference(xy, MpcConfig())
+    np.testing.assert_array_equal(xy, before)
