@@ -15,8 +15,8 @@
 """Property tests: random and degenerate paths and poses never break the follower."""
 
 from hypothesis import given, HealthCheck, settings, strategies as st
-import numpy as np
 from hypothesis.extra.numpy import arrays
+import numpy as np
 
 from mpc_follower.core import MpcConfig, PathFollower, Status
 

@@ -185,7 +185,7 @@ class LinearMpc:
         self._y = None
 
     def nominal_inputs(self, problem: MpcProblem) -> FloatArray:
-        """Inputs the problem is linearized about: the last plan shifted, or the reference."""
+        """Return the inputs to linearize about: the last plan shifted, or the reference."""
         if self._plan is None:
             u = problem.u_ref
         else:
