@@ -379,7 +379,7 @@ class Received:
 
     @property
     def last(self) -> Any:
-        """The latest message (None if none came yet)."""
+        """Return the latest message (None if none came yet)."""
         return self.messages[-1] if self.messages else None
 
     def clear(self) -> None:

@@ -153,7 +153,7 @@ class UnicycleSim:
 
     @property
     def params(self) -> SimParams:
-        """The actuator and sensor model."""
+        """Return the actuator and sensor model."""
         return self._params
 
     @property
@@ -187,8 +187,10 @@ class UnicycleSim:
         target = np.clip(u_cmd, -vel_lim, vel_lim)
         u_prev = self._state.twist
         tau = p.actuator_time_constant
-        alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
-        u = u_prev + alpha * (target - u_prev)
+        if tau == 0.0:
+            u = target  # exactly the command, no rounding through the lag update
+        else:
+            u = u_prev + -math.expm1(-dt / tau) * (target - u_prev)
         max_change = p.accel_limits * dt
         u = np.clip(u, u_prev - max_change, u_prev + max_change)
         u = np.clip(u, -vel_lim, vel_lim)

@@ -44,12 +44,13 @@ from typing import Any
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
@@ -157,7 +158,7 @@ class UnicycleSimNode(Node):
 
     @property
     def sim_time(self) -> float:
-        """Simulated time (s) since start."""
+        """Return the simulated time (s) since start."""
         return self._steps * self._dt
 
     def _resync(self) -> None:
@@ -169,9 +170,11 @@ class UnicycleSimNode(Node):
     def _stamp(self) -> Any:
         """Return the stamp of the current step: simulated or ROS time."""
         if self._publish_clock:
-            return to_time_msg(self.sim_time)
-        ns = self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9 / self._rate))
-        return to_time_msg(ns * 1e-9)
+            ns = int(round(self._steps * 1e9 / self._rate))
+        else:
+            ns = self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9
+                                               / self._rate))
+        return to_time_msg(Time(nanoseconds=ns))
 
     def _on_cmd(self, msg: Twist | TwistStamped) -> None:
         cmd = np.array(twist_to_cmd(msg))
