@@ -60,6 +60,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import math
 import signal
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -86,6 +87,8 @@ from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s (at most 10 Hz)
+REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
+STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 PATH_DURABILITIES = ('transient_local', 'volatile')
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
@@ -210,6 +213,7 @@ class ControllerNode(Node):
         self._odom_fresh = False        # for logging transitions only
         self._path_frame: str | None = None   # frame of the followed path ('' = odometry's)
         self._path_error = ''           # why the last path was refused ('' = not refused)
+        self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
         self._goal_logged = False
         self._predictions_cleared = True
         self._last_diagnostics: Time | None = None
@@ -369,7 +373,11 @@ class ControllerNode(Node):
         self._follower.clear_path()
         self._path_frame = None
         self._path_error = reason
-        self.get_logger().error(f'path refused, stopping: {reason}', throttle_duration_sec=1.0)
+        # Throttled per reason (rclpy throttles per call site, which would hide a new reason).
+        now = time.monotonic()
+        if reason != self._last_refusal[0] or now - self._last_refusal[1] >= REPEAT_LOG_PERIOD:
+            self._last_refusal = (reason, now)
+            self.get_logger().error(f'path refused, stopping: {reason}')
 
     def _on_path_qos(self, event: Any) -> None:
         self.get_logger().warn(
@@ -445,8 +453,8 @@ class ControllerNode(Node):
         if status == Status.NO_PATH:
             if self._path_error:
                 return ERROR, f'path refused: {self._path_error}'
-            log.info("waiting for a path on "
-                     f"'{self.resolve_topic_name('path')}'", throttle_duration_sec=10.0)
+            log.info(f"waiting for a path on '{self.resolve_topic_name('path')}'",
+                     throttle_duration_sec=10.0)
             return OK, 'waiting for a path'
         if status == Status.FALLBACK:
             log.warn('MPC solve failed: applying the previous plan shifted by one step',
@@ -471,7 +479,7 @@ class ControllerNode(Node):
         self._cmd_pub.publish(msg)
         self._last_command = (v, w)
 
-    def stop(self, timeout: float = 1.0) -> bool:
+    def stop(self, timeout: float = STOP_ACK_TIMEOUT) -> bool:
         """Publish a zero command; wait up to ``timeout`` s for subscribers to acknowledge it."""
         self.publish_command(0.0, 0.0)
         return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
@@ -551,7 +559,8 @@ def main(args: list[str] | None = None) -> int:
             acked = node.stop()
             node.get_logger().info(
                 'shutting down' + (f' on signal {stop_requested[0]}' if stop_requested else '')
-                + ': published zero velocity' + ('' if acked else ' (not acknowledged)'))
+                + ': published zero velocity'
+                + (' (acknowledged by every subscriber)' if acked else ''))
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         executor.shutdown()
