@@ -1,0 +1,193 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The ``path_publisher`` node as its own process, and its file readers in process."""
+
+import math
+import time
+
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import TestNode
+
+from mpc_follower.conversions import quaternion_to_yaw
+from mpc_follower.core.paths import make_path
+from mpc_follower.nodes.path_publisher import load_path_file, PathFileError
+
+LATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def received_points(msg):
+    """Return (M, 3) [x, y, yaw] straight from the message fields."""
+    return np.array([[p.pose.position.x, p.pose.position.y,
+                      quaternion_to_yaw(p.pose.orientation)] for p in msg.poses])
+
+
+def tangent(xy):
+    d = np.diff(xy, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    return np.append(yaw, yaw[-1])
+
+
+def assert_same_yaw(a, b):
+    np.testing.assert_allclose(np.cos(a - b), 1.0, atol=1e-9)
+
+
+def late_path(domain_id, node, timeout=30.0):
+    """Subscribe only after the node says it published; return the path received."""
+    assert node.wait_for_output('published', timeout), node.describe()
+    with TestNode(domain_id) as probe:
+        got = probe.subscribe(Path, 'path', LATE_QOS)
+        assert probe.wait_for(lambda: len(got) >= 1, timeout), node.describe()
+        probe.spin_for(0.2)
+        assert len(got) == 1  # published once
+        return got.last
+
+
+def test_late_subscriber_gets_the_default_sine(domain_id, node_processes):
+    node = node_processes.start('path_publisher')
+    msg = late_path(domain_id, node)
+    expected = make_path('sine')
+    pts = received_points(msg)
+    assert msg.header.frame_id == 'odom'
+    assert all(p.header.frame_id == 'odom' for p in msg.poses)
+    np.testing.assert_allclose(pts[:, :2], expected, atol=1e-12)
+    assert_same_yaw(pts[:, 2], tangent(expected))
+    assert node.running()
+    assert node.stop() == 0, node.describe()
+
+
+@pytest.mark.parametrize('shape, shape_params, kwargs', [
+    ('figure_eight', '{radius: 1.5, points: 120}', {'radius': 1.5, 'points': 120}),
+    ('cusp', '{"length": 2.0, "radius": 1.0}', {'length': 2.0, 'radius': 1.0}),
+])
+def test_shapes_with_params_offset_and_frame(domain_id, node_processes, shape, shape_params,
+                                             kwargs):
+    ox, oy, oyaw = 1.0, -2.0, math.pi / 2
+    node = node_processes.start('path_publisher', params={
+        'shape': shape, 'shape_params': shape_params, 'frame_id': 'map',
+        'offset_x': ox, 'offset_y': oy, 'offset_yaw': oyaw})
+    msg = late_path(domain_id, node)
+    assert msg.header.frame_id == 'map'
+    base = make_path(shape, **kwargs)
+    # Rotating by +90 degrees maps (x, y) to (-y, x).
+    xy = np.column_stack([-base[:, 1] + ox, base[:, 0] + oy])
+    pts = received_points(msg)
+    np.testing.assert_allclose(pts[:, :2], xy, atol=1e-9)
+    if base.shape[1] == 3:  # the cusp's given headings, rotated; not the tangent
+        assert_same_yaw(pts[:, 2], base[:, 2] + oyaw)
+        assert not np.allclose(np.cos(pts[:, 2] - tangent(xy)), 1.0)
+    else:
+        assert_same_yaw(pts[:, 2], tangent(xy))
+    assert node.stop() == 0, node.describe()
+
+
+def test_csv_and_yaml_files(domain_id, node_processes, tmp_path):
+    csv_file = tmp_path / 'path.csv'
+    csv_file.write_text('# a comment\nyaw, x, y\n0.0, 0, 0\n0.5, 1.0, 0.5\n\n1.0, 2.0, 1.5\n')
+    yaml_file = tmp_path / 'path.yaml'
+    yaml_file.write_text('- {x: 0.0, y: 0.0}\n- {x: 1.0, y: 0.0}\n- {x: 1.0, y: 2.0}\n')
+    csv_node = node_processes.start('path_publisher', params={'file': str(csv_file)})
+    yaml_node = node_processes.start('path_publisher', params={'file': str(yaml_file)},
+                                     ros_args=['-r', 'path:=path_yaml'])
+    msg = late_path(domain_id, csv_node)
+    pts = received_points(msg)
+    np.testing.assert_allclose(pts, [[0, 0, 0], [1.0, 0.5, 0.5], [2.0, 1.5, 1.0]], atol=1e-12)
+    assert yaml_node.wait_for_output('published', 30), yaml_node.describe()
+    with TestNode(domain_id) as probe:
+        got = probe.subscribe(Path, 'path_yaml', LATE_QOS)
+        assert probe.wait_for(lambda: len(got) >= 1, 30), yaml_node.describe()
+    pts = received_points(got.last)
+    np.testing.assert_allclose(pts[:, :2], [[0, 0], [1, 0], [1, 2]], atol=1e-12)
+    assert_same_yaw(pts[:, 2], [0.0, math.pi / 2, math.pi / 2])
+    assert csv_node.stop() == 0 and yaml_node.stop() == 0
+
+
+def test_republish_period(domain_id, node_processes):
+    node = node_processes.start('path_publisher', params={
+        'shape': 'straight_line', 'republish_period': 0.2})
+    with TestNode(domain_id) as probe:
+        got = probe.subscribe(Path, 'path', LATE_QOS)
+        assert probe.wait_for(lambda: len(got) >= 4, 30), node.describe()
+    gaps = np.diff(got.times[1:])
+    assert np.all((gaps > 0.1) & (gaps < 0.5)), gaps
+    np.testing.assert_allclose(received_points(got.last)[:, :2], make_path('straight_line'))
+    assert node.stop() == 0, node.describe()
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'file': '/nonexistent/path.csv'}, 'cannot read'),
+    ({'file': 'BAD_CSV'}, 'row 3: not a number'),
+    ({'shape': 'spiral'}, "unknown path 'spiral'"),
+    ({'shape': 'circle', 'shape_params': '{diameter: 2}'}, 'diameter'),
+])
+def test_bad_input_exits_1_with_a_clear_message(domain_id, node_processes, tmp_path, params,
+                                                message):
+    if params.get('file') == 'BAD_CSV':
+        bad = tmp_path / 'bad.csv'
+        bad.write_text('x,y\n0,0\n1,oops\n')
+        params = {'file': str(bad)}
+    start = time.monotonic()
+    node = node_processes.start('path_publisher', params=params)
+    assert node.wait(30) == 1, node.describe()
+    assert message in node.output(), node.describe()
+    assert 'Traceback' not in node.output()
+    assert time.monotonic() - start < 30
+
+
+# --------------------------------------------------------------------------- readers
+
+
+def test_csv_without_header_and_yaml_forms(tmp_path):
+    f = tmp_path / 'a.csv'
+    f.write_text('0,0\n1,1\n2,0\n')
+    np.testing.assert_array_equal(load_path_file(str(f)), [[0, 0], [1, 1], [2, 0]])
+    f = tmp_path / 'b.CSV'
+    f.write_text('t,x,y,v\n0,5,6,1\n1,7,8,1\n')  # extra columns, selected by name
+    np.testing.assert_array_equal(load_path_file(str(f)), [[5, 6], [7, 8]])
+    f = tmp_path / 'c.yml'
+    f.write_text('points:\n  - [0, 0, 0.1]\n  - [1, 0, 0.2]\n')
+    np.testing.assert_array_equal(load_path_file(str(f)), [[0, 0, 0.1], [1, 0, 0.2]])
+
+
+@pytest.mark.parametrize('name, text, message', [
+    ('one.csv', 'x,y\n1,2\n', 'at least 2 points'),
+    ('mixed.csv', '0,0\n1,1,0.5\n', 'every point has a yaw or none'),
+    ('wide.csv', '0,0,0,0\n1,1,1,1\n', 'expected x,y or x,y,yaw'),
+    ('nan.csv', '0,0\nnan,1\n', 'point 1 is not finite'),
+    ('empty.csv', '\n', 'no points'),
+    ('header.csv', 'a,b,c,d\n0,0,0,0\n', 'names no x and y'),
+    ('broken.yaml', '- [0, 0\n- [1', 'not valid YAML'),
+    ('scalar.yaml', '42\n', 'expected a list of points'),
+    ('dict.yaml', 'foo: []\n', 'needs a "points" list'),
+    ('nox.yaml', '- {y: 1}\n- {x: 1, y: 2}\n', 'point 0 needs x and y'),
+    ('word.yaml', '- [0, zero]\n- [1, 1]\n', 'point 0: not a number'),
+    ('path.txt', '0,0\n1,1\n', 'unknown path file type'),
+])
+def test_bad_files_raise_path_file_error(tmp_path, name, text, message):
+    f = tmp_path / name
+    f.write_text(text)
+    with pytest.raises(PathFileError, match=message):
+        load_path_file(str(f))
+
+
+def test_binary_file_is_an_error(tmp_path):
+    f = tmp_path / 'bin.csv'
+    f.write_bytes(b'\xff\xfe\x00\x81')
+    with pytest.raises(PathFileError, match='not a text file'):
+        load_path_file(str(f))
