@@ -1,0 +1,283 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``analyze`` on synthesized bags whose trajectory, command timing and bounds are known.
+
+The bags are written two ways: with the project's ``bagio.BagWriter`` (what the recorder
+uses) and with the rosbags library's own rosbag2 MCAP writer (a bag that is not ours), both
+from messages serialized by rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry, Path as PathMsg
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from mpc_follower import bagio
+from mpc_follower.tools import analyze
+
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+WALL0 = 1_700_000_000_000_000_000   # receive (wall) clock of the bag, ns
+RTF = 4.0                           # simulated seconds per wall second
+SIM0 = 100.0                        # simulated time of the first sample, s
+OFFSET = 0.12                       # lateral offset of the robot from the path, m
+DURATION = 20.0                     # s of simulated time
+TYPES = {'/odom': 'nav_msgs/msg/Odometry', '/path': 'nav_msgs/msg/Path',
+         '/cmd_vel': 'geometry_msgs/msg/Twist',
+         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+         '/mpc_follower/predicted_path': 'nav_msgs/msg/Path'}
+
+
+def stamp(t: float) -> Time:
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def wall_ns(sim_t: float) -> int:
+    """Receive time of a message published at simulated time sim_t (a fixed 1 ms delay)."""
+    return WALL0 + int(round((sim_t - SIM0) / RTF * 1e9)) + 1_000_000
+
+
+def odom(t: float, x: float, y: float, yaw: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = stamp(t)
+    msg.header.frame_id = 'odom'
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    msg.pose.pose.orientation.z = math.sin(yaw / 2)
+    msg.pose.pose.orientation.w = math.cos(yaw / 2)
+    return msg
+
+
+def path(points: np.ndarray) -> PathMsg:
+    msg = PathMsg()
+    msg.header.frame_id = 'odom'
+    for x, y in points:
+        pose = PoseStamped()
+        pose.pose.position.x = float(x)
+        pose.pose.position.y = float(y)
+        msg.poses.append(pose)
+    return msg
+
+
+def twist(v: float, w: float) -> Twist:
+    msg = Twist()
+    msg.linear.x = v
+    msg.angular.z = w
+    return msg
+
+
+def diagnostics(t: float, solve_time: float, status: str) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp(t)
+    values = {'status': status, 'solve_time': f'{solve_time:.6g}', 'max_linear_vel': '0.5',
+              'min_linear_vel': '0', 'max_angular_vel': '1'}
+    msg.status = [DiagnosticStatus(name='controller: path follower', values=[
+        KeyValue(key=k, value=v) for k, v in values.items()])]
+    return msg
+
+
+def scenario_messages() -> list[tuple[str, int, object]]:
+    """Messages of a known run, in receive order: (topic, receive time ns, message).
+
+    The path is y = 0 for x in [0, 10]; the robot drives x = 0.5 t at y = OFFSET, so the
+    cross-track error is OFFSET throughout. Commands come at 20 Hz with intervals
+    alternating 45 / 55 ms (std 5 ms); command 100 has v = 0.6 > 0.5 (one violation) and
+    command 150 has w = -1.2 (one more). Diagnostics at 10 Hz carry solve times 1..200 ms.
+    """
+    out = []
+    out.append(('/path', wall_ns(SIM0) - 5_000_000, path(np.column_stack(
+        [np.linspace(0.0, 10.0, 101), np.zeros(101)]))))
+    for k in range(int(DURATION * 50) + 1):           # odometry at 50 Hz
+        t = SIM0 + k / 50.0
+        out.append(('/odom', wall_ns(t), odom(t, 0.5 * (t - SIM0), OFFSET, 0.0)))
+    t = SIM0
+    for k in range(400):                              # 20 s of commands
+        v, w = 0.5, 0.0
+        if k == 100:
+            v = 0.6
+        if k == 150:
+            w = -1.2
+        out.append(('/cmd_vel', wall_ns(t), twist(v, w)))
+        t += 0.045 if k % 2 == 0 else 0.055
+    for k in range(200):                              # diagnostics at 10 Hz
+        t = SIM0 + 0.1 * k
+        status = 'goal_reached' if k >= 198 else 'ok'
+        out.append(('/diagnostics', wall_ns(t), diagnostics(t, 1e-3 * (k + 1), status)))
+    out.append(('/mpc_follower/predicted_path', wall_ns(SIM0 + 1.0),
+                path(np.array([[0.0, 0.0], [1.0, 0.0]]))))
+    out.sort(key=lambda item: item[1])
+    return out
+
+
+def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
+    """Write a bag with the project's BagWriter; return the bag directory."""
+    writer = bagio.BagWriter(bag, chunk_size=16 * 1024)
+    for name, type_name in TYPES.items():
+        writer.add_topic(name, type_name)
+    for i, (topic, t_ns, msg) in enumerate(messages):
+        writer.write(topic, serialize_message(msg), t_ns, t_ns)
+        if flush_every and i % flush_every == 0:
+            writer.flush()
+    writer.close()
+    return bag
+
+
+def write_rosbags(bag: Path, messages: list) -> Path:
+    """Write the same bag with rosbags' rosbag2 MCAP writer (a writer we did not write)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {name: writer.add_connection(name, t, typestore=store)
+                 for name, t in TYPES.items()}
+        for topic, t_ns, msg in messages:
+            writer.write(conns[topic], t_ns, serialize_message(msg))
+    return bag
+
+
+@pytest.fixture(scope='module')
+def messages():
+    return scenario_messages()
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory, messages):
+    return write_bagio(tmp_path_factory.mktemp('bags') / 'run', messages)
+
+
+def check_known_metrics(m: dict) -> None:
+    tr = m['tracking']
+    assert tr['cross_track_rms'] == pytest.approx(OFFSET, abs=1e-9)
+    assert tr['cross_track_max'] == pytest.approx(OFFSET, abs=1e-9)
+    assert tr['heading_rms'] == pytest.approx(0.0, abs=1e-9)
+    assert tr['samples'] == 1001
+    assert tr['duration'] == pytest.approx(DURATION, abs=1e-6)
+    assert tr['distance_travelled'] == pytest.approx(10.0, abs=1e-6)
+    # 0.12 m off the path: never within 0.05 m of it, nor within 0.1 m of the goal.
+    assert tr['convergence_time'] is None
+    assert not tr['goal_reached']
+    cmd = m['commands']
+    assert cmd['count'] == 400
+    assert cmd['rate_hz'] == pytest.approx(20.0, rel=1e-3)
+    assert cmd['interval_std'] == pytest.approx(0.005, abs=2e-5)
+    assert cmd['interval_p99'] == pytest.approx(0.055, abs=2e-5)
+    solve = m['controller']['solve_time']
+    assert solve['count'] == 200
+    assert solve['p50'] == pytest.approx(np.percentile(np.arange(1, 201) * 1e-3, 50.0))
+    assert solve['p99'] == pytest.approx(np.percentile(np.arange(1, 201) * 1e-3, 99.0))
+    assert m['controller']['goal_reached']
+    assert m['controller']['time_to_goal'] == pytest.approx(19.8, abs=1e-6)
+    assert m['topics'] == {'odom': '/odom', 'path': '/path', 'cmd': '/cmd_vel',
+                           'diagnostics': '/diagnostics'}
+    assert m['time_base'] == 'header stamps'
+
+
+def test_known_metrics_and_plots(bag, tmp_path):
+    out = tmp_path / 'out'
+    result = analyze.analyze_bag(bag, output=out)
+    m = json.loads((out / 'metrics.json').read_text())
+    check_known_metrics(m)
+    assert m['bounds']['source'] == 'diagnostics'
+    assert m['bound_violations'] == {'linear': 1, 'angular': 1, 'total': 2,
+                                     'fraction': pytest.approx(2 / 400)}
+    assert not m['truncated'] and m['warnings'] == []
+    assert [p.name for p in result.plots] == list(analyze.PLOT_FILES)
+    for p in result.plots:
+        data = p.read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000, p
+
+
+def test_goal_and_convergence_with_tolerances(bag, tmp_path):
+    result = analyze.analyze_bag(bag, output=tmp_path, plots=False, convergence_threshold=0.2,
+                                 convergence_hold=1.0, goal_tolerance=0.16)
+    tr = result.metrics['tracking']
+    assert tr['convergence_time'] == pytest.approx(0.0)
+    assert tr['cross_track_rms_converged'] == pytest.approx(OFFSET)
+    # Within 0.16 m of (10, 0) at y = OFFSET once x >= 10 - sqrt(0.16^2 - OFFSET^2), x = 0.5 t.
+    first = math.ceil((10.0 - math.sqrt(0.16 ** 2 - OFFSET ** 2)) / 0.5 * 50.0) / 50.0
+    assert tr['goal_reached'] and tr['time_to_goal'] == pytest.approx(first, abs=1e-6)
+    assert not list(tmp_path.glob('*.png'))
+
+
+def test_bounds_from_options_override(bag, tmp_path):
+    result = analyze.analyze_bag(bag, output=tmp_path, plots=False,
+                                 bounds={'max_linear_vel': 0.55, 'max_angular_vel': 1.5})
+    assert result.metrics['bounds']['max_linear_vel'] == 0.55
+    assert result.metrics['bounds']['min_linear_vel'] == 0.0       # still from diagnostics
+    assert result.metrics['bound_violations']['linear'] == 1
+    assert result.metrics['bound_violations']['angular'] == 0
+
+
+def test_bag_written_by_rosbags_single_mcap_file(tmp_path, messages):
+    bag = write_rosbags(tmp_path / 'theirs', messages)
+    mcap_files = list(bag.glob('*.mcap'))
+    assert len(mcap_files) == 1
+    out = tmp_path / 'out'
+    # The .mcap file alone (no metadata.yaml) is a bag too.
+    result = analyze.analyze_bag(mcap_files[0], output=out, plots=False)
+    check_known_metrics(result.metrics)
+    assert (out / 'metrics.json').is_file()
+
+
+def test_truncated_bag(tmp_path, messages):
+    bag = write_bagio(tmp_path / 'cut', messages, flush_every=50)
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) // 2])             # the recorder was killed mid-run
+    result = analyze.analyze_bag(bag, plots=True)
+    m = result.metrics
+    assert m['truncated']
+    assert any('truncated' in w for w in m['warnings'])
+    tr = m['tracking']
+    # What was read is the start of the run, and its metrics are the same.
+    assert 100 < tr['samples'] < 1001
+    assert tr['cross_track_rms'] == pytest.approx(OFFSET, abs=1e-9)
+    assert tr['duration'] == pytest.approx((tr['samples'] - 1) / 50.0, abs=1e-6)
+    assert (bag / 'metrics.json').is_file()
+    assert all(p.read_bytes().startswith(PNG_MAGIC) for p in result.plots)
+
+
+def test_command_line(bag, tmp_path):
+    json_path = tmp_path / 'm.json'
+    proc = subprocess.run(
+        [sys.executable, '-m', 'mpc_follower.tools.analyze', str(bag), '--output',
+         str(tmp_path), '--no-plots', '--json', str(json_path), '--odom-topic', '/odom',
+         '--max-linear-vel', '0.7'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'cross-track error RMS' in proc.stdout and '12 cm' in proc.stdout
+    m = json.loads(json_path.read_text())
+    assert m['bound_violations']['linear'] == 0
+    assert not list(tmp_path.glob('*.png'))
+    bad = subprocess.run([sys.executable, '-m', 'mpc_follower.tools.analyze', str(bag),
+                          '--odom-topic', '/nope', '--no-plots', '--output', str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 1 and '/nope' in bad.stderr
+
+
+def test_bag_without_path_is_an_error(tmp_path, messages):
+    bag = write_bagio(tmp_path / 'nopath', [m for m in messages if m[0] != '/path'])
+    with pytest.raises(analyze.BagError, match='path'):
+        analyze.analyze_bag(bag, plots=False)
