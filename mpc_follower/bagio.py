@@ -254,7 +254,7 @@ class TopicInfo:
     """One recorded topic: what metadata.yaml and the MCAP channel say about it."""
 
     name: str
-    type: str
+    type_name: str
     offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
     type_description_hash: str = ''
     message_count: int = 0
@@ -300,7 +300,7 @@ def build_metadata(topics: Sequence[TopicInfo], files: Sequence[FileInfo],
         'topics_with_message_count': [
             {'topic_metadata': {
                 'name': t.name,
-                'type': t.type,
+                'type': t.type_name,
                 'serialization_format': t.serialization_format,
                 'offered_qos_profiles': [dict(p) for p in t.offered_qos_profiles],
                 'type_description_hash': t.type_description_hash,
@@ -431,7 +431,7 @@ class BagWriter:
             topic=name, message_encoding=MESSAGE_ENCODING, schema_id=schema_id,
             metadata={'offered_qos_profiles': qos_profiles_yaml(profiles),
                       'topic_type_hash': type_hash})
-        self._topics[name] = TopicInfo(name=name, type=type_name,
+        self._topics[name] = TopicInfo(name=name, type_name=type_name,
                                        offered_qos_profiles=profiles,
                                        type_description_hash=type_hash)
         self._sequence[name] = 0
@@ -578,9 +578,12 @@ def scan_mcap(path: Path) -> ScanResult:
                 return result
             body = stream.read(length)
             if opcode == Opcode.FOOTER:
-                result.complete = True
-                result.valid_bytes = result.file_size
-                result.stop_reason = 'footer'
+                if stream.read(len(_MAGIC)) == _MAGIC:
+                    result.complete = True
+                    result.valid_bytes = result.file_size
+                    result.stop_reason = 'footer'
+                else:
+                    result.stop_reason = f'no MCAP magic after the footer at byte {offset}'
                 return result
             if opcode == Opcode.DATA_END:
                 in_summary = True
@@ -616,7 +619,7 @@ def _summarize(scan: ScanResult, path: Path) -> tuple[FileInfo, dict[int, TopicI
             schema = schemas.get(record.schema_id)
             topics[record.id] = TopicInfo(
                 name=record.topic,
-                type=schema.name if schema is not None else '',
+                type_name=schema.name if schema is not None else '',
                 offered_qos_profiles=parse_qos_profiles(
                     record.metadata.get('offered_qos_profiles', '')),
                 type_description_hash=record.metadata.get('topic_type_hash', ''),
@@ -686,7 +689,7 @@ def _merge_topics(results: Sequence[RecoveryResult],
             known = previous.get(topic.name, {})
             merged[topic.name] = TopicInfo(
                 name=topic.name,
-                type=topic.type or str(known.get('type', '')),
+                type_name=topic.type_name or str(known.get('type', '')),
                 offered_qos_profiles=(topic.offered_qos_profiles or parse_qos_profiles(
                     known.get('offered_qos_profiles', []))),
                 type_description_hash=(topic.type_description_hash

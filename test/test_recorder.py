@@ -36,10 +36,10 @@ from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_typestore, Stores
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from mpc_follower import bagio

@@ -47,7 +47,7 @@ def report(result: bagio.RecoveryResult) -> str:
     duration = _seconds(result.file.duration_ns)
     lines.append(f'  {result.file.message_count} messages over {duration:.3f} s')
     for topic in sorted(result.topics, key=lambda t: t.name):
-        lines.append(f'  {topic.name} ({topic.type}): {topic.message_count}')
+        lines.append(f'  {topic.name} ({topic.type_name}): {topic.message_count}')
     return '\n'.join(lines)
 
 
