@@ -1,0 +1,97 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Follow a path in simulation: the simulated robot, a path and the MPC controller.
+
+    ros2 launch mpc_follower follow_path.launch.py shape:=figure_eight
+    ros2 launch mpc_follower follow_path.launch.py use_sim_time:=true real_time_factor:=5.0
+    ros2 launch mpc_follower follow_path.launch.py path_file:=/tmp/path.csv record:=true
+
+Starts ``sim`` (node ``unicycle_sim``), ``path_publisher`` and ``controller`` (node
+``mpc_follower``, with ``params_file``), and the ``recorder`` with ``record:=true``.
+
+``params_file`` goes to the controller only: it matches every node (``/**``), and its
+``odom_frame_id`` and ``max_*`` entries would also set the sim's parameters of those names.
+With ``use_sim_time:=true`` the sim publishes ``/clock`` (at ``real_time_factor``) and every
+other node follows it; the sim is the clock source and never uses sim time itself.
+
+Needs a ROS 2 Jazzy installation (launch and launch_ros are not on PyPI).
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+from launch_ros.substitutions import FindPackageShare
+
+PACKAGE = 'mpc_follower'
+
+ARGUMENTS = (
+    ('use_sim_time', 'false', 'run on the simulated clock published by the sim'),
+    ('real_time_factor', '1.0', 'simulated seconds per wall second (with use_sim_time)'),
+    ('shape', 'sine', 'built-in path: sine, figure_eight, square, straight_line, circle, cusp'),
+    ('shape_params', '', 'YAML mapping of the shape\'s arguments, e.g. "{length: 6.0}"'),
+    ('path_file', '', 'CSV or YAML path file (overrides shape)'),
+    ('params_file', None, 'controller parameters file'),
+    ('initial_x', '0.0', 'initial x of the simulated robot (m)'),
+    ('initial_y', '0.0', 'initial y of the simulated robot (m)'),
+    ('initial_yaw', '0.0', 'initial heading of the simulated robot (rad)'),
+    ('record', 'false', 'record the run to an MCAP bag with the recorder'),
+    ('bag_dir', 'bags', 'directory of the recorded bags'),
+)
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Return the launch description of a simulated path-following run."""
+    default_params = PathJoinSubstitution(
+        [FindPackageShare(PACKAGE), 'config', 'mpc_follower.yaml'])
+    arguments = [
+        DeclareLaunchArgument(name, default_value=default_params if default is None
+                              else default, description=text)
+        for name, default, text in ARGUMENTS]
+    use_sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
+
+    sim = Node(
+        package=PACKAGE, executable='sim', name='unicycle_sim', output='screen',
+        parameters=[{
+            'publish_clock': use_sim_time,
+            'real_time_factor': ParameterValue(LaunchConfiguration('real_time_factor'),
+                                               value_type=float),
+            'initial_x': ParameterValue(LaunchConfiguration('initial_x'), value_type=float),
+            'initial_y': ParameterValue(LaunchConfiguration('initial_y'), value_type=float),
+            'initial_yaw': ParameterValue(LaunchConfiguration('initial_yaw'),
+                                          value_type=float),
+        }])
+    path_publisher = Node(
+        package=PACKAGE, executable='path_publisher', name='path_publisher', output='screen',
+        parameters=[{
+            'use_sim_time': use_sim_time,
+            'shape': ParameterValue(LaunchConfiguration('shape'), value_type=str),
+            'shape_params': ParameterValue(LaunchConfiguration('shape_params'),
+                                           value_type=str),
+            'file': ParameterValue(LaunchConfiguration('path_file'), value_type=str),
+        }])
+    controller = Node(
+        package=PACKAGE, executable='controller', name='mpc_follower', output='screen',
+        parameters=[LaunchConfiguration('params_file'), {'use_sim_time': use_sim_time}])
+    recorder = Node(
+        package=PACKAGE, executable='recorder', name='recorder', output='screen',
+        condition=IfCondition(LaunchConfiguration('record')),
+        parameters=[{
+            'use_sim_time': use_sim_time,
+            'output_dir': ParameterValue(LaunchConfiguration('bag_dir'), value_type=str),
+        }])
+    return LaunchDescription([*arguments, sim, path_publisher, controller, recorder])
