@@ -63,5 +63,5 @@ def test_commands_are_always_finite_and_within_bounds(path, poses):
         if not Status.is_stop(cmd.status):
             assert abs(cmd.v - prev[0]) <= _CFG.max_linear_accel * _CFG.dt + 1e-9
         prev = np.array([cmd.v, cmd.w])
-        if not np.all(np.isfinite(np.asarray(pose, dtype=float))):
+        if not np.all(np.isfinite(np.asarray(pose, dtype=float))):  # or beyond 1e9 m
             assert cmd.status is Status.INVALID_POSE

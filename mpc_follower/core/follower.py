@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem
-from mpc_follower.core.reference import PathReference
+from mpc_follower.core.reference import MAX_COORDINATE, PathReference
 
 FloatArray = NDArray[np.float64]
 
@@ -156,7 +156,7 @@ class PathFollower:
             x0 = np.array(pose, dtype=float).reshape(3)
         except (TypeError, ValueError):
             return self._stop(Status.INVALID_POSE, start)
-        if not np.all(np.isfinite(x0)):
+        if not np.all(np.isfinite(x0)) or np.any(np.abs(x0[:2]) > MAX_COORDINATE):
             return self._stop(Status.INVALID_POSE, start)
         ref = self._ref
         if ref is None:

@@ -36,7 +36,7 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import linearize, rollout_euler, wrap_angle
+from mpc_follower.core.model import rollout_euler, wrap_angle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -87,6 +87,7 @@ class LinearMpc:
         self._dt = cfg.dt
         self._u_lo, self._u_hi = input_bounds(cfg)
         self._rate = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+        self._reach = self._rate * np.arange(1, n + 1)[:, None]
         self._wheel = cfg.max_wheel_speed > 0.0
         self._half_b = 0.5 * cfg.wheel_separation
         nx, nu = 3 * n, 2 * n
@@ -192,9 +193,9 @@ class LinearMpc:
             u = np.vstack([self._plan[1:], self._plan[-1:]])
         # Keep the nominal within reach of the last command under the acceleration bounds, so
         # that the QP starts from a feasible point (dx = 0, du = 0).
-        reach = self._rate * np.arange(1, self._n + 1)[:, None]
-        u_prev = np.clip(problem.u_prev, self._u_lo, self._u_hi)
-        return np.clip(np.clip(u, u_prev - reach, u_prev + reach), self._u_lo, self._u_hi)
+        u_prev = np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi)
+        u = np.minimum(np.maximum(u, u_prev - self._reach), u_prev + self._reach)
+        return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -214,12 +215,18 @@ class LinearMpc:
 
     def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray) -> None:
         n, dt = self._n, self._dt
-        a, b = linearize(x_nom[:-1], u_nom, dt, self.cfg.min_approach_linear_velocity)
+        # The seed's A(k), B(k) at the nominal (``model.linearize``), only the entries that
+        # change; |v| clamped from below so that the heading keeps steering the position.
+        v = u_nom[:, 0]
+        v_min = self.cfg.min_approach_linear_velocity
+        v_lin = np.where(v < 0.0, np.minimum(v, -v_min), np.maximum(v, v_min))
+        c = np.cos(x_nom[:-1, 2]) * dt
+        s = np.sin(x_nom[:-1, 2]) * dt
         ax = self._ax
-        ax[self._slot_a02] = -a[1:, 0, 2]
-        ax[self._slot_a12] = -a[1:, 1, 2]
-        ax[self._slot_b00] = -b[:, 0, 0]
-        ax[self._slot_b10] = -b[:, 1, 0]
+        ax[self._slot_a02] = (v_lin * s)[1:]
+        ax[self._slot_a12] = -(v_lin * c)[1:]
+        ax[self._slot_b00] = -c
+        ax[self._slot_b10] = -s
 
         err = x_nom[1:] - problem.x_ref[1:]
         err[:, 2] = wrap_angle(err[:, 2])
@@ -231,7 +238,8 @@ class LinearMpc:
         hi[:nx] = 0.0
         lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
         hi[nx:nx + nu] = (self._u_hi - u_nom).ravel()
-        prev = np.vstack([np.clip(problem.u_prev, self._u_lo, self._u_hi), u_nom[:-1]])
+        prev = np.vstack([np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi),
+                          u_nom[:-1]])
         change = u_nom - prev
         lo[nx + nu:nx + 2 * nu] = (-self._rate - change).ravel()
         hi[nx + nu:nx + 2 * nu] = (self._rate - change).ravel()
@@ -260,7 +268,7 @@ class LinearMpc:
             bool(np.all(np.isfinite(res.x)))
         if ok:
             du = res.x[3 * self._n:].reshape(self._n, 2)
-            u = np.clip(u_nom + du, self._u_lo, self._u_hi)
+            u = np.minimum(np.maximum(u_nom + du, self._u_lo), self._u_hi)
             self._plan = u
             self._y = res.y.copy()
         else:

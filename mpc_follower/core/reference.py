@@ -42,6 +42,10 @@ _ANGULAR_MARGIN = 0.8
 _ACCEL_MARGIN = 0.8
 # Arc length behind the last progress searched for the nearest point (m).
 _SEARCH_BACK = 0.25
+# Coordinates beyond this (m) are refused: far past any map, and squares would overflow.
+MAX_COORDINATE = 1e9
+# At most this many resampled points (the resolution coarsens for longer paths).
+_MAX_POINTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,8 @@ def validate_path(path: ArrayLike) -> FloatArray:
         raise ValueError(f'path: must have shape (M, 2) or (M, 3), got {arr.shape}')
     if not np.all(np.isfinite(arr)):
         raise ValueError('path: contains non-finite values')
+    if np.any(np.abs(arr[:, :2]) > MAX_COORDINATE):
+        raise ValueError(f'path: coordinates beyond {MAX_COORDINATE:g} m')
     if arr.shape[0] < 2:
         raise ValueError(f'path: needs at least two distinct points, got {arr.shape[0]} point(s)')
     step = np.hypot(*np.diff(arr[:, :2], axis=0).T)
@@ -97,8 +103,12 @@ class PathReference:
         cusp_s = s_orig[1:-1][seg_dir[1:] != seg_dir[:-1]]
 
         length = float(s_orig[-1])
-        n_grid = int(np.floor(length / cfg.path_resolution)) + 1
-        grid = np.concatenate((np.arange(n_grid) * cfg.path_resolution, cusp_s, [length]))
+        if not np.isfinite(length):
+            raise ValueError('path: coordinates too large (its length overflows)')
+        # Resample at path_resolution, coarser only for a path over 1e6 resolutions long.
+        resolution = max(cfg.path_resolution, length / _MAX_POINTS)
+        n_grid = int(np.floor(length / resolution)) + 1
+        grid = np.concatenate((np.arange(n_grid) * resolution, cusp_s, [length]))
         s = np.unique(grid)
         s = s[np.concatenate(([True], np.diff(s) > 1e-9))]
         s[-1] = length
@@ -115,7 +125,7 @@ class PathReference:
         heading[-1] = seg_heading[-1]
         heading[1:-1] = 0.5 * (seg_heading[1:] + seg_heading[:-1])
 
-        window = max(4.0 * cfg.path_resolution, 0.1)
+        window = max(4.0 * resolution, 0.1)
         curvature = (np.interp(s + 0.5 * window, s, heading)
                      - np.interp(s - 0.5 * window, s, heading)) / window
         # The window is clipped at the path's ends: rescale there by the real span.
@@ -153,7 +163,9 @@ class PathReference:
         self.time = np.concatenate(([0.0], np.cumsum(np.diff(s) / v_floor)))
         self._seg = gseg
         self._seg_len_sq = np.maximum(np.einsum('ij,ij->i', gseg, gseg), 1e-18)
-        self._uniform = cfg.path_resolution
+        self._table = np.column_stack([pts, heading, v, curvature])
+        self._dtable = np.diff(self._table, axis=0)
+        self._ds = np.diff(s)
 
     @property
     def end_point(self) -> FloatArray:
@@ -208,17 +220,18 @@ class PathReference:
         """
         t0 = np.interp(s0, self.s, self.time)
         s_k = np.interp(t0 + dt * np.arange(horizon + 1), self.time, self.s)
-        x = np.interp(s_k, self.s, self.points[:, 0])
-        y = np.interp(s_k, self.s, self.points[:, 1])
-        h = np.interp(s_k, self.s, self.heading)
+        # One lookup for every quantity: segment index and fraction along it.
+        idx = np.clip(np.searchsorted(self.s, s_k, side='right') - 1, 0, len(self._seg) - 1)
+        frac = ((s_k - self.s[idx]) / self._ds[idx])[:, None]
+        row = self._table[idx] + frac * self._dtable[idx]       # x, y, heading, speed, k
+        h = row[:, 2]
         h += (yaw + wrap_angle(h[0] - yaw)) - h[0]
-        idx = np.clip(np.searchsorted(self.s, s_k[:-1], side='right') - 1, 0, len(self._seg) - 1)
-        direction = self.segment_direction[idx]
-        speed = np.interp(s_k[:-1], self.s, self.speed)
+        speed = row[:-1, 3]
         speed[s_k[:-1] >= self.length] = 0.0
-        k = np.interp(s_k[:-1], self.s, self.curvature)
-        u_ref = np.column_stack([direction * speed, k * speed])
-        return ReferenceWindow(s=s_k, x_ref=np.column_stack([x, y, h]), u_ref=u_ref)
+        u_ref = np.column_stack([self.segment_direction[idx[:-1]] * speed,
+                                 row[:-1, 4] * speed])
+        x_ref = row[:, :3]
+        return ReferenceWindow(s=s_k, x_ref=x_ref, u_ref=u_ref)
 
 
 def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
