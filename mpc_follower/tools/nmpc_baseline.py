@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Nonlinear MPC baseline: CasADi + IPOPT, multiple shooting, RK4 unicycle.
+"""
+Nonlinear MPC baseline: CasADi + IPOPT, multiple shooting, RK4 unicycle.
 
 ``CasadiNmpc`` has the interface of ``LinearMpc`` (``solve(MpcProblem) -> MpcSolution`` and
 ``reset()``), so ``PathFollower(cfg, solver=CasadiNmpc(cfg))`` runs the same reference window,
@@ -91,7 +92,8 @@ class CasadiNmpc:
 
     def __init__(self, cfg: MpcConfig, max_iter: int = 100, tol: float = 1e-6,
                  warm_start_duals: bool = True) -> None:
-        """Build the NLP and the IPOPT solver for ``cfg`` (once; ``solve`` only sets values).
+        """
+        Build the NLP and the IPOPT solver for ``cfg`` (once; ``solve`` only sets values).
 
         ``max_iter`` and ``tol`` are IPOPT's; the acceptable level is ``100 * tol``.
         ``warm_start_duals`` also warm-starts the multipliers (IPOPT's warm_start_init_point).
@@ -192,7 +194,7 @@ class CasadiNmpc:
 
     @property
     def config(self) -> MpcConfig:
-        """The configuration this solver was built for."""
+        """Return the configuration this solver was built for."""
         return self._cfg
 
     def reset(self) -> None:
