@@ -182,7 +182,7 @@ class NodeProcess:
     def __init__(self, executable: str, domain_id: int, args: Sequence[str] = (),
                  params: Mapping[str, Any] | None = None, ros_args: Sequence[str] = (),
                  log_dir: str | None = None, env: Mapping[str, str] | None = None,
-                 name: str | None = None) -> None:
+                 name: str | None = None, cwd: str | None = None) -> None:
         self.executable = find_executable(executable)
         self.name = name or os.path.basename(executable)
         self.domain_id = domain_id
@@ -193,6 +193,7 @@ class NodeProcess:
         if ros:
             cmd += ['--ros-args', *ros]
         self.cmd = cmd
+        self.cwd = cwd
         if log_dir is None:
             log_dir = tempfile.mkdtemp(prefix='mpc_follower_node_')
         os.makedirs(log_dir, exist_ok=True)
@@ -209,7 +210,7 @@ class NodeProcess:
         self._log_file = open(self.log_path, 'wb')
         self.process = subprocess.Popen(
             self.cmd, stdin=subprocess.DEVNULL, stdout=self._log_file,
-            stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+            stderr=subprocess.STDOUT, env=self.env, cwd=self.cwd, start_new_session=True)
         return self
 
     @property
@@ -309,10 +310,11 @@ class NodeProcess:
 
 def start_node(executable: str, domain_id: int, args: Sequence[str] = (),
                params: Mapping[str, Any] | None = None, ros_args: Sequence[str] = (),
-               log_dir: str | None = None, env: Mapping[str, str] | None = None) -> NodeProcess:
+               log_dir: str | None = None, env: Mapping[str, str] | None = None,
+               cwd: str | None = None) -> NodeProcess:
     """Start console script ``executable`` as a node on ``domain_id``; return the process."""
     return NodeProcess(executable, domain_id, args=args, params=params, ros_args=ros_args,
-                       log_dir=log_dir, env=env).start()
+                       log_dir=log_dir, env=env, cwd=cwd).start()
 
 
 class NodeProcesses:
@@ -325,10 +327,10 @@ class NodeProcesses:
 
     def start(self, executable: str, args: Sequence[str] = (),
               params: Mapping[str, Any] | None = None, ros_args: Sequence[str] = (),
-              env: Mapping[str, str] | None = None) -> NodeProcess:
+              env: Mapping[str, str] | None = None, cwd: str | None = None) -> NodeProcess:
         """Start ``executable`` on this test's domain and remember it for teardown."""
         proc = NodeProcess(executable, self.domain_id, args=args, params=params,
-                           ros_args=ros_args, log_dir=self.log_dir, env=env)
+                           ros_args=ros_args, log_dir=self.log_dir, env=env, cwd=cwd)
         self.processes.append(proc)
         return proc.start()
 
