@@ -29,6 +29,7 @@ import signal
 import time
 from typing import Any
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
@@ -318,3 +319,44 @@ def test_message_definition_parses_like_rosbag2(type_name: str) -> None:
     assert store.hash_rihs01(type_name) == get_typestore(Stores.ROS2_JAZZY).hash_rihs01(
         type_name)
     assert bagio.type_description_hash(type_name) == store.hash_rihs01(type_name)
+
+
+def test_sim_time_stamps_log_times_on_the_clock(domain_id: int, node_processes: Any,
+                                                tmp_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
+
+    bag = tmp_path / 'sim'
+    clock_ns = 5_000_000_000_000  # simulated t = 5000 s, far from the wall clock
+    with TestNode(domain_id, name='sim_time_probe') as probe:
+        clock_pub = probe.create_publisher(Clock, '/clock', 10)
+        pub = probe.create_publisher(DiagnosticArray, DIAG, 10)
+        recorder = node_processes.start(
+            'recorder', params={'topics': [DIAG], 'output_dir': str(tmp_path),
+                                'bag_name': bag.name, 'use_sim_time': True})
+        assert probe.wait_for_subscribers(clock_pub, timeout=WAIT), recorder.describe()
+        assert probe.wait_for_subscribers(pub, timeout=WAIT), recorder.describe()
+
+        def tick(ticks: int, then: Any = None) -> None:
+            nonlocal clock_ns
+            for k in range(ticks):
+                clock_ns += 10_000_000
+                clock_pub.publish(Clock(clock=Time(sec=clock_ns // 10**9,
+                                                   nanosec=clock_ns % 10**9)))
+                if then is not None:
+                    then(k)
+                probe.spin_once(0.01)
+
+        tick(30)  # the recorder's clock runs before the first message
+        first = clock_ns
+        tick(20, lambda k: pub.publish(diag_msg(k)))
+        last = clock_ns
+        assert probe.wait_for(lambda: metadata_counts(bag) == {DIAG: 20}, timeout=WAIT), \
+            recorder.output()
+        assert recorder.stop() == 0, recorder.describe()
+    with open(bag / 'sim_0.mcap', 'rb') as stream:
+        messages = list(make_reader(stream).iter_messages())
+    assert len(messages) == 20
+    assert all(first - 200_000_000 <= m.log_time <= last for _, _, m in messages), \
+        [m.log_time for _, _, m in messages]
+    info = bagio.read_metadata(bag)
+    assert first - 200_000_000 <= info['starting_time']['nanoseconds_since_epoch'] <= last

@@ -25,7 +25,8 @@ repairs such a bag. SIGINT and SIGTERM finish the file and metadata.yaml, and ex
 Parameters: ``topics`` (names relative to the node namespace unless absolute),
 ``output_dir`` (folder of the bag, default ``bags``), ``bag_name`` (default a timestamp
 ``rosbag2_YYYY_MM_DD-HH_MM_SS``), ``flush_period`` (s), ``chunk_size`` (bytes),
-``discovery_period`` (s).
+``discovery_period`` (s). With ``use_sim_time`` the log times are on the simulated clock
+(as rosbag2's ``--use-sim-time``); the publish times stay the publishers' source stamps.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import time
 from typing import Any
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
@@ -111,6 +113,7 @@ class Recorder(Node):
             raise ValueError(f'discovery_period: must be in (0, 10] s, got {discovery_period}')
         if '/' in bag_name or bag_name in ('.', '..'):
             raise ValueError(f'bag_name: must be a plain folder name, got {bag_name!r}')
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._wanted = sorted({self.resolve_topic_name(t) for t in topics})
         self._recording: dict[str, Any] = {}
         self._unrecordable: set[str] = set()
@@ -119,8 +122,11 @@ class Recorder(Node):
             f'recording {", ".join(self._wanted)} to {self.writer.bag_dir} '
             f'(flush every {flush_period} s, chunks <= {chunk_size} B)')
         self._discover()
-        self.create_timer(discovery_period, self._discover)
-        self.create_timer(flush_period, self._flush)
+        # Wall-clock timers: with use_sim_time the flushes must not stop when the simulated
+        # clock pauses (or has not started), nor speed up with it.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(discovery_period, self._discover, clock=steady)
+        self.create_timer(flush_period, self._flush, clock=steady)
 
     @property
     def recorded_topics(self) -> list[str]:
@@ -167,6 +173,10 @@ class Recorder(Node):
         if self.writer.closed:
             return
         log_time = info.get('received_timestamp') or time.time_ns()
+        if self._sim_time:
+            # As rosbag2 does with use_sim_time: log times on the node's (simulated) clock;
+            # until the first /clock message the clock reads 0 and the receive time is kept.
+            log_time = self.get_clock().now().nanoseconds or log_time
         publish_time = info.get('source_timestamp') or log_time
         self.writer.write(topic, data, log_time, publish_time)
 
