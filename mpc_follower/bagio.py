@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Write, read and recover rosbag2 bags in MCAP storage, without rclpy.
+"""
+Write, read and recover rosbag2 bags in MCAP storage, without rclpy.
 
 A bag is a directory ``<bag>/`` holding ``metadata.yaml`` (rosbag2 metadata version 9, as
 Jazzy's ``ros2 bag record -s mcap`` writes it) and ``<bag>_0.mcap`` (profile ``ros2``,
@@ -91,7 +92,8 @@ class RecoveryError(RuntimeError):
 
 
 def find_share_directory(package: str) -> Path:
-    """Return ``share/<package>`` of an installed ROS package.
+    """
+    Return ``share/<package>`` of an installed ROS package.
 
     Uses the ament index (``AMENT_PREFIX_PATH``) when it is set, and otherwise the prefix of
     this Python environment, where the ros-jazzy wheels install their ``share/`` folders.
@@ -112,7 +114,8 @@ def find_share_directory(package: str) -> Path:
 
 
 def split_type_name(type_name: str) -> tuple[str, str, str]:
-    """Split ``pkg/msg/Type`` or ``pkg/Type`` into ``(pkg, 'msg', Type)``.
+    """
+    Split ``pkg/msg/Type`` or ``pkg/Type`` into ``(pkg, 'msg', Type)``.
 
     Raises ValueError for anything else.
     """
@@ -132,7 +135,8 @@ def _interface_file(type_name: str, suffix: str) -> Path:
 
 
 def msg_dependencies(text: str, package: str) -> list[str]:
-    """Return the nested message types a ``.msg`` text uses, as sorted ``pkg/Type`` names.
+    """
+    Return the nested message types a ``.msg`` text uses, as sorted ``pkg/Type`` names.
 
     Primitive types are skipped, a type without package is in ``package`` (except a bare
     ``Header``, which is ``std_msgs/Header``), and comment lines are ignored.
@@ -153,7 +157,8 @@ def msg_dependencies(text: str, package: str) -> list[str]:
 
 
 def message_definition(type_name: str) -> str:
-    """Return the full ``ros2msg`` definition text of a message type, as rosbag2 stores it.
+    """
+    Return the full ``ros2msg`` definition text of a message type, as rosbag2 stores it.
 
     The type's own ``.msg`` text, then for each nested type (depth first, each once) a
     newline, a line of 80 ``=``, a line ``MSG: pkg/Type`` and that type's ``.msg`` text.
@@ -206,7 +211,8 @@ def qos_dict(*, history: str, depth: int, reliability: str, durability: str,
              liveliness: str = 'automatic',
              liveliness_lease_duration_ns: int = INFINITE_DURATION_NS,
              avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
-    """Return one offered QoS profile as rosbag2 (metadata version 9) serializes it.
+    """
+    Return one offered QoS profile as rosbag2 (metadata version 9) serializes it.
 
     Policy names are the lower-case rmw names ('keep_last', 'reliable', 'best_effort',
     'transient_local', 'volatile', 'automatic', 'unknown', ...).
@@ -359,7 +365,8 @@ def read_metadata(bag_dir: Path) -> dict[str, Any] | None:
 
 
 class BagWriter:
-    """Write a rosbag2 MCAP bag directory from serialized messages.
+    """
+    Write a rosbag2 MCAP bag directory from serialized messages.
 
     The bag directory must not exist yet. ``metadata.yaml`` is written at once (no topics,
     zero counts) and again on every ``flush``, so that a bag whose writer is killed still
@@ -406,7 +413,8 @@ class BagWriter:
     def add_topic(self, name: str, type_name: str,
                   offered_qos_profiles: Sequence[Mapping[str, Any]] = (),
                   type_hash: str | None = None, definition: str | None = None) -> None:
-        """Add a topic (a channel, and its type's schema unless already there).
+        """
+        Add a topic (a channel, and its type's schema unless already there).
 
         ``definition`` and ``type_hash`` default to what the installed interface packages
         give (``message_definition``, ``type_description_hash``). Raises
@@ -544,7 +552,8 @@ def _parse_record(opcode: int, body: bytes, result: ScanResult, offset: int) -> 
 
 
 def scan_mcap(path: Path) -> ScanResult:
-    """Read every complete record of a possibly truncated MCAP file.
+    """
+    Read every complete record of a possibly truncated MCAP file.
 
     Reads record by record up to the footer, or up to the first record that the file cuts
     short. The records of each chunk whose CRC checks are kept; a chunk that does not check
@@ -709,7 +718,8 @@ def bag_storage_files(bag_dir: Path) -> list[Path]:
 
 
 def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> list[RecoveryResult]:
-    """Make a bag whose recorder died readable again; return what each file held.
+    """
+    Make a bag whose recorder died readable again; return what each file held.
 
     Each MCAP file without a footer is rewritten as a complete file of all its complete
     records (the original is kept beside it as ``<name>.mcap.truncated``); a complete file

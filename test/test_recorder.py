@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""What the recorder's bags hold, read back by rosbags and the mcap / mcap_ros2 readers.
+"""
+What the recorder's bags hold, read back by rosbags and the mcap / mcap_ros2 readers.
 
 A probe node publishes (in this process, on its own Context and ROS domain) a transient-local
 Path before the recorder starts, then Odometry at 50 Hz, best-effort Twist and

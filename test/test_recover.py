@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Recovery of bags whose recorder was killed, checked with readers we did not write.
+"""
+Recovery of bags whose recorder was killed, checked with readers we did not write.
 
 The live test SIGKILLs a recorder that records 50 Hz Odometry and runs the ``recover``
 console script on the bag; the offline tests cut a finished bag at many byte offsets and

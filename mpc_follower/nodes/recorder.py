@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Record topics to a rosbag2 MCAP bag, as ``ros2 bag record -s mcap`` would.
+"""
+Record topics to a rosbag2 MCAP bag, as ``ros2 bag record -s mcap`` would.
 
 Messages are taken raw (serialized CDR) and written unchanged. Each topic's type is learnt
 from the ROS graph, polled on a timer, so topics that appear late are recorded too; the
@@ -73,7 +74,8 @@ def offered_qos(profile: QoSProfile) -> dict[str, Any]:
 
 
 def subscription_qos(publishers: list[QoSProfile]) -> QoSProfile:
-    """Return a subscription QoS that matches every given publisher QoS.
+    """
+    Return a subscription QoS that matches every given publisher QoS.
 
     Best-effort if any publisher is best-effort (else reliable); transient-local if every
     publisher is transient-local (so their latched messages reach a late recorder), else

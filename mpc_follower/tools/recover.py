@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Repair a rosbag2 MCAP bag whose recorder was killed: ``recover BAG_DIR``.
+"""
+Repair a rosbag2 MCAP bag whose recorder was killed: ``recover BAG_DIR``.
 
 Every complete record of each MCAP file without a footer is written to a new, valid file
 (the original is kept as ``<name>.mcap.truncated``), and ``metadata.yaml`` is rewritten with
