@@ -39,9 +39,10 @@ Formulation (same cost and constraints as the contract):
   two-sided rows, equivalent to |v| + |w| wheel_separation / 2 <= max_wheel_speed).
 
 IPOPT (exact Hessian, MUMPS) is warm-started from the previous solution shifted by one step
-(primal variables and multipliers) with a small initial barrier parameter; after a reset or a
-failed solve it starts from the reference, and a warm-started solve that fails is retried once
-from the reference within the same tick (the time of both counts).
+(primal variables and multipliers) with a small initial barrier parameter and IPOPT's adaptive
+barrier update; after a reset or a failed solve it starts from the reference, and a
+warm-started solve that fails is retried once from the reference within the same tick (the
+time of both counts).
 
 casadi is a test-only dependency: it is imported when a ``CasadiNmpc`` is built, so that this
 module (and the package) imports without it.
@@ -183,8 +184,11 @@ class CasadiNmpc:
         self._solver = ca.nlpsol('nmpc', 'ipopt', {'x': z, 'p': p, 'f': cost, 'g': g},
                                  {'ipopt': ipopt, 'print_time': False})
         if warm_start_duals:
+            # Started next to the solution: a small barrier parameter, and the adaptive
+            # barrier update (about 1 iteration per tick instead of 3 on the scenarios).
             warm = dict(ipopt, warm_start_init_point='yes', mu_init=1e-4,
-                        warm_start_bound_push=1e-6, warm_start_mult_bound_push=1e-6)
+                        mu_strategy='adaptive', warm_start_bound_push=1e-6,
+                        warm_start_mult_bound_push=1e-6)
             self._solver_warm = ca.nlpsol(
                 'nmpc_warm', 'ipopt', {'x': z, 'p': p, 'f': cost, 'g': g},
                 {'ipopt': warm, 'print_time': False})
