@@ -278,7 +278,8 @@ def poses_to_array(poses: Sequence[PoseStamped]) -> FloatArray:
 
 
 def diagnostic_value_text(value: Any) -> str:
-    """Return ``value`` as the text of a diagnostics KeyValue (floats with 6 significant digits).
+    """
+    Return ``value`` as the text of a diagnostics KeyValue (floats with 6 significant digits).
 
     Booleans become 'true' / 'false', enums their value, None an empty string.
     """
@@ -293,7 +294,8 @@ def diagnostic_value_text(value: Any) -> str:
 
 def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, Any],
                      stamp: Any = None, hardware_id: str = '') -> DiagnosticArray:
-    """Return a DiagnosticArray holding one DiagnosticStatus.
+    """
+    Return a DiagnosticArray holding one DiagnosticStatus.
 
     ``level`` is 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE); ``values`` become the key/value
     pairs in their order, formatted with ``diagnostic_value_text``.
