@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Closed loop over DDS: ``controller`` + ``sim`` + ``path_publisher``, three processes.
+"""
+Closed loop over DDS: ``controller`` + ``sim`` + ``path_publisher``, three processes.
 
 Each scenario (``core.scenarios``: the seed's sine and the figure-eight) runs on simulated
 time: the sim publishes ``/clock`` at ``REAL_TIME_FACTOR`` times real time and every node

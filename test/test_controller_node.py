@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The controller node as its own process, observed from outside on ``cmd_vel``.
+"""
+The controller node as its own process, observed from outside on ``cmd_vel``.
 
 An in-process probe node plays the robot (``ProbeSim``: the exact unicycle driven by
 ``cmd_vel``, publishing ``odom``) and the path source. Every safety behaviour is checked on
@@ -64,7 +65,8 @@ RELIABLE_ODOM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 
 class ProbeSim:
-    """An in-process unicycle: integrates the latest ``cmd_vel`` exactly, publishes ``odom``.
+    """
+    An in-process unicycle: integrates the latest ``cmd_vel`` exactly, publishes ``odom``.
 
     ``mode``: 'ok' publishes the pose, 'silent' publishes nothing (odometry stops), 'nan'
     publishes a NaN pose. It runs on a timer of the probe node, so it steps whenever the test
@@ -379,7 +381,8 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
 
 
 def test_sigint_publishes_zero_last_and_exits_0_volatile_path(domain_id, node_processes):
-    """SIGINT while driving: a zero command reaches cmd_vel last, exit code 0.
+    """
+    SIGINT while driving: a zero command reaches cmd_vel last, exit code 0.
 
     Also: path_durability 'volatile' follows a volatile path publisher, and a reliable odom
     publisher matches the best-effort odom subscription.
@@ -406,7 +409,8 @@ def test_sigint_publishes_zero_last_and_exits_0_volatile_path(domain_id, node_pr
 
 
 def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
-    """Publish TwistStamped (stamp, frame), follow a latched path; exit 0 on SIGTERM.
+    """
+    Publish TwistStamped (stamp, frame), follow a latched path; exit 0 on SIGTERM.
 
     A volatile path publisher next to the transient-local subscription is reported.
     """

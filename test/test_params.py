@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The controller's parameters: the params file, descriptors, and run-time updates.
+"""
+The controller's parameters: the params file, descriptors, and run-time updates.
 
 The node runs as its own process; parameters are read and set through its parameter
 services (rcl_interfaces/srv/GetParameters, DescribeParameters, SetParameters,
@@ -122,7 +123,8 @@ def test_params_file_has_every_parameter_with_a_comment():
 
 
 def test_params_file_loads_and_descriptors(domain_id, node_processes, tmp_path):
-    """The node takes every value from the file, also under a remapped name (``/**``).
+    """
+    The node takes every value from the file, also under a remapped name (``/**``).
 
     A second file with values differing from the defaults shows that they are really read.
     Descriptors: types, descriptions with units, ranges where min and max are fixed.

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The ``mpc_follower`` controller node: odometry + path in, velocity commands out.
+"""
+The ``mpc_follower`` controller node: odometry + path in, velocity commands out.
 
 A thin rclpy adapter around ``mpc_follower.core.PathFollower`` (all the math) and
 ``mpc_follower.conversions`` (all the message handling).
