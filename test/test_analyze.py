@@ -56,8 +56,13 @@ def stamp(t: float) -> Time:
 
 
 def wall_ns(sim_t: float) -> int:
-    """Receive time of a message published at simulated time sim_t (a fixed 1 ms delay)."""
-    return WALL0 + int(round((sim_t - SIM0) / RTF * 1e9)) + 1_000_000
+    """Wall-clock time at which a message of simulated time sim_t was sent."""
+    return WALL0 + int(round((sim_t - SIM0) / RTF * 1e9))
+
+
+def sim_clock_ns(sim_t: float) -> int:
+    """Return the simulated time a node on /clock (50 Hz) sees shortly after sim_t."""
+    return int(math.floor(round(sim_t / 0.02, 6)) * 20_000_000)
 
 
 def odom(t: float, x: float, y: float, yaw: float) -> Odometry:
@@ -99,20 +104,21 @@ def diagnostics(t: float, solve_time: float, status: str) -> DiagnosticArray:
     return msg
 
 
-def scenario_messages() -> list[tuple[str, int, object]]:
-    """Messages of a known run, in receive order: (topic, receive time ns, message).
+def scenario_messages() -> list[tuple[str, float, object]]:
+    """Messages of a known run, in order: (topic, simulated send time s, message).
 
     The path is y = 0 for x in [0, 10]; the robot drives x = 0.5 t at y = OFFSET, so the
     cross-track error is OFFSET throughout. Commands come at 20 Hz with intervals
     alternating 45 / 55 ms (std 5 ms); command 100 has v = 0.6 > 0.5 (one violation) and
-    command 150 has w = -1.2 (one more). Diagnostics at 10 Hz carry solve times 1..200 ms.
+    command 150 has w = -1.2 (one more). Diagnostics at 10 Hz carry solve times 1..200 ms,
+    the last two with status goal_reached.
     """
     out = []
-    out.append(('/path', wall_ns(SIM0) - 5_000_000, path(np.column_stack(
+    out.append(('/path', SIM0 - 0.005, path(np.column_stack(
         [np.linspace(0.0, 10.0, 101), np.zeros(101)]))))
     for k in range(int(DURATION * 50) + 1):           # odometry at 50 Hz
         t = SIM0 + k / 50.0
-        out.append(('/odom', wall_ns(t), odom(t, 0.5 * (t - SIM0), OFFSET, 0.0)))
+        out.append(('/odom', t, odom(t, 0.5 * (t - SIM0), OFFSET, 0.0)))
     t = SIM0
     for k in range(400):                              # 20 s of commands
         v, w = 0.5, 0.0
@@ -120,25 +126,29 @@ def scenario_messages() -> list[tuple[str, int, object]]:
             v = 0.6
         if k == 150:
             w = -1.2
-        out.append(('/cmd_vel', wall_ns(t), twist(v, w)))
+        out.append(('/cmd_vel', t, twist(v, w)))
         t += 0.045 if k % 2 == 0 else 0.055
     for k in range(200):                              # diagnostics at 10 Hz
         t = SIM0 + 0.1 * k
         status = 'goal_reached' if k >= 198 else 'ok'
-        out.append(('/diagnostics', wall_ns(t), diagnostics(t, 1e-3 * (k + 1), status)))
-    out.append(('/mpc_follower/predicted_path', wall_ns(SIM0 + 1.0),
+        out.append(('/diagnostics', t, diagnostics(t, 1e-3 * (k + 1), status)))
+    out.append(('/mpc_follower/predicted_path', SIM0 + 1.0,
                 path(np.array([[0.0, 0.0], [1.0, 0.0]]))))
     out.sort(key=lambda item: item[1])
     return out
 
 
 def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
-    """Write a bag with the project's BagWriter; return the bag directory."""
+    """Write a bag with the project's BagWriter; return the bag directory.
+
+    Times as our recorder with use_sim_time writes them: the log time is the coarse
+    simulated clock, the publish time the sender's wall clock.
+    """
     writer = bagio.BagWriter(bag, chunk_size=16 * 1024)
     for name, type_name in TYPES.items():
         writer.add_topic(name, type_name)
-    for i, (topic, t_ns, msg) in enumerate(messages):
-        writer.write(topic, serialize_message(msg), t_ns, t_ns)
+    for i, (topic, t, msg) in enumerate(messages):
+        writer.write(topic, serialize_message(msg), sim_clock_ns(t), wall_ns(t))
         if flush_every and i % flush_every == 0:
             writer.flush()
     writer.close()
@@ -146,15 +156,18 @@ def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
 
 
 def write_rosbags(bag: Path, messages: list) -> Path:
-    """Write the same bag with rosbags' rosbag2 MCAP writer (a writer we did not write)."""
+    """Write the same bag with rosbags' rosbag2 MCAP writer (a writer we did not write).
+
+    It has one time per message: the wall clock.
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {name: writer.add_connection(name, t, typestore=store)
                  for name, t in TYPES.items()}
-        for topic, t_ns, msg in messages:
-            writer.write(conns[topic], t_ns, serialize_message(msg))
+        for topic, t, msg in messages:
+            writer.write(conns[topic], wall_ns(t), serialize_message(msg))
     return bag
 
 
@@ -185,9 +198,10 @@ def check_known_metrics(m: dict) -> None:
     assert cmd['interval_std'] == pytest.approx(0.005, abs=2e-5)
     assert cmd['interval_p99'] == pytest.approx(0.055, abs=2e-5)
     solve = m['controller']['solve_time']
-    assert solve['count'] == 200
-    assert solve['p50'] == pytest.approx(np.percentile(np.arange(1, 201) * 1e-3, 50.0))
-    assert solve['p99'] == pytest.approx(np.percentile(np.arange(1, 201) * 1e-3, 99.0))
+    # The last two ticks say goal_reached: no solve, not counted.
+    assert solve['count'] == 198
+    assert solve['p50'] == pytest.approx(np.percentile(np.arange(1, 199) * 1e-3, 50.0))
+    assert solve['p99'] == pytest.approx(np.percentile(np.arange(1, 199) * 1e-3, 99.0))
     assert m['controller']['goal_reached']
     assert m['controller']['time_to_goal'] == pytest.approx(19.8, abs=1e-6)
     assert m['topics'] == {'odom': '/odom', 'path': '/path', 'cmd': '/cmd_vel',

@@ -25,9 +25,11 @@ Topics are found by type unless given: ``nav_msgs/msg/Odometry`` (odometry),
 ``diagnostic_msgs/msg/DiagnosticArray`` (the controller's diagnostics).
 
 Time: odometry and diagnostics use their header stamps (simulated time in a sim-time run);
-messages without a stamp (a Twist) are put on that clock by interpolating the bag's
-receive time between odometry samples. Each odometry sample is compared with the last path
-received before it (samples before the first path, or after an empty one, are left out).
+messages without a stamp (a Twist) are put on that clock by interpolating their send time
+between odometry samples' (the MCAP publish time, i.e. the middleware's source timestamp,
+when the bag has it, else the log time). Each odometry sample is compared with the last path
+received (log time) before it; samples before the first path, or after an empty one, are
+left out.
 
 Metrics (``metrics.json`` in ``--output``, default the bag's folder, and a table on stdout):
 cross-track error RMS / max (overall and after convergence), heading error RMS, time to
@@ -64,6 +66,8 @@ PATH_TYPE = 'nav_msgs/msg/Path'
 CMD_TYPES = ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped')
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
+# Diagnostics statuses of ticks without a solve (the controller's Status values).
+IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'invalid_pose', 'goal_reached'})
 # A command counts as beyond a bound when it exceeds it by more than this (float noise).
 BOUND_TOLERANCE = 1e-6
 PLOT_FILES = ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png')
@@ -78,10 +82,14 @@ class BagError(RuntimeError):
 
 @dataclass
 class RawBag:
-    """Undecoded messages of a bag: topic -> type, and topic -> [(log_time ns, data)]."""
+    """Undecoded messages of a bag.
+
+    ``topics``: topic -> type; ``messages``: topic -> [(log_time, publish_time, data)] with
+    times in ns, sorted by log time.
+    """
 
     topics: dict[str, str] = field(default_factory=dict)
-    messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)
+    messages: dict[str, list[tuple[int, int, bytes]]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
 
@@ -116,7 +124,7 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
                     if keep is not None and channel.topic not in keep:
                         continue
                     raw.messages.setdefault(channel.topic, []).append(
-                        (message.log_time, message.data))
+                        (message.log_time, message.publish_time, message.data))
                     count += 1
             except Exception as exc:  # noqa: B902 - any decode error of a cut file ends it
                 raw.truncated = True
@@ -125,7 +133,7 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
                     f'{path.name} is truncated or damaged ({what}); read {count} messages '
                     'up to there')
     for items in raw.messages.values():
-        items.sort(key=lambda item: item[0])
+        items.sort(key=lambda item: item[:2])
     return raw
 
 
@@ -139,11 +147,24 @@ def message_class(type_name: str) -> Any:
     return get_message(type_name)
 
 
-def decode(type_name: str, items: Sequence[tuple[int, bytes]]) -> list[tuple[int, Any]]:
-    """Deserialize CDR messages of one type: [(log_time, message)]."""
+def decode(type_name: str,
+           items: Sequence[tuple[int, int, bytes]]) -> list[tuple[int, int, Any]]:
+    """Deserialize CDR messages of one type: [(log_time, publish_time, message)]."""
     from rclpy.serialization import deserialize_message
     cls = message_class(type_name)
-    return [(t, deserialize_message(data, cls)) for t, data in items]
+    return [(log, pub, deserialize_message(data, cls)) for log, pub, data in items]
+
+
+def timing_ns(items: Sequence[tuple]) -> NDArray[np.int64]:
+    """Return when messages were sent: their publish times if all have one, else log times.
+
+    The publish time (the middleware's source timestamp) does not carry the recorder's own
+    delays, and with ``use_sim_time`` a recorder's log time is the (coarse) simulated clock.
+    """
+    pub = np.array([item[1] for item in items], dtype=np.int64)
+    if pub.size and np.all(pub > 0):
+        return pub
+    return np.array([item[0] for item in items], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- topics
@@ -221,13 +242,6 @@ def _stamp_seconds(msg: Any) -> float:
     return time_msg_to_seconds(msg.header.stamp)
 
 
-def _clock_map(log_ns: NDArray[np.int64], stamps: FloatArray) -> Optional[tuple]:
-    """Return (log seconds, stamps) usable to map receive times to the stamp clock."""
-    if stamps.size < 2 or np.any(stamps <= 0.0) or np.any(np.diff(stamps) < 0.0):
-        return None
-    return log_ns * 1e-9, stamps
-
-
 def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[str] = None,
              cmd_topic: Optional[str] = None,
              diagnostics_topic: Optional[str] = None) -> BagData:
@@ -248,61 +262,58 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
             raise BagError(f'no {role} messages in {bag} (topics: '
                            f'{", ".join(f"{n} [{t}]" for n, t in sorted(raw.topics.items()))})')
 
-    def decoded(role: str) -> list[tuple[int, Any]]:
+    def decoded(role: str) -> list[tuple[int, int, Any]]:
         name = roles[role]
         if name is None:
             return []
         return decode(raw.topics[name], raw.messages.get(name, []))
 
     odom = decoded('odom')
-    odom_log = np.array([t for t, _ in odom], dtype=np.int64)
-    poses = np.array([odometry_to_pose(m) for _, m in odom], dtype=float).reshape(-1, 3)
-    stamps = np.array([_stamp_seconds(m) for _, m in odom], dtype=float)
-    clock = _clock_map(odom_log, stamps)
-    if clock is None:
-        warnings.append('odometry stamps are zero or go backwards: using receive times')
-        odom_t = odom_log * 1e-9
-        time_base = 'receive time'
+    odom_sent = timing_ns(odom) * 1e-9
+    poses = np.array([odometry_to_pose(m) for _, _, m in odom], dtype=float).reshape(-1, 3)
+    stamps = np.array([_stamp_seconds(m) for _, _, m in odom], dtype=float)
+    use_stamps = stamps.size >= 2 and np.all(stamps > 0.0) and np.all(np.diff(stamps) >= 0.0)
+    if use_stamps:
+        odom_t, time_base = stamps, 'header stamps'
+        # Send time -> stamp clock: interpolated within odometry's span, a straight-line
+        # fit beyond it.
+        slope, offset = np.polyfit(odom_sent, stamps, 1)
     else:
-        odom_t = stamps
-        time_base = 'header stamps'
+        warnings.append('odometry stamps are zero or go backwards: using the bag times')
+        odom_t, time_base = odom_sent, 'bag times'
 
-    def to_clock(log_ns: Sequence[int]) -> FloatArray:
-        sec = np.asarray(log_ns, dtype=np.int64) * 1e-9
-        if clock is None:
-            return sec
-        log_s, st = clock
-        # Linear map (least squares) outside odometry's span, interpolation inside it.
-        inside = np.interp(sec, log_s, st)
-        slope, offset = np.polyfit(log_s, st, 1) if log_s.size >= 2 else (1.0, 0.0)
-        outside = (sec < log_s[0]) | (sec > log_s[-1])
-        return np.where(outside, slope * sec + offset, inside)
+    def to_clock(items: Sequence[tuple]) -> FloatArray:
+        sent = timing_ns(items) * 1e-9
+        if not use_stamps:
+            return sent
+        outside = (sent < odom_sent[0]) | (sent > odom_sent[-1])
+        return np.where(outside, slope * sent + offset, np.interp(sent, odom_sent, stamps))
 
-    paths = []
-    for t, m in decoded('path'):
-        points, _ = path_to_array(m)
-        paths.append((t, points))
+    paths = [(log, path_to_array(m)[0]) for log, _, m in decoded('path')]
     cmds = decoded('cmd')
-    cmd = np.array([twist_to_cmd(m) for _, m in cmds], dtype=float).reshape(-1, 2)
-    cmd_stamps = [_stamp_seconds(m) if hasattr(m, 'header') else 0.0 for _, m in cmds]
-    if cmds and all(s > 0.0 for s in cmd_stamps) and np.all(np.diff(cmd_stamps) >= 0.0):
-        cmd_t = np.array(cmd_stamps, dtype=float)
+    cmd = np.array([twist_to_cmd(m) for _, _, m in cmds], dtype=float).reshape(-1, 2)
+    cmd_stamps = np.array([_stamp_seconds(m) if hasattr(m, 'header') else 0.0
+                           for _, _, m in cmds], dtype=float)
+    if use_stamps and cmd_stamps.size and np.all(cmd_stamps > 0.0):
+        cmd_t = cmd_stamps
     else:
-        cmd_t = to_clock([t for t, _ in cmds])
-    diag_t_list: list[float] = []
-    diag_values: list[dict[str, str]] = []
-    for t, m in decoded('diagnostics'):
-        for status in m.status:
+        cmd_t = to_clock(cmds)
+    diag_items, diag_stamps, diag_values = [], [], []
+    for item in decoded('diagnostics'):
+        for status in item[2].status:
             values = diagnostic_status_values(status)
             if 'solve_time' in values or 'status' in values:
-                stamp = _stamp_seconds(m)
-                diag_t_list.append(stamp if clock is not None and stamp > 0.0
-                                   else float(to_clock([t])[0]))
+                diag_items.append(item)
+                diag_stamps.append(_stamp_seconds(item[2]))
                 diag_values.append(values)
-    return BagData(bag=Path(bag), topics=roles, odom_t=odom_t, odom_log_ns=odom_log,
-                   poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd,
-                   diag_t=np.array(diag_t_list, dtype=float), diag_values=diag_values,
-                   time_base=time_base, truncated=raw.truncated, warnings=tuple(warnings))
+    diag_t = np.array(diag_stamps, dtype=float)
+    if not (use_stamps and np.all(diag_t > 0.0)):
+        diag_t = to_clock(diag_items) if diag_items else diag_t
+    return BagData(bag=Path(bag), topics=roles, odom_t=odom_t,
+                   odom_log_ns=np.array([log for log, _, _ in odom], dtype=np.int64),
+                   poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd, diag_t=diag_t,
+                   diag_values=diag_values, time_base=time_base, truncated=raw.truncated,
+                   warnings=tuple(warnings))
 
 
 # --------------------------------------------------------------------------- metrics
@@ -424,11 +435,21 @@ def bound_violations(cmd: FloatArray, bounds: Mapping[str, Any]) -> dict[str, An
             'fraction': float(any_bad.mean()) if any_bad.size else 0.0}
 
 
+def solve_times(diag_values: Sequence[Mapping[str, str]]) -> FloatArray:
+    """Return the diagnostics' finite ``solve_time`` values (s) of ticks that solved.
+
+    Ticks whose ``status`` says the controller did not solve (``IDLE_STATUSES``: no path, no
+    odometry, a bad pose, the goal reached) are left out.
+    """
+    solve = np.array([_float(v.get('solve_time')) for v in diag_values
+                      if v.get('status') not in IDLE_STATUSES], dtype=float)
+    return solve[np.isfinite(solve)]
+
+
 def controller_stats(diag_t: FloatArray, diag_values: Sequence[Mapping[str, str]],
                      t0: float) -> dict[str, Any]:
     """Return solve-time percentiles (s), status counts and the controller's own goal time."""
-    solve = np.array([_float(v.get('solve_time')) for v in diag_values], dtype=float)
-    solve = solve[np.isfinite(solve)]
+    solve = solve_times(diag_values)
     statuses: dict[str, int] = {}
     goal_time = None
     for t, values in zip(diag_t, diag_values):
@@ -643,10 +664,13 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
         ax1.text(0.5, 0.5, 'no commands in the bag', transform=ax1.transAxes, ha='center')
     ax1.set_ylabel('v [m/s]')
     ax2.set_ylabel('w [rad/s]')
-    ax2.set_xlabel(f'time [s] ({data.time_base})')
+    ax2.set_xlabel(f'time [s] ({data.time_base}, from the first sample with a path)')
+    ax2.set_xlim(-0.02 * t[-1] - 0.5, 1.02 * t[-1] + 0.5)   # the tracked span (sharex)
     rate = document['commands']['rate_hz']
-    ax1.set_title(f'{name}: velocity commands'
-                  + (f' ({rate:.1f} Hz, bounds from {bounds["source"]})' if rate else ''))
+    known = (f'bounds from {bounds["source"]}' if bounds['source'] != 'unknown'
+             else 'bounds unknown: see --max-linear-vel')
+    ax1.set_title(f'{name}: velocity commands ('
+                  + (f'{rate:.1f} Hz, ' if rate else '') + f'{known})')
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.4)
         ax.legend(loc='upper right', fontsize=8)
@@ -654,12 +678,12 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     written.append(_save(fig, out / PLOT_FILES[2]))
 
     # 4. solve-time histogram.
-    solve = np.array([_float(v.get('solve_time')) for v in data.diag_values], dtype=float)
-    solve = solve[np.isfinite(solve)] * 1e3
+    solve = solve_times(data.diag_values) * 1e3
     fig, ax = plt.subplots(figsize=(8, 4.5))
     if solve.size:
-        ax.hist(solve, bins=50, color=ROBOT_COLOUR, edgecolor='white', lw=0.5,
-                label=f'{solve.size} ticks')
+        ax.hist(solve, bins=60, range=(0.0, float(solve.max()) * 1.02), color=ROBOT_COLOUR,
+                edgecolor='white', lw=0.5, label=f'{solve.size} ticks')
+        ax.set_yscale('log')        # the tail of rare slow ticks stays visible
         for q, style in ((50.0, '-'), (99.0, '--')):
             value = float(np.percentile(solve, q))
             ax.axvline(value, color='k', ls=style, lw=1.0, label=f'p{q:g} = {value:.2f} ms')
@@ -668,9 +692,9 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
         ax.text(0.5, 0.5, 'no solve_time in the diagnostics', transform=ax.transAxes,
                 ha='center')
     ax.set_xlabel('solve time per controller tick [ms]')
-    ax.set_ylabel('ticks')
+    ax.set_ylabel('controller ticks (sampled by the diagnostics)')
+    ax.grid(True, which='major', alpha=0.4)
     ax.set_title(f'{name}: histogram of MPC solve times (from /diagnostics)')
-    ax.grid(True, alpha=0.4)
     fig.tight_layout()
     written.append(_save(fig, out / PLOT_FILES[3]))
     return tuple(written)
