@@ -256,21 +256,24 @@ class PathPublisherNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
     rclpy.init(args=args)
-    node = None
-    code = 0
     try:
         node = PathPublisherNode()
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
+        rclpy.try_shutdown()
+        return 1
+    try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
-        code = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while a callback was publishing: a normal stop.
     finally:
-        if node is not None:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
 
 
 if __name__ == '__main__':

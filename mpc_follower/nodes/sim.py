@@ -229,23 +229,25 @@ class UnicycleSimNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the simulated robot until SIGINT or SIGTERM (exit code 0; bad parameters 1)."""
     rclpy.init(args=args)
-    node = None
-    code = 0
     try:
         node = UnicycleSimNode()
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
+        rclpy.try_shutdown()
+        return 1
+    try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
-        logger = node.get_logger() if node is not None else rclpy.logging.get_logger(
-            'unicycle_sim')
-        logger.error(f'invalid parameter: {exc}')
-        code = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while a callback was publishing
+        # ('publisher's context is invalid'): that is a normal stop.
     finally:
-        if node is not None:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
 
 
 if __name__ == '__main__':
