@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``analyze`` on synthesized bags whose trajectory, command timing and bounds are known.
+"""
+``analyze`` on synthesized bags whose trajectory, command timing and bounds are known.
 
 The bags are written two ways: with the project's ``bagio.BagWriter`` (what the recorder
 uses) and with the rosbags library's own rosbag2 MCAP writer (a bag that is not ours), both
@@ -105,7 +106,8 @@ def diagnostics(t: float, solve_time: float, status: str) -> DiagnosticArray:
 
 
 def scenario_messages() -> list[tuple[str, float, object]]:
-    """Messages of a known run, in order: (topic, simulated send time s, message).
+    """
+    Messages of a known run, in order: (topic, simulated send time s, message).
 
     The path is y = 0 for x in [0, 10]; the robot drives x = 0.5 t at y = OFFSET, so the
     cross-track error is OFFSET throughout. Commands come at 20 Hz with intervals
@@ -139,7 +141,8 @@ def scenario_messages() -> list[tuple[str, float, object]]:
 
 
 def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
-    """Write a bag with the project's BagWriter; return the bag directory.
+    """
+    Write a bag with the project's BagWriter; return the bag directory.
 
     Times as our recorder with use_sim_time writes them: the log time is the coarse
     simulated clock, the publish time the sender's wall clock.
@@ -156,7 +159,8 @@ def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
 
 
 def write_rosbags(bag: Path, messages: list) -> Path:
-    """Write the same bag with rosbags' rosbag2 MCAP writer (a writer we did not write).
+    """
+    Write the same bag with rosbags' rosbag2 MCAP writer (a writer we did not write).
 
     It has one time per message: the wall clock.
     """

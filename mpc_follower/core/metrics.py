@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tracking metrics of a driven trajectory against a path polyline (pure numpy).
+"""
+Tracking metrics of a driven trajectory against a path polyline (pure numpy).
 
 Conventions: a cross-track error is the distance from a point to the nearest point of the
 path polyline (the minimum over *all* segments, so self-crossing paths are handled), signed
@@ -42,7 +43,8 @@ _WORK_ELEMENTS = 1 << 21
 
 @dataclass(frozen=True)
 class PathProjection:
-    """Projections of points onto a path polyline.
+    """
+    Projections of points onto a path polyline.
 
     ``distance`` (K,) signed distance (+ left of the path), ``segment`` (K,) index of the
     segment holding the nearest point, ``fraction`` (K,) position on it in [0, 1],
@@ -211,7 +213,8 @@ def _nearest_global(q: FloatArray, pth: _Path) -> tuple[IntArray, FloatArray]:
 
 def _nearest_tracked(q: FloatArray, pth: _Path, seg_g: IntArray, frac_g: FloatArray,
                      window: float, relock: float) -> tuple[IntArray, FloatArray]:
-    """Nearest segment searched near the previous sample's progress (monotone tracking).
+    """
+    Nearest segment searched near the previous sample's progress (monotone tracking).
 
     The first sample locks on the lowest-progress segment within ``relock`` of its nearest
     distance (a closed path's start, not its end). Later samples search arc lengths within
@@ -269,7 +272,8 @@ def _projection(q: FloatArray, pth: _Path, seg: IntArray, frac: FloatArray) -> P
 
 def project_onto_path(points: ArrayLike, path: ArrayLike, track_progress: bool = False,
                       window: float = 1.0, relock: float = 0.5) -> PathProjection:
-    """Project points (K, 2+) onto a path polyline (M, 2) or (M, 3) [x, y, yaw].
+    """
+    Project points (K, 2+) onto a path polyline (M, 2) or (M, 3) [x, y, yaw].
 
     Without ``track_progress`` each point goes to its nearest point over all segments (ties
     to the lowest arc length). With it, consecutive points are taken as a trajectory and
@@ -287,7 +291,8 @@ def project_onto_path(points: ArrayLike, path: ArrayLike, track_progress: bool =
 
 
 def cross_track_errors(points: ArrayLike, path: ArrayLike, signed: bool = False) -> FloatArray:
-    """Return the distance (K,) of each point (K, 2+) to the path polyline (M, 2+).
+    """
+    Return the distance (K,) of each point (K, 2+) to the path polyline (M, 2+).
 
     The minimum over all segments, so correct on self-crossing paths. ``signed`` gives it
     the sign of the side: positive left of the path's direction of travel.
@@ -311,7 +316,8 @@ def rms(values: ArrayLike) -> float:
 
 def convergence_time(t: ArrayLike, errors: ArrayLike, threshold: float,
                      hold: float = 0.0) -> Optional[float]:
-    """Return the first time t_c after which |error| stays below ``threshold``.
+    """
+    Return the first time t_c after which |error| stays below ``threshold``.
 
     "Stays" means for every sample in [t_c, t_c + hold], and that window must lie within the
     data (the last sample is at or after t_c + hold). Returns the time t_c itself (in the
@@ -336,7 +342,8 @@ def convergence_time(t: ArrayLike, errors: ArrayLike, threshold: float,
 
 def tracking_errors(poses: ArrayLike, path: ArrayLike, window: float = 1.0,
                     relock: float = 0.5) -> TrackingErrors:
-    """Return per-sample errors of a trajectory of poses (K, 3) [x, y, yaw] against a path.
+    """
+    Return per-sample errors of a trajectory of poses (K, 3) [x, y, yaw] against a path.
 
     The cross-track error is the signed minimum distance over all segments; the heading
     error and progress come from the progress-tracking projection (see
@@ -401,7 +408,8 @@ def metrics_from_errors(t: ArrayLike, poses: ArrayLike, errors: TrackingErrors,
 def tracking_metrics(t: ArrayLike, poses: ArrayLike, path: ArrayLike,
                      convergence_threshold: float = 0.05, convergence_hold: float = 2.0,
                      goal_tolerance: float = 0.1) -> TrackingMetrics:
-    """Compute the tracking metrics of poses (K, 3) at times t (K,) (s) against a path.
+    """
+    Compute the tracking metrics of poses (K, 3) at times t (K,) (s) against a path.
 
     Cross-track RMS/max (m) overall and after convergence, heading error RMS (rad), the
     time to converge (the cross-track error stays below ``convergence_threshold`` for

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``analyze BAG``: tracking metrics and plots of a rosbag2 MCAP bag with odometry and a path.
+"""
+``analyze BAG``: tracking metrics and plots of a rosbag2 MCAP bag with odometry and a path.
 
 BAG is a bag directory (``metadata.yaml`` + ``*.mcap``) or a single ``.mcap`` file, ours or
 not. Messages are read with the ``mcap`` stream reader (so a bag whose recorder was killed,
@@ -82,7 +83,8 @@ class BagError(RuntimeError):
 
 @dataclass
 class RawBag:
-    """Undecoded messages of a bag.
+    """
+    Undecoded messages of a bag.
 
     ``topics``: topic -> type; ``messages``: topic -> [(log_time, publish_time, data)] with
     times in ns, sorted by log time.
@@ -107,7 +109,8 @@ def storage_files(bag: Path) -> list[Path]:
 
 
 def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
-    """Read every message (of the ``wanted`` topics, or all) of a bag, in file order.
+    """
+    Read every message (of the ``wanted`` topics, or all) of a bag, in file order.
 
     A file that ends without its footer (a killed recorder) or breaks off inside a record is
     read up to there: ``truncated`` is set and ``warnings`` says where it stopped.
@@ -156,7 +159,8 @@ def decode(type_name: str,
 
 
 def timing_ns(items: Sequence[tuple]) -> NDArray[np.int64]:
-    """Return when messages were sent: their publish times if all have one, else log times.
+    """
+    Return when messages were sent: their publish times if all have one, else log times.
 
     The publish time (the middleware's source timestamp) does not carry the recorder's own
     delays, and with ``use_sim_time`` a recorder's log time is the (coarse) simulated clock.
@@ -245,7 +249,8 @@ def _stamp_seconds(msg: Any) -> float:
 def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[str] = None,
              cmd_topic: Optional[str] = None,
              diagnostics_topic: Optional[str] = None) -> BagData:
-    """Read and decode a bag's odometry, paths, commands and diagnostics.
+    """
+    Read and decode a bag's odometry, paths, commands and diagnostics.
 
     Raises BagError when the bag has no odometry or no path.
     """
@@ -436,7 +441,8 @@ def bound_violations(cmd: FloatArray, bounds: Mapping[str, Any]) -> dict[str, An
 
 
 def solve_times(diag_values: Sequence[Mapping[str, str]]) -> FloatArray:
-    """Return the diagnostics' finite ``solve_time`` values (s) of ticks that solved.
+    """
+    Return the diagnostics' finite ``solve_time`` values (s) of ticks that solved.
 
     Ticks whose ``status`` says the controller did not solve (``IDLE_STATUSES``: no path, no
     odometry, a bad pose, the goal reached) are left out.
@@ -512,7 +518,8 @@ def analyze_bag(bag: Path, output: Optional[Path] = None, plots: bool = True,
                 bounds: Mapping[str, Optional[float]] | None = None,
                 convergence_threshold: float = 0.05, convergence_hold: float = 2.0,
                 goal_tolerance: float = 0.1) -> Analysis:
-    """Analyze a bag: write its metrics and plots, and return them.
+    """
+    Analyze a bag: write its metrics and plots, and return them.
 
     The metrics go to ``json_path`` (default ``<output>/metrics.json``) and, with ``plots``,
     the PNG figures into ``output`` (default: the bag's folder).
