@@ -3,9 +3,10 @@
 #   controller --ros-args --params-file config/mpc_follower.yaml
 #
 # ROS 2 parameter-file format. `/**` matches the node under any name or namespace, so the file
-# still applies when the node is remapped (`-r __node:=...`) or namespaced; nodes that do not
-# declare these parameters ignore them. To scope it to one node, replace `/**` with that node's
-# full name (e.g. `/mpc_follower`).
+# still applies when the node is remapped (`-r __node:=...`) or namespaced. Give it to the
+# controller only: other nodes that declare parameters of the same names (the sim has
+# odom_frame_id and max_* ones) would take these values too. To scope it to one node instead,
+# replace `/**` with that node's full name (e.g. `/mpc_follower`).
 #
 # Every MpcConfig field (mpc_follower/core/config.py) is a parameter of the same name; values
 # are validated together by MpcConfig at start-up (an invalid file stops the node with the

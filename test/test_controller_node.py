@@ -198,6 +198,11 @@ def wait_matched(probe: TestNode, proc: NodeProcess, publishers: Sequence[Any] =
             f'no publisher for a subscription\n{proc.describe()}'
 
 
+def wait_output(probe: TestNode, proc: NodeProcess, text: str, timeout: float = 5.0) -> bool:
+    """Spin the probe (its sim keeps running) until ``text`` is in the process's output."""
+    return probe.wait_for(lambda: text in proc.output(), timeout)
+
+
 def report(name: str, value: float | None, unit: str = 's') -> None:
     """Print a measured figure (shown with ``pytest -s``)."""
     text = 'never' if value is None else f'{value:.3f} {unit}'
@@ -244,14 +249,26 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         assert probe.wait_for(lambda: diag.last is not None and
                               'waiting for odometry' in diagnostics_of(diag.last)[1], WAIT)
 
-        # Odometry but no path yet: still zero.
+        t0 = time.monotonic()
+        probe.spin_for(1.0)
+        diag_rate = command_rate(diag, t0)
+        report('diagnostics rate', diag_rate, 'Hz')
+        assert 8.0 < diag_rate < 11.0
+
+        # A path in 'map' before any odometry: refused once odometry (in 'odom') arrives.
+        line = straight_line(length=40.0, points=400)
+        path_pub.publish(path_msg(line, frame_id='map'))
+        probe.spin_for(0.3)
+        foreign = "path frame_id 'map' is not the odometry frame 'odom'"
+        assert foreign not in proc.output()
         sim.set_mode('ok')
+        assert wait_output(probe, proc, foreign, 5.0), proc.output()
+        # Odometry but no (valid) path: still zero.
         t0 = time.monotonic()
         assert probe.wait_for(lambda: len([t for t in cmds.times if t > t0 + 0.3]) >= 5, WAIT)
         assert all(is_zero(m) for m in cmds.messages)
 
         # A path: the robot drives.
-        line = straight_line(length=40.0, points=400)
         t_path = time.monotonic()
         path_pub.publish(path_msg(line))
         start_delay = wait_reaction(probe, cmds, t_path, is_moving, WAIT)
@@ -338,7 +355,7 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
             assert bad_stop is not None and bad_stop < 2 * TICK + SLACK
             assert wait_steady(probe, cmds, is_zero, count=10)
             reason = follower_refusal(bad)
-            assert proc.wait_for_output(f'path refused, stopping: {reason}', 5.0), reason
+            assert wait_output(probe, proc, f'path refused, stopping: {reason}', 5.0), reason
             level, message, _ = diagnostics_of(diag.last)
             assert level == 2 and 'path refused' in message, message
             path_pub.publish(path_msg(line))
@@ -351,7 +368,7 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         frame_stop = wait_reaction(probe, cmds, t_event, is_zero, WAIT)
         report("path in 'map' (odometry in 'odom') -> zero", frame_stop)
         assert frame_stop is not None and frame_stop < 2 * TICK + SLACK
-        assert proc.wait_for_output("path frame_id 'map' is not the odometry frame 'odom'", 5.0)
+        assert probe.wait_for(lambda: proc.output().count(foreign) == 2, 5.0), proc.output()
         assert wait_steady(probe, cmds, is_zero, count=10)
 
         # A path with an empty frame_id is taken to be in odometry's frame (warning).
@@ -360,7 +377,7 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         resume = wait_reaction(probe, cmds, t_event, is_moving, WAIT)
         report("path with frame_id '' -> forward command", resume)
         assert resume is not None and resume < 2 * TICK + SLACK
-        assert proc.wait_for_output('empty frame_id', 5.0)
+        assert wait_output(probe, proc, 'empty frame_id', 5.0)
 
         # Goal reached: zero velocity, logged once.
         assert wait_steady(probe, cmds, is_moving)
@@ -374,6 +391,25 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         assert np.hypot(*(sim.pose[:2] - short[-1])) < 0.1, (sim.pose, short[-1])
         assert proc.output().count('goal reached') == 1, proc.output()
         assert diagnostics_of(diag.last)[2]['status'] == 'goal_reached'
+
+        # Garbage in: the node keeps running and never commands a non-finite number.
+        for pose in ((math.inf, 0.0, 0.0), (0.0, -math.inf, 0.0), (1e308, 1e308, 0.0),
+                     (0.0, 0.0, math.nan)):
+            sim.odom_pub.publish(conversions.pose_twist_to_odometry(pose, (math.nan, 0.0)))
+        zero_quaternion = conversions.pose_twist_to_odometry((0.0, 0.0, 0.0), (0.0, 0.0))
+        zero_quaternion.pose.pose.orientation.w = 0.0
+        sim.odom_pub.publish(zero_quaternion)
+        garbage = [np.array([[1.0, 2.0]]), np.array([[0.0, 0.0], [math.inf, 1.0]]),
+                   1e12 * line, np.vstack([line[:10]] * 3)]
+        for points in garbage:
+            path_pub.publish(path_msg(points))
+            probe.spin_for(0.1)
+        nan_yaw = path_msg(line)
+        nan_yaw.poses[3].pose.orientation.w = math.nan
+        path_pub.publish(nan_yaw)
+        probe.spin_for(0.5)
+        path_pub.publish(path_msg(line_ahead(sim.pose, 5.0)))
+        assert wait_steady(probe, cmds, is_moving), proc.output()
 
         assert_all_finite(cmds)
         assert proc.running(), proc.describe()
@@ -432,7 +468,7 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         stamps = [Time.from_msg(m.header.stamp).nanoseconds for m in sim.cmds.messages[-10:]]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
         assert volatile_pub.get_subscription_count() == 0
-        assert proc.wait_for_output('incompatible QoS', 5.0), proc.output()
+        assert wait_output(probe, proc, 'incompatible QoS', 5.0), proc.output()
 
         t_signal = time.monotonic()
         proc.send_signal(signal.SIGTERM)

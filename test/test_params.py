@@ -36,8 +36,9 @@ from rcl_interfaces.srv import (DescribeParameters, GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
-from test_controller_node import (command_rate, controller_params, LATCHED, path_msg,
-                                  ProbeSim, report, WAIT, wait_matched, wait_steady)
+from test_controller_node import (command_rate, controller_params, is_zero, LATCHED,
+                                  line_ahead, path_msg, ProbeSim, report, WAIT, wait_matched,
+                                  wait_steady)
 import yaml
 
 from mpc_follower.core import MpcConfig
@@ -245,5 +246,20 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         report('command rate after controller_frequency 20 -> 10 Hz', rate, 'Hz')
         assert abs(rate - 10.0) < 1.5
         assert cruising(0.4)
+
+        # odom_frame_id set at run time: odometry and the path in 'odom' are now foreign.
+        result, = set_parameters(probe, node, {'odom_frame_id': 'base_odom'})
+        assert result.successful, result.reason
+        assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=5.0), proc.output()
+        assert probe.wait_for(lambda: "ignoring odometry in frame 'odom'" in proc.output() and
+                              "path frame_id 'odom' is not the odometry frame 'base_odom'"
+                              in proc.output(), 5.0), proc.output()
+        # Back to odometry's own frame: the refused path stays forgotten until a new one.
+        result, = set_parameters(probe, node, {'odom_frame_id': ''})
+        assert result.successful, result.reason
+        probe.spin_for(1.0)
+        assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=5.0)
+        path_pub.publish(path_msg(line_ahead(sim.pose, 20.0)))
+        assert cruising(0.4), proc.output()
         assert np.all(np.isfinite([m.linear.x for m in sim.cmds.messages]))
         assert proc.running(), proc.describe()

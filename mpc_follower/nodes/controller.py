@@ -87,7 +87,7 @@ from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 
 NODE_NAME = 'mpc_follower'
-DIAGNOSTICS_PERIOD = 0.1  # s (at most 10 Hz)
+DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
 REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
 STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 PATH_DURABILITIES = ('transient_local', 'volatile')
@@ -217,7 +217,7 @@ class ControllerNode(Node):
         self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
         self._goal_logged = False
         self._predictions_cleared = True
-        self._last_diagnostics: Time | None = None
+        self._ticks = 0
         self._last_command: tuple[float, float] = (0.0, 0.0)
 
         stamped = self._settings.enable_stamped_cmd_vel
@@ -407,8 +407,15 @@ class ControllerNode(Node):
         else:
             if not self._odom_fresh and odom_age is not None:
                 self.get_logger().info('odometry is fresh: controlling')
-            cmd = self._follower.compute(self._odom.pose)
-            level, message = self._report(cmd)
+            try:
+                cmd = self._follower.compute(self._odom.pose)
+            except Exception as exc:  # a bug must stop the robot, not end the node
+                self.get_logger().error(
+                    f'controller error, publishing zero: {type(exc).__name__}: {exc}',
+                    throttle_duration_sec=1.0)
+                level, message = ERROR, f'controller error: {type(exc).__name__}: {exc}'
+            else:
+                level, message = self._report(cmd)
         self._odom_fresh = fresh
 
         v, w = (cmd.v, cmd.w) if cmd is not None and not Status.is_stop(cmd.status) \
@@ -502,10 +509,11 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self, level: int, message: str, cmd: Command | None,
                              odom_age: float | None, now: Time) -> None:
-        last = self._last_diagnostics
-        if last is not None and 0.0 <= (now - last).nanoseconds * 1e-9 < DIAGNOSTICS_PERIOD:
+        # Every k-th tick (a tick count, not clock differences, so timer jitter cannot skip).
+        every = max(1, round(self._cfg.controller_frequency * DIAGNOSTICS_PERIOD))
+        self._ticks += 1
+        if self._ticks % every != 1 % every:
             return
-        self._last_diagnostics = now
         nan = math.nan
         values = {
             'status': cmd.status.value if cmd is not None else 'no_odometry',
