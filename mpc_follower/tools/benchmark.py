@@ -77,6 +77,7 @@ class TimingRow:
     ticks: int
     p50_ms: float
     p99_ms: float
+    p99_steady_ms: float     # p99 without the first second of each lap (start from rest)
     max_ms: float
     mean_ms: float
     solver_p50_ms: float     # MpcSolution.solve_time: the solver call only
@@ -189,19 +190,25 @@ def time_config(solver_name: str, make_solver: Callable[[MpcConfig], Any], cfg: 
     max_ticks = int(3.0 * length / (cfg.desired_linear_vel * cfg.dt)) + 200
     drive(follower, start, cfg.dt, WARMUP_TICKS)
     record: list[tuple[int, Command]] = []
+    steady: list[int] = []
     completed = 1.0
     timed.times.clear()
+    skip = int(round(1.0 / cfg.dt))
     for _ in range(repeats):
         follower.reset()
         gc.collect()
+        first = len(record)
         progress = drive(follower, start, cfg.dt, max_ticks, record)
         completed = min(completed, progress / length)
+        steady.extend(r[0] for r in record[first + skip:])
     ms = np.array([r[0] for r in record], dtype=float) / 1e6
+    steady_ms = np.array(steady or [0], dtype=float) / 1e6
     solver_ms = np.array(timed.times or [0.0]) * 1e3
     iterations = np.array([r[1].iterations for r in record])
     return TimingRow(solver=solver_name, horizon=cfg.horizon, points=len(path),
                      ticks=len(ms), p50_ms=float(np.percentile(ms, 50)),
-                     p99_ms=float(np.percentile(ms, 99)), max_ms=float(ms.max()),
+                     p99_ms=float(np.percentile(ms, 99)),
+                     p99_steady_ms=float(np.percentile(steady_ms, 99)), max_ms=float(ms.max()),
                      mean_ms=float(ms.mean()), solver_p50_ms=float(np.median(solver_ms)),
                      solver_p99_ms=float(np.percentile(solver_ms, 99)),
                      command_p50_ms=float(np.median([r[1].solve_time for r in record])) * 1e3,
@@ -292,11 +299,12 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
 def timing_table(rows: Sequence[TimingRow]) -> str:
     """Format the timing rows as a markdown table."""
     lines = ['| solver | N | path points | ticks | p50 ms | p99 ms | max ms | mean ms | '
-             'solver p50 / p99 ms | iterations p50 / max | not ok | lap done |',
-             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+             'p99 after 1 s | solver p50 / p99 ms | iterations p50 / max | not ok | lap done |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     for r in rows:
         lines.append(f'| {r.solver} | {r.horizon} | {r.points:,} | {r.ticks} | '
                      f'{r.p50_ms:.3f} | {r.p99_ms:.3f} | {r.max_ms:.3f} | {r.mean_ms:.3f} | '
+                     f'{r.p99_steady_ms:.3f} | '
                      f'{r.solver_p50_ms:.3f} / {r.solver_p99_ms:.3f} | '
                      f'{r.iterations_p50:g} / {r.iterations_max} | {r.not_ok} | '
                      f'{100.0 * r.completed:.0f}% |')
@@ -351,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument('--quick', action='store_true',
                         help='one lap per configuration and NMPC N <= 50 (about 30 s)')
-    parser.add_argument('--repeats', type=int, default=4,
+    parser.add_argument('--repeats', type=int, default=6,
                         help='timed laps per configuration (--quick: 1)')
     parser.add_argument('--horizons', type=int, nargs='+', default=list(HORIZONS),
                         help='horizons N of the linear MPC')
@@ -403,8 +411,9 @@ def main(args: Sequence[str] | None = None) -> int:
           f'of the figure-eight ({length:.2f} m, {scenario.config.desired_linear_vel:g} m/s, '
           f'dt {scenario.config.dt:g} s), path resampled to the given number of points '
           '(path_resolution = spacing). "solver" is the solver call alone '
-          '(MpcSolution.solve_time); "not ok": ticks with status fallback or worse; '
-          f'load average at start {load_average()}.\n', flush=True)
+          '(MpcSolution.solve_time); "p99 after 1 s" leaves out the first second of each lap '
+          '(the start from rest; the checks use the full p99); "not ok": ticks with status '
+          f'fallback or worse. Load average at start {load_average()}.\n', flush=True)
 
     rows: list[TimingRow] = []
     for m in opts.points:
