@@ -176,11 +176,13 @@ def stamp_ns(msg):
 
 
 def drive(probe, pub, msg, duration):
-    """Publish ``msg`` at 20 Hz for ``duration`` s while spinning the probe."""
+    """Publish ``msg`` at 20 Hz for ``duration`` s while spinning; return the last send time."""
     end = time.monotonic() + duration
     while time.monotonic() < end:
         pub.publish(msg)
+        sent = time.monotonic()
         probe.spin_for(0.05)
+    return sent
 
 
 def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
@@ -248,8 +250,7 @@ def test_sim_node_stops_after_cmd_timeout(domain_id, node_processes):
         odom = probe.subscribe(Odometry, 'odom')
         pub = probe.create_publisher(Twist, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
-        drive(probe, pub, cmd_to_twist(0.4, 0.0), 0.5)
-        last_sent = time.monotonic()
+        last_sent = drive(probe, pub, cmd_to_twist(0.4, 0.0), 0.5)
         assert probe.wait_for(lambda: odom.last is not None
                               and odometry_to_twist(odom.last) == (0.0, 0.0)
                               and odom.times[-1] > last_sent, 5.0), sim.describe()
