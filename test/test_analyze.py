@@ -145,13 +145,16 @@ def write_bagio(bag: Path, messages: list, flush_every: int = 0) -> Path:
     Write a bag with the project's BagWriter; return the bag directory.
 
     Times as our recorder with use_sim_time writes them: the log time is the coarse
-    simulated clock, the publish time the sender's wall clock.
+    simulated clock, the publish time the sender's wall clock. Before /clock runs (the path,
+    sent before SIM0) the log time is the wall clock: bigger than every later one, so only
+    the bag's order says that the path came first.
     """
     writer = bagio.BagWriter(bag, chunk_size=16 * 1024)
     for name, type_name in TYPES.items():
         writer.add_topic(name, type_name)
     for i, (topic, t, msg) in enumerate(messages):
-        writer.write(topic, serialize_message(msg), sim_clock_ns(t), wall_ns(t))
+        log_time = wall_ns(t) if t < SIM0 else sim_clock_ns(t)
+        writer.write(topic, serialize_message(msg), log_time, wall_ns(t))
         if flush_every and i % flush_every == 0:
             writer.flush()
     writer.close()

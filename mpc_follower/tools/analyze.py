@@ -29,7 +29,7 @@ Time: odometry and diagnostics use their header stamps (simulated time in a sim-
 messages without a stamp (a Twist) are put on that clock by interpolating their send time
 between odometry samples' (the MCAP publish time, i.e. the middleware's source timestamp,
 when the bag has it, else the log time). Each odometry sample is compared with the last path
-received (log time) before it; samples before the first path, or after an empty one, are
+received before it (in the bag's order); samples before the first path, or after an empty one, are
 left out.
 
 Metrics (``metrics.json`` in ``--output``, default the bag's folder, and a table on stdout):
@@ -51,7 +51,7 @@ import json
 import math
 from pathlib import Path
 import sys
-from typing import Any, Iterable, Mapping, Optional, Sequence
+from typing import Any, Iterable, Mapping, NamedTuple, Optional, Sequence
 
 from mcap.reader import NonSeekingReader
 import numpy as np
@@ -81,17 +81,21 @@ class BagError(RuntimeError):
 # --------------------------------------------------------------------------- reading
 
 
+class Record(NamedTuple):
+    """One message of a bag: where it is, its two times (ns) and its data."""
+
+    order: int          # index in the bag (files in turn, each in file order): receive order
+    log_time: int
+    publish_time: int
+    data: Any           # serialized CDR bytes, or the decoded message
+
+
 @dataclass
 class RawBag:
-    """
-    Undecoded messages of a bag.
-
-    ``topics``: topic -> type; ``messages``: topic -> [(log_time, publish_time, data)] with
-    times in ns, sorted by log time.
-    """
+    """Undecoded messages of a bag: ``topics`` topic -> type, ``messages`` topic -> records."""
 
     topics: dict[str, str] = field(default_factory=dict)
-    messages: dict[str, list[tuple[int, int, bytes]]] = field(default_factory=dict)
+    messages: dict[str, list[Record]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
 
@@ -112,11 +116,14 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
     """
     Read every message (of the ``wanted`` topics, or all) of a bag, in file order.
 
-    A file that ends without its footer (a killed recorder) or breaks off inside a record is
-    read up to there: ``truncated`` is set and ``warnings`` says where it stopped.
+    File order is the order a recorder received the messages in; log times are not used to
+    reorder them (a recorder's log clock may jump, e.g. when /clock starts). A file that
+    ends without its footer (a killed recorder) or breaks off inside a record is read up to
+    there: ``truncated`` is set and ``warnings`` says where it stopped.
     """
     raw = RawBag()
     keep = None if wanted is None else set(wanted)
+    order = 0
     for path in storage_files(bag):
         with open(path, 'rb') as stream:
             reader = NonSeekingReader(stream, validate_crcs=False)
@@ -126,17 +133,16 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
                     raw.topics.setdefault(channel.topic, schema.name if schema else '')
                     if keep is not None and channel.topic not in keep:
                         continue
-                    raw.messages.setdefault(channel.topic, []).append(
-                        (message.log_time, message.publish_time, message.data))
+                    raw.messages.setdefault(channel.topic, []).append(Record(
+                        order, message.log_time, message.publish_time, message.data))
                     count += 1
+                    order += 1
             except Exception as exc:  # noqa: B902 - any decode error of a cut file ends it
                 raw.truncated = True
                 what = type(exc).__name__ + (f': {exc}' if str(exc) else '')
                 raw.warnings.append(
                     f'{path.name} is truncated or damaged ({what}); read {count} messages '
                     'up to there')
-    for items in raw.messages.values():
-        items.sort(key=lambda item: item[:2])
     return raw
 
 
@@ -150,25 +156,24 @@ def message_class(type_name: str) -> Any:
     return get_message(type_name)
 
 
-def decode(type_name: str,
-           items: Sequence[tuple[int, int, bytes]]) -> list[tuple[int, int, Any]]:
-    """Deserialize CDR messages of one type: [(log_time, publish_time, message)]."""
+def decode(type_name: str, records: Sequence[Record]) -> list[Record]:
+    """Deserialize CDR messages of one type (the records' data become messages)."""
     from rclpy.serialization import deserialize_message
     cls = message_class(type_name)
-    return [(log, pub, deserialize_message(data, cls)) for log, pub, data in items]
+    return [r._replace(data=deserialize_message(r.data, cls)) for r in records]
 
 
-def timing_ns(items: Sequence[tuple]) -> NDArray[np.int64]:
+def timing_ns(records: Sequence[Record]) -> NDArray[np.int64]:
     """
     Return when messages were sent: their publish times if all have one, else log times.
 
     The publish time (the middleware's source timestamp) does not carry the recorder's own
     delays, and with ``use_sim_time`` a recorder's log time is the (coarse) simulated clock.
     """
-    pub = np.array([item[1] for item in items], dtype=np.int64)
+    pub = np.array([r.publish_time for r in records], dtype=np.int64)
     if pub.size and np.all(pub > 0):
         return pub
-    return np.array([item[0] for item in items], dtype=np.int64)
+    return np.array([r.log_time for r in records], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- topics
@@ -229,9 +234,9 @@ class BagData:
     bag: Path
     topics: dict[str, Optional[str]]
     odom_t: FloatArray             # (K,)
-    odom_log_ns: NDArray[np.int64]  # (K,) receive times
+    odom_order: NDArray[np.int64]  # (K,) receive order (Record.order)
     poses: FloatArray              # (K, 3)
-    paths: list[tuple[int, FloatArray]]   # (log_time ns, (M, 2|3) points; (0, 2) if empty)
+    paths: list[tuple[int, FloatArray]]   # (receive order, (M, 2|3) points; (0, 2) if empty)
     cmd_t: FloatArray              # (C,)
     cmd: FloatArray                # (C, 2) [v, w]
     diag_t: FloatArray             # (D,)
@@ -267,7 +272,7 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
             raise BagError(f'no {role} messages in {bag} (topics: '
                            f'{", ".join(f"{n} [{t}]" for n, t in sorted(raw.topics.items()))})')
 
-    def decoded(role: str) -> list[tuple[int, int, Any]]:
+    def decoded(role: str) -> list[Record]:
         name = roles[role]
         if name is None:
             return []
@@ -275,8 +280,8 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
 
     odom = decoded('odom')
     odom_sent = timing_ns(odom) * 1e-9
-    poses = np.array([odometry_to_pose(m) for _, _, m in odom], dtype=float).reshape(-1, 3)
-    stamps = np.array([_stamp_seconds(m) for _, _, m in odom], dtype=float)
+    poses = np.array([odometry_to_pose(r.data) for r in odom], dtype=float).reshape(-1, 3)
+    stamps = np.array([_stamp_seconds(r.data) for r in odom], dtype=float)
     use_stamps = stamps.size >= 2 and np.all(stamps > 0.0) and np.all(np.diff(stamps) >= 0.0)
     if use_stamps:
         odom_t, time_base = stamps, 'header stamps'
@@ -287,35 +292,35 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
         warnings.append('odometry stamps are zero or go backwards: using the bag times')
         odom_t, time_base = odom_sent, 'bag times'
 
-    def to_clock(items: Sequence[tuple]) -> FloatArray:
-        sent = timing_ns(items) * 1e-9
+    def to_clock(records: Sequence[Record]) -> FloatArray:
+        sent = timing_ns(records) * 1e-9
         if not use_stamps:
             return sent
         outside = (sent < odom_sent[0]) | (sent > odom_sent[-1])
         return np.where(outside, slope * sent + offset, np.interp(sent, odom_sent, stamps))
 
-    paths = [(log, path_to_array(m)[0]) for log, _, m in decoded('path')]
+    paths = [(r.order, path_to_array(r.data)[0]) for r in decoded('path')]
     cmds = decoded('cmd')
-    cmd = np.array([twist_to_cmd(m) for _, _, m in cmds], dtype=float).reshape(-1, 2)
-    cmd_stamps = np.array([_stamp_seconds(m) if hasattr(m, 'header') else 0.0
-                           for _, _, m in cmds], dtype=float)
+    cmd = np.array([twist_to_cmd(r.data) for r in cmds], dtype=float).reshape(-1, 2)
+    cmd_stamps = np.array([_stamp_seconds(r.data) if hasattr(r.data, 'header') else 0.0
+                           for r in cmds], dtype=float)
     if use_stamps and cmd_stamps.size and np.all(cmd_stamps > 0.0):
         cmd_t = cmd_stamps
     else:
         cmd_t = to_clock(cmds)
     diag_items, diag_stamps, diag_values = [], [], []
-    for item in decoded('diagnostics'):
-        for status in item[2].status:
+    for record in decoded('diagnostics'):
+        for status in record.data.status:
             values = diagnostic_status_values(status)
             if 'solve_time' in values or 'status' in values:
-                diag_items.append(item)
-                diag_stamps.append(_stamp_seconds(item[2]))
+                diag_items.append(record)
+                diag_stamps.append(_stamp_seconds(record.data))
                 diag_values.append(values)
     diag_t = np.array(diag_stamps, dtype=float)
     if not (use_stamps and np.all(diag_t > 0.0)):
         diag_t = to_clock(diag_items) if diag_items else diag_t
     return BagData(bag=Path(bag), topics=roles, odom_t=odom_t,
-                   odom_log_ns=np.array([log for log, _, _ in odom], dtype=np.int64),
+                   odom_order=np.array([r.order for r in odom], dtype=np.int64),
                    poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd, diag_t=diag_t,
                    diag_values=diag_values, time_base=time_base, truncated=raw.truncated,
                    warnings=tuple(warnings))
@@ -339,8 +344,8 @@ class Tracking:
 def tracking(data: BagData, convergence_threshold: float, convergence_hold: float,
              goal_tolerance: float) -> Tracking:
     """Compare each odometry sample with the last path received before it."""
-    path_log = np.array([t for t, _ in data.paths], dtype=np.int64)
-    active = np.searchsorted(path_log, data.odom_log_ns, side='right') - 1
+    path_order = np.array([order for order, _ in data.paths], dtype=np.int64)
+    active = np.searchsorted(path_order, data.odom_order, side='right') - 1
     n = data.poses.shape[0]
     keep = np.zeros(n, dtype=bool)
     cte, heading, progress = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)

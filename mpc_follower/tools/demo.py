@@ -1,0 +1,615 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``demo``: run the whole graph (sim, path publisher, controller, recorder), then analyze.
+
+Each node is its own process (the venv's console scripts with ``--ros-args -p ...``), in
+its own process group, with its own ``ROS_DOMAIN_ID`` (``--domain-id``, else a free one in
+1..100 held with the same lock files as the tests, ``/tmp/mpc_follower_domains``) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. By default the run is on simulated time: the sim
+publishes ``/clock`` ``--real-time-factor`` times faster than the wall clock and every other
+node has ``use_sim_time:=true`` (``--real-time``: factor 1).
+
+Sequence: the recorder, the controller and the sim start; once the recorder is subscribed to
+odometry, commands and diagnostics, the path publisher starts (so the bag holds the whole
+run). A monitor node in this process prints a progress line every few seconds from the
+controller's diagnostics. The run ends when the controller reports ``goal_reached``, when
+``--timeout`` simulated seconds have passed since the path came, or on Ctrl-C (SIGINT) or
+SIGTERM. The nodes are then stopped (SIGINT to each process group in the order controller,
+sim, path publisher, recorder; SIGKILL after a grace period), and the bag is analyzed
+(``analyze.analyze_bag``: metrics.json and the plots go into the bag folder). No child
+outlives the demo: process groups are killed in a ``finally`` and at exit, and each child
+gets SIGTERM from the kernel should the demo itself die (Linux ``PR_SET_PDEATHSIG``).
+
+Output: the bag is ``OUTPUT/demo_<scenario>_<time>/`` (rosbag2, MCAP); the nodes' logs are
+in ``OUTPUT/demo_<scenario>_<time>_logs/``.
+
+Parameters: the scenario (``core.scenarios``) fixes the path, start pose and controller
+configuration. ``--params-file`` is a ROS parameters file for the controller that overrides
+the scenario's configuration: its MpcConfig values are merged into the scenario's (and
+validated before anything starts), the merged configuration is what the controller gets
+(``-p``), the analysis' bounds and the printed summary use, and the file itself is passed
+too (for the node-only parameters such as ``odom_timeout``).
+
+Exit codes: 0 goal reached; 1 error (a node failed, no bag); 2 timeout without reaching the
+goal; 130 interrupted (the bag is still closed cleanly and analyzed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import contextlib
+import ctypes
+import datetime
+import errno
+import fcntl
+import json
+import math
+import os
+from pathlib import Path
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import sysconfig
+import time
+from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
+
+import numpy as np
+import yaml
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.scenarios import make_scenario, Scenario, SCENARIO_NAMES
+from mpc_follower.tools import analyze
+
+DOMAIN_LOCK_DIR = '/tmp/mpc_follower_domains'
+CONTROLLER_NODE = 'mpc_follower'
+RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
+                   f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
+# Topics the recorder must be subscribed to before the path is published.
+START_TOPICS = ('/odom', '/cmd_vel', '/diagnostics')
+DEFAULT_REAL_TIME_FACTOR = 4.0
+PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
+STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
+STOP_TIMEOUT = 10.0          # s (wall) a node gets to exit after SIGINT
+GOAL_LINGER = 0.5            # s (wall) recorded after the goal is reached
+EXIT_OK, EXIT_ERROR, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+_PR_SET_PDEATHSIG = 1
+
+
+class DemoError(RuntimeError):
+    """The demo cannot run (bad option, a node failed or never came up)."""
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+def format_param(value: Any) -> str:
+    """Format a value for ``-p name:=value`` keeping its ROS type (floats keep a point)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(format_param(v) for v in value) + ']'
+    raise TypeError(f'unsupported parameter value {value!r}')
+
+
+def params_file_values(path: Path, node: str = CONTROLLER_NODE) -> dict[str, Any]:
+    """Return the parameters a ROS params file gives node ``node`` (``/**`` and by name)."""
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as exc:
+        raise DemoError(f'--params-file {path}: {exc}') from None
+    if not isinstance(document, Mapping):
+        raise DemoError(f'--params-file {path}: not a ROS parameters file (a mapping)')
+    values: dict[str, Any] = {}
+    for key in ('/**', '**', node, f'/{node}'):     # later (more specific) keys win
+        section = document.get(key)
+        if isinstance(section, Mapping) and isinstance(section.get('ros__parameters'),
+                                                       Mapping):
+            values.update(section['ros__parameters'])
+    return values
+
+
+def controller_config(scenario: Scenario, params_file: Optional[Path]) -> MpcConfig:
+    """Return the scenario's configuration with a params file's MpcConfig values merged in."""
+    if params_file is None:
+        return scenario.config
+    fields = {f['name'] for f in MpcConfig.describe()}
+    changes = {k: v for k, v in params_file_values(params_file).items() if k in fields}
+    try:
+        return MpcConfig.from_mapping({**scenario.config.as_dict(), **changes})
+    except (TypeError, ValueError) as exc:
+        raise DemoError(f'--params-file {params_file}: {exc}') from None
+
+
+def write_path_csv(points: np.ndarray, target: Path) -> Path:
+    """Write path points (M, 2) or (M, 3) as the path publisher's CSV (x, y[, yaw])."""
+    header = 'x,y' + (',yaw' if points.shape[1] == 3 else '')
+    np.savetxt(target, points, delimiter=',', header=header, comments='', fmt='%.17g')
+    return target
+
+
+# --------------------------------------------------------------------------- domains
+
+
+@contextlib.contextmanager
+def domain_id(requested: Optional[int] = None) -> Iterator[int]:
+    """
+    Hold a ROS_DOMAIN_ID in 1..100 (``requested``, else a free random one).
+
+    The lock is an ``fcntl.flock`` on ``DOMAIN_LOCK_DIR/<id>.lock``, the same files the tests
+    lock, so a demo and a test run never share a domain. A requested id that is taken is
+    used anyway, with a warning.
+    """
+    os.makedirs(DOMAIN_LOCK_DIR, exist_ok=True)
+    with contextlib.suppress(OSError):
+        os.chmod(DOMAIN_LOCK_DIR, 0o1777)
+    ids = [requested] if requested is not None else random.sample(range(1, 101), 100)
+    for candidate in ids:
+        fd = os.open(os.path.join(DOMAIN_LOCK_DIR, f'{candidate}.lock'),
+                     os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+            if requested is not None:
+                print(f'demo: warning: ROS_DOMAIN_ID {requested} is in use by another run',
+                      file=sys.stderr)
+                yield requested
+                return
+            continue
+        try:
+            yield candidate
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+        return
+    raise DemoError(f'no free ROS_DOMAIN_ID in 1..100 ({DOMAIN_LOCK_DIR})')
+
+
+def ros_env(domain: int, log_dir: Path) -> dict[str, str]:
+    """Return the environment of every node: ours plus the domain, DDS on localhost only."""
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
+                'RCUTILS_COLORIZED_OUTPUT': '0', 'ROS_LOG_DIR': str(log_dir / 'ros_log')})
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+# --------------------------------------------------------------------------- processes
+
+
+def find_executable(name: str) -> str:
+    """Return the path of console script ``name``: this Python's scripts dir, else PATH."""
+    for folder in (sysconfig.get_path('scripts'), os.path.dirname(sys.executable)):
+        path = os.path.join(folder, name)
+        if os.path.isfile(path) and os.access(path, os.X_OK):
+            return path
+    found = shutil.which(name)
+    if found is None:
+        raise DemoError(f'console script {name!r} not found (is mpc_follower installed?)')
+    return found
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to send SIGTERM to this (child) process when the demo dies."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+class Child:
+    """A node process in its own process group, its output in a log file."""
+
+    def __init__(self, name: str, executable: str, params: Mapping[str, Any],
+                 env: Mapping[str, str], log_dir: Path, extra_ros_args: Sequence[str] = ()):
+        self.name = name
+        ros_args: list[str] = []
+        for key, value in params.items():
+            ros_args += ['-p', f'{key}:={format_param(value)}']
+        self.cmd = [find_executable(executable), '--ros-args', *ros_args, *extra_ros_args]
+        self.log_path = log_dir / f'{name}.log'
+        self._log = open(self.log_path, 'wb')
+        self.process = subprocess.Popen(
+            self.cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
+            env=dict(env), start_new_session=True, preexec_fn=_die_with_parent)
+
+    @property
+    def pid(self) -> int:
+        """Return the process id (also its process group id)."""
+        return self.process.pid
+
+    def poll(self) -> Optional[int]:
+        """Return the exit code, or None while it runs."""
+        return self.process.poll()
+
+    def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the child's process group (if it is still there)."""
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.process.pid, sig)
+
+    def wait(self, timeout: float) -> Optional[int]:
+        """Wait up to ``timeout`` s for the exit; return the code or None."""
+        try:
+            return self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill(self) -> int:
+        """SIGKILL the process group, reap the child and close the log; return its code."""
+        self.signal_group(signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.process.wait(timeout=STOP_TIMEOUT)
+        if not self._log.closed:
+            self._log.close()
+        return self.process.returncode if self.process.returncode is not None else -9
+
+    def tail(self, lines: int = 15) -> str:
+        """Return the last lines of the child's output."""
+        try:
+            text = self.log_path.read_text(encoding='utf-8', errors='replace')
+        except OSError:
+            return ''
+        return '\n'.join(text.splitlines()[-lines:])
+
+
+def stop_children(children: Sequence[Child], timeout: float = STOP_TIMEOUT) -> dict[str, int]:
+    """
+    Stop children in order: SIGINT to each group, wait, SIGKILL; return exit codes.
+
+    A group is always SIGKILLed at the end, so nothing a child started survives either.
+    """
+    codes = {}
+    for child in children:
+        if child.poll() is None:
+            child.signal_group(signal.SIGINT)
+            child.wait(timeout)
+        codes[child.name] = child.kill()
+    return codes
+
+
+# --------------------------------------------------------------------------- monitor
+
+
+class Monitor:
+    """An in-process rclpy node (own context, no signal handlers) watching the run."""
+
+    def __init__(self, domain: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        # DDS stays on this machine (read by the middleware when the context starts).
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self._context = Context()
+        rclpy.init(context=self._context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('demo_monitor', context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        self.values: dict[str, str] = {}
+        self.sim_time: Optional[float] = None
+        self.goal_reached = False
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        from mpc_follower.conversions import diagnostic_status_values, time_msg_to_seconds
+        for status in msg.status:
+            values = diagnostic_status_values(status)
+            if 'status' in values and 'progress' in values:
+                self.values = values
+                self.sim_time = time_msg_to_seconds(msg.header.stamp)
+                self.goal_reached = self.goal_reached or values['status'] == 'goal_reached'
+
+    def spin(self, seconds: float) -> None:
+        """Process callbacks for about ``seconds`` (wall)."""
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            self._executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def subscribed(self, topic: str, node_name: str) -> bool:
+        """Return whether node ``node_name`` subscribes ``topic``."""
+        return any(info.node_name == node_name
+                   for info in self.node.get_subscriptions_info_by_topic(topic))
+
+    def close(self) -> None:
+        """Destroy the node and shut the private context down."""
+        self._executor.shutdown()
+        self.node.destroy_node()
+        with contextlib.suppress(Exception):
+            self._context.try_shutdown()
+
+
+def progress_line(values: Mapping[str, str], sim_time: Optional[float],
+                  t_path: Optional[float]) -> str:
+    """Return one progress line from the controller's diagnostic values."""
+    def num(key: str) -> float:
+        try:
+            return float(values.get(key, 'nan'))
+        except ValueError:
+            return math.nan
+
+    progress, length, cte = num('progress'), num('path_length'), num('cross_track_error')
+    since = (sim_time - t_path) if sim_time is not None and t_path is not None else None
+    parts = [f'sim time {sim_time:7.1f} s' if sim_time is not None else 'sim time -']
+    if since is not None:
+        parts.append(f'({since:6.1f} s on the path)')
+    if math.isfinite(progress) and math.isfinite(length) and length > 0.0:
+        parts.append(f'progress {progress:6.2f} / {length:.2f} m '
+                     f'({100 * progress / length:3.0f}%)')
+    if math.isfinite(cte):
+        parts.append(f'cross-track {100 * cte:6.2f} cm')
+    parts.append(f'status {values.get("status", "-")}')
+    return '  '.join(parts)
+
+
+# --------------------------------------------------------------------------- the run
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived during the run."""
+
+
+def _bag_name(scenario: str, output: Path) -> str:
+    base = f'demo_{scenario}_{datetime.datetime.now():%Y%m%d-%H%M%S}'
+    name, index = base, 1
+    while (output / name).exists() or (output / f'{name}_logs').exists():
+        name, index = f'{base}_{index}', index + 1
+    return name
+
+
+def sim_rate(cfg: MpcConfig) -> float:
+    """
+    Return a sim rate (Hz) of which the controller period is a whole number of steps.
+
+    On simulated time the controller's timer can only fire on /clock updates (one per sim
+    step): with 20 ms steps a 50 ms period would alternate 40 and 60 ms.
+    """
+    return cfg.controller_frequency * max(2, math.ceil(40.0 / cfg.controller_frequency))
+
+
+def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, sim_time: bool,
+               path_csv: Path, output: Path, bag_name: str) -> dict[str, tuple[str, dict]]:
+    """Return each node's console script and parameters, by node name."""
+    clock = {'use_sim_time': True} if sim_time else {}
+    x, y, yaw = scenario.start
+    controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
+    return {
+        'recorder': ('recorder', {**clock, 'topics': RECORDED_TOPICS,
+                                  'output_dir': str(output), 'bag_name': bag_name}),
+        'controller': ('controller', {**clock, **controller}),
+        'sim': ('sim', {'initial_x': float(x), 'initial_y': float(y),
+                        'initial_yaw': float(yaw), 'rate': sim_rate(cfg),
+                        'publish_clock': sim_time, 'real_time_factor': rtf if sim_time else 1.0,
+                        'cmd_timeout': 0.5}),
+        'path_publisher': ('path_publisher', {**clock, 'file': str(path_csv),
+                                              'frame_id': 'odom'}),
+    }
+
+
+def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time: bool = False,
+             real_time_factor: float = DEFAULT_REAL_TIME_FACTOR,
+             params_file: Optional[Path] = None, timeout: Optional[float] = None,
+             domain: Optional[int] = None, analyze_bag: bool = True,
+             stop_flag: Optional[Callable[[], bool]] = None,
+             log: Callable[[str], None] = print) -> int:
+    """Run one scenario end to end; return the exit code (see the module docstring)."""
+    scenario = make_scenario(scenario_name)
+    cfg = controller_config(scenario, params_file)
+    rtf = 1.0 if real_time else float(real_time_factor)
+    if not (math.isfinite(rtf) and rtf > 0.0):
+        raise DemoError(f'--real-time-factor: must be > 0, got {real_time_factor}')
+    sim_timeout = float(timeout) if timeout is not None else scenario.duration
+    output = Path(output).resolve()
+    output.mkdir(parents=True, exist_ok=True)
+    bag_name = _bag_name(scenario.name, output)
+    bag_dir = output / bag_name
+    log_dir = output / f'{bag_name}_logs'
+    log_dir.mkdir(parents=True)
+    path_csv = write_path_csv(scenario.path, log_dir / 'path.csv')
+    stop = stop_flag or (lambda: False)
+    children: list[Child] = []
+    cleanup = _Cleanup(children)
+    atexit.register(cleanup)
+    outcome = EXIT_ERROR
+    with domain_id(domain) as dom:
+        env = ros_env(dom, log_dir)
+        log(f'demo: scenario {scenario.name}: {scenario.description}')
+        log(f'demo: ROS_DOMAIN_ID={dom}, '
+            + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
+            + f', timeout {sim_timeout:g} s of simulated time; logs in {log_dir}')
+        specs = node_specs(scenario, cfg, rtf, True, path_csv, output, bag_name)
+        monitor = None
+        try:
+            monitor = Monitor(dom)
+            extra = ['--params-file', str(params_file)] if params_file is not None else []
+            for name in ('recorder', 'controller', 'sim'):
+                executable, params = specs[name]
+                children.append(Child(name, executable, params, env, log_dir,
+                                      extra if name == 'controller' else ()))
+                log(f'demo: started {name} (pid {children[-1].pid})')
+            _wait_until(lambda: all(monitor.subscribed(t, 'recorder') for t in START_TOPICS),
+                        monitor, children, stop, 'the recorder to subscribe to '
+                        + ', '.join(START_TOPICS))
+            executable, params = specs['path_publisher']
+            children.append(Child('path_publisher', executable, params, env, log_dir))
+            log(f'demo: started path_publisher (pid {children[-1].pid})')
+            outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
+        except Interrupted:
+            outcome = EXIT_INTERRUPTED
+            log('demo: interrupted: stopping the nodes')
+        except DemoError as exc:
+            log(f'demo: error: {exc}')
+            outcome = EXIT_ERROR
+        finally:
+            order = {n: i for i, n in enumerate(('controller', 'sim', 'path_publisher',
+                                                 'recorder'))}
+            codes = stop_children(sorted(children, key=lambda c: order[c.name]))
+            if monitor is not None:
+                monitor.close()
+            atexit.unregister(cleanup)
+        bad = {n: c for n, c in codes.items() if c != 0}
+        if bad:
+            log('demo: warning: node exit codes ' + ', '.join(f'{n} {c}' for n, c in bad.items()))
+    if not (bag_dir / 'metadata.yaml').is_file():
+        log(f'demo: no bag was written ({bag_dir}); see the logs in {log_dir}')
+        return EXIT_ERROR
+    log(f'demo: bag {bag_dir}')
+    if analyze_bag:
+        try:
+            result = analyze.analyze_bag(
+                bag_dir, bounds={'max_linear_vel': cfg.max_linear_vel,
+                                 'min_linear_vel': cfg.v_lower,
+                                 'max_angular_vel': cfg.max_angular_vel},
+                goal_tolerance=max(0.1, 2.0 * cfg.xy_goal_tolerance))
+        except analyze.BagError as exc:
+            log(f'demo: the bag cannot be analyzed: {exc}')
+            return EXIT_ERROR if outcome == EXIT_OK else outcome
+        for warning in result.warnings:
+            log(f'demo: analyze: warning: {warning}')
+        log(analyze.report(result))
+    return outcome
+
+
+class _Cleanup:
+    """At exit: kill every child's process group that is still there."""
+
+    def __init__(self, children: list[Child]) -> None:
+        self.children = children
+
+    def __call__(self) -> None:
+        for child in self.children:
+            child.kill()
+
+
+def _check_children(children: Sequence[Child]) -> None:
+    for child in children:
+        code = child.poll()
+        if code is not None:
+            raise DemoError(f'{child.name} exited with code {code}:\n{child.tail()}')
+
+
+def _wait_until(condition: Callable[[], bool], monitor: Monitor, children: Sequence[Child],
+                stop: Callable[[], bool], what: str) -> None:
+    deadline = time.monotonic() + STARTUP_TIMEOUT
+    while not condition():
+        if stop():
+            raise Interrupted()
+        _check_children(children)
+        if time.monotonic() > deadline:
+            raise DemoError(f'timed out after {STARTUP_TIMEOUT:g} s waiting for {what}')
+        monitor.spin(0.1)
+
+
+def _follow(monitor: Monitor, children: Sequence[Child], stop: Callable[[], bool],
+            sim_timeout: float, rtf: float, log: Callable[[str], None]) -> int:
+    """Watch the run until the goal, the timeout or a stop; return the exit code."""
+    # Wall-clock guard in case simulated time stalls: twice the expected wall time + 60 s.
+    wall_deadline = time.monotonic() + 2.0 * sim_timeout / rtf + STARTUP_TIMEOUT
+    t_path: Optional[float] = None
+    next_line = time.monotonic() + PROGRESS_PERIOD
+    while True:
+        monitor.spin(0.1)
+        if stop():
+            raise Interrupted()
+        _check_children(children)
+        values, now = monitor.values, monitor.sim_time
+        if t_path is None and values.get('status') not in (None, 'no_path', 'no_odometry'):
+            t_path = now
+            log(f'demo: following the path from sim time {now:.1f} s')
+        if monitor.goal_reached:
+            log(progress_line(values, now, t_path))
+            log('demo: goal reached')
+            monitor.spin(GOAL_LINGER)
+            return EXIT_OK
+        if time.monotonic() >= next_line:
+            next_line += PROGRESS_PERIOD
+            log(progress_line(values, now, t_path))
+        if t_path is not None and now is not None and now - t_path > sim_timeout:
+            log(f'demo: timeout: goal not reached after {sim_timeout:g} s of simulated time')
+            return EXIT_TIMEOUT
+        if time.monotonic() > wall_deadline:
+            log('demo: timeout: the run took too long in wall-clock time')
+            return EXIT_TIMEOUT
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``demo``."""
+    parser = argparse.ArgumentParser(
+        prog='demo', description='Run the simulated robot, path publisher, MPC controller and '
+        'recorder as separate ROS processes on one scenario, then analyze the bag.')
+    parser.add_argument('--scenario', choices=SCENARIO_NAMES, default='seed',
+                        help="scenario to run (default: seed, the seed's sine path)")
+    parser.add_argument('--real-time', action='store_true',
+                        help='run at wall-clock speed (real-time factor 1)')
+    parser.add_argument('--real-time-factor', type=float, default=DEFAULT_REAL_TIME_FACTOR,
+                        help='simulated seconds per wall second (default %(default)g)')
+    parser.add_argument('--output', type=Path, default=Path('bags'),
+                        help='folder for the bag (a new folder in it; default ./bags)')
+    parser.add_argument('--params-file', type=Path,
+                        help='ROS parameters file for the controller; overrides the '
+                        "scenario's configuration")
+    parser.add_argument('--timeout', type=float,
+                        help='give up after this many simulated seconds on the path '
+                        "(default: the scenario's duration)")
+    parser.add_argument('--domain-id', type=int, choices=range(0, 233), metavar='ID',
+                        help='ROS_DOMAIN_ID (default: a free one in 1..100)')
+    parser.add_argument('--no-analyze', action='store_true', help='do not analyze the bag')
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the demo from the command line; return its exit code."""
+    args = build_parser().parse_args(argv)
+    signals: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        signals.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return run_demo(args.scenario, output=args.output, real_time=args.real_time,
+                        real_time_factor=args.real_time_factor, params_file=args.params_file,
+                        timeout=args.timeout, domain=args.domain_id,
+                        analyze_bag=not args.no_analyze, stop_flag=lambda: bool(signals),
+                        log=lambda text: print(text, flush=True))
+    except DemoError as exc:
+        print(f'demo: error: {exc}', file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,179 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``demo`` command end to end: every node as its own process, a bag, metrics, cleanup.
+
+The bag is read back with rosbags (a reader we did not write); that no process outlives the
+demo is checked by the pids it reports and by scanning /proc for any process whose
+environment carries the run's own ROS log folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import time
+
+import pytest
+from ros_helpers import find_executable
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+
+from mpc_follower.tools import demo
+
+WALL_LIMIT = 90.0
+
+
+def run_name(output: str) -> tuple[list[int], Path, Path]:
+    """Return the child pids, the bag folder and the log folder a demo printed."""
+    pids = [int(p) for p in re.findall(r'started \w+ \(pid (\d+)\)', output)]
+    logs = Path(re.search(r'logs in (\S+)', output).group(1))
+    bag = logs.with_name(logs.name[:-len('_logs')])
+    return pids, bag, logs
+
+
+def survivors(pids: list[int], log_dir: Path) -> list[str]:
+    """Return a description of every process still alive from the demo's run."""
+    alive = []
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError, PermissionError, FileNotFoundError):
+            os.kill(pid, 0)
+            state = Path(f'/proc/{pid}/stat').read_text().split()[2]
+            if state != 'Z':
+                alive.append(f'pid {pid} ({state})')
+    marker = f'ROS_LOG_DIR={log_dir}/ros_log'.encode()
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        with contextlib.suppress(OSError):
+            if marker in (entry / 'environ').read_bytes().split(b'\0'):
+                alive.append(f'pid {entry.name}: {(entry / "cmdline").read_bytes()!r}')
+    return alive
+
+
+def read_with_rosbags(bag: Path) -> dict[str, list]:
+    """Decode every odometry and command message with rosbags: {topic: [messages]}."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=store) as reader:
+        wanted = [c for c in reader.connections if c.topic in ('/odom', '/cmd_vel', '/path')]
+        for conn, _, raw in reader.messages(connections=wanted):
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def start_demo(tmp_path: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [find_executable('demo'), '--output', str(tmp_path), *args], stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', MPLBACKEND='Agg'))
+
+
+@contextlib.contextmanager
+def demo_process(tmp_path: Path, *args: str):
+    proc = start_demo(tmp_path, *args)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:          # a failed test: leave nothing behind
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
+def test_figure_eight_end_to_end(tmp_path):
+    start = time.monotonic()
+    with demo_process(tmp_path, '--scenario', 'figure_eight') as proc:
+        output, _ = proc.communicate(timeout=WALL_LIMIT + 60)
+    wall = time.monotonic() - start
+    assert proc.returncode == 0, output
+    assert wall < WALL_LIMIT, output
+    pids, bag, logs = run_name(output)
+    assert len(pids) == 4, output
+    assert survivors(pids, logs) == [], output
+    assert 'goal reached' in output and 'cross-track error RMS' in output
+    # The bag, as rosbags reads it: odometry along the whole run, commands, the path.
+    msgs = read_with_rosbags(bag)
+    assert len(msgs['/path']) >= 1 and len(msgs['/path'][-1].poses) > 100
+    odom = msgs['/odom']
+    assert len(odom) > 500 and len(msgs['/cmd_vel']) > 300
+    last = odom[-1].pose.pose.position
+    goal = msgs['/path'][-1].poses[-1].pose.position
+    assert math.hypot(last.x - goal.x, last.y - goal.y) < 0.1
+    # The analysis.
+    m = json.loads((bag / 'metrics.json').read_text())
+    assert m['tracking']['cross_track_rms'] < 0.02
+    assert m['tracking']['goal_reached'] and m['controller']['goal_reached']
+    assert m['bound_violations']['total'] == 0
+    assert m['commands']['rate_hz'] == pytest.approx(20.0, rel=0.1)
+    for name in ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png'):
+        assert (bag / name).stat().st_size > 10_000
+
+
+def test_ctrl_c_leaves_a_valid_bag_and_no_process(tmp_path):
+    with demo_process(tmp_path, '--scenario', 'seed') as proc:
+        lines = []
+        deadline = time.monotonic() + WALL_LIMIT
+        for line in proc.stdout:         # wait until the robot is on its way
+            lines.append(line)
+            if 'progress' in line and 'on the path' in line or time.monotonic() > deadline:
+                break
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+    output = ''.join(lines) + rest
+    assert proc.returncode == demo.EXIT_INTERRUPTED, output
+    assert 'interrupted' in output
+    pids, bag, logs = run_name(output)
+    assert survivors(pids, logs) == [], output
+    # Closed cleanly: complete MCAP (no recovery needed) that rosbags reads in full.
+    assert not list(bag.glob('*.truncated'))
+    msgs = read_with_rosbags(bag)
+    assert len(msgs['/odom']) > 50 and msgs['/path']
+    m = json.loads((bag / 'metrics.json').read_text())
+    assert not m['truncated']
+    assert not m['tracking']['goal_reached']
+
+
+def test_params_file_overrides_the_scenario(tmp_path):
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    max_linear_vel: 0.15\n    horizon: 8\n'
+                      '    odom_timeout: 1.0\n'
+                      'mpc_follower:\n  ros__parameters:\n    horizon: 9\n')
+    cfg = demo.controller_config(demo.make_scenario('seed'), params)
+    assert cfg.max_linear_vel == 0.15 and cfg.horizon == 9     # the node's own key wins
+    assert cfg.desired_linear_vel == 0.09                      # the rest is the scenario's
+    params.write_text('/**:\n  ros__parameters:\n    max_linear_vel: 0.01\n')
+    with pytest.raises(demo.DemoError, match='desired_linear_vel'):
+        demo.controller_config(demo.make_scenario('seed'), params)
+
+
+def test_parameter_formatting_and_sim_rate():
+    assert demo.format_param(1000.0) == '1000.0' and demo.format_param(3) == '3'
+    assert demo.format_param((1e3, 1.0)) == '[1000.0, 1.0]'
+    assert demo.format_param(True) == 'true' and demo.format_param('a b') == '"a b"'
+    cfg = demo.make_scenario('seed').config
+    # 20 Hz control on 40 Hz sim steps: every period is exactly two /clock steps.
+    assert demo.sim_rate(cfg) == 40.0
+    assert demo.sim_rate(cfg.replace(controller_frequency=50.0)) == 100.0
