@@ -263,3 +263,18 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         assert cruising(0.4), proc.output()
         assert np.all(np.isfinite([m.linear.x for m in sim.cmds.messages]))
         assert proc.running(), proc.describe()
+
+
+def test_invalid_start_up_parameters_stop_the_node_with_the_reason(node_processes):
+    """An invalid value, combination or type at start-up: exit code 1 naming the field."""
+    cases = [
+        ({'desired_linear_vel': 2.0}, 'desired_linear_vel: must be <= max_linear_vel'),
+        ({'horizon': 20.5}, "parameter 'horizon'"),
+        ({'path_durability': 'latched'}, 'path_durability: must be one of'),
+        ({'odom_timeout': -0.1}, 'odom_timeout: must be'),
+    ]
+    procs = [(node_processes.start('controller', params=params), text)
+             for params, text in cases]
+    for proc, text in procs:
+        assert proc.wait(WAIT) == 1, proc.describe()
+        assert text in proc.output(), proc.describe()
