@@ -30,10 +30,13 @@ Topics:
 * ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped in ``robot_base_frame`` when
   ``enable_stamped_cmd_vel`` is true), published on every tick.
 * ``~/predicted_path`` and ``~/reference_path`` (nav_msgs/Path) when ``publish_predictions``.
-* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at up to 10 Hz.
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, one status: level, message and the
+  key/values status, solve_time, cross_track_error, progress, path_length, odom_age, ...)
+  every k-th tick, k = round(controller_frequency / 10 Hz) (every tick below 10 Hz).
 
 Every tick (a timer at ``controller_frequency`` on the node's clock, so ``use_sim_time``
-works) publishes exactly one command. Choices made for safety:
+works) publishes exactly one command. On simulated time the node therefore publishes
+nothing while ``/clock`` stands still. Choices made for safety:
 
 * Zero velocity is published at the controller rate whenever the node is not following a
   path (before any odometry or path arrives too): a base that expects a command heartbeat
@@ -49,8 +52,14 @@ works) publishes exactly one command. Choices made for safety:
   path would be a guess. A path with an empty ``frame_id`` is taken to be in odometry's frame
   (with a warning). The frame is checked again on every tick (the path may arrive before the
   first odometry, and odometry's frame may change).
-* SIGINT and SIGTERM publish a zero command (and wait for reliable subscribers to
-  acknowledge it) before the node exits with code 0.
+* Goal reached: zero velocity, logged once per path. A failed solve applies the core's
+  fallback (the previous plan shifted, ``Status.FALLBACK``), then stops
+  (``Status.SOLVER_FAILED``), logged throttled. An exception out of the core (a bug) is
+  logged and gives zero velocity; the node keeps running.
+* SIGINT and SIGTERM publish a zero command (and wait up to ``STOP_ACK_TIMEOUT`` for
+  reliable subscribers to acknowledge it) before the node exits with code 0.
+* Invalid parameters at start-up (a bad value, combination or type) end the node with the
+  reason and exit code 1.
 
 Parameter changes are validated by ``MpcConfig`` (and the node's own rules for the node-only
 parameters) in the set-parameters callback and applied between ticks.
