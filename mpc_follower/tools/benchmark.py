@@ -78,6 +78,7 @@ class TimingRow:
     p50_ms: float
     p99_ms: float
     p99_steady_ms: float     # p99 without the first second of each lap (start from rest)
+    cpu_p99_ms: float        # p99 of the thread's CPU time in the tick (no preemption)
     max_ms: float
     mean_ms: float
     solver_p50_ms: float     # MpcSolution.solve_time: the solver call only
@@ -154,24 +155,27 @@ def nmpc_factory() -> Callable[[MpcConfig], Any]:
 
 
 def drive(follower: PathFollower, start: FloatArray, dt: float, max_ticks: int,
-          record: list[tuple[int, Command]] | None = None) -> float:
+          record: list[tuple[int, int, Command]] | None = None) -> float:
     """
     Drive the exact unicycle from ``start`` until the goal; return the progress reached.
 
-    With ``record``, the wall time of each ``compute`` (ns) and its Command are appended
-    (the goal tick is not recorded).
+    With ``record``, the wall time of each ``compute`` (ns, perf_counter_ns), the CPU time
+    of this thread in it (ns, thread_time_ns: leaves out preemption by other processes) and
+    its Command are appended (the goal tick is not recorded).
     """
     x = start.copy()
     progress = 0.0
     stopped = 0
     for _ in range(max_ticks):
+        c0 = time.thread_time_ns()
         t0 = time.perf_counter_ns()
         cmd = follower.compute(x)
         elapsed = time.perf_counter_ns() - t0
+        cpu = time.thread_time_ns() - c0
         if cmd.status is Status.GOAL_REACHED:
             return cmd.path_length
         if record is not None:
-            record.append((elapsed, cmd))
+            record.append((elapsed, cpu, cmd))
         progress = max(progress, cmd.progress)
         stopped = stopped + 1 if Status.is_stop(cmd.status) else 0
         if stopped > 20:
@@ -189,7 +193,7 @@ def time_config(solver_name: str, make_solver: Callable[[MpcConfig], Any], cfg: 
     length = path_length(path)
     max_ticks = int(3.0 * length / (cfg.desired_linear_vel * cfg.dt)) + 200
     drive(follower, start, cfg.dt, WARMUP_TICKS)
-    record: list[tuple[int, Command]] = []
+    record: list[tuple[int, int, Command]] = []
     steady: list[int] = []
     completed = 1.0
     timed.times.clear()
@@ -202,19 +206,21 @@ def time_config(solver_name: str, make_solver: Callable[[MpcConfig], Any], cfg: 
         completed = min(completed, progress / length)
         steady.extend(r[0] for r in record[first + skip:])
     ms = np.array([r[0] for r in record], dtype=float) / 1e6
+    cpu_ms = np.array([r[1] for r in record], dtype=float) / 1e6
     steady_ms = np.array(steady or [0], dtype=float) / 1e6
     solver_ms = np.array(timed.times or [0.0]) * 1e3
-    iterations = np.array([r[1].iterations for r in record])
+    iterations = np.array([r[2].iterations for r in record])
     return TimingRow(solver=solver_name, horizon=cfg.horizon, points=len(path),
                      ticks=len(ms), p50_ms=float(np.percentile(ms, 50)),
                      p99_ms=float(np.percentile(ms, 99)),
-                     p99_steady_ms=float(np.percentile(steady_ms, 99)), max_ms=float(ms.max()),
+                     p99_steady_ms=float(np.percentile(steady_ms, 99)),
+                     cpu_p99_ms=float(np.percentile(cpu_ms, 99)), max_ms=float(ms.max()),
                      mean_ms=float(ms.mean()), solver_p50_ms=float(np.median(solver_ms)),
                      solver_p99_ms=float(np.percentile(solver_ms, 99)),
-                     command_p50_ms=float(np.median([r[1].solve_time for r in record])) * 1e3,
+                     command_p50_ms=float(np.median([r[2].solve_time for r in record])) * 1e3,
                      iterations_p50=float(np.median(iterations)),
                      iterations_max=int(iterations.max()),
-                     not_ok=sum(r[1].status is not Status.OK for r in record),
+                     not_ok=sum(r[2].status is not Status.OK for r in record),
                      completed=completed)
 
 
@@ -258,13 +264,14 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
         add(f'N=20, {few} pts: linear tick p99 <= NMPC tick p99 / {TARGET_N20_RATIO:g}',
             lin20.p99_ms, limit,
             f'{lin20.p99_ms:.3f} ms vs {nl20.p99_ms:.3f} / {TARGET_N20_RATIO:g} = '
-            f'{limit:.3f} ms (NMPC / linear = {nl20.p99_ms / lin20.p99_ms:.1f}x)')
+            f'{limit:.3f} ms (NMPC / linear = {nl20.p99_ms / lin20.p99_ms:.1f}x; CPU time: '
+            f'{lin20.cpu_p99_ms:.3f} vs {nl20.cpu_p99_ms:.3f} ms)')
     for n, target in ((20, TARGET_N20_MS), (50, TARGET_N50_MS)):
         for m in points:
             row = find(rows, 'linear', n, m)
             if row is not None:
                 add(f'N={n}, {m} pts: linear tick p99 <= {target:g} ms', row.p99_ms, target,
-                    f'{row.p99_ms:.3f} ms')
+                    f'{row.p99_ms:.3f} ms (CPU time p99 {row.cpu_p99_ms:.3f} ms)')
     lo_n, hi_n = min(horizons), max(horizons)
     if hi_n > lo_n:
         limit = hi_n / lo_n * LINEAR_SLACK
@@ -299,12 +306,13 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
 def timing_table(rows: Sequence[TimingRow]) -> str:
     """Format the timing rows as a markdown table."""
     lines = ['| solver | N | path points | ticks | p50 ms | p99 ms | max ms | mean ms | '
-             'p99 after 1 s | solver p50 / p99 ms | iterations p50 / max | not ok | lap done |',
-             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+             'p99 after 1 s | CPU p99 | solver p50 / p99 ms | iterations p50 / max | not ok | '
+             'lap done |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     for r in rows:
         lines.append(f'| {r.solver} | {r.horizon} | {r.points:,} | {r.ticks} | '
                      f'{r.p50_ms:.3f} | {r.p99_ms:.3f} | {r.max_ms:.3f} | {r.mean_ms:.3f} | '
-                     f'{r.p99_steady_ms:.3f} | '
+                     f'{r.p99_steady_ms:.3f} | {r.cpu_p99_ms:.3f} | '
                      f'{r.solver_p50_ms:.3f} / {r.solver_p99_ms:.3f} | '
                      f'{r.iterations_p50:g} / {r.iterations_max} | {r.not_ok} | '
                      f'{100.0 * r.completed:.0f}% |')
@@ -412,8 +420,10 @@ def main(args: Sequence[str] | None = None) -> int:
           f'dt {scenario.config.dt:g} s), path resampled to the given number of points '
           '(path_resolution = spacing). "solver" is the solver call alone '
           '(MpcSolution.solve_time); "p99 after 1 s" leaves out the first second of each lap '
-          '(the start from rest; the checks use the full p99); "not ok": ticks with status '
-          f'fallback or worse. Load average at start {load_average()}.\n', flush=True)
+          '(the start from rest); "CPU p99" is the p99 of the CPU time of the tick '
+          '(thread_time_ns), which leaves out preemption by other processes; the checks use '
+          'the wall-clock p99. "not ok": ticks with status fallback or worse. Load average at '
+          f'start {load_average()}.\n', flush=True)
 
     rows: list[TimingRow] = []
     for m in opts.points:
