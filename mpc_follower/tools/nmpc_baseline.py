@@ -251,8 +251,10 @@ class CasadiNmpc:
                       'lam_g': np.asarray(out['lam_g'], dtype=float).ravel()}
         x = zs[self._ix].copy()
         x[0] = x0
-        return MpcSolution(ok=True, status=status, u=zs[self._iu].copy(), x=x,
-                           solve_time=elapsed, iterations=iterations)
+        # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor): return the plan inside them.
+        u = np.clip(zs[self._iu], self._lbz[self._iu], self._ubz[self._iu])
+        return MpcSolution(ok=True, status=status, u=u, x=x, solve_time=elapsed,
+                           iterations=iterations)
 
     @staticmethod
     def _call(solver: Any, args: dict[str, Any]) -> tuple[Any, str, int]:
