@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Follow a path in simulation: the simulated robot, a path and the MPC controller.
+"""
+Follow a path in simulation: the simulated robot, a path and the MPC controller.
 
     ros2 launch mpc_follower follow_path.launch.py shape:=figure_eight
     ros2 launch mpc_follower follow_path.launch.py use_sim_time:=true real_time_factor:=5.0

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Every conversion between ROS messages and numpy arrays (the only module doing this).
+"""
+Every conversion between ROS messages and numpy arrays (the only module doing this).
 
 Conventions: a pose is ``(3,)`` ``[x, y, yaw]``, a twist or command is ``(v, w)`` (forward
 speed in m/s, yaw rate in rad/s), a path is ``(M, 2)`` ``[x, y]`` or ``(M, 3)``
@@ -80,7 +81,8 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 
 
 def quaternion_to_yaw(q: Quaternion) -> float:
-    """Return the yaw (Z of the ZYX Euler angles) of ``q`` in [-pi, pi].
+    """
+    Return the yaw (Z of the ZYX Euler angles) of ``q`` in [-pi, pi].
 
     The formula is scale invariant, so a non-normalized quaternion gives the heading of its
     normalized version. A quaternion of zero or non-finite norm gives NaN.
@@ -135,7 +137,8 @@ def pose_twist_to_odometry(pose: ArrayLike, twist: ArrayLike, stamp: Any = None,
                            frame_id: str = 'odom', child_frame_id: str = 'base_link',
                            pose_covariance: ArrayLike | None = None,
                            twist_covariance: ArrayLike | None = None) -> Odometry:
-    """Return an Odometry for pose ``[x, y, yaw]`` and twist ``(v, w)`` (child frame).
+    """
+    Return an Odometry for pose ``[x, y, yaw]`` and twist ``(v, w)`` (child frame).
 
     Covariances are None (zeros), the 6 diagonal entries (x, y, z, roll, pitch, yaw /
     vx, vy, vz, wx, wy, wz) or the full 6x6 row-major matrix.
@@ -174,7 +177,8 @@ def pose_to_transform(pose: ArrayLike, stamp: Any = None, frame_id: str = 'odom'
 
 
 def tangent_headings(xy: ArrayLike) -> FloatArray:
-    """Return the heading of each point of a polyline ``(M, 2)``, from the next segment.
+    """
+    Return the heading of each point of a polyline ``(M, 2)``, from the next segment.
 
     The last point takes its incoming segment's heading; repeated points take the heading of
     the nearest preceding real segment (or the first real one at the start); a path with no
@@ -198,7 +202,8 @@ def tangent_headings(xy: ArrayLike) -> FloatArray:
 
 
 def path_to_array(msg: Path) -> tuple[FloatArray, str]:
-    """Return ``(points, frame_id)`` of a Path.
+    """
+    Return ``(points, frame_id)`` of a Path.
 
     ``points`` is ``(M, 3)`` ``[x, y, yaw]`` with yaw from each pose's orientation, or
     ``(M, 2)`` ``[x, y]`` when no pose carries an orientation (every quaternion is the
@@ -217,7 +222,8 @@ def path_to_array(msg: Path) -> tuple[FloatArray, str]:
 
 
 def array_to_path(points: ArrayLike, frame_id: str = 'odom', stamp: Any = None) -> Path:
-    """Return a Path of ``(M, 2)`` ``[x, y]`` (yaw from the tangent) or ``(M, 3)`` points.
+    """
+    Return a Path of ``(M, 2)`` ``[x, y]`` (yaw from the tangent) or ``(M, 3)`` points.
 
     Every pose gets the path's header (frame and stamp).
     """

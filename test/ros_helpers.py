@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared helpers for node tests: DDS domains, node processes and an in-process probe node.
+"""
+Shared helpers for node tests: DDS domains, node processes and an in-process probe node.
 
 Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mode)::
 
@@ -71,7 +72,8 @@ DOMAIN_IDS = range(1, 101)
 
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Return os.environ plus the ROS settings every test process needs.
+    """
+    Return os.environ plus the ROS settings every test process needs.
 
     Sets ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (DDS stays on this machine),
     unbuffered Python output and ROS logging, and no colours in logs.
@@ -92,7 +94,8 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
 
 @contextlib.contextmanager
 def allocate_domain_id(timeout: float = HARD_TIMEOUT) -> Iterator[int]:
-    """Hold an exclusive lock on a free ROS domain id in 1..100 while the block runs.
+    """
+    Hold an exclusive lock on a free ROS domain id in 1..100 while the block runs.
 
     The lock is an ``fcntl.flock`` on ``DOMAIN_LOCK_DIR/<id>.lock``: it is released when the
     block ends or the process dies, and child processes do not inherit it.
@@ -154,7 +157,8 @@ def find_executable(name: str) -> str:
 
 
 def format_param(value: Any) -> str:
-    """Format a parameter value for ``-p name:=value`` keeping its ROS type.
+    """
+    Format a parameter value for ``-p name:=value`` keeping its ROS type.
 
     Floats keep a decimal point (so a float parameter never arrives as an integer), strings
     are quoted (so '1' or 'true' or '{...}' stay strings), lists become YAML flow lists.
@@ -173,7 +177,8 @@ def format_param(value: Any) -> str:
 
 
 class NodeProcess:
-    """A ROS node run as its own process from an installed console script.
+    """
+    A ROS node run as its own process from an installed console script.
 
     Output (stdout and stderr, interleaved) goes to ``log_path``. ``stop()`` always ends the
     process: SIGINT, wait ``timeout``, then SIGKILL to its process group.
@@ -249,7 +254,8 @@ class NodeProcess:
                 self.process.send_signal(sig)
 
     def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
-        """End the process: ``sig``, wait ``timeout`` s, then SIGKILL; return the exit code.
+        """
+        End the process: ``sig``, wait ``timeout`` s, then SIGKILL; return the exit code.
 
         A process that had to be killed returns -9 (negative signal number).
         """
@@ -348,7 +354,8 @@ class NodeProcesses:
 
 @pytest.fixture(name='node_processes')
 def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProcesses]:
-    """Yield a NodeProcesses on the test's domain; every process is stopped on teardown.
+    """
+    Yield a NodeProcesses on the test's domain; every process is stopped on teardown.
 
     The processes' output is printed at teardown, so a failing test shows it.
     """
@@ -391,7 +398,8 @@ class Received:
 
 
 class TestNode:
-    """An in-process rclpy node on its own Context, for probing nodes under test.
+    """
+    An in-process rclpy node on its own Context, for probing nodes under test.
 
     rclpy is initialized on a private Context with ``domain_id`` and without signal
     handlers (pytest keeps its own); ``close()`` destroys everything.

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Build the package with colcon in a scratch workspace, as a ROS user would, and run it.
+"""
+Build the package with colcon in a scratch workspace, as a ROS user would, and run it.
 
 The repository is copied (not linked: nothing is written into the source tree) to
 ``<tmp>/src/mpc_follower``; ``colcon build`` runs with the venv first on PATH. The install

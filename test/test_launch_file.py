@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The launch file, read as source (launch / launch_ros are not on PyPI, so it cannot run).
+"""
+The launch file, read as source (launch / launch_ros are not on PyPI, so it cannot run).
 
 It must compile, start only executables that setup.py installs, pass the sim and the path
 publisher only parameters they declare, use only launch arguments it declares, and point at

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Simulated differential-drive robot: unicycle kinematics with actuator effects and noise.
+"""
+Simulated differential-drive robot: unicycle kinematics with actuator effects and noise.
 
 One ``UnicycleSim.step(cmd, dt)`` does, in this order:
 
@@ -50,7 +51,8 @@ def _frozen(a: ArrayLike, n: int) -> FloatArray:
 
 @dataclass(frozen=True)
 class SimState:
-    """One simulator sample: time (s), pose ``[x, y, yaw]`` and the twist ``(v, w)``.
+    """
+    One simulator sample: time (s), pose ``[x, y, yaw]`` and the twist ``(v, w)``.
 
     ``twist`` is what was actually applied over the last step (after limits and lag). The
     arrays are read-only.
@@ -171,7 +173,8 @@ class UnicycleSim:
         return self._state
 
     def step(self, cmd: ArrayLike, dt: float) -> SimState:
-        """Apply command ``(v, w)`` for ``dt`` seconds; return the new true state.
+        """
+        Apply command ``(v, w)`` for ``dt`` seconds; return the new true state.
 
         Raises ``ValueError`` for a non-finite command or a ``dt`` that is not > 0 (the
         caller decides what a bad command means, e.g. stop).

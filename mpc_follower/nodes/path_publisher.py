@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Reference path publisher node (``path_publisher``, console script ``path_publisher``).
+"""
+Reference path publisher node (``path_publisher``, console script ``path_publisher``).
 
 Publishes one nav_msgs/Path on ``path`` with reliable, transient-local QoS of depth 1, so a
 subscriber that comes later (with transient-local durability) still receives it. The node

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Simulated differential-drive robot node (``unicycle_sim``, console script ``sim``).
+"""
+Simulated differential-drive robot node (``unicycle_sim``, console script ``sim``).
 
 Subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``cmd_vel_stamped``),
 integrates the exact unicycle (``core.sim.UnicycleSim``) at ``rate`` Hz and publishes
