@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Closed loop in one process with the exact zero-order-hold unicycle.
+"""
+Closed loop in one process with the exact zero-order-hold unicycle.
 
 Each scenario asserts convergence, tracking RMS after convergence, the stop at the end of the
 path, and that no bound is ever exceeded by any command.

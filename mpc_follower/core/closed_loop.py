@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The closed loop in one process: a PathFollower driving a simulated unicycle.
+"""
+The closed loop in one process: a PathFollower driving a simulated unicycle.
 
 Used by the tests, the benchmark and plain-Python users to see what the controller does
 without ROS. The plant defaults to the exact zero-order-hold unicycle.

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The controller's configuration: one frozen, self-validating dataclass.
+"""
+The controller's configuration: one frozen, self-validating dataclass.
 
 The field names are the controller node's ROS parameter names (Nav2's names where Nav2 has
 one). Every field has a default; construction validates every field and raises ``ValueError``

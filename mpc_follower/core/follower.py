@@ -81,7 +81,8 @@ class Command:
 
 
 class PathFollower:
-    """Follow a path with the linearized MPC; one ``compute`` call per control tick.
+    """
+    Follow a path with the linearized MPC; one ``compute`` call per control tick.
 
     ``solver`` replaces the OSQP MPC by any object with ``solve(MpcProblem) -> MpcSolution``
     and ``reset()``; it is rebuilt as ``type(solver)(cfg)`` when the configuration changes.
@@ -96,12 +97,12 @@ class PathFollower:
 
     @property
     def config(self) -> MpcConfig:
-        """The configuration in force."""
+        """Return the configuration in force."""
         return self._cfg
 
     @property
     def reference_path(self) -> PathReference | None:
-        """The preprocessed path, or None."""
+        """Return the preprocessed path, or None."""
         return self._ref
 
     @property
@@ -117,7 +118,8 @@ class PathFollower:
         self._plan: FloatArray | None = None
 
     def set_path(self, path: ArrayLike) -> None:
-        """Follow a new path, (M, 2) [x, y] or (M, 3) [x, y, yaw]; progress starts over.
+        """
+        Follow a new path, (M, 2) [x, y] or (M, 3) [x, y, yaw]; progress starts over.
 
         Raises ``ValueError`` for a non-finite path, a wrong shape, or fewer than two distinct
         points; the previous path is then kept.

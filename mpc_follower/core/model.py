@@ -58,7 +58,8 @@ def exact_step(x: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
 
 def linearize(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
               min_speed: float = 0.0) -> tuple[FloatArray, FloatArray]:
-    """Jacobians of the forward-Euler model at (x_nom[k], u_nom[k]), k = 0..N-1.
+    """
+    Jacobians of the forward-Euler model at (x_nom[k], u_nom[k]), k = 0..N-1.
 
     This is the seed's A(k), B(k), evaluated at a nominal trajectory instead of the reference.
     ``min_speed`` clamps |v| in A's heading column from below (keeping its sign, + for 0) so

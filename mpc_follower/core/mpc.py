@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The linearized MPC as a sparse QP, solved by OSQP with real-time iteration.
+"""
+The linearized MPC as a sparse QP, solved by OSQP with real-time iteration.
 
 Each tick the unicycle is linearized (the seed's A(k), B(k)) about a nominal trajectory: the
 previous plan shifted by one step and rolled out from the current state (on the first tick,
@@ -199,7 +200,8 @@ class LinearMpc:
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Build this tick's QP: P, q, A, l, u and the nominal (x_nom, u_nom) it is about.
+        """
+        Build this tick's QP: P, q, A, l, u and the nominal (x_nom, u_nom) it is about.
 
         The QP minimizes 0.5 z'Pz + q'z subject to l <= Az <= u, z the deviations from the
         nominal. Used by ``solve``; public so that tests can solve it independently.

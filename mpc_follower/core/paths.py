@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Built-in reference paths: the seed's sine, a figure-eight, a square, a line, a circle, a cusp.
+"""
+Built-in reference paths: the seed's sine, a figure-eight, a square, a line, a circle, a cusp.
 
 Each returns a float ndarray (M, 2) of [x, y] points, or (M, 3) [x, y, yaw] for the cusp path,
 whose yaw says which way the robot faces (and so where it drives backwards).
@@ -69,7 +70,8 @@ def circle(radius: float = 2.0, points: int = 400, laps: float = 1.0) -> FloatAr
 
 
 def cusp_path(length: float = 3.0, radius: float = 1.5, points: int = 200) -> FloatArray:
-    """Return a path with one cusp: forward along +x, then backwards along an arc.
+    """
+    Return a path with one cusp: forward along +x, then backwards along an arc.
 
     Like a parking manoeuvre: the robot drives forward ``length`` metres, stops, and
     reverses along a quarter circle (facing the same way it drove in). Yaw is given.

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The reference: a path preprocessed once, and the horizon window sampled from it each tick.
+"""
+The reference: a path preprocessed once, and the horizon window sampled from it each tick.
 
 ``PathReference`` resamples the path by arc length, derives headings from its tangent (the
 seed's reference headings are all zeros), finds cusps (direction changes) when reversing is
@@ -183,7 +184,8 @@ class PathReference:
 
     def project(self, xy: ArrayLike, s_from: float | None = None,
                 section: int | None = None, ahead: float = np.inf) -> Projection:
-        """Nearest point of the path to ``xy``.
+        """
+        Nearest point of the path to ``xy``.
 
         With ``s_from`` the search is local: from ``s_from - 0.25 m`` to ``s_from + ahead``
         (so a self-crossing path cannot make progress jump at the crossing); without it the
@@ -213,7 +215,8 @@ class PathReference:
                           cross_track=float(cross), point=near[k].copy())
 
     def window(self, s0: float, horizon: int, dt: float, yaw: float) -> ReferenceWindow:
-        """Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
+        """
+        Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
 
         The states are one step ``dt`` apart in time; the headings are shifted by a multiple
         of 2 pi so that the first is within pi of the robot's ``yaw``.
@@ -252,7 +255,8 @@ def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
 
 
 def _limit_acceleration(s: FloatArray, v: FloatArray, accel: float) -> FloatArray:
-    """Limit a speed profile so that it changes at most at ``accel`` along the path.
+    """
+    Limit a speed profile so that it changes at most at ``accel`` along the path.
 
     The backward pass (slow down in time for the stops ahead), v_i^2 <= v_j^2 + 2 a (s_j - s_i)
     for j >= i, and the forward pass (speed up from the stops), are each one cumulative minimum.

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Named closed-loop scenarios: a path, a start pose, a configuration and a duration.
+"""
+Named closed-loop scenarios: a path, a start pose, a configuration and a duration.
 
 Shared by the tests, the benchmark and the demo so that they all run the same problems.
 """
