@@ -391,6 +391,13 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         assert np.hypot(*(sim.pose[:2] - short[-1])) < 0.1, (sim.pose, short[-1])
         assert proc.output().count('goal reached') == 1, proc.output()
         assert diagnostics_of(diag.last)[2]['status'] == 'goal_reached'
+        # The same path again (republished) is not a new run: no motion, no second log.
+        t_event = time.monotonic()
+        path_pub.publish(path_msg(short))
+        probe.spin_for(1.0)
+        assert first_time(cmds, t_event, is_moving) is None
+        assert diagnostics_of(diag.last)[2]['status'] == 'goal_reached'
+        assert proc.output().count('goal reached') == 1, proc.output()
 
         # Garbage in: the node keeps running and never commands a non-finite number.
         for pose in ((math.inf, 0.0, 0.0), (0.0, -math.inf, 0.0), (1e308, 1e308, 0.0),

@@ -51,7 +51,9 @@ nothing while ``/clock`` stands still. Choices made for safety:
   also forgets the previous path: the sender wanted something else, so continuing the old
   path would be a guess. A path with an empty ``frame_id`` is taken to be in odometry's frame
   (with a warning). The frame is checked again on every tick (the path may arrive before the
-  first odometry, and odometry's frame may change).
+  first odometry, and odometry's frame may change). The same path again (same frame and
+  points, e.g. republished periodically) is ignored, so progress and a reached goal are
+  kept; to drive the same path again, publish an empty path first.
 * Goal reached: zero velocity, logged once per path. A failed solve applies the core's
   fallback (the previous plan shifted, ``Status.FALLBACK``), then stops
   (``Status.SOLVER_FAILED``), logged throttled. An exception out of the core (a bug) is
@@ -222,6 +224,7 @@ class ControllerNode(Node):
         self._odom: _Odom | None = None
         self._odom_fresh = False        # for logging transitions only
         self._path_frame: str | None = None   # frame of the followed path ('' = odometry's)
+        self._path_points: NDArray[np.float64] | None = None   # as given to set_path
         self._path_error = ''           # why the last path was refused ('' = not refused)
         self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
         self._goal_logged = False
@@ -298,7 +301,7 @@ class ControllerNode(Node):
             settings = replace(self._pending_settings or self._settings, **node_changes) \
                 if node_changes else None
         except (ValueError, TypeError) as exc:
-            self.get_logger().warn(f'refused parameter update: {exc}')
+            self.get_logger().warning(f'refused parameter update: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
         if cfg is not None:
             self._pending_cfg = cfg
@@ -324,7 +327,8 @@ class ControllerNode(Node):
         if cfg.controller_frequency != self._cfg.controller_frequency:
             self._timer.timer_period_ns = int(round(cfg.dt * 1e9))
         self._cfg = cfg
-        self.get_logger().info(f'applied parameters: {changed}')
+        if changed:
+            self.get_logger().info(f'applied parameters: {changed}')
 
     # ------------------------------------------------------------------ inputs
 
@@ -337,14 +341,14 @@ class ControllerNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         pose = conversions.odometry_to_pose(msg)
         if not np.all(np.isfinite(pose)):
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f'ignoring odometry with a non-finite pose {pose.tolist()}',
                 throttle_duration_sec=2.0)
             return
         frame = msg.header.frame_id
         expected = self._settings.odom_frame_id
         if expected and frame and frame != expected:
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f"ignoring odometry in frame '{frame}': odom_frame_id is '{expected}'",
                 throttle_duration_sec=2.0)
             return
@@ -354,13 +358,16 @@ class ControllerNode(Node):
     def _on_path(self, msg: Path) -> None:
         points, frame = conversions.path_to_array(msg)
         if points.shape[0] == 0:
-            self._follower.clear_path()
-            self._path_frame = None
+            self._forget_path()
             self._path_error = ''
-            self.get_logger().info('received an empty path: stopping')
+            self.get_logger().info('received an empty path: stopping',
+                                   throttle_duration_sec=1.0)
             return
+        if self._path_points is not None and frame == self._path_frame and \
+                np.array_equal(points, self._path_points):
+            return   # the same path again (republished): keep progress and goal state
         if not frame:
-            self.get_logger().warn(
+            self.get_logger().warning(
                 "path has an empty frame_id: taking it to be in odometry's frame",
                 throttle_duration_sec=5.0)
         expected = self._odom_frame()
@@ -373,15 +380,22 @@ class ControllerNode(Node):
             self._refuse_path(str(exc))
             return
         self._path_frame = frame
+        self._path_points = points
         self._path_error = ''
         self._goal_logged = False
         self.get_logger().info(f'following a new path of {points.shape[0]} poses'
-                               + (f" in '{frame}'" if frame else ''))
+                               + (f" in '{frame}'" if frame else ''),
+                               throttle_duration_sec=1.0)
+
+    def _forget_path(self) -> None:
+        """Stop following: the follower and the node forget the path."""
+        self._follower.clear_path()
+        self._path_frame = None
+        self._path_points = None
 
     def _refuse_path(self, reason: str) -> None:
         """Forget the path (stop) and remember why."""
-        self._follower.clear_path()
-        self._path_frame = None
+        self._forget_path()
         self._path_error = reason
         # Throttled per reason (rclpy throttles per call site, which would hide a new reason).
         now = time.monotonic()
@@ -390,7 +404,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'path refused, stopping: {reason}')
 
     def _on_path_qos(self, event: Any) -> None:
-        self.get_logger().warn(
+        self.get_logger().warning(
             f"a publisher on '{self.resolve_topic_name('path')}' has incompatible QoS "
             f'(policy {event.last_policy_kind}); with path_durability '
             f"'{self._settings.path_durability}' a volatile publisher does not match: "
@@ -415,7 +429,8 @@ class ControllerNode(Node):
             level, message = self._odom_problem(odom_age)
         else:
             if not self._odom_fresh and odom_age is not None:
-                self.get_logger().info('odometry is fresh: controlling')
+                self.get_logger().info('odometry is fresh: controlling',
+                                       throttle_duration_sec=1.0)
             try:
                 cmd = self._follower.compute(self._odom.pose)
             except Exception as exc:  # a bug must stop the robot, not end the node
@@ -446,14 +461,14 @@ class ControllerNode(Node):
                                    throttle_duration_sec=10.0)
             return WARN, 'waiting for odometry'
         if odom_age < 0.0:
-            message = 'odometry stamped in the future of the node clock (clock jumped back)'
+            message = 'odometry received after the node clock time (the clock jumped back)'
         else:
             message = (f'odometry is {odom_age:.2f} s old (odom_timeout '
                        f'{self._settings.odom_timeout:g} s)')
         if self._odom_fresh:
-            self.get_logger().warn(f'{message}: stopping')
+            self.get_logger().warning(f'{message}: stopping', throttle_duration_sec=1.0)
         else:
-            self.get_logger().warn(f'{message}: stopped', throttle_duration_sec=5.0)
+            self.get_logger().warning(f'{message}: stopped', throttle_duration_sec=5.0)
         return WARN, message
 
     def _report(self, cmd: Command) -> tuple[int, str]:
@@ -474,8 +489,8 @@ class ControllerNode(Node):
                      throttle_duration_sec=10.0)
             return OK, 'waiting for a path'
         if status == Status.FALLBACK:
-            log.warn('MPC solve failed: applying the previous plan shifted by one step',
-                     throttle_duration_sec=1.0)
+            log.warning('MPC solve failed: applying the previous plan shifted by one step',
+                        throttle_duration_sec=1.0)
             return WARN, 'solver failed: previous plan'
         if status == Status.SOLVER_FAILED:
             log.error('MPC solve failed and the fallback is exhausted: stopping',
