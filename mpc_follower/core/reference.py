@@ -134,7 +134,7 @@ class PathReference:
         curvature *= window / np.maximum(span, 1e-9)
 
         abs_k = np.abs(curvature)
-        with np.errstate(divide='ignore'):
+        with np.errstate(divide='ignore', over='ignore'):
             v = np.minimum.reduce([
                 np.full(len(s), cfg.desired_linear_vel),
                 np.where(abs_k > 0, _ANGULAR_MARGIN * cfg.max_angular_vel / abs_k, np.inf),
