@@ -18,6 +18,7 @@ import json
 import math
 import os
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -306,8 +307,9 @@ def test_update_config_rebuilds_the_nmpc_for_the_new_horizon():
 def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     # A smoke test of the console script, kept short (two horizons, small paths, no tracking).
     out = tmp_path / 'bench.json'
+    script = os.path.join(os.path.dirname(sys.executable), 'benchmark')
     proc = subprocess.run(
-        ['benchmark', '--quick', '--horizons', '10', '20', '--nmpc-horizons', '20',
+        [script if os.path.exists(script) else 'benchmark', '--quick', '--horizons', '10', '20', '--nmpc-horizons', '20',
          '--points', '500', '2000', '--no-tracking', '--json', str(out)],
         capture_output=True, text=True, timeout=55, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr
