@@ -314,6 +314,10 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         resume = wait_reaction(probe, cmds, t_resume, is_moving, WAIT)
         report('odometry back -> forward command', resume)
         assert resume is not None and resume < 2 * TICK + SLACK
+        first = next(m for m, t in zip(cmds.messages, cmds.times) if t > t_resume and
+                     is_moving(m))
+        report('first speed after the odometry stall (robot was stopped)', cmd(first)[0],
+               'm/s')
 
         # Non-finite odometry is ignored: the last valid one ages out the same way.
         assert wait_steady(probe, cmds, is_moving)
