@@ -308,10 +308,10 @@ def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     # A smoke test of the console script, kept short (two horizons, small paths, no tracking).
     out = tmp_path / 'bench.json'
     script = os.path.join(os.path.dirname(sys.executable), 'benchmark')
-    proc = subprocess.run(
-        [script if os.path.exists(script) else 'benchmark', '--quick', '--horizons', '10',
-         '20', '--nmpc-horizons', '20', '--points', '500', '2000', '--no-tracking', '--json', str(out)],
-        capture_output=True, text=True, timeout=55, env=dict(os.environ))
+    args = ['--quick', '--horizons', '10', '20', '--nmpc-horizons', '20', '--points', '500',
+            '2000', '--no-tracking', '--json', str(out)]
+    proc = subprocess.run([script if os.path.exists(script) else 'benchmark', *args],
+                          capture_output=True, text=True, timeout=55, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
     assert '| solver | N | path points | ticks | p50 ms | p99 ms | max ms | mean ms |' in text
