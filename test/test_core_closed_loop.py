@@ -25,7 +25,7 @@ import pytest
 from mpc_follower.core import MpcConfig, paths, Status
 from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
 from mpc_follower.core.model import wrap_angle
-from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.core.scenarios import make_scenario, seed_config
 
 
 def assert_within_bounds(cfg, commands):
@@ -148,3 +148,17 @@ def test_plant_mismatch_actuator_lag_and_noise_still_tracks():
                              plant=lagged_noisy)
     assert result.goal_reached
     assert result.metrics.cross_track_rms < 0.05
+
+
+def test_the_seeds_linearization_about_the_reference_fails_where_ours_converges():
+    from mpc_follower.core.mpc import ReferenceLinearizedMpc
+    sc = make_scenario('far_start')
+    ours = run_scenario(sc)
+    seed = run_scenario(sc, solver=ReferenceLinearizedMpc(sc.config))
+    assert ours.goal_reached and ours.metrics.convergence_time < 8.0
+    # Linearized about the reference only, the robot stays metres away for good.
+    assert not seed.goal_reached
+    assert np.min(np.abs(seed.cross_track[len(seed.cross_track) // 2:])) > 1.0
+    # On the path, both track: the seed's own scenario converges with either.
+    on_path = run_scenario(make_scenario('seed'), solver=ReferenceLinearizedMpc(seed_config()))
+    assert on_path.goal_reached and on_path.metrics.cross_track_rms_converged < 0.01

@@ -37,7 +37,7 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import rollout_euler, wrap_angle
+from mpc_follower.core.model import euler_step, rollout_euler, wrap_angle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -179,6 +179,7 @@ class LinearMpc:
             eps_abs=cfg.solver_eps, eps_rel=cfg.solver_eps, max_iter=cfg.solver_max_iter,
             check_termination=10, adaptive_rho=True)
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
+        self._consistent_nominal = True
         self._y: FloatArray | None = None
 
     def reset(self) -> None:
@@ -198,6 +199,16 @@ class LinearMpc:
         u = np.minimum(np.maximum(u, u_prev - self._reach), u_prev + self._reach)
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
 
+    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray]:
+        """
+        Return the trajectory (x_nom (N+1, 3), u_nom (N, 2)) to linearize about.
+
+        Real-time iteration: the nominal inputs rolled out from the measured state, so the
+        nominal is exactly consistent with the model (dx_0 = 0, no residuals).
+        """
+        u_nom = self.nominal_inputs(problem)
+        return rollout_euler(problem.x0, u_nom, self._dt), u_nom
+
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
         """
@@ -206,8 +217,7 @@ class LinearMpc:
         The QP minimizes 0.5 z'Pz + q'z subject to l <= Az <= u, z the deviations from the
         nominal. Used by ``solve``; public so that tests can solve it independently.
         """
-        u_nom = self.nominal_inputs(problem)
-        x_nom = rollout_euler(problem.x0, u_nom, self._dt)
+        x_nom, u_nom = self.nominal(problem)
         self._fill(problem, x_nom, u_nom)
         p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
                          format='csc')
@@ -236,8 +246,19 @@ class LinearMpc:
                                   (self._r_diag * (u_nom - problem.u_ref)).ravel()])
         lo, hi = self._l, self._u
         nx, nu = 3 * n, 2 * n
-        lo[:nx] = 0.0
-        hi[:nx] = 0.0
+        if self._consistent_nominal:
+            lo[:nx] = 0.0
+            hi[:nx] = 0.0
+        else:
+            # dx_{k+1} = A_k dx_k + B_k du_k + r_k, r_k = f(x_nom_k, u_nom_k) - x_nom_{k+1};
+            # with dx_0 = x0 - x_nom_0 known, A_0 dx_0 moves into the first rows' bounds.
+            res = euler_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
+            dx0 = problem.x0 - x_nom[0]
+            dx0[2] = wrap_angle(dx0[2])
+            res[0] += dx0 + np.array([-(v_lin[0] * s[0]) * dx0[2], v_lin[0] * c[0] * dx0[2],
+                                      0.0])
+            lo[:nx] = res.ravel()
+            hi[:nx] = res.ravel()
         lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
         hi[nx:nx + nu] = (self._u_hi - u_nom).ravel()
         prev = np.vstack([np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi),
@@ -255,8 +276,7 @@ class LinearMpc:
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
         """Linearize about the nominal, update the QP, solve it and return the plan."""
-        u_nom = self.nominal_inputs(problem)
-        x_nom = rollout_euler(problem.x0, u_nom, self._dt)
+        x_nom, u_nom = self.nominal(problem)
         self._fill(problem, x_nom, u_nom)
         start = time.perf_counter()
         self._solver.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
@@ -279,3 +299,23 @@ class LinearMpc:
         return MpcSolution(ok=ok, status=str(res.info.status), u=u,
                            x=rollout_euler(problem.x0, u, self._dt), solve_time=elapsed,
                            iterations=int(res.info.iter))
+
+
+class ReferenceLinearizedMpc(LinearMpc):
+    """
+    The seed's method, for comparison only: linearized about the reference, never the plan.
+
+    The same QP, but every tick the model is linearized about (x_ref, u_ref) and the robot's
+    offset from the reference enters as dx_0. Far from the path, or facing away from it, this
+    linearization is wrong where it matters and the robot does not converge (see the tests);
+    ``LinearMpc`` (real-time iteration) does.
+    """
+
+    def __init__(self, cfg: MpcConfig) -> None:
+        super().__init__(cfg)
+        self._consistent_nominal = False
+
+    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray]:
+        """Return the reference itself as the nominal trajectory."""
+        u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi)
+        return problem.x_ref.copy(), u_ref
