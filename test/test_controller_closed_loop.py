@@ -31,6 +31,7 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
@@ -62,6 +63,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         odom = probe.subscribe(Odometry, 'odom', 100)
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 50)
         path = probe.subscribe(Path, 'path', LATCHED)
+        cmds = probe.subscribe(Twist, 'cmd_vel', 100)
         # The sim first, and the probe hearing it, so that the record starts at the start.
         procs = [node_processes.start('sim', params={
             'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': SIM_RATE,
@@ -86,6 +88,17 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         wall = time.monotonic() - wall_start
         assert reached, f'goal not reached in {wall:.0f} s\n{node_processes.describe()}'
         t_goal = conversions.time_msg_to_seconds(diag.last.header.stamp)
+
+    # Commands per second of simulated time, between two diagnostics (stamped on sim time).
+    first, last = len(diag) // 10, len(diag) - 1
+    sim_span = conversions.time_msg_to_seconds(diag.messages[last].header.stamp) - \
+        conversions.time_msg_to_seconds(diag.messages[first].header.stamp)
+    n_cmds = sum(diag.times[first] < t <= diag.times[last] for t in cmds.times)
+    rate = n_cmds / sim_span
+    report(f'{name}: command rate on sim time x{REAL_TIME_FACTOR:g} (controller_frequency '
+           f'{scenario.config.controller_frequency:g} Hz)', rate, 'Hz')
+    assert abs(rate - scenario.config.controller_frequency) < \
+        0.1 * scenario.config.controller_frequency
 
     t = np.array([conversions.time_msg_to_seconds(m.header.stamp) for m in odom.messages])
     poses = np.array([conversions.odometry_to_pose(m) for m in odom.messages])
