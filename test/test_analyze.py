@@ -302,3 +302,20 @@ def test_bag_without_path_is_an_error(tmp_path, messages):
     bag = write_bagio(tmp_path / 'nopath', [m for m in messages if m[0] != '/path'])
     with pytest.raises(analyze.BagError, match='path'):
         analyze.analyze_bag(bag, plots=False)
+
+
+def test_time_zero_is_the_first_motion_command(tmp_path, messages):
+    # The robot waits 5 s, 0.5 m off the path and commanded to stand still, before the
+    # known run: that wait is not tracking.
+    wait = [('/odom', SIM0 - 5.0 + k / 50.0, odom(SIM0 - 5.0 + k / 50.0, 0.0, 0.5, 0.0))
+            for k in range(250)]
+    wait += [('/cmd_vel', SIM0 - 5.0 + k / 20.0, twist(0.0, 0.0)) for k in range(100)]
+    path_first = [(m[0], SIM0 - 5.5, m[2]) for m in messages if m[0] == '/path']
+    rest = [m for m in messages if m[0] != '/path']
+    bag = write_bagio(tmp_path / 'wait', sorted(path_first + wait + rest, key=lambda m: m[1]))
+    m = analyze.analyze_bag(bag, plots=False).metrics
+    assert m['time_zero'] == pytest.approx(SIM0)
+    assert m['odom_samples_not_tracked'] == 250
+    assert m['tracking']['samples'] == 1001
+    assert m['tracking']['cross_track_max'] == pytest.approx(OFFSET, abs=1e-9)
+    assert m['commands']['count'] == 400

@@ -25,21 +25,23 @@ Topics are found by type unless given: ``nav_msgs/msg/Odometry`` (odometry),
 ``geometry_msgs/msg/Twist`` or ``TwistStamped`` (commands, preferring ``cmd_vel``) and
 ``diagnostic_msgs/msg/DiagnosticArray`` (the controller's diagnostics).
 
-Time: odometry and diagnostics use their header stamps (simulated time in a sim-time run);
+Time zero is the first odometry sample with a path, or if later, the last one before the
+first non-zero command after it (a robot waiting for its controller is not tracking).
+Odometry and diagnostics use their header stamps (simulated time in a sim-time run);
 messages without a stamp (a Twist) are put on that clock by interpolating their send time
-between odometry samples' (the MCAP publish time, i.e. the middleware's source timestamp,
+between odometry samples (the MCAP publish time, i.e. the middleware's source timestamp,
 when the bag has it, else the log time). Each odometry sample is compared with the last path
-received before it (in the bag's order); samples before the first path, or after an empty one, are
-left out.
+received before it (in the bag's order); samples before the first path, or after an empty
+one, are left out.
 
 Metrics (``metrics.json`` in ``--output``, default the bag's folder, and a table on stdout):
 cross-track error RMS / max (overall and after convergence), heading error RMS, time to
 converge, goal reached and time to goal, command rate and jitter (std and p99 of the
-intervals), solve time p50 / p99 (the diagnostics' ``solve_time``), and commands beyond
-the controller's bounds (``--max-linear-vel`` etc., else the diagnostics' keys of the same
-names when the controller publishes them). Plots (PNG): the path with the driven trajectory
-and robot poses, the tracking errors over time, v and w against their bounds, and the
-solve-time histogram.
+intervals, over the commands sent while tracking), solve time p50 / p99 (the
+diagnostics' ``solve_time``), and commands beyond the controller's bounds
+(``--max-linear-vel`` etc., else the diagnostics' keys of the same names when the controller
+publishes them). Plots (PNG): the path with the driven trajectory and robot poses, the
+tracking errors over time, v and w against their bounds, and the solve-time histogram.
 """
 
 from __future__ import annotations
@@ -362,6 +364,14 @@ def tracking(data: BagData, convergence_threshold: float, convergence_hold: floa
         last_path, length = points, err.path_length
     if last_path is None:
         raise BagError('no odometry sample came after a usable path')
+    # Time zero: the first motion command once odometry had a path (the robot waiting for
+    # its controller is not tracking); the tracking starts with the pose it moved from.
+    t_first = data.odom_t[keep][0]
+    moving = np.nonzero(np.any(data.cmd != 0.0, axis=1) & (data.cmd_t >= t_first))[0]
+    if moving.size:
+        before = np.nonzero(keep & (data.odom_t <= data.cmd_t[moving[0]]))[0]
+        if before.size:
+            keep &= data.odom_t >= data.odom_t[before[-1]]
     errors = core_metrics.TrackingErrors(cross_track=cte[keep], heading=heading[keep],
                                          progress=progress[keep], path_length=length)
     summary = core_metrics.metrics_from_errors(
@@ -505,10 +515,13 @@ def compute_metrics(data: BagData, bounds: Mapping[str, Optional[float]] | None 
         'topics': dict(data.topics),
         'time_base': data.time_base,
         'odom_samples': int(data.poses.shape[0]),
-        'odom_samples_without_path': int(data.poses.shape[0] - track.t.size),
+        'odom_samples_not_tracked': int(data.poses.shape[0] - track.t.size),
+        'time_zero': float(track.t[0]),
         'paths_received': len(data.paths),
         'tracking': track.metrics.as_dict(),
-        'commands': command_stats(data.cmd_t),
+        # Timing while the path was followed (not the start-up before the first odometry).
+        'commands': command_stats(data.cmd_t[(data.cmd_t >= track.t[0])
+                                             & (data.cmd_t <= track.t[-1])]),
         'bounds': resolved,
         'bound_violations': bound_violations(data.cmd, resolved),
         'controller': controller,
@@ -645,7 +658,7 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
         ax.legend(loc='upper right', fontsize=8)
     ax1.set_ylabel('cross-track error [cm]')
     ax2.set_ylabel('heading error [deg]')
-    ax2.set_xlabel(f'time [s] ({data.time_base}, from the first sample with a path)')
+    ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
     ax1.set_title(f'{name}: tracking error (RMS {m.cross_track_rms * 100:.2f} cm, heading RMS '
                   f'{math.degrees(m.heading_rms):.2f} deg)')
     fig.tight_layout()
@@ -676,7 +689,7 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
         ax1.text(0.5, 0.5, 'no commands in the bag', transform=ax1.transAxes, ha='center')
     ax1.set_ylabel('v [m/s]')
     ax2.set_ylabel('w [rad/s]')
-    ax2.set_xlabel(f'time [s] ({data.time_base}, from the first sample with a path)')
+    ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
     ax2.set_xlim(-0.02 * t[-1] - 0.5, 1.02 * t[-1] + 0.5)   # the tracked span (sharex)
     rate = document['commands']['rate_hz']
     known = (f'bounds from {bounds["source"]}' if bounds['source'] != 'unknown'
@@ -740,7 +753,7 @@ def format_table(document: Mapping[str, Any]) -> str:
     viol = document['bound_violations']
     bounds = document['bounds']
     rows = [
-        ('odometry samples (with a path)', _fmt(tr['samples'])),
+        ('odometry samples (tracked)', _fmt(tr['samples'])),
         ('duration', _fmt(tr['duration'], digits=4, unit='s')),
         ('path length', _fmt(tr['path_length'], digits=4, unit='m')),
         ('distance travelled', _fmt(tr['distance_travelled'], digits=4, unit='m')),
@@ -757,7 +770,7 @@ def format_table(document: Mapping[str, Any]) -> str:
         ('time to goal', _fmt(tr['time_to_goal'], digits=4, unit='s')),
         ('final distance to goal', _fmt(tr['final_distance_to_goal'], 100.0, unit='cm')),
         ('controller says goal reached', _fmt(document['controller']['goal_reached'])),
-        ('commands', _fmt(cmd['count'])),
+        ('commands (while on the path)', _fmt(cmd['count'])),
         ('command rate', _fmt(cmd['rate_hz'], digits=4, unit='Hz')),
         ('command interval std (jitter)', _fmt(cmd['interval_std'], 1e3, unit='ms')),
         ('command interval p99', _fmt(cmd['interval_p99'], 1e3, unit='ms')),

@@ -22,16 +22,18 @@ its own process group, with its own ``ROS_DOMAIN_ID`` (``--domain-id``, else a f
 publishes ``/clock`` ``--real-time-factor`` times faster than the wall clock and every other
 node has ``use_sim_time:=true`` (``--real-time``: factor 1).
 
-Sequence: the recorder, the controller and the sim start; once the recorder is subscribed to
-odometry, commands and diagnostics, the path publisher starts (so the bag holds the whole
-run). A monitor node in this process prints a progress line every few seconds from the
-controller's diagnostics. The run ends when the controller reports ``goal_reached``, when
-``--timeout`` simulated seconds have passed since the path came, or on Ctrl-C (SIGINT) or
-SIGTERM. The nodes are then stopped (SIGINT to each process group in the order controller,
-sim, path publisher, recorder; SIGKILL after a grace period), and the bag is analyzed
-(``analyze.analyze_bag``: metrics.json and the plots go into the bag folder). No child
-outlives the demo: process groups are killed in a ``finally`` and at exit, and each child
-gets SIGTERM from the kernel should the demo itself die (Linux ``PR_SET_PDEATHSIG``).
+Sequence: the recorder, the sim and the path publisher start; once the recorder is
+subscribed to odometry and the path, the controller starts (so the bag holds the whole run;
+the recorder only subscribes to a topic once it has a publisher, so the controller's first
+commands, sent while the recorder discovers them, can be missing). A monitor node in this
+process prints a progress line every few seconds from the controller's diagnostics. The run
+ends when the controller reports ``goal_reached``, when ``--timeout`` simulated seconds have
+passed since the path came, or on Ctrl-C (SIGINT) or SIGTERM. The nodes are then stopped
+(SIGINT to each process group in the order controller, sim, path publisher, recorder;
+SIGKILL after a grace period), and the bag is analyzed (``analyze.analyze_bag``:
+metrics.json and the plots go into the bag folder). No child outlives the demo: process
+groups are killed in a ``finally`` and at exit, and each child gets SIGTERM from the kernel
+should the demo itself die (Linux ``PR_SET_PDEATHSIG``).
 
 Output: the bag is ``OUTPUT/demo_<scenario>_<time>/`` (rosbag2, MCAP); the nodes' logs are
 in ``OUTPUT/demo_<scenario>_<time>_logs/``.
@@ -81,7 +83,7 @@ CONTROLLER_NODE = 'mpc_follower'
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
 # Topics the recorder must be subscribed to before the path is published.
-START_TOPICS = ('/odom', '/cmd_vel', '/diagnostics')
+START_TOPICS = ('/odom', '/path')
 DEFAULT_REAL_TIME_FACTOR = 4.0
 PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
 STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
@@ -356,6 +358,8 @@ def progress_line(values: Mapping[str, str], sim_time: Optional[float],
         except ValueError:
             return math.nan
 
+    if not values:
+        return "waiting for the controller's diagnostics"
     progress, length, cte = num('progress'), num('path_length'), num('cross_track_error')
     since = (sim_time - t_path) if sim_time is not None and t_path is not None else None
     parts = [f'sim time {sim_time:7.1f} s' if sim_time is not None else 'sim time -']
@@ -450,17 +454,18 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
         try:
             monitor = Monitor(dom)
             extra = ['--params-file', str(params_file)] if params_file is not None else []
-            for name in ('recorder', 'controller', 'sim'):
+            for name in ('recorder', 'sim', 'path_publisher', 'controller'):
+                if name == 'controller':
+                    # The robot moves as soon as the controller has the path: the bag must
+                    # hold odometry and the path from before then.
+                    _wait_until(lambda: all(monitor.subscribed(t, 'recorder')
+                                            for t in START_TOPICS),
+                                monitor, children, stop,
+                                'the recorder to subscribe to ' + ', '.join(START_TOPICS))
                 executable, params = specs[name]
                 children.append(Child(name, executable, params, env, log_dir,
                                       extra if name == 'controller' else ()))
                 log(f'demo: started {name} (pid {children[-1].pid})')
-            _wait_until(lambda: all(monitor.subscribed(t, 'recorder') for t in START_TOPICS),
-                        monitor, children, stop, 'the recorder to subscribe to '
-                        + ', '.join(START_TOPICS))
-            executable, params = specs['path_publisher']
-            children.append(Child('path_publisher', executable, params, env, log_dir))
-            log(f'demo: started path_publisher (pid {children[-1].pid})')
             outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
         except Interrupted:
             outcome = EXIT_INTERRUPTED
