@@ -40,7 +40,7 @@ from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import NodeProcess, Received, TestNode
 
 from mpc_follower import conversions
-from mpc_follower.core import PathFollower
+from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.paths import straight_line
 
@@ -318,6 +318,8 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
                      is_moving(m))
         report('first speed after the odometry stall (robot was stopped)', cmd(first)[0],
                'm/s')
+        # It starts again from standstill within the acceleration bound (default 1 m/s^2).
+        assert cmd(first)[0] <= MpcConfig().max_linear_accel / FREQ + 1e-6, cmd(first)
 
         # Non-finite odometry is ignored: the last valid one ages out the same way.
         assert wait_steady(probe, cmds, is_moving)

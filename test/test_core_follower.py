@@ -154,3 +154,19 @@ def test_command_reports_what_the_controller_saw():
     assert cmd.path_length == pytest.approx(10.0)
     assert cmd.predicted.shape == (21, 3) and cmd.reference.shape == (21, 3)
     assert cmd.solve_time > 0 and cmd.iterations > 0
+
+
+def test_last_command_anchors_the_acceleration_bound():
+    cfg = MpcConfig()
+    f = PathFollower(cfg)
+    f.set_path(paths.straight_line(length=10.0))
+    x = np.array([1.0, 0.0, 0.0])
+    for _ in range(40):
+        cruising = f.compute(x)
+    assert cruising.v == pytest.approx(0.5, abs=0.01)
+    # The robot was stopped by someone else (stale odometry): start again from zero.
+    resumed = f.compute(x, last_command=(0.0, 0.0))
+    assert 0.0 < resumed.v <= cfg.max_linear_accel * cfg.dt + 1e-9
+    # Garbage is ignored: the bound then starts from the follower's own last answer.
+    again = f.compute(x, last_command=(np.nan, 0.0))
+    assert again.v <= resumed.v + cfg.max_linear_accel * cfg.dt + 1e-9

@@ -151,9 +151,20 @@ class PathFollower:
         self._plan = None
         self._fallbacks = 0
 
-    def compute(self, pose: ArrayLike) -> Command:
-        """Return the command for the robot at ``pose`` = (x, y, yaw); never raises on a pose."""
+    def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None) -> Command:
+        """
+        Return the command for the robot at ``pose`` = (x, y, yaw); never raises on a pose.
+
+        ``last_command`` = (v, w) is what the robot was last told, when that is not this
+        follower's previous answer (a node that published zero while odometry was stale): the
+        acceleration bounds start from it. By default they start from the previous answer.
+        """
         start = time.perf_counter()
+        if last_command is not None:
+            lc = np.asarray(last_command, dtype=float).reshape(-1)
+            if lc.shape == (2,) and np.all(np.isfinite(lc)):
+                lo, hi = input_bounds(self._cfg)
+                self._u_prev = np.minimum(np.maximum(lc, lo), hi)
         try:
             x0 = np.array(pose, dtype=float).reshape(3)
         except (TypeError, ValueError):

@@ -432,7 +432,9 @@ class ControllerNode(Node):
                 self.get_logger().info('odometry is fresh: controlling',
                                        throttle_duration_sec=1.0)
             try:
-                cmd = self._follower.compute(self._odom.pose)
+                # The acceleration bounds start from what was published last (zero after a
+                # stale-odometry stop, for instance), not from the follower's last answer.
+                cmd = self._follower.compute(self._odom.pose, last_command=self._last_command)
             except Exception as exc:  # a bug must stop the robot, not end the node
                 self.get_logger().error(
                     f'controller error, publishing zero: {type(exc).__name__}: {exc}',
