@@ -53,7 +53,7 @@ import json
 import math
 from pathlib import Path
 import sys
-from typing import Any, Iterable, Mapping, NamedTuple, Optional, Sequence
+from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
 from mcap.reader import NonSeekingReader
 import numpy as np
@@ -114,9 +114,9 @@ def storage_files(bag: Path) -> list[Path]:
     raise BagError(f'no MCAP bag at {bag} (a bag directory with *.mcap, or a .mcap file)')
 
 
-def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
+def read_raw(bag: Path) -> RawBag:
     """
-    Read every message (of the ``wanted`` topics, or all) of a bag, in file order.
+    Read every message of a bag, in file order.
 
     File order is the order a recorder received the messages in; log times are not used to
     reorder them (a recorder's log clock may jump, e.g. when /clock starts). A file that
@@ -124,7 +124,6 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
     there: ``truncated`` is set and ``warnings`` says where it stopped.
     """
     raw = RawBag()
-    keep = None if wanted is None else set(wanted)
     order = 0
     for path in storage_files(bag):
         with open(path, 'rb') as stream:
@@ -133,8 +132,6 @@ def read_raw(bag: Path, wanted: Optional[Iterable[str]] = None) -> RawBag:
             try:
                 for schema, channel, message in reader.iter_messages(log_time_order=False):
                     raw.topics.setdefault(channel.topic, schema.name if schema else '')
-                    if keep is not None and channel.topic not in keep:
-                        continue
                     raw.messages.setdefault(channel.topic, []).append(Record(
                         order, message.log_time, message.publish_time, message.data))
                     count += 1

@@ -82,7 +82,7 @@ DOMAIN_LOCK_DIR = '/tmp/mpc_follower_domains'
 CONTROLLER_NODE = 'mpc_follower'
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
-# Topics the recorder must be subscribed to before the path is published.
+# Topics the recorder must be subscribed to before the controller starts.
 START_TOPICS = ('/odom', '/path')
 DEFAULT_REAL_TIME_FACTOR = 4.0
 PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
@@ -399,10 +399,14 @@ def sim_rate(cfg: MpcConfig) -> float:
     return cfg.controller_frequency * max(2, math.ceil(40.0 / cfg.controller_frequency))
 
 
-def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, sim_time: bool,
-               path_csv: Path, output: Path, bag_name: str) -> dict[str, tuple[str, dict]]:
-    """Return each node's console script and parameters, by node name."""
-    clock = {'use_sim_time': True} if sim_time else {}
+def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
+               bag_name: str) -> dict[str, tuple[str, dict]]:
+    """Return each node's console script and parameters, by node name.
+
+    The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
+    with ``rtf`` 1); every other node runs on it.
+    """
+    clock = {'use_sim_time': True}
     x, y, yaw = scenario.start
     controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
     return {
@@ -411,8 +415,7 @@ def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, sim_time: bool,
         'controller': ('controller', {**clock, **controller}),
         'sim': ('sim', {'initial_x': float(x), 'initial_y': float(y),
                         'initial_yaw': float(yaw), 'rate': sim_rate(cfg),
-                        'publish_clock': sim_time, 'real_time_factor': rtf if sim_time else 1.0,
-                        'cmd_timeout': 0.5}),
+                        'publish_clock': True, 'real_time_factor': rtf, 'cmd_timeout': 0.5}),
         'path_publisher': ('path_publisher', {**clock, 'file': str(path_csv),
                                               'frame_id': 'odom'}),
     }
@@ -449,7 +452,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
         log(f'demo: ROS_DOMAIN_ID={dom}, '
             + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
             + f', timeout {sim_timeout:g} s of simulated time; logs in {log_dir}')
-        specs = node_specs(scenario, cfg, rtf, True, path_csv, output, bag_name)
+        specs = node_specs(scenario, cfg, rtf, path_csv, output, bag_name)
         monitor = None
         try:
             monitor = Monitor(dom)
@@ -494,7 +497,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                                  'min_linear_vel': cfg.v_lower,
                                  'max_angular_vel': cfg.max_angular_vel},
                 goal_tolerance=max(0.1, 2.0 * cfg.xy_goal_tolerance))
-        except analyze.BagError as exc:
+        except (analyze.BagError, OSError, ValueError) as exc:
             log(f'demo: the bag cannot be analyzed: {exc}')
             return EXIT_ERROR if outcome == EXIT_OK else outcome
         for warning in result.warnings:
