@@ -401,7 +401,8 @@ def sim_rate(cfg: MpcConfig) -> float:
 
 def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
                bag_name: str) -> dict[str, tuple[str, dict]]:
-    """Return each node's console script and parameters, by node name.
+    """
+    Return each node's console script and parameters, by node name.
 
     The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
     with ``rtf`` 1); every other node runs on it.
