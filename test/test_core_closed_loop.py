@@ -52,10 +52,10 @@ def assert_stopped_at_goal(cfg, result, path):
 
 @pytest.mark.parametrize('name, converge_by, rms_max, max_after', [
     ('seed', 10.0, 0.005, 0.02),
-    ('figure_eight', 1.0, 0.01, 0.03),
+    ('figure_eight', 1.0, 0.002, 0.005),
     ('square', 1.0, 0.01, 0.05),        # 90 degree corners are cut a little
     ('far_start', 8.0, 0.01, 0.05),
-    ('cusp', 1.0, 0.01, 0.03),
+    ('cusp', 1.0, 0.002, 0.01),
 ])
 def test_scenario_converges_tracks_and_stops(name, converge_by, rms_max, max_after):
     sc = make_scenario(name)

@@ -17,8 +17,9 @@
 import numpy as np
 import pytest
 
-from mpc_follower.core.model import (euler_step, exact_step, linearize, rollout_euler,
-                                     unicycle_dynamics, wrap_angle)
+from mpc_follower.core.model import (euler_step, exact_step, linearize, linearize_exact,
+                                     rollout_euler, rollout_exact, unicycle_dynamics,
+                                     wrap_angle)
 
 
 def _rk4_fine(x, u, dt, steps=2000):
@@ -84,3 +85,39 @@ def test_rollout_equals_repeated_euler_steps_and_leaves_inputs_alone():
 def test_wrap_angle():
     np.testing.assert_allclose(wrap_angle([0.0, np.pi / 2, 3 * np.pi, -3.5 * np.pi, 7.0]),
                                [0.0, np.pi / 2, -np.pi, np.pi / 2, 7.0 - 2 * np.pi])
+
+
+def test_exact_linearization_matches_finite_differences_of_the_exact_model():
+    rng = np.random.default_rng(7)
+    dt, eps = 0.1, 1e-6
+    for i in range(100):
+        x = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+        u = rng.uniform([-1, -3], [1, 3])
+        if i % 4 == 0:
+            u[1] = rng.uniform(-1e-5, 1e-5)          # straight-line limit of the arc
+        a, b = linearize_exact(x[None], u[None], dt)
+        a_fd = np.column_stack([(exact_step(x + eps * e, u, dt) - exact_step(x - eps * e, u, dt))
+                                / (2 * eps) for e in np.eye(3)])
+        b_fd = np.column_stack([(exact_step(x, u + eps * e, dt) - exact_step(x, u - eps * e, dt))
+                                / (2 * eps) for e in np.eye(2)])
+        np.testing.assert_allclose(a[0], a_fd, atol=1e-8)
+        np.testing.assert_allclose(b[0], b_fd, atol=1e-8)
+
+
+def test_exact_linearization_reduces_to_the_seeds_as_w_dt_goes_to_zero():
+    x, u = np.array([[0.0, 0.0, 0.7]]), np.array([[0.5, 0.0]])
+    for exact, seed in zip(linearize_exact(x, u, 0.05), linearize(x, u, 0.05)):
+        np.testing.assert_allclose(exact[:, :, 0], seed[:, :, 0], atol=1e-12)
+        np.testing.assert_allclose(exact[0][:, :2] if exact.shape[2] == 3 else exact[0][2],
+                                   seed[0][:, :2] if seed.shape[2] == 3 else seed[0][2])
+
+
+def test_exact_rollout_equals_repeated_exact_steps():
+    rng = np.random.default_rng(2)
+    x0 = np.array([1.0, -1.0, 0.5])
+    u = rng.uniform(-2, 2, (40, 2))
+    out = rollout_exact(x0, u, 0.1)
+    x = x0
+    for k in range(40):
+        x = exact_step(x, u[k], 0.1)
+        np.testing.assert_allclose(out[k + 1], x, atol=1e-12)

@@ -19,13 +19,13 @@ import pytest
 from scipy.optimize import minimize
 
 from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem
-from mpc_follower.core.model import euler_step, rollout_euler, wrap_angle
+from mpc_follower.core.model import exact_step, rollout_exact, wrap_angle
 from mpc_follower.core.mpc import solver_status_ok
 
 
 def _reference(n, dt, v=0.5, w=0.4, x0=(0.0, 0.0, 0.0)):
     u_ref = np.tile([v, w], (n, 1))
-    return rollout_euler(np.array(x0), u_ref, dt), u_ref
+    return rollout_exact(np.array(x0), u_ref, dt), u_ref
 
 
 def _independent_solution(cfg, problem, x_nom, u_nom):
@@ -33,7 +33,7 @@ def _independent_solution(cfg, problem, x_nom, u_nom):
     n, dt, eps = cfg.horizon, cfg.dt, 1e-7
     jac_a, jac_b = [], []
     for k in range(n):
-        f = lambda x, u: euler_step(x, u, dt)  # noqa: E731
+        f = lambda x, u: exact_step(x, u, dt)  # noqa: E731
         jac_a.append(np.column_stack([(f(x_nom[k] + eps * e, u_nom[k])
                                        - f(x_nom[k] - eps * e, u_nom[k])) / (2 * eps)
                                       for e in np.eye(3)]))

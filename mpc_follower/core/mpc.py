@@ -22,7 +22,9 @@ the reference inputs). The QP's variables are the deviations from that nominal,
 (dx_0 = 0) and only the dynamics values, the linear cost and the bounds change between ticks:
 OSQP is set up once per problem shape and ``update()``-d every tick, warm-started.
 
-The cost is the seed's: sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (...),
+The prediction model is the exact zero-order-hold discretization of the unicycle (the seed
+uses forward Euler, whose A(k), B(k) are its first-order part; Euler's bias costs millimetres
+of cross-track error on curves). The cost is the seed's: sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (...),
 e_k = x_k - x_ref_k with the heading error wrapped, Q_N = terminal_weight * Q.
 """
 
@@ -37,7 +39,7 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import euler_step, rollout_euler, wrap_angle
+from mpc_follower.core.model import exact_step, linearize_exact, rollout_exact, wrap_angle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -110,11 +112,13 @@ class LinearMpc:
         add(dyn, ix, 1.0)
         add(dyn[1:], ix[:-1], -1.0)                            # -I part of A_k, k >= 1
         n_fixed = sum(len(r) for r in rows)
-        # Changing: A_k[0,2], A_k[1,2] (k >= 1) and B_k[0,0], B_k[1,0] (all k).
+        # Changing: A_k[0,2], A_k[1,2] (k >= 1) and B_k[0:2, 0:2] (all k).
         add(dyn[1:, 0], ix[:-1, 2], 0.0)
         add(dyn[1:, 1], ix[:-1, 2], 0.0)
         add(dyn[:, 0], iu[:, 0], 0.0)
         add(dyn[:, 1], iu[:, 0], 0.0)
+        add(dyn[:, 0], iu[:, 1], 0.0)
+        add(dyn[:, 1], iu[:, 1], 0.0)
         add(dyn[:, 2], iu[:, 1], -cfg.dt)                      # -B_k[2,1], constant
         r0 = nx
         # Input box rows (2N).
@@ -153,6 +157,8 @@ class LinearMpc:
         self._slot_a12 = slot_of[base + m:base + 2 * m]
         self._slot_b00 = slot_of[base + 2 * m:base + 2 * m + n]
         self._slot_b10 = slot_of[base + 2 * m + n:base + 2 * m + 2 * n]
+        self._slot_b01 = slot_of[base + 2 * m + 2 * n:base + 2 * m + 3 * n]
+        self._slot_b11 = slot_of[base + 2 * m + 3 * n:base + 2 * m + 4 * n]
         self._ax = self._a_template.data.copy()
 
         q = np.asarray(cfg.state_weights)
@@ -207,7 +213,7 @@ class LinearMpc:
         nominal is exactly consistent with the model (dx_0 = 0, no residuals).
         """
         u_nom = self.nominal_inputs(problem)
-        return rollout_euler(problem.x0, u_nom, self._dt), u_nom
+        return rollout_exact(problem.x0, u_nom, self._dt), u_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -227,18 +233,17 @@ class LinearMpc:
 
     def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray) -> None:
         n, dt = self._n, self._dt
-        # The seed's A(k), B(k) at the nominal (``model.linearize``), only the entries that
+        # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
+        # the seed's forward-Euler ones are its first-order part), only the entries that
         # change; |v| clamped from below so that the heading keeps steering the position.
-        v = u_nom[:, 0]
-        v_min = self.cfg.min_approach_linear_velocity
-        v_lin = np.where(v < 0.0, np.minimum(v, -v_min), np.maximum(v, v_min))
-        c = np.cos(x_nom[:-1, 2]) * dt
-        s = np.sin(x_nom[:-1, 2]) * dt
+        a, b = linearize_exact(x_nom[:-1], u_nom, dt, self.cfg.min_approach_linear_velocity)
         ax = self._ax
-        ax[self._slot_a02] = (v_lin * s)[1:]
-        ax[self._slot_a12] = -(v_lin * c)[1:]
-        ax[self._slot_b00] = -c
-        ax[self._slot_b10] = -s
+        ax[self._slot_a02] = -a[1:, 0, 2]
+        ax[self._slot_a12] = -a[1:, 1, 2]
+        ax[self._slot_b00] = -b[:, 0, 0]
+        ax[self._slot_b10] = -b[:, 1, 0]
+        ax[self._slot_b01] = -b[:, 0, 1]
+        ax[self._slot_b11] = -b[:, 1, 1]
 
         err = x_nom[1:] - problem.x_ref[1:]
         err[:, 2] = wrap_angle(err[:, 2])
@@ -252,11 +257,10 @@ class LinearMpc:
         else:
             # dx_{k+1} = A_k dx_k + B_k du_k + r_k, r_k = f(x_nom_k, u_nom_k) - x_nom_{k+1};
             # with dx_0 = x0 - x_nom_0 known, A_0 dx_0 moves into the first rows' bounds.
-            res = euler_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
+            res = exact_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
             dx0 = problem.x0 - x_nom[0]
             dx0[2] = wrap_angle(dx0[2])
-            res[0] += dx0 + np.array([-(v_lin[0] * s[0]) * dx0[2], v_lin[0] * c[0] * dx0[2],
-                                      0.0])
+            res[0] += a[0] @ dx0
             lo[:nx] = res.ravel()
             hi[:nx] = res.ravel()
         lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
@@ -297,7 +301,7 @@ class LinearMpc:
             u = u_nom
             self.reset()
         return MpcSolution(ok=ok, status=str(res.info.status), u=u,
-                           x=rollout_euler(problem.x0, u, self._dt), solve_time=elapsed,
+                           x=rollout_exact(problem.x0, u, self._dt), solve_time=elapsed,
                            iterations=int(res.info.iter))
 
 
