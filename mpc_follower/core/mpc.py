@@ -15,7 +15,7 @@
 """
 The linearized MPC as a sparse QP, solved by OSQP with real-time iteration.
 
-Each tick the unicycle is linearized (the seed's A(k), B(k)) about a nominal trajectory: the
+Each tick the unicycle is linearized (as the seed's A(k), B(k)) about a nominal trajectory: the
 previous plan shifted by one step and rolled out from the current state (on the first tick,
 the reference inputs). The QP's variables are the deviations from that nominal,
 ``z = [dx_1 .. dx_N, du_0 .. du_{N-1}]``, so the nominal trajectory is exactly consistent
@@ -24,7 +24,8 @@ OSQP is set up once per problem shape and ``update()``-d every tick, warm-starte
 
 The prediction model is the exact zero-order-hold discretization of the unicycle (the seed
 uses forward Euler, whose A(k), B(k) are its first-order part; Euler's bias costs millimetres
-of cross-track error on curves). The cost is the seed's: sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (...),
+of cross-track error on curves). The cost is the seed's:
+sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (u_k - u_ref_k),
 e_k = x_k - x_ref_k with the heading error wrapped, Q_N = terminal_weight * Q.
 """
 
