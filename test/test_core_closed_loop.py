@@ -48,6 +48,9 @@ def assert_stopped_at_goal(cfg, result, path):
     assert result.statuses[-1] is Status.GOAL_REACHED
     np.testing.assert_array_equal(result.commands[-1], [0.0, 0.0])
     assert np.hypot(*(result.states[-1, :2] - path[-1, :2])) <= cfg.xy_goal_tolerance
+    # The final stop itself is within the acceleration bounds: the robot arrives at rest.
+    assert abs(result.commands[-2, 0]) <= cfg.max_linear_accel * cfg.dt + 1e-9
+    assert abs(result.commands[-2, 1]) <= cfg.max_angular_accel * cfg.dt + 1e-9
 
 
 @pytest.mark.parametrize('name, converge_by, rms_max, max_after', [
@@ -162,3 +165,18 @@ def test_the_seeds_linearization_about_the_reference_fails_where_ours_converges(
     # On the path, both track: the seed's own scenario converges with either.
     on_path = run_scenario(make_scenario('seed'), solver=ReferenceLinearizedMpc(seed_config()))
     assert on_path.goal_reached and on_path.metrics.cross_track_rms_converged < 0.01
+
+
+@pytest.mark.parametrize('horizon', [20, 60, 100])
+def test_noisy_start_on_a_self_crossing_closed_path_drives_the_whole_path(horizon):
+    # Start, crossing and end of the figure-eight are all at the origin: a centimetre of
+    # odometry noise must not start the robot mid-lap or at its goal.
+    cfg = MpcConfig(horizon=horizon)
+    path = paths.figure_eight()
+    rng = np.random.default_rng(horizon)
+    for _ in range(5):
+        start = np.array([0.0, 0.0, np.pi / 4]) + rng.normal(0.0, [0.01, 0.01, 0.02])
+        result = run_closed_loop(cfg, path, start, 60.0)
+        assert result.goal_reached
+        assert result.metrics.distance_travelled > 0.95 * result.metrics.path_length
+        assert result.metrics.cross_track_rms < 0.01

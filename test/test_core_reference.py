@@ -133,3 +133,30 @@ def test_path_is_not_modified():
     before = xy.copy()
     PathReference(xy, MpcConfig())
     np.testing.assert_array_equal(xy, before)
+
+
+def test_dense_path_search_finds_the_true_nearest_point():
+    cfg = MpcConfig(path_resolution=1e-4)
+    ref = PathReference(paths.sine_path(spacing=14.4 / 100_000), cfg)
+    assert len(ref.s) > 100_000
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        s_from = rng.uniform(0.5, ref.length - 1.5)
+        i = np.searchsorted(ref.s, s_from)
+        p = ref.points[i] + rng.normal(0.0, 0.1, 2)
+        fast = ref.project(p, s_from, ahead=1.0)
+        # Brute force over the same window.
+        lo, hi = np.searchsorted(ref.s, s_from - 0.25) - 1, np.searchsorted(ref.s, s_from + 1.0)
+        dense = np.column_stack([np.interp(np.linspace(ref.s[lo], ref.s[hi], 200_000), ref.s,
+                                           ref.points[:, k]) for k in range(2)])
+        assert fast.distance == pytest.approx(np.min(np.hypot(*(dense - p).T)), abs=1e-4)
+
+
+def test_start_projection_takes_the_earliest_pass():
+    ref = PathReference(paths.circle(), MpcConfig())
+    # Just behind the start of a closed loop, i.e. nearer to its end: still the start.
+    assert ref.project_start([-0.01, 0.002]).s < 0.05
+    fig8 = PathReference(paths.figure_eight(), MpcConfig())
+    assert fig8.project_start([0.005, -0.004]).s < 0.05
+    # Away from any repeated pass, the nearest point as usual.
+    assert ref.project_start([2.0, 2.5]).s == pytest.approx(ref.project([2.0, 2.5]).s, abs=1e-6)

@@ -114,6 +114,7 @@ class PathFollower:
         self._s: float | None = None
         self._section = 0
         self._goal = False
+        self._near_goal = 0
         self._fallbacks = 0
         self._plan: FloatArray | None = None
 
@@ -204,9 +205,11 @@ class PathFollower:
         """Project the robot on the path, move progress and sections on, check the goal."""
         cfg = self._cfg
         if self._s is None:
-            proj = ref.project(x0[:2], section=0)
+            proj = ref.project_start(x0[:2])
         else:
-            ahead = max(1.0, 3.0 * cfg.max_linear_vel * cfg.horizon * cfg.dt)
+            # The robot moves at most max_linear_vel * dt a tick: ten ticks of that, at least
+            # 1 m, and never the horizon (a long one would reach the far side of a crossing).
+            ahead = max(1.0, 10.0 * cfg.max_linear_vel * cfg.dt)
             proj = ref.project(x0[:2], self._s, self._section, ahead)
         last = len(ref.sections) - 2
         section_end = ref.sections[self._section + 1]
@@ -222,11 +225,17 @@ class PathFollower:
         self._s = proj.s
         if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance:
             # Within tolerance of the end, and either close to it or level with it (so the
-            # robot does not stop at the rim of the tolerance circle while it can do better).
+            # robot does not stop at the rim of the tolerance circle while it can do better),
+            # and slow enough to stop within the acceleration bounds (the MPC brings it to
+            # rest at the end; after two seconds in the tolerance the goal counts anyway).
             to_goal = float(np.hypot(*(x0[:2] - ref.points[-1])))
             if to_goal <= cfg.xy_goal_tolerance and (
                     to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
-                self._goal = True
+                self._near_goal += 1
+                step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+                if np.all(np.abs(self._u_prev) <= step + 1e-9) or \
+                        self._near_goal >= 2.0 * cfg.controller_frequency:
+                    self._goal = True
         return proj
 
     def _guard(self, u: FloatArray) -> tuple[float, float]:
@@ -235,8 +244,8 @@ class PathFollower:
         lo, hi = input_bounds(cfg)
         u = np.where(np.isfinite(u), u, 0.0)
         step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
-        u = np.clip(u, self._u_prev - step, self._u_prev + step)
-        u = np.clip(u, lo, hi)
+        u = np.minimum(np.maximum(u, self._u_prev - step), self._u_prev + step)
+        u = np.minimum(np.maximum(u, lo), hi)
         if cfg.max_wheel_speed > 0.0:
             need = abs(u[0]) + abs(u[1]) * cfg.wheel_separation / 2.0
             if need > cfg.max_wheel_speed:

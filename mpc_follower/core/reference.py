@@ -43,6 +43,10 @@ _ANGULAR_MARGIN = 0.8
 _ACCEL_MARGIN = 0.8
 # Arc length behind the last progress searched for the nearest point (m).
 _SEARCH_BACK = 0.25
+# Dense search windows are searched coarse-then-fine over about this many vertices.
+_COARSE = 128
+# A robot with no progress yet starts at the earliest pass this close to the nearest (m).
+_START_MARGIN = 0.1
 # Coordinates beyond this (m) are refused: far past any map, and squares would overflow.
 MAX_COORDINATE = 1e9
 # At most this many resampled points (the resolution coarsens for longer paths).
@@ -201,18 +205,51 @@ class PathReference:
             hi_s = min(hi_s, s_from + ahead)
         i0 = self._index(lo_s)
         i1 = max(self._index(hi_s), i0) + 1
+        if i1 - i0 > 2 * _COARSE:
+            # A dense path: the nearest of ~_COARSE evenly spaced vertices first, then the
+            # segments around it, so a query costs the same for any number of points.
+            stride = -(-(i1 - i0) // _COARSE)
+            coarse = self.points[i0:i1:stride]
+            j = i0 + stride * int(np.argmin(np.einsum('ij,ij->i', coarse - p, coarse - p)))
+            i0, i1 = max(i0, j - stride), min(i1, j + stride + 1)
+        return self._nearest(p, i0, i1)
+
+    def project_start(self, xy: ArrayLike, section: int = 0) -> Projection:
+        """
+        Nearest point of ``section`` to ``xy`` for a robot that has made no progress yet.
+
+        Where the path passes near the robot more than once (a closed loop's start and end, a
+        figure-eight's crossing), the earliest pass within 0.1 m of the nearest distance is
+        taken, so that a little odometry noise cannot start the robot mid-path or at its goal.
+        """
+        p = np.asarray(xy, dtype=float)[:2]
+        lo_s, hi_s = self.sections[section], self.sections[section + 1]
+        i0, i1 = self._index(lo_s), self._index(hi_s) + 1
+        t, dist_sq = self._segment_distances(p, i0, i1)
+        dist = np.sqrt(dist_sq)
+        first = i0 + int(np.argmax(dist <= dist.min() + _START_MARGIN))
+        s_first = float(self.s[first] + t[first - i0] * np.sqrt(self._seg_len_sq[first]))
+        # Then the nearest point of that pass (locally, forward of its first candidate).
+        return self.project(p, s_first + _SEARCH_BACK, section, 2.0 * _START_MARGIN)
+
+    def _segment_distances(self, p: FloatArray, i0: int,
+                           i1: int) -> tuple[FloatArray, FloatArray]:
         a = self.points[i0:i1]
         d = self._seg[i0:i1]
-        rel = p - a
-        t = np.clip(np.einsum('ij,ij->i', rel, d) / self._seg_len_sq[i0:i1], 0.0, 1.0)
+        t = np.clip(np.einsum('ij,ij->i', p - a, d) / self._seg_len_sq[i0:i1], 0.0, 1.0)
         near = a + t[:, None] * d
-        dist_sq = np.einsum('ij,ij->i', p - near, p - near)
+        return t, np.einsum('ij,ij->i', p - near, p - near)
+
+    def _nearest(self, p: FloatArray, i0: int, i1: int) -> Projection:
+        t, dist_sq = self._segment_distances(p, i0, i1)
         k = int(np.argmin(dist_sq))
+        d = self._seg[i0 + k]
         seg_len = np.sqrt(self._seg_len_sq[i0 + k])
-        cross = (d[k, 0] * rel[k, 1] - d[k, 1] * rel[k, 0]) / seg_len
-        s_near = float(self.s[i0 + k] + t[k] * seg_len)
-        return Projection(s=s_near, distance=float(np.sqrt(dist_sq[k])),
-                          cross_track=float(cross), point=near[k].copy())
+        rel = p - self.points[i0 + k]
+        cross = (d[0] * rel[1] - d[1] * rel[0]) / seg_len
+        return Projection(s=float(self.s[i0 + k] + t[k] * seg_len),
+                          distance=float(np.sqrt(dist_sq[k])), cross_track=float(cross),
+                          point=self.points[i0 + k] + t[k] * d)
 
     def window(self, s0: float, horizon: int, dt: float, yaw: float) -> ReferenceWindow:
         """
