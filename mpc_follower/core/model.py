@@ -98,12 +98,12 @@ def rollout_euler(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
 
 
 def _sinc_half(w: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Return h = w dt / 2, S = sin(h) / h and dS/dh (series near h = 0)."""
+    """Return h = w dt / 2, S = sin(h) / h and dS/dh (a series near h = 0)."""
     h = 0.5 * dt * np.asarray(w, dtype=float)
+    sinc = np.sinc(h / np.pi)
     small = np.abs(h) < 1e-4
     hs = np.where(small, 1.0, h)
-    sinc = np.where(small, 1.0 - h * h / 6.0, np.sin(hs) / hs)
-    dsinc = np.where(small, -h / 3.0, (hs * np.cos(hs) - np.sin(hs)) / (hs * hs))
+    dsinc = np.where(small, -h / 3.0, (np.cos(hs) - sinc) / hs)
     return h, sinc, dsinc
 
 
@@ -144,8 +144,7 @@ def rollout_exact(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
     u = np.asarray(u, dtype=float)
     n = u.shape[0]
     yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(u[:, 1])))
-    _, sinc, _ = _sinc_half(u[:, 1], dt)
-    chord = u[:, 0] * dt * sinc
+    chord = u[:, 0] * dt * np.sinc(0.5 * dt / np.pi * u[:, 1])
     mid = yaw[:-1] + 0.5 * dt * u[:, 1]
     out = np.empty((n + 1, 3))
     out[:, 2] = yaw

@@ -296,13 +296,17 @@ class LinearMpc:
         if ok:
             du = res.x[3 * self._n:].reshape(self._n, 2)
             u = np.minimum(np.maximum(u_nom + du, self._u_lo), self._u_hi)
+            # The QP's own prediction: nominal plus the state deviations it solved for.
+            x = x_nom.copy()
+            x[0] = problem.x0
+            x[1:] += res.x[:3 * self._n].reshape(self._n, 3)
             self._plan = u
             self._y = res.y.copy()
         else:
-            u = u_nom
+            u, x = u_nom, x_nom
             self.reset()
         return MpcSolution(ok=ok, status=str(res.info.status), u=u,
-                           x=rollout_exact(problem.x0, u, self._dt), solve_time=elapsed,
+                           x=x, solve_time=elapsed,
                            iterations=int(res.info.iter))
 
 

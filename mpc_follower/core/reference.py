@@ -179,12 +179,12 @@ class PathReference:
 
     def section_of(self, s: float) -> int:
         """Index of the section containing arc length ``s`` (sections split at cusps)."""
-        return int(np.clip(np.searchsorted(self.sections, s, side='right') - 1,
-                           0, len(self.sections) - 2))
+        i = int(np.searchsorted(self.sections, s, side='right')) - 1
+        return min(max(i, 0), len(self.sections) - 2)
 
     def _index(self, s: float) -> int:
         # The grid is uniform but for inserted cusp points: start from the uniform guess.
-        return int(np.clip(np.searchsorted(self.s, s, side='right') - 1, 0, len(self.s) - 2))
+        return min(max(int(np.searchsorted(self.s, s, side='right')) - 1, 0), len(self.s) - 2)
 
     def project(self, xy: ArrayLike, s_from: float | None = None,
                 section: int | None = None, ahead: float = np.inf) -> Projection:
@@ -236,7 +236,8 @@ class PathReference:
                            i1: int) -> tuple[FloatArray, FloatArray]:
         a = self.points[i0:i1]
         d = self._seg[i0:i1]
-        t = np.clip(np.einsum('ij,ij->i', p - a, d) / self._seg_len_sq[i0:i1], 0.0, 1.0)
+        t = np.minimum(np.maximum(np.einsum('ij,ij->i', p - a, d) / self._seg_len_sq[i0:i1],
+                                  0.0), 1.0)
         near = a + t[:, None] * d
         return t, np.einsum('ij,ij->i', p - near, p - near)
 
@@ -261,7 +262,8 @@ class PathReference:
         t0 = np.interp(s0, self.s, self.time)
         s_k = np.interp(t0 + dt * np.arange(horizon + 1), self.time, self.s)
         # One lookup for every quantity: segment index and fraction along it.
-        idx = np.clip(np.searchsorted(self.s, s_k, side='right') - 1, 0, len(self._seg) - 1)
+        idx = np.minimum(np.maximum(np.searchsorted(self.s, s_k, side='right') - 1, 0),
+                         len(self._seg) - 1)
         frac = ((s_k - self.s[idx]) / self._ds[idx])[:, None]
         row = self._table[idx] + frac * self._dtable[idx]       # x, y, heading, speed, k
         h = row[:, 2]
