@@ -166,3 +166,21 @@ def test_solve_does_not_modify_its_inputs():
     LinearMpc(cfg).solve(problem)
     for before, after in zip(copies, (problem.x0, problem.x_ref, problem.u_ref, problem.u_prev)):
         np.testing.assert_array_equal(before, after)
+
+
+def test_direct_and_public_osqp_paths_agree():
+    from mpc_follower.core.mpc import OsqpQp
+    cfg = MpcConfig(horizon=12)
+    x_ref, u_ref = _reference(cfg.horizon, cfg.dt)
+    problem = MpcProblem(x0=np.array([0.0, 0.2, 0.3]), x_ref=x_ref, u_ref=u_ref,
+                         u_prev=np.array([0.4, 0.0]))
+    p, q, a, lo, hi, _, _ = LinearMpc(cfg).qp(problem)
+    answers = []
+    for direct in (True, False):
+        qp = OsqpQp(p, np.zeros_like(q), a, lo, hi, eps=1e-6, max_iter=10000, direct=direct)
+        assert qp.direct is direct
+        answers.append(qp.solve(q, lo, hi, a.data, np.zeros(len(q)), None))
+    (sv1, st1, it1, x1, y1), (sv2, st2, it2, x2, y2) = answers
+    assert (sv1, st1, it1) == (sv2, st2, it2) and st1 == 'solved'
+    np.testing.assert_allclose(x1, x2, atol=1e-12)
+    np.testing.assert_allclose(y1, y2, atol=1e-12)

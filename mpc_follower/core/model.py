@@ -107,6 +107,27 @@ def _sinc_half(w: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatA
     return h, sinc, dsinc
 
 
+def exact_jacobian_entries(yaw: ArrayLike, u: ArrayLike, dt: float,
+                           min_speed: float = 0.0) -> tuple[FloatArray, ...]:
+    """
+    Return the entries of ``linearize_exact``'s A and B that are not constant, vectorized.
+
+    (A[0,2], A[1,2], B[0,0], B[1,0], B[0,1], B[1,1]) at headings ``yaw`` (N,) and inputs
+    ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
+    """
+    yaw = np.asarray(yaw, dtype=float)
+    u = np.asarray(u, dtype=float)
+    v, w = u[:, 0], u[:, 1]
+    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+    _, sinc, dsinc = _sinc_half(w, dt)
+    mid = yaw + 0.5 * dt * w
+    c, s = np.cos(mid), np.sin(mid)
+    sdt = sinc * dt
+    half = 0.5 * dt * dt * v
+    return (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
+            half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c))
+
+
 def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
                     min_speed: float = 0.0) -> tuple[FloatArray, FloatArray]:
     """
@@ -120,20 +141,15 @@ def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
     x_nom = np.atleast_2d(np.asarray(x_nom, dtype=float))
     u_nom = np.atleast_2d(np.asarray(u_nom, dtype=float))
     n = x_nom.shape[0]
-    v, w = u_nom[:, 0], u_nom[:, 1]
-    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
-    _, sinc, dsinc = _sinc_half(w, dt)
-    mid = x_nom[:, 2] + 0.5 * dt * w
-    c, s = np.cos(mid), np.sin(mid)
+    a02, a12, b00, b10, b01, b11 = exact_jacobian_entries(x_nom[:, 2], u_nom, dt, min_speed)
     a = np.tile(np.eye(3), (n, 1, 1))
-    a[:, 0, 2] = -v_lin * dt * sinc * s
-    a[:, 1, 2] = v_lin * dt * sinc * c
+    a[:, 0, 2] = a02
+    a[:, 1, 2] = a12
     b = np.zeros((n, 3, 2))
-    b[:, 0, 0] = dt * sinc * c
-    b[:, 1, 0] = dt * sinc * s
-    half = 0.5 * dt
-    b[:, 0, 1] = v * dt * half * (dsinc * c - sinc * s)
-    b[:, 1, 1] = v * dt * half * (dsinc * s + sinc * c)
+    b[:, 0, 0] = b00
+    b[:, 1, 0] = b10
+    b[:, 0, 1] = b01
+    b[:, 1, 1] = b11
     b[:, 2, 1] = dt
     return a, b
 

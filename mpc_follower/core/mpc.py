@@ -40,7 +40,8 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import exact_step, linearize_exact, rollout_exact, wrap_angle
+from mpc_follower.core.model import (exact_jacobian_entries, exact_step, rollout_exact,
+                                     wrap_angle)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -160,6 +161,11 @@ class LinearMpc:
         self._slot_b10 = slot_of[base + 2 * m + n:base + 2 * m + 2 * n]
         self._slot_b01 = slot_of[base + 2 * m + 2 * n:base + 2 * m + 3 * n]
         self._slot_b11 = slot_of[base + 2 * m + 3 * n:base + 2 * m + 4 * n]
+        # In the order of model.exact_jacobian_entries; the A entries exist for k >= 1 only.
+        self._slots = (self._slot_a02, self._slot_a12, self._slot_b00, self._slot_b10,
+                       self._slot_b01, self._slot_b11)
+        self._slot_from = (0, 1)
+        self._slots_neg = np.concatenate(self._slots)
         self._ax = self._a_template.data.copy()
 
         q = np.asarray(cfg.state_weights)
@@ -179,12 +185,9 @@ class LinearMpc:
 
         self._l = np.zeros(self._nc)
         self._u = np.zeros(self._nc)
-        self._solver = osqp.OSQP()
-        self._solver.setup(
+        self._solver = OsqpQp(
             P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=self._a_template,
-            l=self._l, u=self._u, verbose=False, warm_starting=True, polishing=False,
-            eps_abs=cfg.solver_eps, eps_rel=cfg.solver_eps, max_iter=cfg.solver_max_iter,
-            check_termination=10, adaptive_rho=True)
+            lower=self._l, upper=self._u, eps=cfg.solver_eps, max_iter=cfg.solver_max_iter)
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._consistent_nominal = True
         self._y: FloatArray | None = None
@@ -237,14 +240,12 @@ class LinearMpc:
         # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
         # the seed's forward-Euler ones are its first-order part), only the entries that
         # change; |v| clamped from below so that the heading keeps steering the position.
-        a, b = linearize_exact(x_nom[:-1], u_nom, dt, self.cfg.min_approach_linear_velocity)
+        jac = exact_jacobian_entries(x_nom[:-1, 2], u_nom, dt,
+                                     self.cfg.min_approach_linear_velocity)
         ax = self._ax
-        ax[self._slot_a02] = -a[1:, 0, 2]
-        ax[self._slot_a12] = -a[1:, 1, 2]
-        ax[self._slot_b00] = -b[:, 0, 0]
-        ax[self._slot_b10] = -b[:, 1, 0]
-        ax[self._slot_b01] = -b[:, 0, 1]
-        ax[self._slot_b11] = -b[:, 1, 1]
+        for slots, value in zip(self._slots, jac):
+            ax[slots] = value[self._slot_from[len(slots) != n]:]
+        ax[self._slots_neg] *= -1.0
 
         err = x_nom[1:] - problem.x_ref[1:]
         err[:, 2] = wrap_angle(err[:, 2])
@@ -261,7 +262,8 @@ class LinearMpc:
             res = exact_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
             dx0 = problem.x0 - x_nom[0]
             dx0[2] = wrap_angle(dx0[2])
-            res[0] += a[0] @ dx0
+            a02, a12 = jac[0][0], jac[1][0]
+            res[0] += dx0 + np.array([a02 * dx0[2], a12 * dx0[2], 0.0])
             lo[:nx] = res.ravel()
             hi[:nx] = res.ravel()
         lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
@@ -284,30 +286,76 @@ class LinearMpc:
         x_nom, u_nom = self.nominal(problem)
         self._fill(problem, x_nom, u_nom)
         start = time.perf_counter()
-        self._solver.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
-        if self._y is not None:
-            self._solver.warm_start(x=np.zeros(self._nz), y=self._y[self._y_shift])
-        else:
-            self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._nc))
-        res = self._solver.solve(raise_error=False)
+        y0 = self._y[self._y_shift] if self._y is not None else None
+        status_val, status, iterations, z, y = self._solver.solve(
+            self._q, self._l, self._u, self._ax, np.zeros(self._nz), y0)
         elapsed = time.perf_counter() - start
-        ok = solver_status_ok(res.info.status_val) and res.x is not None and \
-            bool(np.all(np.isfinite(res.x)))
+        ok = solver_status_ok(status_val) and z is not None and bool(np.all(np.isfinite(z)))
         if ok:
-            du = res.x[3 * self._n:].reshape(self._n, 2)
+            du = z[3 * self._n:].reshape(self._n, 2)
             u = np.minimum(np.maximum(u_nom + du, self._u_lo), self._u_hi)
             # The QP's own prediction: nominal plus the state deviations it solved for.
             x = x_nom.copy()
             x[0] = problem.x0
-            x[1:] += res.x[:3 * self._n].reshape(self._n, 3)
+            x[1:] += z[:3 * self._n].reshape(self._n, 3)
             self._plan = u
-            self._y = res.y.copy()
+            self._y = y
         else:
             u, x = u_nom, x_nom
             self.reset()
-        return MpcSolution(ok=ok, status=str(res.info.status), u=u,
-                           x=x, solve_time=elapsed,
-                           iterations=int(res.info.iter))
+        return MpcSolution(ok=ok, status=status, u=u, x=x, solve_time=elapsed,
+                           iterations=iterations)
+
+
+class OsqpQp:
+    """
+    One OSQP problem, set up once; each ``solve`` updates q, l, u and A's values, then solves.
+
+    OSQP's Python wrapper costs about 40 us a tick beyond the solver itself (it rebuilds an
+    info namespace, clamps the bounds and caches data for derivatives on every call), as much
+    as the solve at N = 20. Where the wrapper exposes its extension solver (OSQP 1.x does, as
+    ``OSQP._solver``), this talks to it directly; otherwise it uses the public ``update`` /
+    ``warm_start`` / ``solve``. The two paths give the same iterates (a test checks).
+    """
+
+    def __init__(self, P: sparse.csc_matrix, q: FloatArray, A: sparse.csc_matrix,
+                 lower: FloatArray, upper: FloatArray, eps: float, max_iter: int,
+                 direct: bool = True) -> None:
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(P=P, q=q, A=A, l=lower, u=upper, verbose=False, warm_starting=True,
+                         polishing=False, eps_abs=eps, eps_rel=eps, max_iter=max_iter,
+                         check_termination=10, adaptive_rho=True)
+        ext = getattr(self._osqp, '_solver', None)
+        self._ext = ext if direct and all(
+            hasattr(ext, name) for name in ('update_data_vec', 'update_data_mat', 'warm_start',
+                                            'solve', 'info', 'solution')) else None
+        self._y_zero = np.zeros(A.shape[0])
+
+    @property
+    def direct(self) -> bool:
+        """Whether the extension solver is used directly."""
+        return self._ext is not None
+
+    def solve(self, q: FloatArray, lower: FloatArray, upper: FloatArray, ax: FloatArray,
+              x0: FloatArray, y0: FloatArray | None
+              ) -> tuple[int, str, int, FloatArray | None, FloatArray | None]:
+        """Update, warm-start from (x0, y0) and solve: status value and text, iterations, x, y."""
+        y0 = self._y_zero if y0 is None else y0
+        ext = self._ext
+        if ext is not None:
+            ext.update_data_vec(q=q, l=lower, u=upper)
+            ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+            ext.warm_start(x0, y0)
+            ext.solve()
+            info, sol = ext.info, ext.solution
+            return (int(info.status_val), str(info.status), int(info.iter),
+                    np.array(sol.x), np.array(sol.y))
+        self._osqp.update(q=q, l=lower, u=upper, Ax=ax)
+        self._osqp.warm_start(x=x0, y=y0)
+        res = self._osqp.solve(raise_error=False)
+        return (int(res.info.status_val), str(res.info.status), int(res.info.iter),
+                None if res.x is None else np.array(res.x),
+                None if res.y is None else np.array(res.y))
 
 
 class ReferenceLinearizedMpc(LinearMpc):
