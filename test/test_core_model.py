@@ -121,3 +121,15 @@ def test_exact_rollout_equals_repeated_exact_steps():
     for k in range(40):
         x = exact_step(x, u[k], 0.1)
         np.testing.assert_allclose(out[k + 1], x, atol=1e-12)
+
+
+def test_fused_rollout_and_jacobians_equal_the_separate_ones():
+    from mpc_follower.core.model import exact_jacobian_entries, rollout_exact_linearized
+    rng = np.random.default_rng(4)
+    x0 = np.array([0.5, -0.2, 3.0])
+    u = rng.uniform([-1, -2], [1, 2], (25, 2))
+    u[3, 0] = 0.0
+    x, jac = rollout_exact_linearized(x0, u, 0.05, 0.05)
+    np.testing.assert_allclose(x, rollout_exact(x0, u, 0.05), atol=1e-12)
+    for fused, separate in zip(jac, exact_jacobian_entries(x[:-1, 2], u, 0.05, 0.05)):
+        np.testing.assert_allclose(fused, separate, atol=1e-12)

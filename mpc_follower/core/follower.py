@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import enum
+import math
 import time
 from typing import Any
 
@@ -25,7 +26,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem
 from mpc_follower.core.reference import MAX_COORDINATE, PathReference
 
@@ -167,15 +167,16 @@ class PathFollower:
                 lo, hi = input_bounds(self._cfg)
                 self._u_prev = np.minimum(np.maximum(lc, lo), hi)
         try:
-            x0 = np.array(pose, dtype=float).reshape(3)
+            px, py, pyaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         except (TypeError, ValueError):
             return self._stop(Status.INVALID_POSE, start)
-        if not np.all(np.isfinite(x0)) or np.any(np.abs(x0[:2]) > MAX_COORDINATE):
+        if not (abs(px) <= MAX_COORDINATE and abs(py) <= MAX_COORDINATE and
+                math.isfinite(pyaw)):                          # NaN fails every comparison
             return self._stop(Status.INVALID_POSE, start)
         ref = self._ref
         if ref is None:
             return self._stop(Status.NO_PATH, start)
-        x0[2] = float(wrap_angle(x0[2]))
+        x0 = np.array([px, py, (pyaw + math.pi) % (2.0 * math.pi) - math.pi])
         cfg = self._cfg
         proj = self._advance(ref, x0)
         if self._goal:

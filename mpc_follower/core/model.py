@@ -168,3 +168,31 @@ def rollout_exact(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
     out[1:, 0] = x0[0] + np.cumsum(chord * np.cos(mid))
     out[1:, 1] = x0[1] + np.cumsum(chord * np.sin(mid))
     return out
+
+
+def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: float = 0.0
+                             ) -> tuple[FloatArray, tuple[FloatArray, ...]]:
+    """
+    Return ``rollout_exact(x0, u, dt)`` and the Jacobian entries along it, in one pass.
+
+    The same values as ``rollout_exact`` and ``exact_jacobian_entries(X[:-1, 2], u, ...)``,
+    sharing their trigonometry (the MPC needs both every tick).
+    """
+    x0 = np.asarray(x0, dtype=float)
+    u = np.asarray(u, dtype=float)
+    n = u.shape[0]
+    v, w = u[:, 0], u[:, 1]
+    yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(w)))
+    _, sinc, dsinc = _sinc_half(w, dt)
+    mid = yaw[:-1] + 0.5 * dt * w
+    c, s = np.cos(mid), np.sin(mid)
+    sdt = sinc * dt
+    out = np.empty((n + 1, 3))
+    out[:, 2] = yaw
+    out[0, :2] = x0[:2]
+    out[1:, 0] = x0[0] + np.cumsum(v * sdt * c)
+    out[1:, 1] = x0[1] + np.cumsum(v * sdt * s)
+    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+    half = 0.5 * dt * dt * v
+    return out, (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
+                 half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c))

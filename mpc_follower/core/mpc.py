@@ -40,8 +40,8 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import (exact_jacobian_entries, exact_step, rollout_exact,
-                                     wrap_angle)
+from mpc_follower.core.model import (exact_jacobian_entries, exact_step,
+                                     rollout_exact_linearized, wrap_angle)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -191,6 +191,8 @@ class LinearMpc:
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._consistent_nominal = True
         self._y: FloatArray | None = None
+        self._jac: tuple[FloatArray, ...] = ()
+        self._jac_for: FloatArray | None = None
 
     def reset(self) -> None:
         """Forget the previous plan and the warm start."""
@@ -217,7 +219,10 @@ class LinearMpc:
         nominal is exactly consistent with the model (dx_0 = 0, no residuals).
         """
         u_nom = self.nominal_inputs(problem)
-        return rollout_exact(problem.x0, u_nom, self._dt), u_nom
+        x_nom, self._jac = rollout_exact_linearized(problem.x0, u_nom, self._dt,
+                                                    self.cfg.min_approach_linear_velocity)
+        self._jac_for = x_nom
+        return x_nom, u_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -240,8 +245,11 @@ class LinearMpc:
         # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
         # the seed's forward-Euler ones are its first-order part), only the entries that
         # change; |v| clamped from below so that the heading keeps steering the position.
-        jac = exact_jacobian_entries(x_nom[:-1, 2], u_nom, dt,
-                                     self.cfg.min_approach_linear_velocity)
+        if self._jac_for is x_nom:
+            jac = self._jac                   # computed with the nominal rollout
+        else:
+            jac = exact_jacobian_entries(x_nom[:-1, 2], u_nom, dt,
+                                         self.cfg.min_approach_linear_velocity)
         ax = self._ax
         for slots, value in zip(self._slots, jac):
             ax[slots] = value[self._slot_from[len(slots) != n]:]
