@@ -322,12 +322,27 @@ def test_message_definition_parses_like_rosbag2(type_name: str) -> None:
     assert bagio.type_description_hash(type_name) == store.hash_rihs01(type_name)
 
 
-def test_sim_time_stamps_log_times_on_the_clock(domain_id: int, node_processes: Any,
-                                                tmp_path: Path) -> None:
+def decoded_log_times(path: Path) -> dict[int, int]:
+    """Return each message's log time by its sequence number (one topic, mcap_ros2)."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        return {seq_of(channel.topic, decoded): message.log_time
+                for _, channel, message, decoded in reader.iter_decoded_messages()}
+
+
+def test_sim_time_log_times_are_all_on_the_clock(domain_id: int, node_processes: Any,
+                                                 tmp_path: Path) -> None:
+    """
+    With use_sim_time every log time is on the simulated clock, also before it starts.
+
+    Messages received before the first /clock message are held and written with the first
+    clock time (they used to keep their wall-clock receive time: a bag 1.8e18 ns long).
+    """
     from rosgraph_msgs.msg import Clock
 
     bag = tmp_path / 'sim'
-    clock_ns = 5_000_000_000_000  # simulated t = 5000 s, far from the wall clock
+    clock_ns = 1_000_000_000_000  # simulated t = 1000 s, far from the wall clock
+    early, late = 10, 20
     with TestNode(domain_id, name='sim_time_probe') as probe:
         clock_pub = probe.create_publisher(Clock, '/clock', 10)
         pub = probe.create_publisher(DiagnosticArray, DIAG, 10)
@@ -336,6 +351,11 @@ def test_sim_time_stamps_log_times_on_the_clock(domain_id: int, node_processes: 
                                 'bag_name': bag.name, 'use_sim_time': True})
         assert probe.wait_for_subscribers(clock_pub, timeout=WAIT), recorder.describe()
         assert probe.wait_for_subscribers(pub, timeout=WAIT), recorder.describe()
+
+        for seq in range(early):  # no /clock yet: the recorder's clock reads 0
+            pub.publish(diag_msg(seq))
+        assert recorder.wait_for_output('holding messages until the first /clock',
+                                        timeout=WAIT), recorder.describe()
 
         def tick(ticks: int, then: Any = None) -> None:
             nonlocal clock_ns
@@ -347,17 +367,80 @@ def test_sim_time_stamps_log_times_on_the_clock(domain_id: int, node_processes: 
                     then(k)
                 probe.spin_once(0.01)
 
-        tick(30)  # the recorder's clock runs before the first message
-        first = clock_ns
-        tick(20, lambda k: pub.publish(diag_msg(k)))
+        first = clock_ns + 10_000_000
+        tick(30)  # the clock starts and runs before the next messages
+        tick(late, lambda k: pub.publish(diag_msg(early + k)))
         last = clock_ns
-        assert probe.wait_for(lambda: metadata_counts(bag) == {DIAG: 20}, timeout=WAIT), \
-            recorder.output()
+        assert probe.wait_for(lambda: metadata_counts(bag) == {DIAG: early + late},
+                              timeout=WAIT), (metadata_counts(bag), recorder.output())
         assert recorder.stop() == 0, recorder.describe()
-    with open(bag / 'sim_0.mcap', 'rb') as stream:
-        messages = list(make_reader(stream).iter_messages())
-    assert len(messages) == 20
-    assert all(first - 200_000_000 <= m.log_time <= last for _, _, m in messages), \
-        [m.log_time for _, _, m in messages]
+    assert 'messages held until the clock started' in recorder.output(), recorder.output()
+
+    log_times = decoded_log_times(bag / 'sim_0.mcap')
+    assert sorted(log_times) == list(range(early + late))
+    assert all(first <= t <= last for t in log_times.values()), log_times
+    # The held messages come first, at the time the clock started.
+    assert max(log_times[s] for s in range(early)) <= \
+        min(log_times[s] for s in range(early, early + late)), log_times
     info = bagio.read_metadata(bag)
-    assert first - 200_000_000 <= info['starting_time']['nanoseconds_since_epoch'] <= last
+    start = info['starting_time']['nanoseconds_since_epoch']
+    duration = info['duration']['nanoseconds']
+    assert start == min(log_times.values()) and first <= start <= last, (start, first, last)
+    assert duration == max(log_times.values()) - start
+    assert 0 < duration <= last - first < 60 * 10**9, duration
+    assert info['message_count'] == early + late
+
+
+def test_sim_time_without_clock_keeps_receive_times(domain_id: int, node_processes: Any,
+                                                    tmp_path: Path) -> None:
+    """Messages held for a clock that never comes are written on shutdown, on the wall clock."""
+    bag = tmp_path / 'noclock'
+    with TestNode(domain_id, name='no_clock_probe') as probe:
+        pub = probe.create_publisher(DiagnosticArray, DIAG, 10)
+        recorder = node_processes.start(
+            'recorder', params={'topics': [DIAG], 'output_dir': str(tmp_path),
+                                'bag_name': bag.name, 'use_sim_time': True})
+        assert probe.wait_for_subscribers(pub, timeout=WAIT), recorder.describe()
+        before = time.time_ns()
+        for seq in range(5):
+            pub.publish(diag_msg(seq))
+        assert recorder.wait_for_output('holding messages until the first /clock',
+                                        timeout=WAIT), recorder.describe()
+        assert recorder.stop(sig=signal.SIGTERM) == 0, recorder.describe()
+        after = time.time_ns()
+    assert 'no /clock message came: wrote 5 held messages' in recorder.output(), \
+        recorder.output()
+    log_times = decoded_log_times(bag / 'noclock_0.mcap')
+    assert sorted(log_times) == list(range(5))
+    assert all(before <= t <= after for t in log_times.values()), (before, log_times, after)
+    assert metadata_counts(bag) == {DIAG: 5}
+
+
+def test_held_messages_are_bounded_oldest_dropped(domain_id: int, tmp_path: Path,
+                                                  monkeypatch: Any) -> None:
+    """Beyond the bound the oldest held message is dropped (in process, no /clock)."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from mpc_follower.nodes import recorder as recorder_module
+
+    monkeypatch.setattr(recorder_module, 'PENDING_MAX_MESSAGES', 3)
+    bag = tmp_path / 'bounded'
+    with TestNode(domain_id, name='bounded_probe') as probe:
+        node = recorder_module.Recorder(context=probe.context, parameter_overrides=[
+            Parameter('use_sim_time', value=True), Parameter('topics', value=[DIAG]),
+            Parameter('output_dir', value=str(tmp_path)),
+            Parameter('bag_name', value=bag.name)])
+        try:
+            node.writer.add_topic(DIAG, TYPES[DIAG], [])
+            for seq in range(5):
+                stamp = 1_000_000_000 * (seq + 1)
+                node._on_message(DIAG, serialize_message(diag_msg(seq)),
+                                 {'received_timestamp': stamp, 'source_timestamp': stamp})
+            assert node.writer.message_count == 0   # nothing written before the clock
+            node.close()
+        finally:
+            node.destroy_node()
+    log_times = decoded_log_times(bag / 'bounded_0.mcap')
+    assert log_times == {seq: 1_000_000_000 * (seq + 1) for seq in (2, 3, 4)}
+    assert metadata_counts(bag) == {DIAG: 3}

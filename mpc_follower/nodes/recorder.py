@@ -28,10 +28,21 @@ Parameters: ``topics`` (names relative to the node namespace unless absolute),
 ``rosbag2_YYYY_MM_DD-HH_MM_SS``), ``flush_period`` (s), ``chunk_size`` (bytes),
 ``discovery_period`` (s). With ``use_sim_time`` the log times are on the simulated clock
 (as rosbag2's ``--use-sim-time``); the publish times stay the publishers' source stamps.
+
+Sim time before the clock starts: until the node's clock reads a time > 0 (no ``/clock``
+message yet, or only time 0), a log time on the simulated clock does not exist. rosbag2
+records nothing until then; this recorder holds what arrives (in arrival order, at most
+``PENDING_MAX_MESSAGES`` messages or ``PENDING_MAX_BYTES`` bytes: beyond that the oldest are
+dropped, with a throttled warning) and writes it with the first clock time once the clock
+starts, so a latched path or the first odometry is not lost and every log time in the bag
+is on the one (simulated) clock. If the recorder stops before any clock time came, the held
+messages are written with their receive times (the wall clock, the only time there is; the
+bag then holds wall-clock times only), with a warning.
 """
 
 from __future__ import annotations
 
+from collections import deque
 import datetime
 from functools import partial
 import importlib
@@ -42,7 +53,8 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
@@ -55,6 +67,9 @@ DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
                   '/mpc_follower/reference_path', '/diagnostics']
 # Depth of the recorder's subscriptions: room for a burst between two executor turns.
 SUBSCRIPTION_DEPTH = 100
+# With use_sim_time, what is held until the clock starts (see the module docstring).
+PENDING_MAX_MESSAGES = 5000
+PENDING_MAX_BYTES = 16 * 1024 * 1024
 
 
 def default_bag_name(now: datetime.datetime | None = None) -> str:
@@ -119,7 +134,17 @@ class Recorder(Node):
         self._wanted = sorted({self.resolve_topic_name(t) for t in topics})
         self._recording: dict[str, Any] = {}
         self._unrecordable: set[str] = set()
+        # (topic, data, receive time ns, publish time ns or 0) held until the clock starts.
+        self._pending: deque[tuple[str, bytes, int, int]] = deque()
+        self._pending_bytes = 0
+        self._pending_dropped = 0
         self.writer = bagio.BagWriter(Path(output_dir) / bag_name, chunk_size=chunk_size)
+        if self._sim_time:
+            # Called on the /clock message that starts the clock (a jump forward from 0): the
+            # held messages get that time, not a later one.
+            self._clock_jump = self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None),
+                post_callback=lambda _jump: self._write_pending())
         self.get_logger().info(
             f'recording {", ".join(self._wanted)} to {self.writer.bag_dir} '
             f'(flush every {flush_period} s, chunks <= {chunk_size} B)')
@@ -174,15 +199,65 @@ class Recorder(Node):
         """Write one serialized message, stamped with its receive and publish times."""
         if self.writer.closed:
             return
-        log_time = info.get('received_timestamp') or time.time_ns()
-        if self._sim_time:
-            # As rosbag2 does with use_sim_time: log times on the node's (simulated) clock;
-            # until the first /clock message the clock reads 0 and the receive time is kept.
-            log_time = self.get_clock().now().nanoseconds or log_time
-        publish_time = info.get('source_timestamp') or log_time
-        self.writer.write(topic, data, log_time, publish_time)
+        received = info.get('received_timestamp') or time.time_ns()
+        publish_time = info.get('source_timestamp') or 0
+        if not self._sim_time:
+            self.writer.write(topic, data, received, publish_time or received)
+            return
+        # As rosbag2 does with use_sim_time: log times on the node's (simulated) clock.
+        now = self.get_clock().now().nanoseconds
+        if now > 0:
+            self._write_pending(now)
+            self.writer.write(topic, data, now, publish_time or now)
+        else:
+            self._hold(topic, data, received, publish_time)
+
+    def _hold(self, topic: str, data: bytes, received: int, publish_time: int) -> None:
+        """Keep a message until the clock starts, dropping the oldest beyond the bounds."""
+        if not self._pending and not self._pending_dropped:
+            self.get_logger().info('holding messages until the first /clock message '
+                                   '(use_sim_time): they get its time as log time')
+        self._pending.append((topic, data, received, publish_time))
+        self._pending_bytes += len(data)
+        while len(self._pending) > PENDING_MAX_MESSAGES or \
+                self._pending_bytes > PENDING_MAX_BYTES:
+            self._pending_bytes -= len(self._pending.popleft()[1])
+            self._pending_dropped += 1
+            self.get_logger().warning(
+                f'no /clock message yet: dropped {self._pending_dropped} held messages so far '
+                f'(at most {PENDING_MAX_MESSAGES} messages, {PENDING_MAX_BYTES} bytes are '
+                'held)', throttle_duration_sec=5.0)
+
+    def _write_pending(self, log_time: int | None = None) -> None:
+        """
+        Write the held messages with ``log_time`` (default: the clock now, if it started).
+
+        With ``log_time`` 0 (no clock time at all) each is written with its receive time.
+        """
+        if not self._pending or self.writer.closed:
+            return
+        if log_time is None:
+            log_time = self.get_clock().now().nanoseconds
+            if log_time <= 0:
+                return
+        count = len(self._pending)
+        while self._pending:
+            topic, data, received, publish_time = self._pending.popleft()
+            stamp = log_time or received
+            self.writer.write(topic, data, stamp, publish_time or stamp)
+        self._pending_bytes = 0
+        dropped = f' ({self._pending_dropped} older ones were dropped)' \
+            if self._pending_dropped else ''
+        if log_time:
+            self.get_logger().info(f'wrote {count} messages held until the clock started, '
+                                   f'log time {log_time * 1e-9:.3f} s{dropped}')
+        else:
+            self.get_logger().warning(f'no /clock message came: wrote {count} held messages '
+                                      f'with their receive times (wall clock){dropped}')
+        self._pending_dropped = 0
 
     def _flush(self) -> None:
+        self._write_pending()
         self.writer.flush()
 
     def close(self) -> None:
@@ -191,6 +266,8 @@ class Recorder(Node):
             return
         for subscription in self._recording.values():
             self.destroy_subscription(subscription)
+        # What is still held gets the clock time if the clock started, else receive times.
+        self._write_pending(max(0, self.get_clock().now().nanoseconds))
         self.writer.close()
         self.get_logger().info(
             f'bag {self.writer.bag_dir} closed: {self.writer.message_count} messages on '
