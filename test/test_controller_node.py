@@ -39,10 +39,11 @@ from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import NodeProcess, Received, TestNode
 
-from mpc_follower import conversions
+from mpc_follower import bagio, conversions
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.paths import straight_line
+from mpc_follower.tools import analyze
 
 WAIT = 15.0            # s, deadline of discovery / start-up waits
 FREQ = 20.0            # Hz, controller_frequency used by these tests
@@ -492,3 +493,47 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         probe.spin_for(0.2)
         assert zero is not None and is_zero(sim.cmds.last), proc.describe()
         assert is_moving(sim.cmds.messages[-2])
+
+
+def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_processes, tmp_path):
+    """
+    The diagnostics name the bounds in use; analyze takes them from a recorded bag.
+
+    With allow_reversing the lower bound on v is -max_linear_vel (not min_linear_vel).
+    """
+    params = {'desired_linear_vel': 0.3, 'max_linear_vel': 0.4, 'min_linear_vel': 0.1,
+              'allow_reversing': True, 'max_angular_vel': 1.5, 'max_linear_accel': 0.8,
+              'max_angular_accel': 3.0}
+    cfg = MpcConfig(**params)
+    bag = tmp_path / 'bounds'
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe)
+        path_pub = probe.create_publisher(Path, 'path', LATCHED)
+        diag = probe.subscribe(DiagnosticArray, '/diagnostics')
+        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
+        recorder = node_processes.start('recorder', params={
+            'topics': ['/odom', '/path', '/cmd_vel', '/diagnostics'],
+            'output_dir': str(tmp_path), 'bag_name': bag.name})
+        assert probe.wait_for_subscribers(path_pub, timeout=WAIT), recorder.describe()
+        assert probe.wait_for_subscribers(sim.odom_pub, timeout=WAIT), recorder.describe()
+        proc = node_processes.start('controller', params=controller_params(**params))
+        wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds, diag])
+        assert probe.wait_for(lambda: diag.last is not None and
+                              diagnostics_of(diag.last)[2].get('status') == 'ok', WAIT), \
+            proc.output()
+        values = diagnostics_of(diag.last)[2]
+        expected = {'max_linear_vel': 0.4, 'min_linear_vel': -0.4, 'max_angular_vel': 1.5,
+                    'max_linear_accel': 0.8, 'max_angular_accel': 3.0}
+        assert cfg.v_lower == expected['min_linear_vel']
+        assert {k: float(values[k]) for k in expected} == expected, values
+        # Let the recorder see the diagnostics of the run, then finish the bag.
+        assert probe.wait_for(lambda: (bagio.read_metadata(bag) or {}).get(
+            'message_count', 0) > 200, WAIT), recorder.output()
+        assert proc.stop() == 0, proc.describe()
+        assert recorder.stop() == 0, recorder.describe()
+    result = analyze.analyze_bag(bag, output=tmp_path / 'analysis', plots=False)
+    found = result.metrics['bounds']
+    assert found['source'] == 'diagnostics', found
+    assert {k: found[k] for k in analyze.BOUND_KEYS} == \
+        {k: expected[k] for k in analyze.BOUND_KEYS}
+    assert result.metrics['bound_violations']['total'] == 0

@@ -31,8 +31,11 @@ Topics:
   ``enable_stamped_cmd_vel`` is true), published on every tick.
 * ``~/predicted_path`` and ``~/reference_path`` (nav_msgs/Path) when ``publish_predictions``.
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, one status: level, message and the
-  key/values status, solve_time, cross_track_error, progress, path_length, odom_age, ...)
-  every k-th tick, k = round(controller_frequency / 10 Hz) (every tick below 10 Hz).
+  key/values status, solve_time, cross_track_error, progress, path_length, odom_age, ...,
+  and the bounds in use: max_linear_vel, min_linear_vel (the lower bound applied, i.e.
+  -max_linear_vel with allow_reversing), max_angular_vel, max_linear_accel,
+  max_angular_accel) every k-th tick, k = round(controller_frequency / 10 Hz) (every tick
+  below 10 Hz).
 
 Every tick (a timer at ``controller_frequency`` on the node's clock, so ``use_sim_time``
 works) publishes exactly one command. On simulated time the node therefore publishes
@@ -555,6 +558,13 @@ class ControllerNode(Node):
             'path_frame': self._path_frame if self._path_frame is not None else '',
             'path_error': self._path_error,
             'controller_frequency': self._cfg.controller_frequency,
+            # The bounds the QP applies now (tools/analyze.py reads them, BOUND_KEYS):
+            # min_linear_vel is the lower bound used, -max_linear_vel when reversing.
+            'max_linear_vel': self._cfg.max_linear_vel,
+            'min_linear_vel': self._cfg.v_lower,
+            'max_angular_vel': self._cfg.max_angular_vel,
+            'max_linear_accel': self._cfg.max_linear_accel,
+            'max_angular_accel': self._cfg.max_angular_accel,
         }
         self._diagnostics_pub.publish(conversions.diagnostic_array(
             level, f'{self.get_name()}: path follower', message, values, now))

@@ -68,6 +68,8 @@ ODOM_TYPE = 'nav_msgs/msg/Odometry'
 PATH_TYPE = 'nav_msgs/msg/Path'
 CMD_TYPES = ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped')
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+# Bounds checked, by the names of the controller's diagnostics keys (min_linear_vel: the
+# lower bound it applies, -max_linear_vel when reversing) and of the options.
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
 IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'invalid_pose', 'goal_reached'})
