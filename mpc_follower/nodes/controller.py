@@ -62,7 +62,9 @@ nothing while ``/clock`` stands still. Choices made for safety:
   (``Status.SOLVER_FAILED``), logged throttled. An exception out of the core (a bug) is
   logged and gives zero velocity; the node keeps running.
 * SIGINT and SIGTERM publish a zero command (and wait up to ``STOP_ACK_TIMEOUT`` for
-  reliable subscribers to acknowledge it) before the node exits with code 0.
+  reliable subscribers to acknowledge it) before the node exits with code 0; during start-up
+  (imports, ``rclpy.init``, construction) they end it with code 0 too, without a traceback
+  (see ``mpc_follower.nodes``).
 * Invalid parameters at start-up (a bad value, combination or type) end the node with the
   reason and exit code 1.
 
@@ -74,7 +76,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-import signal
 import time
 from typing import Any
 
@@ -89,7 +90,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -99,6 +100,7 @@ from rclpy.time import Time
 
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
+from mpc_follower.nodes import spin_until_stopped, StopSignals
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
@@ -578,37 +580,31 @@ def frame_mismatch(path_frame: str, odom_frame: str) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the controller node until SIGINT/SIGTERM; publish a zero command on the way out."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = ControllerNode()
-    except (ValueError, TypeError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameters: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    stop_requested: list[int] = []
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop_requested.append(signum)
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # Short waits so that a signal (handled between waits) is acted on within 0.1 s.
-        while rclpy.ok() and not stop_requested:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if rclpy.ok():
-            acked = node.stop()
-            node.get_logger().info(
-                'shutting down' + (f' on signal {stop_requested[0]}' if stop_requested else '')
-                + ': published zero velocity'
-                + (' (acknowledged by every subscriber)' if acked else ''))
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # The signals only set a flag, from the start: one during rclpy.init or the node's
+    # construction ends the node as soon as it exists (zero command, exit 0).
+    with StopSignals() as stop:
+        if stop.requested is not None:
+            return 0    # stopped while the module was imported: nothing started yet
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = ControllerNode()
+        except (ValueError, TypeError, ParameterException) as exc:
+            rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameters: {exc}')
+            rclpy.try_shutdown()
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin_until_stopped(executor, stop)
+        finally:
+            if rclpy.ok():
+                acked = node.stop()
+                node.get_logger().info(
+                    'shutting down'
+                    + (f' on signal {stop.requested}' if stop.requested is not None else '')
+                    + ': published zero velocity'
+                    + (' (acknowledged by every subscriber)' if acked else ''))
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0

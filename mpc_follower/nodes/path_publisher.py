@@ -59,14 +59,16 @@ from numpy.typing import ArrayLike, NDArray
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from mpc_follower.conversions import array_to_path
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
+from mpc_follower.nodes import spin_until_stopped, StopSignals
 
 FloatArray = NDArray[np.float64]
 
@@ -256,24 +258,24 @@ class PathPublisherNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
-    rclpy.init(args=args)
-    try:
-        node = PathPublisherNode()
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while a callback was publishing: a normal stop.
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        if stop.requested is not None:
+            return 0    # stopped while the module was imported: nothing started yet
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = PathPublisherNode()
+        except (ValueError, ParameterException) as exc:
+            rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
+            rclpy.try_shutdown()
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin_until_stopped(executor, stop)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -47,7 +47,6 @@ import datetime
 from functools import partial
 import importlib
 from pathlib import Path
-import signal
 import sys
 import time
 from typing import Any
@@ -55,13 +54,14 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
 
 from mpc_follower import bagio
+from mpc_follower.nodes import spin_until_stopped, StopSignals
 
 DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
                   '/mpc_follower/reference_path', '/diagnostics']
@@ -276,34 +276,26 @@ class Recorder(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM, then finish the bag and return 0."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-
-    def request_stop(signum: int, frame: Any) -> None:
-        stop.append(signum)
-
-    # The signals only set a flag: the bag is finished between two callbacks, never in the
-    # middle of writing a record.
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    recorder = None
-    try:
-        recorder = Recorder()
-        executor = SingleThreadedExecutor()
-        executor.add_node(recorder)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError) as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if recorder is not None:
-            recorder.close()
-            recorder.destroy_node()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        rclpy.try_shutdown()
+    # The signals only set a flag (from before rclpy.init on): the bag is finished between
+    # two callbacks, never in the middle of writing a record.
+    with StopSignals() as stop:
+        if stop.requested is not None:
+            return 0    # stopped while the module was imported: nothing started yet
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        recorder = None
+        try:
+            recorder = Recorder()
+            executor = SingleThreadedExecutor()
+            executor.add_node(recorder)
+            spin_until_stopped(executor, stop)
+        except (ValueError, OSError) as exc:
+            print(f'recorder: {exc}', file=sys.stderr)
+            return 1
+        finally:
+            if recorder is not None:
+                recorder.close()
+                recorder.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

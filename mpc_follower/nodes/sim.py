@@ -49,14 +49,16 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
                                       to_time_msg, twist_to_cmd)
 from mpc_follower.core.sim import SimParams, UnicycleSim
+from mpc_follower.nodes import spin_until_stopped, StopSignals
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -229,25 +231,24 @@ class UnicycleSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the simulated robot until SIGINT or SIGTERM (exit code 0; bad parameters 1)."""
-    rclpy.init(args=args)
-    try:
-        node = UnicycleSimNode()
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while a callback was publishing
-        # ('publisher's context is invalid'): that is a normal stop.
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        if stop.requested is not None:
+            return 0    # stopped while the module was imported: nothing started yet
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = UnicycleSimNode()
+        except (ValueError, ParameterException) as exc:
+            rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
+            rclpy.try_shutdown()
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin_until_stopped(executor, stop)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 
