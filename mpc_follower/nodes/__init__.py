@@ -23,11 +23,12 @@ any moment of its life:
   node console scripts (``NODE_SCRIPTS``, the script name of ``__main__``) it installs
   handlers that only record the signal (raising there would break the import of a C
   extension half-way). ``main`` then returns 0 at once, before ``rclpy.init``. Other
-  importers (tests, tools, ``python -c``) keep their own handling.
-* From the first line of ``main`` on: ``StopSignals`` records the signals (taking over those
-  recorded during the imports), and ``main`` stops between two callbacks (the controller
-  publishes zero, the recorder finishes the bag), also when the signal came during
-  ``rclpy.init`` or the node's construction.
+  importers (tests, tools, ``python -c``) keep their own handling. This package imports no
+  ROS module, so that it is in place before rclpy is.
+* From the first line of ``main`` on (``runner.run_node``): ``StopSignals`` records the
+  signals (taking over those recorded during the imports), and the node stops between two
+  callbacks (the controller publishes zero, the recorder finishes the bag), also when the
+  signal came during ``rclpy.init`` or the node's construction.
 
 Not covered: the Python start-up before this package is imported (the interpreter's own
 start and the ROS wheels' re-exec, the first 20 ms or so) and the interpreter's teardown
@@ -108,23 +109,6 @@ class StopSignals:
     def __exit__(self, *exc: Any) -> None:
         for signum, previous in self._previous.items():
             signal.signal(signum, previous)
-
-
-def spin_until_stopped(executor: Any, stop: StopSignals, period: float = 0.1) -> None:
-    """
-    Spin ``executor`` until ``stop`` records a signal or its context shuts down.
-
-    Short waits (``period`` s) so that a signal is acted on within one of them, between two
-    callbacks.
-    """
-    # Imported here: this package imports no ROS, so that it is in place before rclpy is.
-    from rclpy.executors import ExternalShutdownException
-
-    try:
-        while executor.context.ok() and stop.requested is None:
-            executor.spin_once(timeout_sec=period)
-    except ExternalShutdownException:
-        pass
 
 
 install_startup_handlers()

@@ -90,17 +90,15 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
-from mpc_follower.nodes import spin_until_stopped, StopSignals
+from mpc_follower.nodes.runner import run_node
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
@@ -580,31 +578,17 @@ def frame_mismatch(path_frame: str, odom_frame: str) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the controller node until SIGINT/SIGTERM; publish a zero command on the way out."""
-    # The signals only set a flag, from the start: one during rclpy.init or the node's
-    # construction ends the node as soon as it exists (zero command, exit 0).
-    with StopSignals() as stop:
-        if stop.requested is not None:
-            return 0    # stopped while the module was imported: nothing started yet
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            node = ControllerNode()
-        except (ValueError, TypeError, ParameterException) as exc:
-            rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameters: {exc}')
-            rclpy.try_shutdown()
-            return 1
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            spin_until_stopped(executor, stop)
-        finally:
-            if rclpy.ok():
-                acked = node.stop()
-                node.get_logger().info(
-                    'shutting down'
-                    + (f' on signal {stop.requested}' if stop.requested is not None else '')
-                    + ': published zero velocity'
-                    + (' (acknowledged by every subscriber)' if acked else ''))
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    def fail(exc: BaseException) -> None:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameters: {exc}')
+
+    def stop(node: ControllerNode, signum: int | None) -> None:
+        if not rclpy.ok():
+            return
+        acked = node.stop()
+        node.get_logger().info(
+            'shutting down' + (f' on signal {signum}' if signum is not None else '')
+            + ': published zero velocity'
+            + (' (acknowledged by every subscriber)' if acked else ''))
+
+    return run_node(ControllerNode, args, errors=(ValueError, TypeError, ParameterException),
+                    on_error=fail, on_stop=stop)

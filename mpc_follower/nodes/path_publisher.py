@@ -59,16 +59,14 @@ from numpy.typing import ArrayLike, NDArray
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from mpc_follower.conversions import array_to_path
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
-from mpc_follower.nodes import spin_until_stopped, StopSignals
+from mpc_follower.nodes.runner import run_node
 
 FloatArray = NDArray[np.float64]
 
@@ -258,25 +256,11 @@ class PathPublisherNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
-    with StopSignals() as stop:
-        if stop.requested is not None:
-            return 0    # stopped while the module was imported: nothing started yet
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            node = PathPublisherNode()
-        except (ValueError, ParameterException) as exc:
-            rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
-            rclpy.try_shutdown()
-            return 1
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            spin_until_stopped(executor, stop)
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    def fail(exc: BaseException) -> None:
+        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
+
+    return run_node(PathPublisherNode, args, errors=(ValueError, ParameterException),
+                    on_error=fail)
 
 
 if __name__ == '__main__':

@@ -51,17 +51,14 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
-from rclpy.signals import SignalHandlerOptions
 
 from mpc_follower import bagio
-from mpc_follower.nodes import spin_until_stopped, StopSignals
+from mpc_follower.nodes.runner import run_node
 
 DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
                   '/mpc_follower/reference_path', '/diagnostics']
@@ -276,27 +273,11 @@ class Recorder(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM, then finish the bag and return 0."""
-    # The signals only set a flag (from before rclpy.init on): the bag is finished between
-    # two callbacks, never in the middle of writing a record.
-    with StopSignals() as stop:
-        if stop.requested is not None:
-            return 0    # stopped while the module was imported: nothing started yet
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        recorder = None
-        try:
-            recorder = Recorder()
-            executor = SingleThreadedExecutor()
-            executor.add_node(recorder)
-            spin_until_stopped(executor, stop)
-        except (ValueError, OSError) as exc:
-            print(f'recorder: {exc}', file=sys.stderr)
-            return 1
-        finally:
-            if recorder is not None:
-                recorder.close()
-                recorder.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    # The signals only set a flag (run_node): the bag is finished between two callbacks,
+    # never in the middle of writing a record.
+    return run_node(Recorder, args, errors=(ValueError, OSError),
+                    on_error=lambda exc: print(f'recorder: {exc}', file=sys.stderr),
+                    on_stop=lambda recorder, _signum: recorder.close())
 
 
 if __name__ == '__main__':

@@ -49,16 +49,14 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
                                       to_time_msg, twist_to_cmd)
 from mpc_follower.core.sim import SimParams, UnicycleSim
-from mpc_follower.nodes import spin_until_stopped, StopSignals
+from mpc_follower.nodes.runner import run_node
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -231,25 +229,11 @@ class UnicycleSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the simulated robot until SIGINT or SIGTERM (exit code 0; bad parameters 1)."""
-    with StopSignals() as stop:
-        if stop.requested is not None:
-            return 0    # stopped while the module was imported: nothing started yet
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            node = UnicycleSimNode()
-        except (ValueError, ParameterException) as exc:
-            rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
-            rclpy.try_shutdown()
-            return 1
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            spin_until_stopped(executor, stop)
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    def fail(exc: BaseException) -> None:
+        rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
+
+    return run_node(UnicycleSimNode, args, errors=(ValueError, ParameterException),
+                    on_error=fail)
 
 
 if __name__ == '__main__':
