@@ -30,6 +30,7 @@ from pathlib import Path
 import re
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -37,7 +38,7 @@ from ros_helpers import find_executable
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
-from mpc_follower.tools import demo
+from mpc_follower.tools import demo, processes
 
 WALL_LIMIT = 90.0
 
@@ -170,10 +171,22 @@ def test_params_file_overrides_the_scenario(tmp_path):
 
 
 def test_parameter_formatting_and_sim_rate():
-    assert demo.format_param(1000.0) == '1000.0' and demo.format_param(3) == '3'
-    assert demo.format_param((1e3, 1.0)) == '[1000.0, 1.0]'
-    assert demo.format_param(True) == 'true' and demo.format_param('a b') == '"a b"'
+    assert processes.format_param(1000.0) == '1000.0' and processes.format_param(3) == '3'
+    assert processes.format_param((1e3, 1.0)) == '[1000.0, 1.0]'
+    assert processes.format_param(True) == 'true' and processes.format_param('a b') == '"a b"'
     cfg = demo.make_scenario('seed').config
     # 20 Hz control on 40 Hz sim steps: every period is exactly two /clock steps.
     assert demo.sim_rate(cfg) == 40.0
     assert demo.sim_rate(cfg.replace(controller_frequency=50.0)) == 100.0
+
+
+def test_process_helpers_import_no_ros():
+    """tools/processes.py (shared with test/ros_helpers.py) works without a ROS import."""
+    code = ('import sys\n'
+            'import mpc_follower.tools.processes\n'
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rcl_interfaces', 'rosidl_runtime_py')))\n")
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]', result.stdout

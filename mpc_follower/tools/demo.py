@@ -18,7 +18,8 @@
 Each node is its own process (the venv's console scripts with ``--ros-args -p ...``), in
 its own process group, with its own ``ROS_DOMAIN_ID`` (``--domain-id``, else a free one in
 1..100 held with the same lock files as the tests, ``/tmp/mpc_follower_domains``) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. By default the run is on simulated time: the sim
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: ``mpc_follower.tools.processes``, which the
+node tests use too. By default the run is on simulated time: the sim
 publishes ``/clock`` ``--real-time-factor`` times faster than the wall clock and every other
 node has ``use_sim_time:=true`` (``--real-time``: factor 1).
 
@@ -54,20 +55,12 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
-import ctypes
 import datetime
-import errno
-import fcntl
-import json
 import math
 import os
 from pathlib import Path
-import random
-import shutil
 import signal
-import subprocess
 import sys
-import sysconfig
 import time
 from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
 
@@ -76,9 +69,9 @@ import yaml
 
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.scenarios import make_scenario, Scenario, SCENARIO_NAMES
-from mpc_follower.tools import analyze
+from mpc_follower.tools import analyze, processes
+from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 
-DOMAIN_LOCK_DIR = '/tmp/mpc_follower_domains'
 CONTROLLER_NODE = 'mpc_follower'
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
@@ -87,10 +80,8 @@ START_TOPICS = ('/odom', '/path')
 DEFAULT_REAL_TIME_FACTOR = 4.0
 PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
 STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
-STOP_TIMEOUT = 10.0          # s (wall) a node gets to exit after SIGINT
 GOAL_LINGER = 0.5            # s (wall) recorded after the goal is reached
 EXIT_OK, EXIT_ERROR, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-_PR_SET_PDEATHSIG = 1
 
 
 class DemoError(RuntimeError):
@@ -98,21 +89,6 @@ class DemoError(RuntimeError):
 
 
 # --------------------------------------------------------------------------- parameters
-
-
-def format_param(value: Any) -> str:
-    """Format a value for ``-p name:=value`` keeping its ROS type (floats keep a point)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(format_param(v) for v in value) + ']'
-    raise TypeError(f'unsupported parameter value {value!r}')
 
 
 def params_file_values(path: Path, node: str = CONTROLLER_NODE) -> dict[str, Any]:
@@ -159,137 +135,49 @@ def domain_id(requested: Optional[int] = None) -> Iterator[int]:
     """
     Hold a ROS_DOMAIN_ID in 1..100 (``requested``, else a free random one).
 
-    The lock is an ``fcntl.flock`` on ``DOMAIN_LOCK_DIR/<id>.lock``, the same files the tests
-    lock, so a demo and a test run never share a domain. A requested id that is taken is
-    used anyway, with a warning.
+    The lock is ``processes.allocate_domain_id``'s, on the same files the tests lock, so a
+    demo and a test run never share a domain. A requested id that is taken is used anyway,
+    with a warning.
     """
-    os.makedirs(DOMAIN_LOCK_DIR, exist_ok=True)
-    with contextlib.suppress(OSError):
-        os.chmod(DOMAIN_LOCK_DIR, 0o1777)
-    ids = [requested] if requested is not None else random.sample(range(1, 101), 100)
-    for candidate in ids:
-        fd = os.open(os.path.join(DOMAIN_LOCK_DIR, f'{candidate}.lock'),
-                     os.O_RDWR | os.O_CREAT, 0o666)
+    with contextlib.ExitStack() as stack:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                raise
-            if requested is not None:
-                print(f'demo: warning: ROS_DOMAIN_ID {requested} is in use by another run',
-                      file=sys.stderr)
-                yield requested
-                return
-            continue
-        try:
-            yield candidate
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-            os.close(fd)
-        return
-    raise DemoError(f'no free ROS_DOMAIN_ID in 1..100 ({DOMAIN_LOCK_DIR})')
-
-
-def ros_env(domain: int, log_dir: Path) -> dict[str, str]:
-    """Return the environment of every node: ours plus the domain, DDS on localhost only."""
-    env = dict(os.environ)
-    env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
-                'RCUTILS_COLORIZED_OUTPUT': '0', 'ROS_LOG_DIR': str(log_dir / 'ros_log')})
-    env.pop('ROS_STATIC_PEERS', None)
-    return env
+            dom = stack.enter_context(processes.allocate_domain_id(timeout=0.0,
+                                                                   requested=requested))
+        except processes.DomainBusyError as exc:
+            if requested is None:
+                raise DemoError(str(exc)) from None
+            print(f'demo: warning: ROS_DOMAIN_ID {requested} is in use by another run',
+                  file=sys.stderr)
+            dom = requested
+        yield dom
 
 
 # --------------------------------------------------------------------------- processes
 
 
-def find_executable(name: str) -> str:
-    """Return the path of console script ``name``: this Python's scripts dir, else PATH."""
-    for folder in (sysconfig.get_path('scripts'), os.path.dirname(sys.executable)):
-        path = os.path.join(folder, name)
-        if os.path.isfile(path) and os.access(path, os.X_OK):
-            return path
-    found = shutil.which(name)
-    if found is None:
-        raise DemoError(f'console script {name!r} not found (is mpc_follower installed?)')
-    return found
+def start_child(name: str, executable: str, params: Mapping[str, Any], domain: int,
+                log_dir: Path, ros_args: Sequence[str] = ()) -> NodeProcess:
+    """
+    Start node ``name`` in its own process group; its output goes to ``log_dir/<name>.log``.
+
+    The kernel sends it SIGTERM should the demo die.
+    """
+    try:
+        return NodeProcess(executable, domain, params=params, ros_args=ros_args,
+                           log_dir=log_dir, name=name, log_name=f'{name}.log',
+                           die_with_parent=True).start()
+    except FileNotFoundError as exc:
+        raise DemoError(str(exc)) from None
 
 
-def _die_with_parent() -> None:
-    """Ask the kernel to send SIGTERM to this (child) process when the demo dies."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
-class Child:
-    """A node process in its own process group, its output in a log file."""
-
-    def __init__(self, name: str, executable: str, params: Mapping[str, Any],
-                 env: Mapping[str, str], log_dir: Path, extra_ros_args: Sequence[str] = ()):
-        self.name = name
-        ros_args: list[str] = []
-        for key, value in params.items():
-            ros_args += ['-p', f'{key}:={format_param(value)}']
-        self.cmd = [find_executable(executable), '--ros-args', *ros_args, *extra_ros_args]
-        self.log_path = log_dir / f'{name}.log'
-        self._log = open(self.log_path, 'wb')
-        self.process = subprocess.Popen(
-            self.cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
-            env=dict(env), start_new_session=True, preexec_fn=_die_with_parent)
-
-    @property
-    def pid(self) -> int:
-        """Return the process id (also its process group id)."""
-        return self.process.pid
-
-    def poll(self) -> Optional[int]:
-        """Return the exit code, or None while it runs."""
-        return self.process.poll()
-
-    def signal_group(self, sig: int) -> None:
-        """Send ``sig`` to the child's process group (if it is still there)."""
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.process.pid, sig)
-
-    def wait(self, timeout: float) -> Optional[int]:
-        """Wait up to ``timeout`` s for the exit; return the code or None."""
-        try:
-            return self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def kill(self) -> int:
-        """SIGKILL the process group, reap the child and close the log; return its code."""
-        self.signal_group(signal.SIGKILL)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.process.wait(timeout=STOP_TIMEOUT)
-        if not self._log.closed:
-            self._log.close()
-        return self.process.returncode if self.process.returncode is not None else -9
-
-    def tail(self, lines: int = 15) -> str:
-        """Return the last lines of the child's output."""
-        try:
-            text = self.log_path.read_text(encoding='utf-8', errors='replace')
-        except OSError:
-            return ''
-        return '\n'.join(text.splitlines()[-lines:])
-
-
-def stop_children(children: Sequence[Child], timeout: float = STOP_TIMEOUT) -> dict[str, int]:
+def stop_children(children: Sequence[NodeProcess],
+                  timeout: float = STOP_TIMEOUT) -> dict[str, int]:
     """
     Stop children in order: SIGINT to each group, wait, SIGKILL; return exit codes.
 
     A group is always SIGKILLed at the end, so nothing a child started survives either.
     """
-    codes = {}
-    for child in children:
-        if child.poll() is None:
-            child.signal_group(signal.SIGINT)
-            child.wait(timeout)
-        codes[child.name] = child.kill()
-    return codes
+    return {child.name: child.stop(timeout, group=True) for child in children}
 
 
 # --------------------------------------------------------------------------- monitor
@@ -306,7 +194,7 @@ class Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
 
         # DDS stays on this machine (read by the middleware when the context starts).
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        processes.localhost_dds(os.environ)
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -443,12 +331,11 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
     log_dir.mkdir(parents=True)
     path_csv = write_path_csv(scenario.path, log_dir / 'path.csv')
     stop = stop_flag or (lambda: False)
-    children: list[Child] = []
+    children: list[NodeProcess] = []
     cleanup = _Cleanup(children)
     atexit.register(cleanup)
     outcome = EXIT_ERROR
     with domain_id(domain) as dom:
-        env = ros_env(dom, log_dir)
         log(f'demo: scenario {scenario.name}: {scenario.description}')
         log(f'demo: ROS_DOMAIN_ID={dom}, '
             + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
@@ -467,8 +354,8 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                                 monitor, children, stop,
                                 'the recorder to subscribe to ' + ', '.join(START_TOPICS))
                 executable, params = specs[name]
-                children.append(Child(name, executable, params, env, log_dir,
-                                      extra if name == 'controller' else ()))
+                children.append(start_child(name, executable, params, dom, log_dir,
+                                            extra if name == 'controller' else ()))
                 log(f'demo: started {name} (pid {children[-1].pid})')
             outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
         except Interrupted:
@@ -510,7 +397,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
 class _Cleanup:
     """At exit: kill every child's process group that is still there."""
 
-    def __init__(self, children: list[Child]) -> None:
+    def __init__(self, children: list[NodeProcess]) -> None:
         self.children = children
 
     def __call__(self) -> None:
@@ -518,15 +405,15 @@ class _Cleanup:
             child.kill()
 
 
-def _check_children(children: Sequence[Child]) -> None:
+def _check_children(children: Sequence[NodeProcess]) -> None:
     for child in children:
         code = child.poll()
         if code is not None:
             raise DemoError(f'{child.name} exited with code {code}:\n{child.tail()}')
 
 
-def _wait_until(condition: Callable[[], bool], monitor: Monitor, children: Sequence[Child],
-                stop: Callable[[], bool], what: str) -> None:
+def _wait_until(condition: Callable[[], bool], monitor: Monitor,
+                children: Sequence[NodeProcess], stop: Callable[[], bool], what: str) -> None:
     deadline = time.monotonic() + STARTUP_TIMEOUT
     while not condition():
         if stop():
@@ -537,7 +424,7 @@ def _wait_until(condition: Callable[[], bool], monitor: Monitor, children: Seque
         monitor.spin(0.1)
 
 
-def _follow(monitor: Monitor, children: Sequence[Child], stop: Callable[[], bool],
+def _follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[], bool],
             sim_timeout: float, rtf: float, log: Callable[[str], None]) -> int:
     """Watch the run until the goal, the timeout or a stop; return the exit code."""
     # Wall-clock guard in case simulated time stalls: twice the expected wall time + 60 s.

@@ -1,0 +1,377 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS node processes: their environment, their DDS domain, starting and stopping them.
+
+Shared by ``demo`` and the node tests (``test/ros_helpers.py``); imports no ROS module, so
+it works without a ROS environment (the processes it starts bring their own).
+
+* ``ros_env(domain_id)``: the environment of every ROS process: ``ROS_DOMAIN_ID``, DDS on
+  this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no ``ROS_STATIC_PEERS``),
+  unbuffered Python output and ROS logging, no colours in logs.
+* ``allocate_domain_id()``: a ROS_DOMAIN_ID in 1..100 held exclusively (``fcntl.flock`` on
+  ``/tmp/mpc_follower_domains/<id>.lock``) while a block runs, so that test runs under
+  pytest-xdist, demos and other people's runs on the same machine never share a domain.
+* ``NodeProcess``: an installed console script run as its own process (own session, so
+  its own process group) with ``--ros-args -p name:=value`` parameters (``format_param``),
+  stdout and stderr captured to a log file; ``stop()`` sends SIGINT, waits, then SIGKILLs
+  the process group, and returns the exit code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import fcntl
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from typing import Any, IO, Iterator, Mapping, MutableMapping, Sequence
+
+HARD_TIMEOUT = 60.0          # s: the longest any wait here lasts
+STOP_TIMEOUT = 10.0          # s a process gets to exit after the stop signal
+DOMAIN_LOCK_DIR = '/tmp/mpc_follower_domains'
+DOMAIN_IDS = range(1, 101)
+_PR_SET_PDEATHSIG = 1        # prctl option (linux/prctl.h)
+
+
+class DomainBusyError(RuntimeError):
+    """No ROS domain id (or not the requested one) could be locked in time."""
+
+
+# --------------------------------------------------------------------------- environment
+
+
+def localhost_dds(environ: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Keep DDS discovery on this machine in ``environ`` (changed in place, returned)."""
+    environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    environ.pop('ROS_STATIC_PEERS', None)
+    return environ
+
+
+def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """
+    Return os.environ plus the ROS settings every node process needs, then ``extra``.
+
+    Sets ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (DDS stays on this machine;
+    ROS_STATIC_PEERS is removed), unbuffered Python output and ROS logging, and no colours
+    in logs.
+    """
+    env = dict(os.environ)
+    env.update({
+        'ROS_DOMAIN_ID': str(int(domain_id)),
+        'PYTHONUNBUFFERED': '1',
+        'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
+        'RCUTILS_COLORIZED_OUTPUT': '0',
+    })
+    localhost_dds(env)
+    if extra:
+        env.update(extra)
+    return env
+
+
+# --------------------------------------------------------------------------- domains
+
+
+def _lock_domain(domain_id: int, lock_dir: str) -> int | None:
+    """Return the descriptor of the locked ``<lock_dir>/<id>.lock``, or None if taken."""
+    try:
+        fd = os.open(os.path.join(lock_dir, f'{domain_id}.lock'), os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+            return None
+        raise
+    return fd
+
+
+@contextlib.contextmanager
+def allocate_domain_id(timeout: float = HARD_TIMEOUT, requested: int | None = None,
+                       lock_dir: str = DOMAIN_LOCK_DIR) -> Iterator[int]:
+    """
+    Hold an exclusive lock on a free ROS domain id while the block runs; yield the id.
+
+    ``requested``: that id only; else any of ``DOMAIN_IDS``, tried in a random order. All
+    are tried again every 0.2 s until ``timeout`` s have passed (0: once), then
+    DomainBusyError. The lock is an ``fcntl.flock`` on ``<lock_dir>/<id>.lock``: it is
+    released when the block ends or the process dies, and child processes do not inherit
+    it.
+    """
+    os.makedirs(lock_dir, exist_ok=True)
+    with contextlib.suppress(OSError):
+        os.chmod(lock_dir, 0o1777)
+    ids = [int(requested)] if requested is not None else list(DOMAIN_IDS)
+    random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+    deadline = time.monotonic() + timeout
+    while True:
+        for candidate in ids:
+            fd = _lock_domain(candidate, lock_dir)
+            if fd is None:
+                continue
+            try:
+                yield candidate
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                os.close(fd)
+            return
+        if time.monotonic() >= deadline:
+            what = f'ROS_DOMAIN_ID {requested} is' if requested is not None else \
+                f'no ROS_DOMAIN_ID in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is'
+            raise DomainBusyError(f'{what} free ({lock_dir}) after {timeout:g} s')
+        time.sleep(0.2)
+
+
+# --------------------------------------------------------------------------- command lines
+
+
+def find_executable(name: str) -> str:
+    """
+    Return the path of console script ``name``: this Python's scripts folder, else PATH.
+
+    An absolute ``name`` is returned as it is. Raises FileNotFoundError.
+    """
+    if os.path.isabs(name):
+        return name
+    for folder in (sysconfig.get_path('scripts'), os.path.dirname(sys.executable)):
+        path = os.path.join(folder, name)
+        if os.path.isfile(path) and os.access(path, os.X_OK):
+            return path
+    found = shutil.which(name)
+    if found is None:
+        raise FileNotFoundError(f'console script {name!r} not found '
+                                '(is mpc_follower installed?)')
+    return found
+
+
+def format_param(value: Any) -> str:
+    """
+    Format a parameter value for ``-p name:=value`` keeping its ROS type.
+
+    Floats keep a decimal point (so a float parameter never arrives as an integer), strings
+    are quoted (so '1' or 'true' or '{...}' stay strings), lists become YAML flow lists.
+    """
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(format_param(v) for v in value) + ']'
+    raise TypeError(f'unsupported parameter value {value!r}')
+
+
+def node_command(executable: str, args: Sequence[str] = (),
+                 params: Mapping[str, Any] | None = None,
+                 ros_args: Sequence[str] = ()) -> list[str]:
+    """
+    Return the command line of a node: ``executable args --ros-args -p ... ros_args``.
+
+    The ``-p`` parameters come before ``ros_args``, so a ``--params-file`` there wins for
+    the parameters both set (the later assignment wins). No ``--ros-args`` without either.
+    """
+    ros: list[str] = []
+    for key, value in (params or {}).items():
+        ros += ['-p', f'{key}:={format_param(value)}']
+    ros += list(ros_args)
+    return [find_executable(executable), *args, *(['--ros-args', *ros] if ros else [])]
+
+
+# --------------------------------------------------------------------------- processes
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to send SIGTERM to this (child) process when its parent dies."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+class NodeProcess:
+    """
+    A ROS node run as its own process (own session and process group) from a console script.
+
+    Output (stdout and stderr, interleaved) goes to ``log_path``: ``log_dir/log_name``, or a
+    new unique ``<name>_*.log`` in ``log_dir`` (default: a new temporary folder); ROS's own
+    log files go to ``log_dir/ros_log``. ``env`` is added to ``ros_env(domain_id)``.
+    ``die_with_parent``: the kernel sends the node SIGTERM should this process die (Linux).
+    ``stop()`` always ends the process: a signal, wait, then SIGKILL to its process group.
+    """
+
+    def __init__(self, executable: str, domain_id: int, args: Sequence[str] = (),
+                 params: Mapping[str, Any] | None = None, ros_args: Sequence[str] = (),
+                 log_dir: str | os.PathLike | None = None, env: Mapping[str, str] | None = None,
+                 name: str | None = None, cwd: str | os.PathLike | None = None, *,
+                 log_name: str | None = None, die_with_parent: bool = False) -> None:
+        self.cmd = node_command(executable, args, params, ros_args)
+        self.executable = self.cmd[0]
+        self.name = name or os.path.basename(executable)
+        self.domain_id = domain_id
+        self.cwd = cwd
+        self.die_with_parent = die_with_parent
+        log_dir = str(log_dir) if log_dir is not None else \
+            tempfile.mkdtemp(prefix='mpc_follower_node_')
+        os.makedirs(log_dir, exist_ok=True)
+        if log_name is not None:
+            self.log_path = os.path.join(log_dir, log_name)
+        else:
+            fd, self.log_path = tempfile.mkstemp(prefix=f'{self.name}_', suffix='.log',
+                                                 dir=log_dir)
+            os.close(fd)
+        self.env = ros_env(domain_id, {'ROS_LOG_DIR': os.path.join(log_dir, 'ros_log'),
+                                       **(env or {})})
+        self._log_file: IO[bytes] | None = None
+        self.process: subprocess.Popen | None = None
+        self.returncode: int | None = None
+
+    def start(self) -> 'NodeProcess':
+        """Start the process (output to ``log_path``) and return self."""
+        self._log_file = open(self.log_path, 'wb')
+        self.process = subprocess.Popen(
+            self.cmd, stdin=subprocess.DEVNULL, stdout=self._log_file,
+            stderr=subprocess.STDOUT, env=self.env, cwd=self.cwd, start_new_session=True,
+            preexec_fn=_die_with_parent if self.die_with_parent else None)
+        return self
+
+    @property
+    def pid(self) -> int:
+        """Return the process id (also its process group id)."""
+        assert self.process is not None, 'not started'
+        return self.process.pid
+
+    def poll(self) -> int | None:
+        """Return the exit code if the process has ended, else None."""
+        if self.process is None:
+            return self.returncode
+        code = self.process.poll()
+        if code is not None:
+            self._finish(code)
+        return code
+
+    def running(self) -> bool:
+        """Return whether the process is still running."""
+        return self.process is not None and self.poll() is None
+
+    def wait(self, timeout: float = HARD_TIMEOUT) -> int | None:
+        """Wait for the process to end by itself; return its exit code or None on timeout."""
+        assert self.process is not None, 'not started'
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+        self._finish(code)
+        return code
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` to the process if it still runs."""
+        if self.running():
+            with contextlib.suppress(ProcessLookupError):
+                self.process.send_signal(sig)
+
+    def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the process group (if it is still there)."""
+        if self.process is not None:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.process.pid, sig)
+
+    def kill(self) -> int:
+        """SIGKILL the process group and reap the process; return its exit code."""
+        if self.process is None:
+            return self.returncode if self.returncode is not None else 0
+        self.signal_group(signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            self.process.kill()
+        try:
+            self.process.wait(timeout=HARD_TIMEOUT)
+        except subprocess.TimeoutExpired:   # not reaped (stuck in the kernel): report -9
+            return -signal.SIGKILL
+        self._finish(self.process.returncode)
+        return self.returncode
+
+    def stop(self, timeout: float = STOP_TIMEOUT, sig: int = signal.SIGINT,
+             group: bool = False) -> int:
+        """
+        End the process: ``sig``, wait ``timeout`` s, then SIGKILL; return the exit code.
+
+        ``sig`` goes to the process (``group``: to its whole process group). The group is
+        SIGKILLed at the end in any case, so that nothing the process started outlives it.
+        A process that had to be killed returns -9 (negative signal number).
+        """
+        if self.process is None:
+            return self.returncode if self.returncode is not None else 0
+        if self.poll() is None:
+            if group:
+                self.signal_group(sig)
+            else:
+                self.send_signal(sig)
+            self.wait(timeout)
+        return self.kill()
+
+    def _finish(self, code: int) -> None:
+        self.returncode = code
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+
+    def output(self) -> str:
+        """Return everything the process wrote so far (stdout and stderr)."""
+        try:
+            with open(self.log_path, 'rb') as f:
+                return f.read().decode('utf-8', errors='replace')
+        except OSError:
+            return ''
+
+    def tail(self, lines: int = 15) -> str:
+        """Return the last ``lines`` lines of the output."""
+        return '\n'.join(self.output().splitlines()[-lines:])
+
+    def wait_for_output(self, text: str, timeout: float = HARD_TIMEOUT) -> bool:
+        """Wait until ``text`` appears in the output (or the process ends); return found."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if not self.running():
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def describe(self) -> str:
+        """Return the command, exit code and output, for assertion messages."""
+        return (f'$ {" ".join(self.cmd)}\n(ROS_DOMAIN_ID={self.domain_id}, '
+                f'exit code {self.returncode})\n{self.output()}')
+
+    def __enter__(self) -> 'NodeProcess':
+        if self.process is None:
+            self.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+        if exc[0] is not None:
+            sys.stdout.write(f'\n--- {self.name} ---\n{self.describe()}\n')
