@@ -82,3 +82,6 @@
     robot_base_frame: base_link
     # Publish ~/predicted_path and ~/reference_path (nav_msgs/Path) every tick.
     publish_predictions: true
+    # Predict the odometry pose forward to the tick time (by its header.stamp age, when that
+    # is between 0 and odom_timeout) with the last command, before computing the next one.
+    latency_compensation: true

@@ -98,6 +98,7 @@ from rclpy.time import Time
 
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
+from mpc_follower.core.model import exact_step
 from mpc_follower.nodes.runner import run_node
 
 NODE_NAME = 'mpc_follower'
@@ -126,6 +127,7 @@ class NodeSettings:
     odom_frame_id: str = ''
     robot_base_frame: str = 'base_link'
     publish_predictions: bool = True
+    latency_compensation: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.odom_timeout, (int, float)) and math.isfinite(self.odom_timeout)
@@ -156,6 +158,10 @@ class NodeSettings:
              'description': 'header.frame_id of stamped cmd_vel (enable_stamped_cmd_vel)'},
             {'name': 'publish_predictions', 'default': True, 'read_only': False,
              'description': 'publish ~/predicted_path and ~/reference_path every tick'},
+            {'name': 'latency_compensation', 'default': True, 'read_only': False,
+             'description': 'predict the odometry pose forward to the tick time (by its '
+                            'header.stamp age, when that is between 0 and odom_timeout) with '
+                            'the last command, before computing the next one'},
         ]
 
 
@@ -166,6 +172,7 @@ class _Odom:
     pose: NDArray[np.float64]
     frame_id: str
     received: Time
+    stamp: Time
 
 
 def _ros_type(type_name: str) -> int:
@@ -356,7 +363,9 @@ class ControllerNode(Node):
                 throttle_duration_sec=2.0)
             return
         self._odom = _Odom(pose=pose, frame_id=frame or expected,
-                           received=self.get_clock().now())
+                           received=self.get_clock().now(),
+                           stamp=Time.from_msg(msg.header.stamp,
+                                               clock_type=self.get_clock().clock_type))
 
     def _on_path(self, msg: Path) -> None:
         points, frame = conversions.path_to_array(msg)
@@ -437,7 +446,8 @@ class ControllerNode(Node):
             try:
                 # The acceleration bounds start from what was published last (zero after a
                 # stale-odometry stop, for instance), not from the follower's last answer.
-                cmd = self._follower.compute(self._odom.pose, last_command=self._last_command)
+                cmd = self._follower.compute(self._control_pose(now),
+                                             last_command=self._last_command)
             except Exception as exc:  # a bug must stop the robot, not end the node
                 self.get_logger().error(
                     f'controller error, publishing zero: {type(exc).__name__}: {exc}',
@@ -457,6 +467,22 @@ class ControllerNode(Node):
         self.publish_command(v, w, now)
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now)
+
+    def _control_pose(self, now: Time) -> NDArray[np.float64]:
+        """
+        Return the pose to control from: odometry predicted to ``now`` with the last command.
+
+        Odometry is sampled up to a sim or driver period before the tick; at 0.5 m/s 20 ms of
+        that is a centimetre. The prediction uses the message stamp (the time the pose was
+        true) and only when its age is plausible (0 to odom_timeout on the node's clock).
+        """
+        pose = self._odom.pose
+        if not self._settings.latency_compensation:
+            return pose
+        age = (now - self._odom.stamp).nanoseconds * 1e-9
+        if not 0.0 < age <= self._settings.odom_timeout:
+            return pose
+        return exact_step(pose, np.asarray(self._last_command, dtype=float), age)
 
     def _odom_problem(self, odom_age: float | None) -> tuple[int, str]:
         """Log and describe why there is no usable odometry."""
