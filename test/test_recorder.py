@@ -323,6 +323,13 @@ def test_message_definition_parses_like_rosbag2(type_name: str) -> None:
     assert bagio.type_description_hash(type_name) == store.hash_rihs01(type_name)
 
 
+def start_sim_time_recorder(node_processes: Any, bag: Path) -> Any:
+    """Start a recorder of the diagnostics into ``bag`` with use_sim_time."""
+    return node_processes.start('recorder', params={
+        'topics': [DIAG], 'output_dir': str(bag.parent), 'bag_name': bag.name,
+        'use_sim_time': True})
+
+
 def decoded_log_times(path: Path) -> dict[int, int]:
     """Return each message's log time by its sequence number (one topic, mcap_ros2)."""
     with open(path, 'rb') as stream:
@@ -347,9 +354,7 @@ def test_sim_time_log_times_are_all_on_the_clock(domain_id: int, node_processes:
     with TestNode(domain_id, name='sim_time_probe') as probe:
         clock_pub = probe.create_publisher(Clock, '/clock', 10)
         pub = probe.create_publisher(DiagnosticArray, DIAG, 10)
-        recorder = node_processes.start(
-            'recorder', params={'topics': [DIAG], 'output_dir': str(tmp_path),
-                                'bag_name': bag.name, 'use_sim_time': True})
+        recorder = start_sim_time_recorder(node_processes, bag)
         assert probe.wait_for_subscribers(clock_pub, timeout=WAIT), recorder.describe()
         assert probe.wait_for_subscribers(pub, timeout=WAIT), recorder.describe()
 
@@ -398,9 +403,7 @@ def test_sim_time_without_clock_keeps_receive_times(domain_id: int, node_process
     bag = tmp_path / 'noclock'
     with TestNode(domain_id, name='no_clock_probe') as probe:
         pub = probe.create_publisher(DiagnosticArray, DIAG, 10)
-        recorder = node_processes.start(
-            'recorder', params={'topics': [DIAG], 'output_dir': str(tmp_path),
-                                'bag_name': bag.name, 'use_sim_time': True})
+        recorder = start_sim_time_recorder(node_processes, bag)
         assert probe.wait_for_subscribers(pub, timeout=WAIT), recorder.describe()
         before = time.time_ns()
         for seq in range(5):
