@@ -1,0 +1,40 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The README is the front door: its commands exist and its parameter table is current."""
+
+import pathlib
+import re
+
+from mpc_follower.tools.params_doc import parameter_table
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+README = (ROOT / 'README.md').read_text()
+
+
+def test_parameter_table_is_current():
+    assert parameter_table() in README, \
+        'README parameter table is stale: paste `python -m mpc_follower.tools.params_doc`'
+
+
+def test_the_two_commands_exist_and_ci_runs_the_test_command():
+    for script in re.findall(r'^bash (scripts/\S+\.sh)', README, re.M):
+        assert (ROOT / script).is_file(), script
+    assert 'bash scripts/demo.sh' in README and 'bash scripts/test.sh' in README
+    ci = (ROOT / '.ci' / 'run').read_text()
+    assert 'bash scripts/test.sh' in ci
+
+
+def test_no_placeholders_left():
+    assert not re.search(r'^[A-Z_]{6,}$', README, re.M), 'unfilled README placeholder'
