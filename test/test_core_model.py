@@ -33,6 +33,15 @@ def _rk4_fine(x, u, dt, steps=2000):
     return x
 
 
+def _finite_difference_jacobians(step, x, u, dt, eps):
+    """Central differences of a discrete model ``step(x, u, dt)`` in x and in u."""
+    a = np.column_stack([(step(x + eps * e, u, dt) - step(x - eps * e, u, dt)) / (2 * eps)
+                         for e in np.eye(3)])
+    b = np.column_stack([(step(x, u + eps * e, dt) - step(x, u - eps * e, dt)) / (2 * eps)
+                         for e in np.eye(2)])
+    return a, b
+
+
 @pytest.mark.parametrize('u', [(0.7, 0.0), (0.5, 1.3), (-0.4, -2.0), (0.0, 1.0), (1.0, 1e-9)])
 def test_exact_step_matches_fine_integration(u):
     x = np.array([0.3, -1.2, 2.9])
@@ -47,10 +56,7 @@ def test_linearization_matches_finite_differences_of_the_discrete_model():
         x = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
         u = rng.uniform([-1, -2], [1, 2])
         a, b = linearize(x[None], u[None], dt)
-        a_fd = np.column_stack([(euler_step(x + eps * e, u, dt) - euler_step(x - eps * e, u, dt))
-                                / (2 * eps) for e in np.eye(3)])
-        b_fd = np.column_stack([(euler_step(x, u + eps * e, dt) - euler_step(x, u - eps * e, dt))
-                                / (2 * eps) for e in np.eye(2)])
+        a_fd, b_fd = _finite_difference_jacobians(euler_step, x, u, dt, eps)
         np.testing.assert_allclose(a[0], a_fd, atol=1e-8)
         np.testing.assert_allclose(b[0], b_fd, atol=1e-8)
 
@@ -96,10 +102,7 @@ def test_exact_linearization_matches_finite_differences_of_the_exact_model():
         if i % 4 == 0:
             u[1] = rng.uniform(-1e-5, 1e-5)          # straight-line limit of the arc
         a, b = linearize_exact(x[None], u[None], dt)
-        a_fd = np.column_stack([(exact_step(x + eps * e, u, dt) - exact_step(x - eps * e, u, dt))
-                                / (2 * eps) for e in np.eye(3)])
-        b_fd = np.column_stack([(exact_step(x, u + eps * e, dt) - exact_step(x, u - eps * e, dt))
-                                / (2 * eps) for e in np.eye(2)])
+        a_fd, b_fd = _finite_difference_jacobians(exact_step, x, u, dt, eps)
         np.testing.assert_allclose(a[0], a_fd, atol=1e-8)
         np.testing.assert_allclose(b[0], b_fd, atol=1e-8)
 

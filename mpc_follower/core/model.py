@@ -70,30 +70,55 @@ def linearize(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
     u_nom = np.atleast_2d(np.asarray(u_nom, dtype=float))
     n = x_nom.shape[0]
     yaw = x_nom[:, 2]
-    v = u_nom[:, 0]
-    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+    v_lin = _clamp_speed(u_nom[:, 0], min_speed)
     c, s = np.cos(yaw), np.sin(yaw)
+    zero = np.zeros(n)
+    return _assemble(dt, (-v_lin * s * dt, v_lin * c * dt, c * dt, s * dt, zero, zero))
+
+
+def _clamp_speed(v: FloatArray, min_speed: float) -> FloatArray:
+    """Return v with |v| >= min_speed, keeping its sign (+ for 0)."""
+    return np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+
+
+def _assemble(dt: float, entries: tuple[FloatArray, ...]) -> tuple[FloatArray, FloatArray]:
+    """Build A (N, 3, 3) and B (N, 3, 2) from (A02, A12, B00, B10, B01, B11) per step."""
+    a02, a12, b00, b10, b01, b11 = entries
+    n = len(a02)
     a = np.tile(np.eye(3), (n, 1, 1))
-    a[:, 0, 2] = -v_lin * s * dt
-    a[:, 1, 2] = v_lin * c * dt
+    a[:, 0, 2] = a02
+    a[:, 1, 2] = a12
     b = np.zeros((n, 3, 2))
-    b[:, 0, 0] = c * dt
-    b[:, 1, 0] = s * dt
+    b[:, 0, 0] = b00
+    b[:, 1, 0] = b10
+    b[:, 0, 1] = b01
+    b[:, 1, 1] = b11
     b[:, 2, 1] = dt
     return a, b
 
 
 def rollout_euler(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
     """Predict states k = 0..N from x0 under inputs u (N, 2) with forward Euler, vectorized."""
+    x0, u, yaw = _headings(x0, u, dt)
+    step = dt * u[:, 0]
+    return _stack(x0, yaw, step * np.cos(yaw[:-1]), step * np.sin(yaw[:-1]))
+
+
+def _headings(x0: ArrayLike, u: ArrayLike, dt: float
+              ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Return x0 and u as arrays, and the headings k = 0..N (exact for any discretization)."""
     x0 = np.asarray(x0, dtype=float)
     u = np.asarray(u, dtype=float)
-    n = u.shape[0]
-    yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(u[:, 1])))
-    out = np.empty((n + 1, 3))
+    return x0, u, x0[2] + dt * np.concatenate(([0.0], np.cumsum(u[:, 1])))
+
+
+def _stack(x0: FloatArray, yaw: FloatArray, dx: FloatArray, dy: FloatArray) -> FloatArray:
+    """States (N+1, 3) from x0, the headings and the per-step displacements."""
+    out = np.empty((len(yaw), 3))
     out[:, 2] = yaw
     out[0, :2] = x0[:2]
-    out[1:, 0] = x0[0] + dt * np.cumsum(u[:, 0] * np.cos(yaw[:-1]))
-    out[1:, 1] = x0[1] + dt * np.cumsum(u[:, 0] * np.sin(yaw[:-1]))
+    out[1:, 0] = x0[0] + np.cumsum(dx)
+    out[1:, 1] = x0[1] + np.cumsum(dy)
     return out
 
 
@@ -115,17 +140,23 @@ def exact_jacobian_entries(yaw: ArrayLike, u: ArrayLike, dt: float,
     (A[0,2], A[1,2], B[0,0], B[1,0], B[0,1], B[1,1]) at headings ``yaw`` (N,) and inputs
     ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
     """
-    yaw = np.asarray(yaw, dtype=float)
     u = np.asarray(u, dtype=float)
+    return _exact_terms(np.asarray(yaw, dtype=float), u, dt, min_speed)[1]
+
+
+def _exact_terms(yaw: FloatArray, u: FloatArray, dt: float, min_speed: float
+                 ) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, ...]]:
+    """Per-step displacements (dx, dy) of ``exact_step`` and its Jacobian entries."""
     v, w = u[:, 0], u[:, 1]
-    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
     _, sinc, dsinc = _sinc_half(w, dt)
     mid = yaw + 0.5 * dt * w
     c, s = np.cos(mid), np.sin(mid)
     sdt = sinc * dt
+    v_lin = _clamp_speed(v, min_speed)
     half = 0.5 * dt * dt * v
-    return (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
-            half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c))
+    return ((v * sdt * c, v * sdt * s),
+            (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
+             half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c)))
 
 
 def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
@@ -140,34 +171,15 @@ def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
     """
     x_nom = np.atleast_2d(np.asarray(x_nom, dtype=float))
     u_nom = np.atleast_2d(np.asarray(u_nom, dtype=float))
-    n = x_nom.shape[0]
-    a02, a12, b00, b10, b01, b11 = exact_jacobian_entries(x_nom[:, 2], u_nom, dt, min_speed)
-    a = np.tile(np.eye(3), (n, 1, 1))
-    a[:, 0, 2] = a02
-    a[:, 1, 2] = a12
-    b = np.zeros((n, 3, 2))
-    b[:, 0, 0] = b00
-    b[:, 1, 0] = b10
-    b[:, 0, 1] = b01
-    b[:, 1, 1] = b11
-    b[:, 2, 1] = dt
-    return a, b
+    return _assemble(dt, exact_jacobian_entries(x_nom[:, 2], u_nom, dt, min_speed))
 
 
 def rollout_exact(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
     """Predict states k = 0..N from x0 under inputs u (N, 2) with ``exact_step``, vectorized."""
-    x0 = np.asarray(x0, dtype=float)
-    u = np.asarray(u, dtype=float)
-    n = u.shape[0]
-    yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(u[:, 1])))
+    x0, u, yaw = _headings(x0, u, dt)
     chord = u[:, 0] * dt * np.sinc(0.5 * dt / np.pi * u[:, 1])
     mid = yaw[:-1] + 0.5 * dt * u[:, 1]
-    out = np.empty((n + 1, 3))
-    out[:, 2] = yaw
-    out[0, :2] = x0[:2]
-    out[1:, 0] = x0[0] + np.cumsum(chord * np.cos(mid))
-    out[1:, 1] = x0[1] + np.cumsum(chord * np.sin(mid))
-    return out
+    return _stack(x0, yaw, chord * np.cos(mid), chord * np.sin(mid))
 
 
 def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: float = 0.0
@@ -178,21 +190,6 @@ def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: 
     The same values as ``rollout_exact`` and ``exact_jacobian_entries(X[:-1, 2], u, ...)``,
     sharing their trigonometry (the MPC needs both every tick).
     """
-    x0 = np.asarray(x0, dtype=float)
-    u = np.asarray(u, dtype=float)
-    n = u.shape[0]
-    v, w = u[:, 0], u[:, 1]
-    yaw = x0[2] + dt * np.concatenate(([0.0], np.cumsum(w)))
-    _, sinc, dsinc = _sinc_half(w, dt)
-    mid = yaw[:-1] + 0.5 * dt * w
-    c, s = np.cos(mid), np.sin(mid)
-    sdt = sinc * dt
-    out = np.empty((n + 1, 3))
-    out[:, 2] = yaw
-    out[0, :2] = x0[:2]
-    out[1:, 0] = x0[0] + np.cumsum(v * sdt * c)
-    out[1:, 1] = x0[1] + np.cumsum(v * sdt * s)
-    v_lin = np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
-    half = 0.5 * dt * dt * v
-    return out, (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
-                 half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c))
+    x0, u, yaw = _headings(x0, u, dt)
+    (dx, dy), entries = _exact_terms(yaw[:-1], u, dt, min_speed)
+    return _stack(x0, yaw, dx, dy), entries
