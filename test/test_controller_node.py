@@ -228,6 +228,19 @@ def diagnostics_of(msg: DiagnosticArray) -> tuple[int, str, dict[str, str]]:
 # --------------------------------------------------------------------------- tests
 
 
+def assert_signal_stops_with_zero(probe, proc, sim, sig) -> None:
+    """Signal the moving controller: it exits 0 and its last command is zero."""
+    t_signal = time.monotonic()
+    proc.send_signal(sig)
+    assert probe.wait_for(lambda: proc.poll() is not None, 10.0), 'did not exit'
+    assert proc.returncode == 0, proc.describe()
+    zero = wait_reaction(probe, sim.cmds, t_signal, is_zero, 2.0)
+    report(f'{signal.Signals(sig).name} -> zero command', zero)
+    probe.spin_for(0.2)
+    assert zero is not None and is_zero(sim.cmds.last), proc.describe()
+    assert is_moving(sim.cmds.messages[-2])
+
+
 def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
     """Zero commands at the rate when idle; stale/NaN odom, empty/bad/foreign paths stop."""
     proc = node_processes.start('controller', params=controller_params())
@@ -446,15 +459,7 @@ def test_sigint_publishes_zero_last_and_exits_0_volatile_path(domain_id, node_pr
         path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
         assert wait_reaction(probe, sim.cmds, 0.0, is_moving, WAIT) is not None, proc.output()
         assert wait_steady(probe, sim.cmds, is_moving, count=10)
-        t_signal = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        assert probe.wait_for(lambda: proc.poll() is not None, 10.0), 'did not exit'
-        assert proc.returncode == 0, proc.describe()
-        zero = wait_reaction(probe, sim.cmds, t_signal, is_zero, 2.0)
-        report('SIGINT -> zero command', zero)
-        probe.spin_for(0.2)
-        assert zero is not None and is_zero(sim.cmds.last), proc.describe()
-        assert is_moving(sim.cmds.messages[-2])
+        assert_signal_stops_with_zero(probe, proc, sim, signal.SIGINT)
         assert_all_finite(sim.cmds)
 
 
@@ -484,15 +489,7 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         assert volatile_pub.get_subscription_count() == 0
         assert wait_output(probe, proc, 'incompatible QoS', 5.0), proc.output()
 
-        t_signal = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        assert probe.wait_for(lambda: proc.poll() is not None, 10.0), 'did not exit'
-        assert proc.returncode == 0, proc.describe()
-        zero = wait_reaction(probe, sim.cmds, t_signal, is_zero, 2.0)
-        report('SIGTERM -> zero command', zero)
-        probe.spin_for(0.2)
-        assert zero is not None and is_zero(sim.cmds.last), proc.describe()
-        assert is_moving(sim.cmds.messages[-2])
+        assert_signal_stops_with_zero(probe, proc, sim, signal.SIGTERM)
 
 
 def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_processes, tmp_path):
