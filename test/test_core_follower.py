@@ -170,3 +170,21 @@ def test_last_command_anchors_the_acceleration_bound():
     # Garbage is ignored: the bound then starts from the follower's own last answer.
     again = f.compute(x, last_command=(np.nan, 0.0))
     assert again.v <= resumed.v + cfg.max_linear_accel * cfg.dt + 1e-9
+
+
+def test_toggling_reversing_mid_path_keeps_following():
+    from mpc_follower.core.model import exact_step
+    cfg = MpcConfig(allow_reversing=True)
+    f = PathFollower(cfg)
+    f.set_path(paths.cusp_path())
+    x = np.array([0.0, 0.0, 0.0])
+    for _ in range(2000):                     # drive until it reverses: past the cusp
+        cmd = f.compute(x)
+        x = exact_step(x, cmd.u, cfg.dt)
+        if cmd.v < -0.05:
+            break
+    assert cmd.v < -0.05
+    for changes in ({'allow_reversing': False}, {'allow_reversing': True}):
+        f.update_config(f.config.replace(**changes))
+        cmd = f.compute(x)
+        assert np.isfinite(cmd.v) and cmd.status in (Status.OK, Status.FALLBACK)

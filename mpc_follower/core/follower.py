@@ -151,6 +151,9 @@ class PathFollower:
         self._cfg, self._ref, self._solver = cfg, ref, solver
         self._plan = None
         self._fallbacks = 0
+        if ref is not None and self._s is not None:
+            # allow_reversing changes where the cusps, and so the sections, are.
+            self._section = ref.section_of(self._s)
 
     def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None) -> Command:
         """
