@@ -43,7 +43,7 @@
     input_weights: [0.1, 0.1]
     # Multiplier of Q on the last predicted state [-], >= 0.
     terminal_weight: 5.0
-    # The goal is reached within this distance of the path end [m], >= 0.
+    # The goal is reached within this distance of the path end [m], >= 0.001.
     xy_goal_tolerance: 0.05
     # Drive backwards along path sections that go backwards (cusps); then v >= -max_linear_vel.
     allow_reversing: false

@@ -54,6 +54,7 @@ def test_frozen():
     ({'input_weights': (0.0, 1.0)}, 'input_weights'),
     ({'terminal_weight': -1.0}, 'terminal_weight'),
     ({'xy_goal_tolerance': -0.1}, 'xy_goal_tolerance'),
+    ({'xy_goal_tolerance': 0.0}, 'xy_goal_tolerance'),
     ({'allow_reversing': 'yes'}, 'allow_reversing'),
     ({'max_wheel_speed': 1.0, 'wheel_separation': 0.0}, 'wheel_separation'),
     ({'path_resolution': 0.0}, 'path_resolution'),

@@ -65,7 +65,7 @@ class MpcConfig:
     terminal_weight: float = field(default=5.0, metadata=_desc(
         'multiplier of Q on the last predicted state', '', 0.0))
     xy_goal_tolerance: float = field(default=0.05, metadata=_desc(
-        'the goal is reached within this distance of the path end', 'm', 0.0))
+        'the goal is reached within this distance of the path end', 'm', 1e-3))
     allow_reversing: bool = field(default=False, metadata=_desc(
         'drive backwards along path sections that go backwards (cusps); v >= -max_linear_vel'))
     wheel_separation: float = field(default=0.3, metadata=_desc(
