@@ -180,3 +180,12 @@ def test_noisy_start_on_a_self_crossing_closed_path_drives_the_whole_path(horizo
         assert result.goal_reached
         assert result.metrics.distance_travelled > 0.95 * result.metrics.path_length
         assert result.metrics.cross_track_rms < 0.01
+
+
+@pytest.mark.parametrize('start', [(0.0, 0.2, 0.0), (0.0, 0.45, -0.5), (-0.3, 0.1, 0.0)])
+def test_start_near_the_closing_edge_of_a_closed_path_drives_the_whole_lap(start):
+    # The square's last edge ends at its start: a robot a little way up that edge is nearer
+    # to the end of the path than to its start, but it has not driven the lap yet.
+    result = run_closed_loop(MpcConfig(), paths.square(), start, 60.0)
+    assert result.goal_reached
+    assert result.metrics.distance_travelled > 0.95 * result.metrics.path_length

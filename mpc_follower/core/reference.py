@@ -46,7 +46,7 @@ _SEARCH_BACK = 0.25
 # Dense search windows are searched coarse-then-fine over about this many vertices.
 _COARSE = 128
 # A robot with no progress yet starts at the earliest pass this close to the nearest (m).
-_START_MARGIN = 0.1
+_START_MARGIN = 0.5
 # Coordinates beyond this (m) are refused: far past any map, and squares would overflow.
 MAX_COORDINATE = 1e9
 # At most this many resampled points (the resolution coarsens for longer paths).
@@ -219,8 +219,9 @@ class PathReference:
         Nearest point of ``section`` to ``xy`` for a robot that has made no progress yet.
 
         Where the path passes near the robot more than once (a closed loop's start and end, a
-        figure-eight's crossing), the earliest pass within 0.1 m of the nearest distance is
-        taken, so that a little odometry noise cannot start the robot mid-path or at its goal.
+        figure-eight's crossing), the earliest pass within 0.5 m of the nearest distance is
+        taken, so that a robot near a closed path's closing edge, or with a little odometry
+        noise at a crossing, does not start mid-path or at its goal.
         """
         p = np.asarray(xy, dtype=float)[:2]
         lo_s, hi_s = self.sections[section], self.sections[section + 1]
@@ -229,8 +230,10 @@ class PathReference:
         dist = np.sqrt(dist_sq)
         first = i0 + int(np.argmax(dist <= dist.min() + _START_MARGIN))
         s_first = float(self.s[first] + t[first - i0] * np.sqrt(self._seg_len_sq[first]))
-        # Then the nearest point of that pass (locally, forward of its first candidate).
-        return self.project(p, s_first + _SEARCH_BACK, section, 2.0 * _START_MARGIN)
+        # Then the nearest point of that pass (locally, forward of its first candidate: as far
+        # as a straight pass could run within the margin).
+        reach = 2.0 * np.sqrt((dist.min() + _START_MARGIN) ** 2 - dist.min() ** 2)
+        return self.project(p, s_first + _SEARCH_BACK, section, reach + _SEARCH_BACK)
 
     def _segment_distances(self, p: FloatArray, i0: int,
                            i1: int) -> tuple[FloatArray, FloatArray]:
