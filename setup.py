@@ -32,7 +32,7 @@ setup(
     # The ROS 2 Python packages (rclpy, *_msgs) are deliberately absent: they come from the
     # ROS installation (apt, or the ros-jazzy-* wheels of the README's setup), and a pip
     # requirement here would shadow a system rclpy.
-    install_requires=['setuptools', 'numpy', 'scipy', 'osqp>=1.0', 'mcap>=1.1', 'PyYAML',
+    install_requires=['setuptools', 'numpy', 'scipy', 'osqp>=1.0', 'mcap>=1.6', 'PyYAML',
                       'matplotlib'],
     zip_safe=True,
     maintainer='mpc_follower maintainers',
