@@ -190,3 +190,42 @@ def test_process_helpers_import_no_ros():
                             timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == '[]', result.stdout
+
+
+def test_node_process_kills_its_group_once_and_dies_with_parent(tmp_path):
+    # A leader that starts a grandchild in its group, then exits by itself on SIGINT.
+    script = tmp_path / 'leader.py'
+    script.write_text(
+        'import ctypes, signal, subprocess, sys, time\n'
+        'sig = ctypes.c_int(0)\n'
+        'ctypes.CDLL(None).prctl(2, ctypes.byref(sig))\n'   # PR_GET_PDEATHSIG
+        'child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])\n'
+        'print(child.pid, sig.value, flush=True)\n'
+        'signal.signal(signal.SIGINT, lambda *a: sys.exit(3))\n'
+        'time.sleep(60)\n')
+    proc = processes.NodeProcess(sys.executable, domain_id=0, args=[str(script)],
+                                 log_dir=tmp_path, die_with_parent=True).start()
+    assert proc.wait_for_output('\n', timeout=20.0), proc.describe()
+    grandchild, death_signal = (int(w) for w in proc.output().split()[:2])
+    # PR_SET_PDEATHSIG took effect in the child (the closure ran after the fork).
+    assert death_signal == signal.SIGTERM
+    assert proc.running()
+    assert proc.stop(timeout=10.0) == 3, proc.describe()
+    # The leader exited by itself, and its group was still killed before it was reaped.
+    deadline = time.monotonic() + 10.0
+    while Path(f'/proc/{grandchild}').exists() and time.monotonic() < deadline:
+        with open(f'/proc/{grandchild}/stat') as stat:
+            if stat.read().split(') ')[-1].startswith('Z'):
+                break
+        time.sleep(0.05)
+    alive = Path(f'/proc/{grandchild}/stat')
+    assert not alive.exists() or alive.read_text().split(') ')[-1].startswith('Z')
+    # Reaped: kill() and stop() return the cached code and signal nobody.
+    sent = []
+    real_killpg = os.killpg
+    try:
+        os.killpg = lambda *a: sent.append(a)
+        assert proc.kill() == 3 and proc.stop() == 3
+    finally:
+        os.killpg = real_killpg
+    assert sent == []

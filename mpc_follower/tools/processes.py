@@ -46,7 +46,7 @@ import sys
 import sysconfig
 import tempfile
 import time
-from typing import Any, IO, Iterator, Mapping, MutableMapping, Sequence
+from typing import Any, Callable, IO, Iterator, Mapping, MutableMapping, Sequence
 
 HARD_TIMEOUT = 60.0          # s: the longest any wait here lasts
 STOP_TIMEOUT = 10.0          # s a process gets to exit after the stop signal
@@ -206,10 +206,26 @@ def node_command(executable: str, args: Sequence[str] = (),
 # --------------------------------------------------------------------------- processes
 
 
-def _die_with_parent() -> None:
-    """Ask the kernel to send SIGTERM to this (child) process when its parent dies."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+def _die_with_parent_hook() -> Callable[[], None] | None:
+    """
+    Return a ``preexec_fn`` that has the kernel SIGTERM the child when its parent dies.
+
+    ``prctl`` is looked up here, in the parent: a child forked from a multi-threaded parent
+    (the DDS threads) must not load libraries or resolve symbols before it execs, so the
+    returned closure only calls the function it was given. None where there is no prctl.
+    """
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = (ctypes.c_int, ctypes.c_ulong)
+    prctl.restype = ctypes.c_int
+    option, sig = _PR_SET_PDEATHSIG, int(signal.SIGTERM)
+
+    def hook() -> None:
+        prctl(option, sig)
+
+    return hook
 
 
 class NodeProcess:
@@ -255,7 +271,7 @@ class NodeProcess:
         self.process = subprocess.Popen(
             self.cmd, stdin=subprocess.DEVNULL, stdout=self._log_file,
             stderr=subprocess.STDOUT, env=self.env, cwd=self.cwd, start_new_session=True,
-            preexec_fn=_die_with_parent if self.die_with_parent else None)
+            preexec_fn=_die_with_parent_hook() if self.die_with_parent else None)
         return self
 
     @property
@@ -294,18 +310,43 @@ class NodeProcess:
                 self.process.send_signal(sig)
 
     def signal_group(self, sig: int) -> None:
-        """Send ``sig`` to the process group (if it is still there)."""
-        if self.process is not None:
+        """Send ``sig`` to the process group (if its leader has not been reaped yet)."""
+        if self.process is not None and self.returncode is None:
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(self.process.pid, sig)
 
+    def _wait_unreaped(self, timeout: float) -> bool:
+        """
+        Wait up to ``timeout`` s for the process to exit, leaving it unreaped (a zombie).
+
+        While it is a zombie its pid (the process group id) cannot be reused, so the group
+        can still be killed safely. Return whether it exited.
+        """
+        assert self.process is not None, 'not started'
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                info = os.waitid(os.P_PID, self.process.pid,
+                                 os.WEXITED | os.WNOHANG | os.WNOWAIT)
+            except ChildProcessError:       # already reaped
+                return True
+            if info is not None:
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+
     def kill(self) -> int:
-        """SIGKILL the process group and reap the process; return its exit code."""
-        if self.process is None:
+        """
+        SIGKILL the process group and reap the process; return its exit code.
+
+        The group is killed once, before the leader is reaped (its pid is still ours then);
+        once the process has been reaped (here, by ``wait`` or ``poll``) the pid may belong
+        to another process already, so only the cached exit code is returned.
+        """
+        if self.process is None or self.returncode is not None:
             return self.returncode if self.returncode is not None else 0
         self.signal_group(signal.SIGKILL)
-        with contextlib.suppress(ProcessLookupError):
-            self.process.kill()
         try:
             self.process.wait(timeout=HARD_TIMEOUT)
         except subprocess.TimeoutExpired:   # not reaped (stuck in the kernel): report -9
@@ -324,12 +365,13 @@ class NodeProcess:
         """
         if self.process is None:
             return self.returncode if self.returncode is not None else 0
-        if self.poll() is None:
+        if self.returncode is None and not self._wait_unreaped(0.0):
             if group:
                 self.signal_group(sig)
             else:
-                self.send_signal(sig)
-            self.wait(timeout)
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(self.process.pid, sig)    # our unreaped child: still its pid
+            self._wait_unreaped(timeout)
         return self.kill()
 
     def _finish(self, code: int) -> None:
