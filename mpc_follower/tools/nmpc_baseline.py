@@ -180,7 +180,6 @@ class CasadiNmpc:
             'acceptable_tol': 100.0 * float(tol),
             'acceptable_iter': 5,
         }
-        self._ipopt_cold = dict(ipopt)
         self._solver = ca.nlpsol('nmpc', 'ipopt', {'x': z, 'p': p, 'f': cost, 'g': g},
                                  {'ipopt': ipopt, 'print_time': False})
         if warm_start_duals:
