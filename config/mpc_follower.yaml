@@ -83,5 +83,9 @@
     # Publish ~/predicted_path and ~/reference_path (nav_msgs/Path) every tick.
     publish_predictions: true
     # Predict the odometry pose forward to the tick time (by its header.stamp age, when that
-    # is between 0 and odom_timeout) with the last command, before computing the next one.
+    # is between 0 and max_odom_latency) with the last command, before computing the next one.
     latency_compensation: true
+    # Latency compensation only for odometry stamps at most this old by the node clock [s],
+    # > 0. An older (or future) stamp is not extrapolated and is logged as clock skew (clocks
+    # of other machines, use_sim_time set on one side only).
+    max_odom_latency: 0.1

@@ -28,11 +28,13 @@ import signal
 import time
 from typing import Any, Callable, Sequence
 
+from builtin_interfaces.msg import Time as BuiltinTime
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike
+from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.time import Time
@@ -43,6 +45,7 @@ from mpc_follower import bagio, conversions
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.paths import straight_line
+from mpc_follower.nodes.controller import predict_pose, stamp_nanoseconds
 from mpc_follower.tools import analyze
 
 WAIT = 15.0            # s, deadline of discovery / start-up waits
@@ -84,6 +87,8 @@ class ProbeSim:
         self.cmds = probe.subscribe(TwistStamped if stamped else Twist, 'cmd_vel', 50)
         self.odom_pub = probe.create_publisher(Odometry, 'odom', odom_qos)
         self.last_valid_odom: float | None = None   # time.monotonic() of the last 'ok' odom
+        # Replaces the odometry stamp (probe clock now -> header.stamp) when set.
+        self.stamp: Callable[[Time], Any] | None = None
         self.poses: list[np.ndarray] = []
         self.pose_times: list[float] = []
         self._last = time.monotonic()
@@ -101,8 +106,11 @@ class ProbeSim:
         if self.mode == 'silent':
             return
         pose = self.pose if self.mode == 'ok' else np.full(3, math.nan)
-        self.odom_pub.publish(conversions.pose_twist_to_odometry(
-            pose, (0.0, 0.0), self.probe.node.get_clock().now(), frame_id=self.frame_id))
+        clock = self.probe.node.get_clock().now()
+        msg = conversions.pose_twist_to_odometry(pose, (0.0, 0.0), clock, frame_id=self.frame_id)
+        if self.stamp is not None:
+            msg.header.stamp = self.stamp(clock)
+        self.odom_pub.publish(msg)
         if self.mode == 'ok':
             self.last_valid_odom = now
 
@@ -534,3 +542,44 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
     assert {k: found[k] for k in analyze.BOUND_KEYS} == \
         {k: expected[k] for k in analyze.BOUND_KEYS}
     assert result.metrics['bound_violations']['total'] == 0
+
+
+def test_bad_odometry_stamps_neither_end_the_node_nor_move_the_pose(domain_id, node_processes):
+    """
+    Odometry stamped sec=-5 is used without latency compensation; the node keeps driving.
+
+    Stamps older than max_odom_latency are not extrapolated: a warning names the offset.
+    """
+    proc = node_processes.start('controller', params=controller_params())
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe)
+        sim.stamp = lambda now: BuiltinTime(sec=-5, nanosec=0)
+        path_pub = probe.create_publisher(Path, 'path', LATCHED)
+        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
+        wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds])
+        assert wait_reaction(probe, sim.cmds, 0.0, is_moving, WAIT) is not None, proc.output()
+        assert wait_steady(probe, sim.cmds, is_moving, count=20), proc.output()
+        probe.spin_for(0.5)
+        assert proc.running(), proc.describe()
+        assert 'Traceback' not in proc.output() and 'ignoring the message' not in \
+            proc.output(), proc.output()
+
+        sim.stamp = lambda now: (now - Duration(seconds=0.3)).to_msg()
+        assert wait_output(probe, proc, 'off the node clock', 5.0), proc.output()
+        assert wait_steady(probe, sim.cmds, is_moving, count=20), proc.output()
+        assert proc.running(), proc.describe()
+        assert_all_finite(sim.cmds)
+        assert proc.stop() == 0, proc.describe()
+
+
+def test_predict_pose_only_within_max_latency():
+    """The pose moves by the stamp age only when 0 < age <= max_latency; bad stamps: None."""
+    pose = np.array([1.0, 2.0, 0.5])
+    moved = predict_pose(pose, (0.5, 0.2), 0.05, 0.1)
+    np.testing.assert_allclose(moved, exact_step(pose, np.array([0.5, 0.2]), 0.05))
+    assert np.hypot(*(moved[:2] - pose[:2])) > 0.02
+    for age in (0.3, 0.1001, 0.0, -0.05, math.nan):
+        np.testing.assert_array_equal(predict_pose(pose, (0.5, 0.2), age, 0.1), pose)
+    assert stamp_nanoseconds(BuiltinTime(sec=-5, nanosec=0)) is None
+    assert stamp_nanoseconds(BuiltinTime(sec=0, nanosec=0)) is None
+    assert stamp_nanoseconds(BuiltinTime(sec=3, nanosec=5)) == 3_000_000_005

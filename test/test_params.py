@@ -136,7 +136,7 @@ def test_params_file_loads_and_descriptors(domain_id, node_processes, tmp_path):
                    allow_reversing=True, solver_eps=0.001, max_fallback_steps=5,
                    odom_timeout=0.8, enable_stamped_cmd_vel=True, path_durability='volatile',
                    odom_frame_id='odom', robot_base_frame='base_footprint',
-                   publish_predictions=False)
+                   publish_predictions=False, max_odom_latency=0.05)
     assert changed != shipped
     changed_file = tmp_path / 'changed.yaml'
     changed_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': changed}}))
@@ -204,6 +204,8 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
             ({'state_weights': [1.0, 2.0]}, 'state_weights'),        # wrong length
             ({'odom_timeout': -1.0}, 'odom_timeout'),
             ({'odom_timeout': 0.0}, 'odom_timeout'),
+            ({'max_odom_latency': 0.0}, 'max_odom_latency'),
+            ({'max_odom_latency': math.nan}, 'max_odom_latency'),
             ({'path_durability': 'volatile'}, 'path_durability'),    # read-only
             ({'enable_stamped_cmd_vel': True}, 'enable_stamped_cmd_vel'),
         ]
@@ -272,6 +274,7 @@ def test_invalid_start_up_parameters_stop_the_node_with_the_reason(node_processe
         ({'horizon': 20.5}, "parameter 'horizon'"),
         ({'path_durability': 'latched'}, 'path_durability: must be one of'),
         ({'odom_timeout': -0.1}, 'odom_timeout: must be'),
+        ({'max_odom_latency': -0.1}, 'max_odom_latency: must be'),
     ]
     procs = [(node_processes.start('controller', params=params), text)
              for params, text in cases]

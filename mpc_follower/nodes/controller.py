@@ -45,8 +45,15 @@ nothing while ``/clock`` stands still. Choices made for safety:
   path (before any odometry or path arrives too): a base that expects a command heartbeat
   keeps getting one and stays still.
 * Odometry is stale when the node clock says more than ``odom_timeout`` passed since it was
-  *received* (the message stamp is not used: other machines' clocks and bag replays make
-  stamps unreliable); stale odometry gives zero velocity until fresh odometry arrives.
+  *received* (not by its stamp: other machines' clocks and bag replays make stamps
+  unreliable); stale odometry gives zero velocity until fresh odometry arrives.
+* Latency compensation (``latency_compensation``) does use the stamp: the pose is predicted
+  forward by the stamp's age with the last command, only when that age is in
+  (0, ``max_odom_latency``]. An unset (zero) or negative stamp is not used; a stamp more
+  than ``max_odom_latency`` off the node clock is not used and logged (throttled) as a
+  likely clock skew or ``use_sim_time`` mismatch.
+* An exception in a subscription callback (a malformed message, a bug) is logged
+  (throttled) and the message ignored; the node keeps running.
 * Odometry with a non-finite pose, or in another frame than ``odom_frame_id`` (when set), is
   ignored (never stored as the latest).
 * An empty path stops and forgets the path. A refused path (not finite, fewer than two
@@ -76,8 +83,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
+import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -128,12 +136,14 @@ class NodeSettings:
     robot_base_frame: str = 'base_link'
     publish_predictions: bool = True
     latency_compensation: bool = True
+    max_odom_latency: float = 0.1
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.odom_timeout, (int, float)) and math.isfinite(self.odom_timeout)
-                and self.odom_timeout > 0.0):
-            raise ValueError(f'odom_timeout: must be a finite number > 0 s, '
-                             f'got {self.odom_timeout!r}')
+        for name in ('odom_timeout', 'max_odom_latency'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name}: must be a finite number > 0 s, got {value!r}')
         if self.path_durability not in PATH_DURABILITIES:
             raise ValueError(f'path_durability: must be one of {list(PATH_DURABILITIES)}, '
                              f'got {self.path_durability!r}')
@@ -160,8 +170,12 @@ class NodeSettings:
              'description': 'publish ~/predicted_path and ~/reference_path every tick'},
             {'name': 'latency_compensation', 'default': True, 'read_only': False,
              'description': 'predict the odometry pose forward to the tick time (by its '
-                            'header.stamp age, when that is between 0 and odom_timeout) with '
-                            'the last command, before computing the next one'},
+                            'header.stamp age, when that is between 0 and max_odom_latency) '
+                            'with the last command, before computing the next one'},
+            {'name': 'max_odom_latency', 'default': 0.1, 'read_only': False,
+             'description': 'latency compensation only for odometry stamps at most this old '
+                            '(node clock); an older or future stamp is not extrapolated and '
+                            'is reported as clock skew [s], > 0'},
         ]
 
 
@@ -172,7 +186,7 @@ class _Odom:
     pose: NDArray[np.float64]
     frame_id: str
     received: Time
-    stamp: Time
+    stamp_ns: int | None    # header.stamp in ns; None when unset (zero), negative or invalid
 
 
 def _ros_type(type_name: str) -> int:
@@ -252,15 +266,18 @@ class ControllerNode(Node):
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, '/diagnostics', 10)
 
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
+        self.create_subscription(Odometry, 'odom', self._guarded(self._on_odom),
+                                 qos_profile_sensor_data)
         durability = (DurabilityPolicy.TRANSIENT_LOCAL
                       if self._settings.path_durability == 'transient_local'
                       else DurabilityPolicy.VOLATILE)
         path_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE, durability=durability)
         self.create_subscription(
-            Path, 'path', self._on_path, path_qos,
-            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=self._on_path_qos))
+            Path, 'path', self._guarded(self._on_path), path_qos,
+            event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=self._guarded(self._on_path_qos)))
 
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -342,6 +359,22 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
+    def _guarded(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        """Return ``callback`` logging (throttled per callback) and ignoring any exception."""
+        name = callback.__name__
+
+        def run(msg: Any) -> None:
+            try:
+                callback(msg)
+            except Exception as exc:  # a bad message or a bug must not end the node
+                now = time.monotonic()
+                if now - self._callback_errors.get(name, -math.inf) >= REPEAT_LOG_PERIOD:
+                    self._callback_errors[name] = now
+                    self.get_logger().error(
+                        f'{name}: ignoring the message after an error: '
+                        f'{type(exc).__name__}: {exc}')
+        return run
+
     def _odom_frame(self) -> str:
         """Return odometry's frame: ``odom_frame_id`` if set, else the latest odometry's."""
         if self._settings.odom_frame_id:
@@ -364,8 +397,7 @@ class ControllerNode(Node):
             return
         self._odom = _Odom(pose=pose, frame_id=frame or expected,
                            received=self.get_clock().now(),
-                           stamp=Time.from_msg(msg.header.stamp,
-                                               clock_type=self.get_clock().clock_type))
+                           stamp_ns=stamp_nanoseconds(msg.header.stamp))
 
     def _on_path(self, msg: Path) -> None:
         points, frame = conversions.path_to_array(msg)
@@ -474,15 +506,20 @@ class ControllerNode(Node):
 
         Odometry is sampled up to a sim or driver period before the tick; at 0.5 m/s 20 ms of
         that is a centimetre. The prediction uses the message stamp (the time the pose was
-        true) and only when its age is plausible (0 to odom_timeout on the node's clock).
+        true) and only when its age on the node's clock is in (0, max_odom_latency]; a stamp
+        further off (other clocks, use_sim_time on one side only) is logged, not used.
         """
         pose = self._odom.pose
-        if not self._settings.latency_compensation:
+        if not self._settings.latency_compensation or self._odom.stamp_ns is None:
             return pose
-        age = (now - self._odom.stamp).nanoseconds * 1e-9
-        if not 0.0 < age <= self._settings.odom_timeout:
-            return pose
-        return exact_step(pose, np.asarray(self._last_command, dtype=float), age)
+        age = (now.nanoseconds - self._odom.stamp_ns) * 1e-9
+        limit = self._settings.max_odom_latency
+        if age > limit or age < -limit:
+            self.get_logger().warning(
+                f'odometry stamp is {age:.3f} s off the node clock (clock skew? use_sim_time '
+                f'mismatch?): no latency compensation (max_odom_latency {limit:g} s)',
+                throttle_duration_sec=5.0)
+        return predict_pose(pose, self._last_command, age, limit)
 
     def _odom_problem(self, odom_age: float | None) -> tuple[int, str]:
         """Log and describe why there is no usable odometry."""
@@ -596,6 +633,35 @@ class ControllerNode(Node):
             level, f'{self.get_name()}: path follower', message, values, now))
 
 
+def predict_pose(pose: NDArray[np.float64], command: tuple[float, float], age: float,
+                 max_latency: float) -> NDArray[np.float64]:
+    """
+    Return ``pose`` driven ``age`` s further with ``command`` when 0 < age <= max_latency.
+
+    Otherwise (no age, a stamp from the future or older than ``max_latency``) the pose is
+    returned unchanged: extrapolating by a clock offset would move it by a guess.
+    """
+    if not 0.0 < age <= max_latency:
+        return pose
+    return exact_step(pose, np.asarray(command, dtype=float), age)
+
+
+def stamp_nanoseconds(stamp: Any) -> int | None:
+    """
+    Return a ``builtin_interfaces/Time`` as integer nanoseconds, or None if it is not usable.
+
+    None for an unset (zero) stamp, a negative ``sec`` or ``nanosec`` >= 1e9: such stamps
+    say nothing about when the pose was true (``Time.from_msg`` raises on negative ones).
+    """
+    try:
+        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if sec < 0 or not 0 <= nanosec < 1_000_000_000 or (sec == 0 and nanosec == 0):
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
 def frame_mismatch(path_frame: str, odom_frame: str) -> str:
     """Return the refusal reason for a path not in odometry's frame."""
     return (f"path frame_id '{path_frame}' is not the odometry frame '{odom_frame}' "
@@ -618,3 +684,7 @@ def main(args: list[str] | None = None) -> int:
 
     return run_node(ControllerNode, args, errors=(ValueError, TypeError, ParameterException),
                     on_error=fail, on_stop=stop)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
