@@ -281,3 +281,26 @@ def test_invalid_start_up_parameters_stop_the_node_with_the_reason(node_processe
     for proc, text in procs:
         assert proc.wait(WAIT) == 1, proc.describe()
         assert text in proc.output(), proc.describe()
+
+
+def test_integer_start_up_values_for_float_parameters(domain_id, node_processes):
+    """``-p max_linear_vel:=1`` (an INTEGER) starts the node and gives the float 1.0."""
+    proc = node_processes.start('controller', params=controller_params(
+        max_linear_vel=1, odom_timeout=1, max_odom_latency=0, state_weights=[10, 10, 1]))
+    # max_odom_latency 0 is still refused (after the conversion): proves the value is read.
+    assert proc.wait(WAIT) == 1, proc.describe()
+    assert 'max_odom_latency: must be' in proc.output(), proc.describe()
+    proc = node_processes.start('controller', params=controller_params(
+        max_linear_vel=1, odom_timeout=1, state_weights=[10, 10, 1]))
+    with TestNode(domain_id) as probe:
+        names = ['max_linear_vel', 'odom_timeout', 'state_weights']
+        assert probe.wait_for(lambda: '/mpc_follower' in [
+            f'{ns.rstrip("/")}/{n}' for n, ns in probe.node.get_node_names_and_namespaces()],
+            WAIT), proc.describe()
+        values = get_parameters(probe, 'mpc_follower', names)
+        assert values == {'max_linear_vel': 1.0, 'odom_timeout': 1.0,
+                          'state_weights': [10.0, 10.0, 1.0]}, values
+        assert isinstance(values['max_linear_vel'], float)
+        assert all(isinstance(v, float) for v in values['state_weights'])
+        assert proc.running(), proc.describe()
+    assert proc.stop() == 0, proc.describe()

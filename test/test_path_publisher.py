@@ -130,6 +130,18 @@ def test_republish_period(domain_id, node_processes):
     assert node.stop() == 0, node.describe()
 
 
+def test_integer_values_for_float_parameters(domain_id, node_processes):
+    node = node_processes.start('path_publisher', params={
+        'shape': 'straight_line', 'republish_period': 1, 'offset_x': 2})
+    with TestNode(domain_id) as probe:
+        got = probe.subscribe(Path, 'path', LATE_QOS)
+        assert probe.wait_for(lambda: len(got) >= 2, 30), node.describe()
+    expected = make_path('straight_line') + [2.0, 0.0]
+    np.testing.assert_allclose(received_points(got.last)[:, :2], expected, atol=1e-12)
+    assert node.running(), node.describe()
+    assert node.stop() == 0, node.describe()
+
+
 @pytest.mark.parametrize('params, message', [
     ({'file': '/nonexistent/path.csv'}, 'cannot read'),
     ({'file': 'BAD_CSV'}, 'row 3: not a number'),

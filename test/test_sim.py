@@ -339,3 +339,14 @@ def test_sim_node_bad_parameter_exits_1(domain_id, node_processes):
     sim = node_processes.start('sim', params={'rate': -5.0})
     assert sim.wait(30) == 1, sim.describe()
     assert 'rate: must be > 0' in sim.output()
+
+
+def test_sim_node_takes_integer_values_for_float_parameters(domain_id, node_processes):
+    sim = node_processes.start('sim', params={'rate': 100, 'initial_x': 2})
+    with TestNode(domain_id) as probe:
+        odom = probe.subscribe(Odometry, 'odom')
+        assert probe.wait_for(lambda: len(odom) >= 5, 30), sim.describe()
+        stamps = np.array([stamp_ns(m) for m in odom.messages])
+        assert np.all(np.abs(np.diff(stamps) - 10_000_000) <= 1), np.diff(stamps)
+        np.testing.assert_allclose(odometry_to_pose(odom.last), [2.0, 0.0, 0.0], atol=1e-12)
+    assert sim.stop() == 0, sim.describe()

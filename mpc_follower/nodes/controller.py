@@ -107,7 +107,7 @@ from rclpy.time import Time
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.model import exact_step
-from mpc_follower.nodes.runner import run_node
+from mpc_follower.nodes.runner import float_overrides, run_node
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
@@ -292,6 +292,8 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ parameters
 
     def _declare_parameters(self) -> None:
+        float_overrides(self, {f['name']: f['default']
+                               for f in MpcConfig.describe() + NodeSettings.describe()})
         for field in MpcConfig.describe():
             self.declare_parameter(field['name'], _parameter_value(field['default']),
                                    mpc_parameter_descriptor(field))

@@ -66,7 +66,7 @@ import yaml
 from mpc_follower.conversions import array_to_path
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
-from mpc_follower.nodes.runner import run_node
+from mpc_follower.nodes.runner import float_overrides, run_node
 
 FloatArray = NDArray[np.float64]
 
@@ -221,6 +221,7 @@ class PathPublisherNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('path_publisher', **kwargs)
+        float_overrides(self, {name: default for name, default, _ in PARAMETERS})
         for name, default, text in PARAMETERS:
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}

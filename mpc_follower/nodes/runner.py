@@ -22,16 +22,44 @@ callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from mpc_follower.nodes import StopSignals
 
 SPIN_PERIOD = 0.1   # s: longest wait for work, so a stop signal is acted on within it
+
+
+def float_overrides(node: Node, defaults: Mapping[str, Any]) -> None:
+    """
+    Turn integer start-up overrides of float parameters into doubles; call before declaring.
+
+    ``-p max_linear_vel:=1`` arrives as an INTEGER, and ``declare_parameter`` with a float
+    default then raises "expecting type DOUBLE" (set-parameters callbacks do not run for
+    overrides). ``defaults`` maps parameter names to their defaults: a float default turns an
+    integer override into a double, a list/tuple of floats an integer array into a double
+    array. Relies on ``Node._parameter_overrides`` (what rclpy's declare consults); without
+    it nothing changes.
+    """
+    overrides = getattr(node, '_parameter_overrides', None)
+    if not isinstance(overrides, dict):
+        return
+    for name, default in defaults.items():
+        given = overrides.get(name)
+        if given is None:
+            continue
+        if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+        elif isinstance(default, (list, tuple)) and default and \
+                all(isinstance(v, float) for v in default) and \
+                given.type_ == Parameter.Type.INTEGER_ARRAY:
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                        [float(v) for v in given.value])
 
 
 def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,

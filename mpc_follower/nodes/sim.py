@@ -56,7 +56,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
                                       to_time_msg, twist_to_cmd)
 from mpc_follower.core.sim import SimParams, UnicycleSim
-from mpc_follower.nodes.runner import run_node
+from mpc_follower.nodes.runner import float_overrides, run_node
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -96,6 +96,7 @@ class UnicycleSimNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('unicycle_sim', **kwargs)
+        float_overrides(self, {name: default for name, default, _ in PARAMETERS})
         for name, default, text in PARAMETERS:
             dynamic = name in ('odom_noise_std', 'odom_twist_noise_std')
             self.declare_parameter(name, default, ParameterDescriptor(
