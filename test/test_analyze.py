@@ -319,3 +319,70 @@ def test_time_zero_is_the_first_motion_command(tmp_path, messages):
     assert m['tracking']['samples'] == 1001
     assert m['tracking']['cross_track_max'] == pytest.approx(OFFSET, abs=1e-9)
     assert m['commands']['count'] == 400
+
+
+def square_lap_messages(copy_at: float | None) -> list[tuple[str, float, object]]:
+    """
+    Return a closed 4 m square lap driven exactly at 0.5 m/s, then 5 s at the goal.
+
+    The path is sent at the start and, unchanged, once more at ``copy_at`` s (a republished
+    path), unless that is None. Odometry at 10 Hz, commands at 20 Hz (zero once the lap
+    is done).
+    """
+    corners = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0], [0.0, 0.0]])
+    points = np.vstack([np.linspace(a, b, 41)[:-1] for a, b in zip(corners, corners[1:])]
+                       + [corners[-1:]])
+    lap = 16.0 / 0.5
+    out = [('/path', SIM0 - 0.005, path(points))]
+    if copy_at is not None:
+        out.append(('/path', SIM0 + copy_at, path(points)))
+    for k in range(int((lap + 5.0) * 10) + 1):
+        t = SIM0 + k / 10.0
+        s = min(0.5 * k / 10.0, 16.0)
+        side = min(int(s // 4.0), 3)
+        a, b = corners[side], corners[side + 1]
+        x, y = a + (b - a) * (s - 4.0 * side) / 4.0
+        yaw = math.atan2(*(b - a)[::-1])
+        out.append(('/odom', t, odom(t, float(x), float(y), yaw)))
+    for k in range(int((lap + 5.0) * 20)):
+        t = SIM0 + k / 20.0
+        out.append(('/cmd_vel', t, twist(0.5 if t - SIM0 < lap else 0.0, 0.0)))
+    out.sort(key=lambda item: item[1])
+    return out
+
+
+def test_republished_path_is_one_run_that_ends_at_the_goal(tmp_path):
+    bag = write_bagio(tmp_path / 'lap', square_lap_messages(copy_at=31.0))
+    m = analyze.analyze_bag(bag, plots=False).metrics
+    once = analyze.analyze_bag(write_bagio(tmp_path / 'once', square_lap_messages(None)),
+                               plots=False).metrics
+    tr = m['tracking']
+    assert m['paths_received'] == 2 and once['paths_received'] == 1
+    # The copy changes nothing: the same metrics as with the path sent once.
+    assert tr == once['tracking']
+    # One run over the whole lap: the copy did not restart the progress at the start.
+    assert tr['goal_reached']
+    assert tr['path_length'] == pytest.approx(16.0)
+    assert tr['final_progress'] == pytest.approx(16.0 - 0.1, abs=0.1 + 1e-9)
+    assert tr['cross_track_max'] == pytest.approx(0.0, abs=1e-9)
+    # Heading errors only where the path's yaw turns at the corners (< 10 deg RMS).
+    assert 0.0 < math.degrees(tr['heading_rms']) < 10.0
+    # The window ends at the goal: the first sample within 0.1 m of the end (s >= 15.9 m,
+    # at 31.8 s, or 31.9 s by float rounding); the 5 s standing there are not tracked.
+    t_goal = tr['time_to_goal']
+    assert t_goal == pytest.approx(31.85, abs=0.06)
+    assert tr['duration'] == pytest.approx(t_goal, abs=1e-9)
+    assert tr['samples'] == round(t_goal * 10) + 1
+    assert m['after_goal'] == {'samples': 371 - tr['samples'],
+                               'duration': pytest.approx(37.0 - t_goal, abs=1e-6)}
+
+
+def test_a_changed_path_restarts_the_tracking(tmp_path):
+    messages = square_lap_messages(copy_at=31.0)
+    shifted = [(topic, t, path(np.array([[0.0, 0.0], [2.0, 0.0]])) if t > SIM0 else msg)
+               if topic == '/path' else (topic, t, msg) for topic, t, msg in messages]
+    m = analyze.analyze_bag(write_bagio(tmp_path / 'new', shifted), plots=False).metrics
+    # From 31 s on the robot (near (0, 0.5)) follows the 2 m line: its length and end count.
+    assert m['tracking']['path_length'] == pytest.approx(2.0)
+    assert not m['tracking']['goal_reached']
+    assert m['after_goal'] == {'samples': 0, 'duration': 0.0}

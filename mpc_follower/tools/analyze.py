@@ -340,28 +340,59 @@ class Tracking:
     heading: FloatArray
     path: FloatArray             # the last path (the goal is its end)
     metrics: core_metrics.TrackingMetrics
+    after_goal_samples: int = 0  # odometry samples after the goal, left out of the metrics
+    after_goal_duration: float = 0.0   # s from the goal to the last of them
+
+
+def path_segments(paths: Sequence[tuple[int, FloatArray]]) -> list[int]:
+    """
+    Return the segment of each path message: consecutive equal paths share one.
+
+    A path that is sent again unchanged (``republish_period``, or any re-sent identical
+    path) continues the run it belongs to, so it must not restart the progress tracking.
+    """
+    segments: list[int] = []
+    for index, (_, points) in enumerate(paths):
+        same = index > 0 and np.array_equal(points, paths[index - 1][1])
+        segments.append(segments[-1] if same else (segments[-1] + 1 if segments else 0))
+    return segments
 
 
 def tracking(data: BagData, convergence_threshold: float, convergence_hold: float,
              goal_tolerance: float) -> Tracking:
-    """Compare each odometry sample with the last path received before it."""
+    """
+    Compare each odometry sample with the path segment received before it.
+
+    Consecutive equal path messages are one segment (see ``path_segments``), tracked as one
+    run with that path's own length and end. The tracked window starts at time zero (see
+    the module docstring) and ends at the goal: the first sample within ``goal_tolerance``
+    of its segment's end with the progress along it within ``goal_tolerance`` of the end
+    (the geometric criterion of ``core.metrics``; the controller's own ``goal_reached``
+    status is reported apart, in ``controller``, since its tolerance may differ). Samples
+    after the goal (the robot standing at it) are counted in ``after_goal``.
+    """
+    segment_of = np.array(path_segments(data.paths), dtype=np.int64)
     path_order = np.array([order for order, _ in data.paths], dtype=np.int64)
-    active = np.searchsorted(path_order, data.odom_order, side='right') - 1
+    message = np.searchsorted(path_order, data.odom_order, side='right') - 1
+    active = np.where(message >= 0, segment_of[np.maximum(message, 0)], -1)
     n = data.poses.shape[0]
     keep = np.zeros(n, dtype=bool)
     cte, heading, progress = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
-    last_path, length = None, 0.0
-    for index in np.unique(active[active >= 0]):
-        points = data.paths[index][1]
-        mask = active == index
+    remaining, to_end = np.full(n, np.nan), np.full(n, np.nan)
+    ends: dict[int, tuple[FloatArray, float]] = {}
+    for seg in np.unique(active[active >= 0]):
+        points = data.paths[int(np.nonzero(segment_of == seg)[0][0])][1]
+        mask = active == seg
         try:
             err = core_metrics.tracking_errors(data.poses[mask], points)
         except ValueError:        # an empty or unusable path: those samples have none
             continue
         keep |= mask
         cte[mask], heading[mask], progress[mask] = err.cross_track, err.heading, err.progress
-        last_path, length = points, err.path_length
-    if last_path is None:
+        remaining[mask] = err.path_length - err.progress
+        to_end[mask] = np.hypot(*(data.poses[mask, :2] - points[-1, :2]).T)
+        ends[int(seg)] = (points, err.path_length)
+    if not ends:
         raise BagError('no odometry sample came after a usable path')
     # Time zero: the first motion command once odometry had a path (the robot waiting for
     # its controller is not tracking); the tracking starts with the pose it moved from.
@@ -371,13 +402,26 @@ def tracking(data: BagData, convergence_threshold: float, convergence_hold: floa
         before = np.nonzero(keep & (data.odom_t <= data.cmd_t[moving[0]]))[0]
         if before.size:
             keep &= data.odom_t >= data.odom_t[before[-1]]
+    at_goal = np.nonzero(keep & (to_end <= goal_tolerance) & (remaining <= goal_tolerance))[0]
+    after_goal = np.zeros(n, dtype=bool)
+    if at_goal.size:
+        after_goal = keep & (np.arange(n) > at_goal[0])
+        keep &= ~after_goal
+    # The goal is the end of the last segment tracked; each sample keeps its distance to
+    # its own segment's end (progress is re-based on the last segment's length).
+    last_path, length = ends[int(active[keep][-1])]
     errors = core_metrics.TrackingErrors(cross_track=cte[keep], heading=heading[keep],
-                                         progress=progress[keep], path_length=length)
+                                         progress=length - remaining[keep],
+                                         path_length=length)
     summary = core_metrics.metrics_from_errors(
         data.odom_t[keep], data.poses[keep], errors, last_path[-1, :2], convergence_threshold,
         convergence_hold, goal_tolerance)
+    t_after = data.odom_t[after_goal]
     return Tracking(t=data.odom_t[keep], poses=data.poses[keep], cross_track=errors.cross_track,
-                    heading=errors.heading, path=last_path, metrics=summary)
+                    heading=errors.heading, path=last_path, metrics=summary,
+                    after_goal_samples=int(t_after.size),
+                    after_goal_duration=(float(t_after[-1] - data.odom_t[keep][-1])
+                                         if t_after.size else 0.0))
 
 
 def _float(text: Optional[str]) -> float:
@@ -518,6 +562,8 @@ def compute_metrics(data: BagData, bounds: Mapping[str, Optional[float]] | None 
         'time_zero': float(track.t[0]),
         'paths_received': len(data.paths),
         'tracking': track.metrics.as_dict(),
+        'after_goal': {'samples': track.after_goal_samples,
+                       'duration': track.after_goal_duration},
         # Timing while the path was followed (not the start-up before the first odometry).
         'commands': command_stats(data.cmd_t[(data.cmd_t >= track.t[0])
                                              & (data.cmd_t <= track.t[-1])]),
@@ -768,6 +814,9 @@ def format_table(document: Mapping[str, Any]) -> str:
         (f'goal reached (within {tr["goal_tolerance"]:g} m)', _fmt(tr['goal_reached'])),
         ('time to goal', _fmt(tr['time_to_goal'], digits=4, unit='s')),
         ('final distance to goal', _fmt(tr['final_distance_to_goal'], 100.0, unit='cm')),
+        ('after the goal (not tracked)',
+         f"{_fmt(document['after_goal']['samples'])} samples, "
+         f"{_fmt(document['after_goal']['duration'], digits=4, unit='s')}"),
         ('controller says goal reached', _fmt(document['controller']['goal_reached'])),
         ('commands (while on the path)', _fmt(cmd['count'])),
         ('command rate', _fmt(cmd['rate_hz'], digits=4, unit='Hz')),
