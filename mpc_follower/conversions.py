@@ -23,7 +23,8 @@ Nothing here validates values: NaN and infinities pass through unchanged in both
 (a NaN in a message comes out as a NaN in the array, and the reverse), so that the caller
 (the controller's ``compute``, the sim's command handler) decides how to treat bad input.
 The one exception is a quaternion with zero or non-finite norm, which has no heading:
-``quaternion_to_yaw`` returns NaN for it rather than an arbitrary angle.
+``quaternion_to_yaw`` returns NaN for it rather than an arbitrary angle (``path_to_array``
+uses the path's tangent heading for such poses).
 
 Stamps (``stamp`` arguments) may be a ``builtin_interfaces/Time`` message, an
 ``rclpy.time.Time`` (anything with ``to_msg()``), a float in seconds, or None (zero time).
@@ -205,19 +206,23 @@ def path_to_array(msg: Path) -> tuple[FloatArray, str]:
     """
     Return ``(points, frame_id)`` of a Path.
 
-    ``points`` is ``(M, 3)`` ``[x, y, yaw]`` with yaw from each pose's orientation, or
-    ``(M, 2)`` ``[x, y]`` when no pose carries an orientation (every quaternion is the
-    identity, all zero or non-finite), so that the follower derives headings from the
-    tangent. In an ``(M, 3)`` result a zero or non-finite quaternion gives a NaN yaw.
-    An empty path gives ``(0, 2)``.
+    ``points`` is ``(M, 3)`` ``[x, y, yaw]`` when at least one pose carries an orientation,
+    else ``(M, 2)`` ``[x, y]`` (the follower then derives headings from the tangent). A pose
+    whose orientation is unset (identity, all zero or non-finite, e.g. every pose but the
+    goal of a Nav2 NavFn plan) gets the tangent heading of the polyline
+    (``tangent_headings``), never a yaw of 0; so a yaw of exactly 0 (the identity) reads as
+    unset too, which matches it whenever the path runs along +x there. An empty path gives
+    ``(0, 2)``.
     """
     poses = msg.poses
     xy = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in poses],
                   dtype=float).reshape(-1, 2)
-    orientations = [ps.pose.orientation for ps in poses]
-    if all(_is_unset_orientation(q) for q in orientations):
+    unset = np.array([_is_unset_orientation(ps.pose.orientation) for ps in poses], dtype=bool)
+    if unset.all():
         return xy, msg.header.frame_id
-    yaw = np.array([quaternion_to_yaw(q) for q in orientations], dtype=float)
+    yaw = np.array([math.nan if u else quaternion_to_yaw(ps.pose.orientation)
+                    for ps, u in zip(poses, unset)], dtype=float)
+    yaw[unset] = tangent_headings(xy)[unset]
     return np.column_stack([xy, yaw]), msg.header.frame_id
 
 

@@ -135,8 +135,9 @@ def test_transform_of_pose():
 
 
 def test_path_round_trip_with_yaw():
+    # No yaw exactly 0: an identity quaternion reads as unset (the tangent heading).
     pts = np.column_stack([np.linspace(0, 3, 7), np.linspace(0, -1, 7),
-                           np.linspace(-3.0, 3.0, 7)])
+                           np.linspace(-3.0, 2.9, 7)])
     before = pts.copy()
     msg = array_to_path(pts, 'map', 2.0)
     np.testing.assert_array_equal(pts, before)
@@ -190,12 +191,24 @@ def test_path_without_orientations_gives_xy(quaternion):
     np.testing.assert_array_equal(back, xy)
 
 
-def test_path_with_some_orientations_keeps_yaw_and_nan_for_degenerate():
-    xy = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
-    quats = [Quaternion(), yaw_to_quaternion(2.0), Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)]
+def test_path_with_some_orientations_fills_unset_ones_with_the_tangent():
+    xy = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.0]]
+    quats = [Quaternion(), yaw_to_quaternion(2.0), Quaternion(x=0.0, y=0.0, z=0.0, w=0.0),
+             Quaternion(x=0.0, y=0.0, z=math.nan, w=1.0)]
     back, _ = path_to_array(make_path_msg(xy, quats))
-    assert back.shape == (3, 3)
-    assert back[0, 2] == 0.0 and math.isclose(back[1, 2], 2.0) and math.isnan(back[2, 2])
+    assert back.shape == (4, 3)
+    np.testing.assert_array_equal(back[:, :2], xy)
+    np.testing.assert_allclose(back[:, 2], [0.0, 2.0, 0.0, 0.0], atol=1e-12)
+    assert np.all(np.isfinite(back))
+
+
+def test_navfn_style_path_heading_minus_x_is_not_turned_around():
+    """Identity orientations except the goal's: the unset poses take the tangent (pi)."""
+    xy = [[-0.5 * k, 0.0] for k in range(6)]
+    quats = [Quaternion()] * 5 + [yaw_to_quaternion(math.pi)]
+    back, _ = path_to_array(make_path_msg(xy, quats))
+    assert back.shape == (6, 3)
+    np.testing.assert_allclose(np.cos(back[:, 2]), -1.0, atol=1e-12)
 
 
 def test_empty_path_and_bad_shapes():
