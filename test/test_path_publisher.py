@@ -147,6 +147,9 @@ def test_integer_values_for_float_parameters(domain_id, node_processes):
     ({'file': 'BAD_CSV'}, 'row 3: not a number'),
     ({'shape': 'spiral'}, "unknown path 'spiral'"),
     ({'shape': 'circle', 'shape_params': '{diameter: 2}'}, 'diameter'),
+    ({'shape': 'circle', 'shape_params': '{radius: 0}'},
+     'gives no valid path: path: needs at least two distinct points, all points coincide'),
+    ({'shape': 'straight_line', 'offset_x': 1e12}, 'gives no valid path: path: coordinates'),
 ])
 def test_bad_input_exits_1_with_a_clear_message(domain_id, node_processes, tmp_path, params,
                                                 message):

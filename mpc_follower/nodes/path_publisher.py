@@ -41,8 +41,9 @@ path, files with a yaw column) keep theirs. ``offset_x``, ``offset_y``, ``offset
 the whole path rigidly: rotate by ``offset_yaw`` about the origin, then translate (yaws
 rotate too). The path is in ``frame_id`` (default 'odom').
 
-A bad file, shape or ``shape_params`` is logged as an error naming the problem and the node
-exits with code 1.
+A bad file, shape or ``shape_params``, or a path the follower would refuse
+(``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
+logged as an error naming the problem and the node exits with code 1.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ import yaml
 from mpc_follower.conversions import array_to_path
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
+from mpc_follower.core.reference import validate_path
 from mpc_follower.nodes.runner import float_overrides, run_node
 
 FloatArray = NDArray[np.float64]
@@ -233,12 +235,14 @@ class PathPublisherNode(Node):
             source = f'shape {p["shape"]}'
             if p['shape_params']:
                 source += f' {p["shape_params"]}'
-        if not np.all(np.isfinite(points)) or points.shape[0] < 2:
-            raise ValueError(f'{source}: gives no valid path')
         for name in ('offset_x', 'offset_y', 'offset_yaw', 'republish_period'):
             if not math.isfinite(p[name]):
                 raise ValueError(f'{name}: must be finite, got {p[name]!r}')
-        self.points = transform_points(points, p['offset_x'], p['offset_y'], p['offset_yaw'])
+        points = transform_points(points, p['offset_x'], p['offset_y'], p['offset_yaw'])
+        try:   # the follower's own rules: a path it would refuse is not published
+            self.points = validate_path(points)
+        except ValueError as exc:
+            raise ValueError(f'{source}: gives no valid path: {exc}') from None
         self._frame_id = str(p['frame_id'])
         self._pub = self.create_publisher(Path, 'path', PATH_QOS)
         self.publish()
