@@ -111,9 +111,9 @@ def scenario_messages() -> list[tuple[str, float, object]]:
 
     The path is y = 0 for x in [0, 10]; the robot drives x = 0.5 t at y = OFFSET, so the
     cross-track error is OFFSET throughout. Commands come at 20 Hz with intervals
-    alternating 45 / 55 ms (std 5 ms); command 100 has v = 0.6 > 0.5 (one violation) and
-    command 150 has w = -1.2 (one more). Diagnostics at 10 Hz carry solve times 1..200 ms,
-    the last two with status goal_reached.
+    alternating 40 / 60 ms (std 10 ms, on the 50 Hz /clock ticks); command 100 has
+    v = 0.6 > 0.5 (one violation) and command 150 has w = -1.2 (one more). Diagnostics at
+    10 Hz carry solve times 1..200 ms, the last two with status goal_reached.
     """
     out = []
     out.append(('/path', SIM0 - 0.005, path(np.column_stack(
@@ -129,7 +129,7 @@ def scenario_messages() -> list[tuple[str, float, object]]:
         if k == 150:
             w = -1.2
         out.append(('/cmd_vel', t, twist(v, w)))
-        t += 0.045 if k % 2 == 0 else 0.055
+        t += 0.04 if k % 2 == 0 else 0.06
     for k in range(200):                              # diagnostics at 10 Hz
         t = SIM0 + 0.1 * k
         status = 'goal_reached' if k >= 198 else 'ok'
@@ -202,8 +202,8 @@ def check_known_metrics(m: dict) -> None:
     cmd = m['commands']
     assert cmd['count'] == 400
     assert cmd['rate_hz'] == pytest.approx(20.0, rel=1e-3)
-    assert cmd['interval_std'] == pytest.approx(0.005, abs=2e-5)
-    assert cmd['interval_p99'] == pytest.approx(0.055, abs=2e-5)
+    assert cmd['interval_std'] == pytest.approx(0.010, abs=2e-5)
+    assert cmd['interval_p99'] == pytest.approx(0.060, abs=2e-5)
     solve = m['controller']['solve_time']
     # The last two ticks say goal_reached: no solve, not counted.
     assert solve['count'] == 198
@@ -386,3 +386,25 @@ def test_a_changed_path_restarts_the_tracking(tmp_path):
     assert m['tracking']['path_length'] == pytest.approx(2.0)
     assert not m['tracking']['goal_reached']
     assert m['after_goal'] == {'samples': 0, 'duration': 0.0}
+
+
+def test_command_timing_on_the_recording_clock(tmp_path, messages):
+    # Sim-time run: the wall-clock publish times of the commands jitter by +-3 ms (12 ms
+    # of simulated time at RTF 4), while the recorder's log times (its simulated clock)
+    # step with the controller's ticks.
+    writer = bagio.BagWriter(tmp_path / 'jitter')
+    for name, type_name in TYPES.items():
+        writer.add_topic(name, type_name)
+    for i, (topic, t, msg) in enumerate(messages):
+        log_time = wall_ns(t) if t < SIM0 else sim_clock_ns(t)
+        jitter = (3_000_000 if i % 3 == 0 else -3_000_000) if topic == '/cmd_vel' else 0
+        writer.write(topic, serialize_message(msg), log_time, wall_ns(t) + jitter)
+    writer.close()
+    cmd = analyze.analyze_bag(tmp_path / 'jitter', plots=False).metrics['commands']
+    assert cmd['clock'].startswith('log time')
+    assert cmd['interval_std'] == pytest.approx(0.010, abs=1e-6)
+    assert cmd['interval_max'] == pytest.approx(0.060, abs=1e-6)
+    # A bag with only wall-clock times (rosbags): the send times are mapped onto the stamps.
+    theirs = analyze.analyze_bag(write_rosbags(tmp_path / 'theirs', messages), plots=False)
+    assert theirs.metrics['commands']['clock'].startswith('send time interpolated')
+    assert 'command times from' in analyze.report(theirs)

@@ -28,11 +28,14 @@ Topics are found by type unless given: ``nav_msgs/msg/Odometry`` (odometry),
 Time zero is the first odometry sample with a path, or if later, the last one before the
 first non-zero command after it (a robot waiting for its controller is not tracking).
 Odometry and diagnostics use their header stamps (simulated time in a sim-time run);
-messages without a stamp (a Twist) are put on that clock by interpolating their send time
-between odometry samples (the MCAP publish time, i.e. the middleware's source timestamp,
-when the bag has it, else the log time). Each odometry sample is compared with the last path
-received before it (in the bag's order); samples before the first path, or after an empty
-one, are left out.
+commands without a stamp (a Twist) are put on that clock by their MCAP publish time (the
+middleware's source timestamp) or log time, whichever agrees with the odometry stamps (a
+stable offset: the log time of a recorder on the simulated clock, in a sim-time run), else
+by interpolating their send time between odometry samples (see ``command_times``; the clock
+used is reported as ``commands.clock``); unstamped diagnostics are interpolated that way.
+Each odometry sample is compared with the last path received before it (in the bag's
+order; consecutive equal paths are one run); samples before the first path, or after an
+empty one, are left out. The tracked window ends at the goal (see ``tracking``).
 
 Metrics (``metrics.json`` in ``--output``, default the bag's folder, and a table on stdout):
 cross-track error RMS / max (overall and after convergence), heading error RMS, time to
@@ -73,6 +76,9 @@ DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
 IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'invalid_pose', 'goal_reached'})
+# Two clocks agree when their offset varies by less than this (s): a simulated /clock at
+# 50 Hz read by the recorder lags the stamps by up to a tick or two.
+CLOCK_AGREEMENT = 0.1
 # A command counts as beyond a bound when it exceeds it by more than this (float noise).
 BOUND_TOLERANCE = 1e-6
 PLOT_FILES = ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png')
@@ -245,6 +251,38 @@ class BagData:
     time_base: str
     truncated: bool
     warnings: tuple[str, ...]
+    cmd_clock: str = 'bag times'   # which clock the command times come from
+
+
+def _clock_offset(stamps: FloatArray, sent_ns: NDArray[np.int64]) -> Optional[float]:
+    """Return the median ``stamps - sent`` (s) if that offset is stable, else None."""
+    if not sent_ns.size or not np.all(sent_ns > 0):
+        return None
+    offset = stamps - sent_ns * 1e-9
+    spread = np.percentile(offset, 99.0) - np.percentile(offset, 1.0)
+    return float(np.median(offset)) if spread <= CLOCK_AGREEMENT else None
+
+
+def command_times(odom: Sequence[Record], stamps: FloatArray, cmds: Sequence[Record],
+                  to_clock: Any) -> tuple[FloatArray, str]:
+    """
+    Return the times of unstamped commands on the odometry stamps' clock, and its name.
+
+    The commands' own MCAP times are used on the clock that agrees with the odometry
+    stamps (a stable offset between the two, see ``CLOCK_AGREEMENT``): the publish time
+    (the sender's clock: a wall-clock run) first, else the log time (the recorder writes it
+    on the simulated clock with ``use_sim_time``, where the controller's ticks step
+    exactly). When neither agrees (a recorder on the wall clock of a sim-time run), the send
+    times are interpolated onto the stamps between odometry samples (``to_clock``), which
+    carries the wall clock's jitter scaled by the real-time factor.
+    """
+    for name, field_name in (('publish time', 'publish_time'), ('log time', 'log_time')):
+        odom_ns = np.array([getattr(r, field_name) for r in odom], dtype=np.int64)
+        cmd_ns = np.array([getattr(r, field_name) for r in cmds], dtype=np.int64)
+        offset = _clock_offset(stamps, odom_ns)
+        if offset is not None and np.all(cmd_ns > 0):
+            return cmd_ns * 1e-9 + offset, f'{name} (agrees with the odometry stamps)'
+    return to_clock(cmds), 'send time interpolated onto the odometry stamps'
 
 
 def _stamp_seconds(msg: Any) -> float:
@@ -306,9 +344,11 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
     cmd_stamps = np.array([_stamp_seconds(r.data) if hasattr(r.data, 'header') else 0.0
                            for r in cmds], dtype=float)
     if use_stamps and cmd_stamps.size and np.all(cmd_stamps > 0.0):
-        cmd_t = cmd_stamps
+        cmd_t, cmd_clock = cmd_stamps, 'header stamps'
+    elif use_stamps and cmds:
+        cmd_t, cmd_clock = command_times(odom, stamps, cmds, to_clock)
     else:
-        cmd_t = to_clock(cmds)
+        cmd_t, cmd_clock = to_clock(cmds), 'bag times'
     diag_items, diag_stamps, diag_values = [], [], []
     for record in decoded('diagnostics'):
         for status in record.data.status:
@@ -324,7 +364,7 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
                    odom_order=np.array([r.order for r in odom], dtype=np.int64),
                    poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd, diag_t=diag_t,
                    diag_values=diag_values, time_base=time_base, truncated=raw.truncated,
-                   warnings=tuple(warnings))
+                   warnings=tuple(warnings), cmd_clock=cmd_clock)
 
 
 # --------------------------------------------------------------------------- metrics
@@ -565,8 +605,9 @@ def compute_metrics(data: BagData, bounds: Mapping[str, Optional[float]] | None 
         'after_goal': {'samples': track.after_goal_samples,
                        'duration': track.after_goal_duration},
         # Timing while the path was followed (not the start-up before the first odometry).
-        'commands': command_stats(data.cmd_t[(data.cmd_t >= track.t[0])
-                                             & (data.cmd_t <= track.t[-1])]),
+        'commands': {**command_stats(data.cmd_t[(data.cmd_t >= track.t[0])
+                                                & (data.cmd_t <= track.t[-1])]),
+                     'clock': data.cmd_clock},
         'bounds': resolved,
         'bound_violations': bound_violations(data.cmd, resolved),
         'controller': controller,
@@ -823,6 +864,7 @@ def format_table(document: Mapping[str, Any]) -> str:
         ('command interval std (jitter)', _fmt(cmd['interval_std'], 1e3, unit='ms')),
         ('command interval p99', _fmt(cmd['interval_p99'], 1e3, unit='ms')),
         ('command interval max', _fmt(cmd['interval_max'], 1e3, unit='ms')),
+        ('command times from', str(cmd.get('clock', '-'))),
         ('solve time p50', _fmt(solve['p50'], 1e3, unit='ms')),
         ('solve time p99', _fmt(solve['p99'], 1e3, unit='ms')),
         ('solve time max', _fmt(solve['max'], 1e3, unit='ms')),
