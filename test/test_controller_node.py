@@ -475,7 +475,8 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
     """
     Publish TwistStamped (stamp, frame), follow a latched path; exit 0 on SIGTERM.
 
-    A volatile path publisher next to the transient-local subscription is reported.
+    A volatile and a best-effort path publisher next to the transient-local subscription are
+    reported, each with its own fix.
     """
     with TestNode(domain_id) as probe:
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
@@ -495,7 +496,16 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         stamps = [Time.from_msg(m.header.stamp).nanoseconds for m in sim.cmds.messages[-10:]]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
         assert volatile_pub.get_subscription_count() == 0
-        assert wait_output(probe, proc, 'incompatible QoS', 5.0), proc.output()
+        assert wait_output(probe, proc, 'incompatible QoS (policy DURABILITY)', 5.0), \
+            proc.output()
+        assert 'publish the path transient_local' in proc.output()
+        best_effort_pub = probe.create_publisher(Path, 'path', QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert wait_output(probe, proc, 'incompatible QoS (policy RELIABILITY)', 5.0), \
+            proc.output()
+        assert 'publish the path reliable' in proc.output()
+        assert best_effort_pub.get_subscription_count() == 0
 
         assert_signal_stops_with_zero(probe, proc, sim, signal.SIGTERM)
 

@@ -100,8 +100,8 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
+                       QoSPolicyKind, QoSProfile, ReliabilityPolicy)
 from rclpy.time import Time
 
 from mpc_follower import conversions
@@ -112,6 +112,7 @@ from mpc_follower.nodes.runner import float_overrides, run_node
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
 REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
+QOS_LOG_PERIOD = 5.0      # s: an incompatible-QoS warning (per policy) at most this often
 STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 PATH_DURABILITIES = ('transient_local', 'volatile')
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
@@ -267,6 +268,7 @@ class ControllerNode(Node):
             DiagnosticArray, '/diagnostics', 10)
 
         self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
+        self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
         self.create_subscription(Odometry, 'odom', self._guarded(self._on_odom),
                                  qos_profile_sensor_data)
         durability = (DurabilityPolicy.TRANSIENT_LOCAL
@@ -450,12 +452,29 @@ class ControllerNode(Node):
             self.get_logger().error(f'path refused, stopping: {reason}')
 
     def _on_path_qos(self, event: Any) -> None:
+        kind = getattr(event.last_policy_kind, 'value', event.last_policy_kind)
+        topic = self.resolve_topic_name('path')
+        if kind == QoSPolicyKind.RELIABILITY.value:
+            advice = ('the path subscription is reliable, a best-effort publisher does not '
+                      'match: publish the path reliable')
+        elif kind == QoSPolicyKind.DURABILITY.value:
+            advice = (f"with path_durability '{self._settings.path_durability}' a volatile "
+                      'publisher does not match: publish the path transient_local or set '
+                      "path_durability:='volatile'")
+        else:
+            advice = 'the path subscription is reliable, depth 1, ' \
+                     f"{self._settings.path_durability}: make the publisher compatible"
+        # Throttled per policy (rclpy throttles per call site: one policy would hide another).
+        now = time.monotonic()
+        if now - self._qos_logged.get(kind, -math.inf) < QOS_LOG_PERIOD:
+            return
+        self._qos_logged[kind] = now
+        try:
+            name = QoSPolicyKind(kind).name
+        except ValueError:
+            name = str(kind)
         self.get_logger().warning(
-            f"a publisher on '{self.resolve_topic_name('path')}' has incompatible QoS "
-            f'(policy {event.last_policy_kind}); with path_durability '
-            f"'{self._settings.path_durability}' a volatile publisher does not match: "
-            "publish the path transient_local or set path_durability:='volatile'",
-            throttle_duration_sec=5.0)
+            f"a publisher on '{topic}' has incompatible QoS (policy {name}); {advice}")
 
     # ------------------------------------------------------------------ tick
 
