@@ -270,6 +270,7 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         assert abs(idle_rate - FREQ) < 0.2 * FREQ
         assert probe.wait_for(lambda: diag.last is not None and
                               'waiting for odometry' in diagnostics_of(diag.last)[1], WAIT)
+        assert diagnostics_of(diag.last)[2]['status'] == 'no_odometry'
 
         t0 = time.monotonic()
         probe.spin_for(1.0)
@@ -331,7 +332,10 @@ def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
         assert stale is not None and ODOM_TIMEOUT - TICK < stale < ODOM_TIMEOUT + 2 * TICK + \
             SLACK, stale
         assert wait_steady(probe, cmds, is_zero)
+        t0 = time.monotonic()
+        assert probe.wait_for(lambda: diag.times and diag.times[-1] > t0, WAIT)
         assert 'odometry is' in diagnostics_of(diag.last)[1]
+        assert diagnostics_of(diag.last)[2]['status'] == 'stale_odometry'
         t_resume = sim.set_mode('ok')
         resume = wait_reaction(probe, cmds, t_resume, is_moving, WAIT)
         report('odometry back -> forward command', resume)

@@ -31,11 +31,12 @@ Topics:
   ``enable_stamped_cmd_vel`` is true), published on every tick.
 * ``~/predicted_path`` and ``~/reference_path`` (nav_msgs/Path) when ``publish_predictions``.
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, one status: level, message and the
-  key/values status, solve_time, cross_track_error, progress, path_length, odom_age, ...,
-  and the bounds in use: max_linear_vel, min_linear_vel (the lower bound applied, i.e.
-  -max_linear_vel with allow_reversing), max_angular_vel, max_linear_accel,
-  max_angular_accel) every k-th tick, k = round(controller_frequency / 10 Hz) (every tick
-  below 10 Hz).
+  key/values status (the core's ``Status`` value, or without a command 'no_odometry',
+  'stale_odometry' or 'controller_error'), solve_time, cross_track_error, progress,
+  path_length, odom_age, ..., and the bounds in use: max_linear_vel, min_linear_vel (the
+  lower bound applied, i.e. -max_linear_vel with allow_reversing), max_angular_vel,
+  max_linear_accel, max_angular_accel) every k-th tick, k = round(controller_frequency /
+  10 Hz) (every tick below 10 Hz).
 
 Every tick (a timer at ``controller_frequency`` on the node's clock, so ``use_sim_time``
 works) publishes exactly one command. On simulated time the node therefore publishes
@@ -462,8 +463,8 @@ class ControllerNode(Node):
                       'publisher does not match: publish the path transient_local or set '
                       "path_durability:='volatile'")
         else:
-            advice = 'the path subscription is reliable, depth 1, ' \
-                     f"{self._settings.path_durability}: make the publisher compatible"
+            advice = (f'the path subscription is reliable, depth 1, '
+                      f'{self._settings.path_durability}: make the publisher compatible')
         # Throttled per policy (rclpy throttles per call site: one policy would hide another).
         now = time.monotonic()
         if now - self._qos_logged.get(kind, -math.inf) < QOS_LOG_PERIOD:
@@ -490,6 +491,8 @@ class ControllerNode(Node):
             self._refuse_path(frame_mismatch(self._path_frame, expected))
 
         cmd: Command | None = None
+        # The diagnostics 'status' when there is no Command.
+        idle = 'no_odometry' if odom_age is None else 'stale_odometry'
         if not fresh:
             level, message = self._odom_problem(odom_age)
         else:
@@ -506,6 +509,7 @@ class ControllerNode(Node):
                     f'controller error, publishing zero: {type(exc).__name__}: {exc}',
                     throttle_duration_sec=1.0)
                 level, message = ERROR, f'controller error: {type(exc).__name__}: {exc}'
+                idle = 'controller_error'
             else:
                 level, message = self._report(cmd)
         self._odom_fresh = fresh
@@ -519,7 +523,7 @@ class ControllerNode(Node):
             level, message = ERROR, 'non-finite command replaced by zero'
         self.publish_command(v, w, now)
         self._publish_predictions(cmd, now)
-        self._publish_diagnostics(level, message, cmd, odom_age, now)
+        self._publish_diagnostics(level, message, cmd, odom_age, now, idle)
 
     def _control_pose(self, now: Time) -> NDArray[np.float64]:
         """
@@ -621,7 +625,7 @@ class ControllerNode(Node):
             self._predictions_cleared = True
 
     def _publish_diagnostics(self, level: int, message: str, cmd: Command | None,
-                             odom_age: float | None, now: Time) -> None:
+                             odom_age: float | None, now: Time, idle: str) -> None:
         # Every k-th tick (a tick count, not clock differences, so timer jitter cannot skip).
         every = max(1, round(self._cfg.controller_frequency * DIAGNOSTICS_PERIOD))
         self._ticks += 1
@@ -629,7 +633,7 @@ class ControllerNode(Node):
             return
         nan = math.nan
         values = {
-            'status': cmd.status.value if cmd is not None else 'no_odometry',
+            'status': cmd.status.value if cmd is not None else idle,
             'solve_time': cmd.solve_time if cmd is not None else nan,
             'cross_track_error': cmd.cross_track_error if cmd is not None else nan,
             'progress': cmd.progress if cmd is not None else nan,
