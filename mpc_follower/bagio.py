@@ -32,11 +32,13 @@ partial last chunk) into a valid one holding every complete record.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import importlib
 from io import BytesIO
 import json
 import os
 from pathlib import Path
 import re
+import shutil
 import struct
 import sys
 from typing import Any, BinaryIO, Mapping, Sequence
@@ -361,6 +363,19 @@ def read_metadata(bag_dir: Path) -> dict[str, Any] | None:
     return dict(info) if isinstance(info, Mapping) else None
 
 
+def add_rosbag2_record(writer: Writer, metadata: Mapping[str, Any]) -> None:
+    """Add the ``rosbag2`` MCAP metadata record (the serialized bag metadata) to a file."""
+    writer.add_metadata(name='rosbag2', data={
+        'serialized_metadata': dump_metadata(metadata['rosbag2_bagfile_information']),
+        'ROS_DISTRO': ROS_DISTRO})
+
+
+def message_class(type_name: str) -> Any:
+    """Return the installed Python class of a ROS message type (``pkg/msg/Type``, ``pkg/Type``)."""
+    package, namespace, name = split_type_name(type_name)
+    return getattr(importlib.import_module(f'{package}.{namespace}'), name)
+
+
 # --------------------------------------------------------------------------- writing
 
 
@@ -477,9 +492,7 @@ class BagWriter:
             return
         self._closed = True
         metadata = self.metadata()
-        self._writer.add_metadata(name='rosbag2', data={
-            'serialized_metadata': dump_metadata(metadata['rosbag2_bagfile_information']),
-            'ROS_DISTRO': ROS_DISTRO})
+        add_rosbag2_record(self._writer, metadata)
         self._writer.finish()
         self._stream.close()
         write_metadata(self.bag_dir, metadata)
@@ -608,9 +621,12 @@ def scan_mcap(path: Path) -> ScanResult:
 
 
 def _backup_path(path: Path) -> Path:
+    """Return a free backup name, or an existing backup that already is ``path``'s file."""
     candidate = path.with_name(f'{path.name}.truncated')
     index = 1
     while candidate.exists():
+        if os.path.samefile(candidate, path):    # linked by an interrupted recovery
+            return candidate
         candidate = path.with_name(f'{path.name}.truncated.{index}')
         index += 1
     return candidate
@@ -673,9 +689,7 @@ def _rewrite_mcap(scan: ScanResult, target: Path, metadata: Mapping[str, Any],
                 writer.add_attachment(create_time=record.create_time,
                                       log_time=record.log_time, name=record.name,
                                       media_type=record.media_type, data=record.data)
-        writer.add_metadata(name='rosbag2', data={
-            'serialized_metadata': dump_metadata(metadata['rosbag2_bagfile_information']),
-            'ROS_DISTRO': ROS_DISTRO})
+        add_rosbag2_record(writer, metadata)
         writer.finish()
         stream.flush()
         os.fsync(stream.fileno())
@@ -717,34 +731,100 @@ def bag_storage_files(bag_dir: Path) -> list[Path]:
     return files or sorted(p for p in bag_dir.glob('*.mcap') if p.is_file())
 
 
-def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> list[RecoveryResult]:
+@dataclass(frozen=True)
+class BagRecovery:
+    """What ``recover_bag`` did: one result per file kept, and the files left out, why."""
+
+    files: tuple[RecoveryResult, ...]
+    skipped: tuple[tuple[Path, str], ...] = ()
+
+
+_LEFTOVER_SUFFIXES = ('.truncated', '.recovering')
+
+
+def _leftover_sort_key(path: Path) -> tuple[int, int]:
+    """Order backups oldest first: ``.truncated``, ``.truncated.1``, ..."""
+    suffix = path.name.rsplit('.mcap', 1)[-1]
+    index = suffix.rsplit('.', 1)[-1]
+    return (0 if suffix.startswith('.truncated') else 1, int(index) if index.isdigit() else 0)
+
+
+def restore_leftovers(bag_dir: Path) -> list[Path]:
+    """
+    Put back the MCAP files that an interrupted recovery left only as leftovers.
+
+    A recovery killed between renaming the original away and putting the rewritten file in
+    its place (as older versions did it) leaves ``<name>.mcap.truncated`` (the original)
+    and maybe ``<name>.mcap.recovering`` (the rewrite, maybe half written) but no
+    ``<name>.mcap``. The newest ``.truncated`` backup is linked (or copied) back to
+    ``<name>.mcap``, or without one a ``.recovering`` file is moved there (it is scanned
+    like any other file then). Return the files restored.
+    """
+    bag_dir = Path(bag_dir)
+    candidates: dict[Path, list[Path]] = {}
+    for leftover in bag_dir.iterdir():
+        base, sep, rest = leftover.name.rpartition('.mcap')
+        if sep and base and rest.startswith(_LEFTOVER_SUFFIXES) and leftover.is_file():
+            candidates.setdefault(bag_dir / f'{base}.mcap', []).append(leftover)
+    restored = []
+    for target, leftovers in sorted(candidates.items()):
+        if target.exists():
+            continue
+        backups = sorted((p for p in leftovers if '.truncated' in p.name),
+                         key=_leftover_sort_key)
+        if backups:
+            _keep_copy(backups[-1], target)
+        else:
+            os.replace(leftovers[0], target)
+        restored.append(target)
+    return restored
+
+
+def _keep_copy(source: Path, target: Path) -> None:
+    """Make ``target`` a hard link to ``source`` (a copy where links are not possible)."""
+    try:
+        os.link(source, target)
+    except OSError:
+        tmp = target.with_name(f'{target.name}.copying')
+        shutil.copy2(source, tmp)
+        os.replace(tmp, target)
+
+
+def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> BagRecovery:
     """
     Make a bag whose recorder died readable again; return what each file held.
 
     Each MCAP file without a footer is rewritten as a complete file of all its complete
     records (the original is kept beside it as ``<name>.mcap.truncated``); a complete file
     is left as it is. ``metadata.yaml`` is then rewritten with the real message counts and
-    times. Raises RecoveryError if the bag has no MCAP file or no complete message at all.
+    times. Files that cannot be read at all are left out of it and listed in ``skipped``.
+    Raises RecoveryError if the bag has no MCAP file or no complete message at all.
+
+    Crash-safe: the rewrite goes to ``<name>.mcap.recovering``, the original is hard-linked
+    (or copied) to the backup name, and one atomic ``os.replace`` puts the rewrite in place,
+    so ``<name>.mcap`` always exists; leftovers of an older, interrupted recovery are put
+    back first (``restore_leftovers``), and running it again is always possible.
     """
     bag_dir = Path(bag_dir)
     if not bag_dir.is_dir():
         raise RecoveryError(f'not a bag directory: {bag_dir}')
+    restore_leftovers(bag_dir)
     files = bag_storage_files(bag_dir)
     if not files:
         raise RecoveryError(f'no .mcap file in {bag_dir}')
     old = read_metadata(bag_dir)
     results: list[RecoveryResult] = []
     scans: list[ScanResult] = []
-    problems: list[str] = []
+    skipped: list[tuple[Path, str]] = []
     for path in files:
         try:
             scan = scan_mcap(path)
         except (OSError, RecoveryError) as exc:
-            problems.append(str(exc))
+            skipped.append((path, str(exc)))
             continue
         info, topics = _summarize(scan, path)
         if info.message_count == 0 and not scan.complete:
-            problems.append(f'{path.name}: no complete message ({scan.stop_reason})')
+            skipped.append((path, f'{path.name}: no complete message ({scan.stop_reason})'))
             continue
         scans.append(scan)
         results.append(RecoveryResult(
@@ -753,7 +833,8 @@ def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> list[RecoveryRe
             bad_chunks=scan.bad_chunks, dropped_bytes=scan.file_size - scan.valid_bytes,
             stop_reason=scan.stop_reason))
     if not results:
-        raise RecoveryError(f'nothing readable in {bag_dir}: ' + '; '.join(problems))
+        raise RecoveryError(f'nothing readable in {bag_dir}: '
+                            + '; '.join(why for _, why in skipped))
     custom_data = (old or {}).get('custom_data')
     metadata = build_metadata(_merge_topics(results, old), [r.file for r in results],
                               custom_data if isinstance(custom_data, Mapping) else None)
@@ -765,7 +846,8 @@ def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> list[RecoveryRe
         tmp = result.path.with_name(f'{result.path.name}.recovering')
         _rewrite_mcap(scan, tmp, metadata, chunk_size)
         backup = _backup_path(result.path)
-        os.replace(result.path, backup)
+        if not backup.exists():
+            _keep_copy(result.path, backup)
         os.replace(tmp, result.path)
         final.append(RecoveryResult(
             path=result.path, backup=backup, was_complete=False, file=result.file,
@@ -773,4 +855,4 @@ def recover_bag(bag_dir: Path, chunk_size: int = 1024 * 1024) -> list[RecoveryRe
             bad_chunks=result.bad_chunks, dropped_bytes=result.dropped_bytes,
             stop_reason=result.stop_reason))
     write_metadata(bag_dir, metadata)
-    return final
+    return BagRecovery(files=tuple(final), skipped=tuple(skipped))

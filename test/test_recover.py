@@ -205,7 +205,7 @@ def test_cut_bags_recover_every_complete_chunk(finished_bag: Path, tmp_path: Pat
                 bagio.recover_bag(bag)
             assert (bag / 'full_0.mcap').read_bytes() == data[:cut]  # left untouched
             continue
-        results = bagio.recover_bag(bag)
+        results = bagio.recover_bag(bag).files
         assert [r.file.message_count for r in results] == [expected], cut
         seqs = rosbags_seqs(bag)
         assert seqs == list(range(expected)), cut
@@ -241,3 +241,75 @@ def test_recover_fails_clearly_when_nothing_is_readable(tmp_path: Path) -> None:
 
     result = run_recover(tmp_path / 'missing', ros_env(0))
     assert result.returncode == 1 and 'not a bag directory' in result.stderr
+
+
+def cut_bag(finished_bag: Path, bag: Path, keep: float = 0.6) -> bytes:
+    """Copy the finished bag to ``bag`` with its MCAP file cut (a killed recorder)."""
+    bag.mkdir()
+    shutil.copy(finished_bag / 'metadata.yaml', bag / 'metadata.yaml')
+    data = (finished_bag / 'full_0.mcap').read_bytes()[:int(
+        (finished_bag / 'full_0.mcap').stat().st_size * keep)]
+    (bag / 'full_0.mcap').write_bytes(data)
+    return data
+
+
+def test_recovery_interrupted_before_its_replace_can_be_run_again(
+        finished_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    bag = tmp_path / 'cut'
+    data = cut_bag(finished_bag, bag)
+    expected = complete_chunk_messages(finished_bag / 'full_0.mcap', len(data))
+    real_replace = bagio.os.replace
+
+    def killed(src: Any, dst: Any) -> None:
+        if str(src).endswith('.recovering'):
+            raise KeyboardInterrupt('killed before the rewrite was put in place')
+        real_replace(src, dst)
+
+    monkeypatch.setattr(bagio.os, 'replace', killed)
+    with pytest.raises(KeyboardInterrupt):
+        bagio.recover_bag(bag)
+    monkeypatch.setattr(bagio.os, 'replace', real_replace)
+    # The original is still in place (and linked to the backup name).
+    assert (bag / 'full_0.mcap').read_bytes() == data
+    assert (bag / 'full_0.mcap.truncated').read_bytes() == data
+    result = run_recover(bag, ros_env(0))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert rosbags_seqs(bag) == list(range(expected))
+    assert (bag / 'full_0.mcap.truncated').read_bytes() == data
+    assert not (bag / 'full_0.mcap.truncated.1').exists()     # no second, equal backup
+    assert not (bag / 'full_0.mcap.recovering').exists()
+
+
+def test_leftovers_of_an_older_interrupted_recovery_are_put_back(
+        finished_bag: Path, tmp_path: Path) -> None:
+    # Killed between the two renames of the old order: only the backup and the rewrite.
+    bag = tmp_path / 'cut'
+    data = cut_bag(finished_bag, bag)
+    expected = complete_chunk_messages(finished_bag / 'full_0.mcap', len(data))
+    (bag / 'full_0.mcap').rename(bag / 'full_0.mcap.truncated')
+    (bag / 'full_0.mcap.recovering').write_bytes(data[:len(data) // 3])   # half written
+    result = run_recover(bag, ros_env(0))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'recovered' in result.stdout
+    assert rosbags_seqs(bag) == list(range(expected))
+    assert (bag / 'full_0.mcap.truncated').read_bytes() == data
+    assert metadata_count(bag) == expected
+
+
+def test_unreadable_file_of_a_multi_file_bag_is_reported(finished_bag: Path,
+                                                         tmp_path: Path) -> None:
+    bag = tmp_path / 'multi'
+    shutil.copytree(finished_bag, bag)
+    (bag / 'full_1.mcap').write_bytes(b'not an mcap file at all')
+    info = bagio.read_metadata(bag)
+    info['relative_file_paths'] = ['full_0.mcap', 'full_1.mcap']
+    bagio.write_metadata(bag, {'rosbag2_bagfile_information': info})
+    recovery = bagio.recover_bag(bag)
+    assert [r.path.name for r in recovery.files] == ['full_0.mcap']
+    assert [(p.name, 'not an MCAP file' in why) for p, why in recovery.skipped] == [
+        ('full_1.mcap', True)]
+    assert bagio.read_metadata(bag)['relative_file_paths'] == ['full_0.mcap']
+    bagio.write_metadata(bag, {'rosbag2_bagfile_information': info})
+    result = run_recover(bag, ros_env(0))
+    assert result.returncode == 0, result.stderr
+    assert 'full_1.mcap: SKIPPED' in result.stdout and 'not an MCAP file' in result.stdout

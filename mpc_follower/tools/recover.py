@@ -30,10 +30,6 @@ import sys
 from mpc_follower import bagio
 
 
-def _seconds(ns: int) -> float:
-    return ns * 1e-9
-
-
 def report(result: bagio.RecoveryResult) -> str:
     """Return the lines telling what was found in (and done with) one file."""
     lines = []
@@ -45,7 +41,7 @@ def report(result: bagio.RecoveryResult) -> str:
                      f'the file ended with: {result.stop_reason}')
         lines.append(f'  {result.dropped_bytes} trailing bytes dropped, '
                      f'{result.chunk_count} chunks read, {result.bad_chunks} bad chunks skipped')
-    duration = _seconds(result.file.duration_ns)
+    duration = result.file.duration_ns * 1e-9
     lines.append(f'  {result.file.message_count} messages over {duration:.3f} s')
     for topic in sorted(result.topics, key=lambda t: t.name):
         lines.append(f'  {topic.name} ({topic.type_name}): {topic.message_count}')
@@ -59,12 +55,15 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('bag_dir', type=Path, help='bag directory (holds metadata.yaml)')
     options = parser.parse_args(args)
     try:
-        results = bagio.recover_bag(options.bag_dir)
+        recovery = bagio.recover_bag(options.bag_dir)
     except (bagio.RecoveryError, OSError) as exc:
         print(f'recover: {exc}', file=sys.stderr)
         return 1
+    results = recovery.files
     for result in results:
         print(report(result))
+    for path, why in recovery.skipped:
+        print(f'{path.name}: SKIPPED, unreadable (left out of {bagio.METADATA_FILE}): {why}')
     total = sum(r.file.message_count for r in results)
     print(f'{options.bag_dir}: {total} messages in {len(results)} file(s); '
           f'{bagio.METADATA_FILE} rewritten')
