@@ -45,7 +45,6 @@ from __future__ import annotations
 from collections import deque
 import datetime
 from functools import partial
-import importlib
 from pathlib import Path
 import sys
 import time
@@ -100,12 +99,6 @@ def subscription_qos(publishers: list[QoSProfile]) -> QoSProfile:
         history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def message_class(type_name: str) -> Any:
-    """Return the Python class of a message type name ``pkg/msg/Type``."""
-    package, namespace, name = bagio.split_type_name(type_name)
-    return getattr(importlib.import_module(f'{package}.{namespace}'), name)
 
 
 class Recorder(Node):
@@ -177,7 +170,7 @@ class Recorder(Node):
             same_type = [p for p in publishers if p.topic_type == type_name]
             type_hash = str(same_type[0].topic_type_hash)
             try:
-                msg_type = message_class(type_name)
+                msg_type = bagio.message_class(type_name)
                 self.writer.add_topic(
                     topic, type_name, [offered_qos(p.qos_profile) for p in same_type],
                     type_hash=type_hash if type_hash.startswith('RIHS') else None)

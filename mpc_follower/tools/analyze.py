@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-import importlib
 import json
 import math
 from pathlib import Path
@@ -153,20 +152,10 @@ def read_raw(bag: Path) -> RawBag:
     return raw
 
 
-def message_class(type_name: str) -> Any:
-    """Return the Python class of a ROS message type (``pkg/msg/Type`` or ``pkg/Type``)."""
-    try:
-        from rosidl_runtime_py.utilities import get_message
-    except ImportError:
-        package, namespace, name = bagio.split_type_name(type_name)
-        return getattr(importlib.import_module(f'{package}.{namespace}'), name)
-    return get_message(type_name)
-
-
 def decode(type_name: str, records: Sequence[Record]) -> list[Record]:
     """Deserialize CDR messages of one type (the records' data become messages)."""
     from rclpy.serialization import deserialize_message
-    cls = message_class(type_name)
+    cls = bagio.message_class(type_name)
     return [r._replace(data=deserialize_message(r.data, cls)) for r in records]
 
 
