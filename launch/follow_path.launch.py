@@ -18,12 +18,15 @@ Follow a path in simulation: the simulated robot, a path and the MPC controller.
     ros2 launch mpc_follower follow_path.launch.py shape:=figure_eight
     ros2 launch mpc_follower follow_path.launch.py use_sim_time:=true real_time_factor:=5.0
     ros2 launch mpc_follower follow_path.launch.py path_file:=/tmp/path.csv record:=true
+    ros2 launch mpc_follower follow_path.launch.py stamped_cmd_vel:=true
 
 Starts ``sim`` (node ``unicycle_sim``), ``path_publisher`` and ``controller`` (node
 ``mpc_follower``, with ``params_file``), and the ``recorder`` with ``record:=true``.
 
 ``params_file`` goes to the controller only: it matches every node (``/**``), and its
 ``odom_frame_id`` and ``max_*`` entries would also set the sim's parameters of those names.
+``stamped_cmd_vel:=true`` sets both the controller's ``enable_stamped_cmd_vel`` (over the
+params file's value) and the sim's ``cmd_vel_stamped``: one side alone would not match.
 With ``use_sim_time:=true`` the sim publishes ``/clock`` (at ``real_time_factor``) and every
 other node follows it; the sim is the clock source and never uses sim time itself.
 
@@ -50,6 +53,7 @@ ARGUMENTS = (
     ('initial_x', '0.0', 'initial x of the simulated robot (m)'),
     ('initial_y', '0.0', 'initial y of the simulated robot (m)'),
     ('initial_yaw', '0.0', 'initial heading of the simulated robot (rad)'),
+    ('stamped_cmd_vel', 'false', 'cmd_vel as TwistStamped on both sides (controller and sim)'),
     ('record', 'false', 'record the run to an MCAP bag with the recorder'),
     ('bag_dir', 'bags', 'directory of the recorded bags'),
 )
@@ -64,11 +68,15 @@ def generate_launch_description() -> LaunchDescription:
                               else default, description=text)
         for name, default, text in ARGUMENTS]
     use_sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
+    # One switch for both ends of cmd_vel: a stamped publisher and a Twist subscriber (or the
+    # reverse) do not match, and the robot would silently not move.
+    stamped = ParameterValue(LaunchConfiguration('stamped_cmd_vel'), value_type=bool)
 
     sim = Node(
         package=PACKAGE, executable='sim', name='unicycle_sim', output='screen',
         parameters=[{
             'publish_clock': use_sim_time,
+            'cmd_vel_stamped': stamped,
             'real_time_factor': ParameterValue(LaunchConfiguration('real_time_factor'),
                                                value_type=float),
             'initial_x': ParameterValue(LaunchConfiguration('initial_x'), value_type=float),
@@ -87,7 +95,8 @@ def generate_launch_description() -> LaunchDescription:
         }])
     controller = Node(
         package=PACKAGE, executable='controller', name='mpc_follower', output='screen',
-        parameters=[LaunchConfiguration('params_file'), {'use_sim_time': use_sim_time}])
+        parameters=[LaunchConfiguration('params_file'),
+                    {'use_sim_time': use_sim_time, 'enable_stamped_cmd_vel': stamped}])
     recorder = Node(
         package=PACKAGE, executable='recorder', name='recorder', output='screen',
         condition=IfCondition(LaunchConfiguration('record')),

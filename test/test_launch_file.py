@@ -136,6 +136,39 @@ def test_sim_and_path_publisher_get_only_parameters_they_declare():
     assert 'params_file' in ast.dump(keyword(nodes['controller'], 'parameters'))
 
 
+def parameter_value(call, name):
+    """Return the ast node given to parameter ``name`` of a launch Node (a variable followed)."""
+    params = keyword(call, 'parameters')
+    found = [v for item in (params.elts if params is not None else ())
+             if isinstance(item, ast.Dict)
+             for k, v in zip(item.keys, item.values) if ast.literal_eval(k) == name]
+    assert len(found) == 1, (name, [ast.dump(v) for v in found])
+    node = found[0]
+    if isinstance(node, ast.Name):
+        values = [n.value for n in ast.walk(tree()) if isinstance(n, ast.Assign) and
+                  any(isinstance(t, ast.Name) and t.id == node.id for t in n.targets)]
+        assert len(values) == 1, f'{node.id} is not assigned exactly once'
+        node = values[0]
+    return node
+
+
+def test_stamped_cmd_vel_sets_both_the_sim_and_the_controller():
+    assert declared_arguments().get('stamped_cmd_vel') == 'false'
+    assert 'cmd_vel_stamped' in {name for name, _, _ in sim.PARAMETERS}
+    nodes = launch_nodes()
+    for executable, name in (('sim', 'cmd_vel_stamped'),
+                             ('controller', 'enable_stamped_cmd_vel')):
+        node = parameter_value(nodes[executable], name)
+        assert isinstance(node, ast.Call) and call_name(node) == 'ParameterValue', \
+            ast.dump(node)
+        configs = [c for c in ast.walk(node) if isinstance(c, ast.Call)
+                   and call_name(c) == 'LaunchConfiguration']
+        assert [ast.literal_eval(c.args[0]) for c in configs] == ['stamped_cmd_vel'], \
+            ast.dump(node)
+        value_type = keyword(node, 'value_type')
+        assert isinstance(value_type, ast.Name) and value_type.id == 'bool', ast.dump(node)
+
+
 def test_default_params_file_exists_and_is_installed():
     joins = calls('PathJoinSubstitution')
     assert len(joins) == 1
