@@ -144,7 +144,7 @@ def test_integer_values_for_float_parameters(domain_id, node_processes):
 
 @pytest.mark.parametrize('params, message', [
     ({'file': '/nonexistent/path.csv'}, 'cannot read'),
-    ({'file': 'BAD_CSV'}, 'row 3: not a number'),
+    ({'file': 'BAD_CSV'}, 'line 3: not a number'),
     ({'shape': 'spiral'}, "unknown path 'spiral'"),
     ({'shape': 'circle', 'shape_params': '{diameter: 2}'}, 'diameter'),
     ({'shape': 'circle', 'shape_params': '{radius: 0}'},
@@ -198,6 +198,16 @@ def test_bad_files_raise_path_file_error(tmp_path, name, text, message):
     f = tmp_path / name
     f.write_text(text)
     with pytest.raises(PathFileError, match=message):
+        load_path_file(str(f))
+
+
+def test_csv_errors_name_the_file_line_counting_comments_and_blanks(tmp_path):
+    f = tmp_path / 'commented.csv'
+    f.write_text('# a path\n\nx,y\n0,0\n# skipped\n1,oops\n')
+    with pytest.raises(PathFileError, match=r'line 6: not a number'):
+        load_path_file(str(f))
+    f.write_text('# no header\n0,0\n\n1,1,1,1\n')
+    with pytest.raises(PathFileError, match=r'line 4: expected x,y or x,y,yaw'):
         load_path_file(str(f))
 
 

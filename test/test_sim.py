@@ -337,8 +337,11 @@ def test_sim_node_exits_cleanly_on_signal(domain_id, node_processes, sig):
 
 def test_sim_node_bad_parameter_exits_1(domain_id, node_processes):
     sim = node_processes.start('sim', params={'rate': -5.0})
+    nan_timeout = node_processes.start('sim', ros_args=['-p', 'cmd_timeout:=.nan'])
     assert sim.wait(30) == 1, sim.describe()
     assert 'rate: must be > 0' in sim.output()
+    assert nan_timeout.wait(30) == 1, nan_timeout.describe()
+    assert 'cmd_timeout: must be finite' in nan_timeout.output(), nan_timeout.describe()
 
 
 def test_sim_node_takes_integer_values_for_float_parameters(domain_id, node_processes):

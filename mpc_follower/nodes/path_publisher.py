@@ -116,12 +116,14 @@ def _number(text: str) -> float | None:
 def load_csv(path: str) -> FloatArray:
     """Read x, y[, yaw] points from a CSV file (header optional, see the module doc)."""
     with open(path, newline='', encoding='utf-8') as f:
-        rows = [[c.strip() for c in row] for row in csv.reader(f)]
-    rows = [r for r in rows if r and any(r) and not r[0].startswith('#')]
-    if not rows:
+        reader = csv.reader(f)
+        # (file line number, cells): numbered before comments and blank lines are dropped.
+        numbered = [(reader.line_num, [c.strip() for c in row]) for row in reader]
+    numbered = [(n, r) for n, r in numbered if r and any(r) and not r[0].startswith('#')]
+    if not numbered:
         raise PathFileError(f'{path}: no points')
     columns = None
-    first = rows[0]
+    first = numbered[0][1]
     if any(_number(c) is None for c in first):
         names = [c.lower() for c in first]
         if 'x' in names and 'y' in names:
@@ -130,15 +132,15 @@ def load_csv(path: str) -> FloatArray:
                 columns.append(names.index('yaw'))
         elif len(first) not in (2, 3):
             raise PathFileError(f'{path}: header {first} names no x and y columns')
-        rows = rows[1:]
+        numbered = numbered[1:]
     points = []
-    for line, row in enumerate(rows, start=2 if columns is not None else 1):
+    for line, row in numbered:
         cells = [row[i] if i < len(row) else '' for i in columns] if columns else row
         if columns is None and len(cells) not in (2, 3):
-            raise PathFileError(f'{path}: row {line}: expected x,y or x,y,yaw, got {row}')
+            raise PathFileError(f'{path}: line {line}: expected x,y or x,y,yaw, got {row}')
         values = [_number(c) for c in cells]
         if any(v is None for v in values):
-            raise PathFileError(f'{path}: row {line}: not a number in {row}')
+            raise PathFileError(f'{path}: line {line}: not a number in {row}')
         points.append(values)
     return _finite_points(points, path)
 

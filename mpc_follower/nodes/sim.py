@@ -21,8 +21,8 @@ integrates the exact unicycle (``core.sim.UnicycleSim``) at ``rate`` Hz and publ
 from the noise std) every step, plus TF ``odom -> base_link`` on ``/tf`` when tf2_msgs is
 installed (it is not on PyPI) and ``publish_tf`` is true.
 
-The robot stops when no command has come for ``cmd_timeout`` s (<= 0 disables the timeout),
-as ros2_control's diff_drive_controller does. A non-finite command is logged (throttled) and
+The robot stops when no command has come for ``cmd_timeout`` s (<= 0 disables the timeout;
+a non-finite value is refused at start-up), as ros2_control's diff_drive_controller does. A non-finite command is logged (throttled) and
 treated as a stop.
 
 Time: simulated time advances by exactly ``1 / rate`` per step. By default it follows the
@@ -125,6 +125,9 @@ class UnicycleSimNode(Node):
         self._dt = 1.0 / rate
         self._rtf = rtf
         self._cmd_timeout = float(p['cmd_timeout'])
+        if not math.isfinite(self._cmd_timeout):
+            raise ValueError(f'cmd_timeout: must be finite (<= 0 disables the timeout), '
+                             f'got {self._cmd_timeout!r}')
         self._publish_clock = bool(p['publish_clock'])
         self._odom_frame = str(p['odom_frame_id'])
         self._base_frame = str(p['base_frame_id'])
