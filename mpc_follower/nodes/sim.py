@@ -22,8 +22,8 @@ from the noise std) every step, plus TF ``odom -> base_link`` on ``/tf`` when tf
 installed (it is not on PyPI) and ``publish_tf`` is true.
 
 The robot stops when no command has come for ``cmd_timeout`` s (<= 0 disables the timeout;
-a non-finite value is refused at start-up), as ros2_control's diff_drive_controller does. A non-finite command is logged (throttled) and
-treated as a stop.
+a non-finite value is refused at start-up), as ros2_control's diff_drive_controller does.
+A non-finite command is logged (throttled) and treated as a stop.
 
 Time: simulated time advances by exactly ``1 / rate`` per step. By default it follows the
 wall clock and odometry is stamped with ROS time. With ``publish_clock`` it is published on
