@@ -74,7 +74,8 @@ DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 # lower bound it applies, -max_linear_vel when reversing) and of the options.
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
-IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'invalid_pose', 'goal_reached'})
+IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'stale_odometry', 'controller_error',
+                           'invalid_pose', 'goal_reached'})
 # Two clocks agree when their offset varies by less than this (s): a simulated /clock at
 # 50 Hz read by the recorder lags the stamps by up to a tick or two.
 CLOCK_AGREEMENT = 0.1

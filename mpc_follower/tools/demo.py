@@ -437,7 +437,7 @@ def _follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[]
             raise Interrupted()
         _check_children(children)
         values, now = monitor.values, monitor.sim_time
-        if t_path is None and values.get('status') not in (None, 'no_path', 'no_odometry'):
+        if t_path is None and values.get('status') in ('ok', 'fallback'):
             t_path = now
             log(f'demo: following the path from sim time {now:.1f} s')
         if monitor.goal_reached:
