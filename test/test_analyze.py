@@ -367,14 +367,16 @@ def test_republished_path_is_one_run_that_ends_at_the_goal(tmp_path):
     assert tr['cross_track_max'] == pytest.approx(0.0, abs=1e-9)
     # Heading errors only where the path's yaw turns at the corners (< 10 deg RMS).
     assert 0.0 < math.degrees(tr['heading_rms']) < 10.0
-    # The window ends at the goal: the first sample within 0.1 m of the end (s >= 15.9 m,
-    # at 31.8 s, or 31.9 s by float rounding); the 5 s standing there are not tracked.
+    # The goal is first within 0.1 m of the end (s >= 15.9 m, at 31.8 s, or 31.9 s by float
+    # rounding); the window ends where the robot comes to rest there, at the end of the lap
+    # (32 s); the 5 s standing there are not tracked.
     t_goal = tr['time_to_goal']
     assert t_goal == pytest.approx(31.85, abs=0.06)
-    assert tr['duration'] == pytest.approx(t_goal, abs=1e-9)
-    assert tr['samples'] == round(t_goal * 10) + 1
+    assert tr['duration'] == pytest.approx(32.0, abs=1e-9)
+    assert tr['samples'] == 321
+    assert tr['final_distance_to_goal'] == pytest.approx(0.0, abs=1e-9)
     assert m['after_goal'] == {'samples': 371 - tr['samples'],
-                               'duration': pytest.approx(37.0 - t_goal, abs=1e-6)}
+                               'duration': pytest.approx(5.0, abs=1e-6)}
 
 
 def test_a_changed_path_restarts_the_tracking(tmp_path):

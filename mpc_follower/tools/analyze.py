@@ -79,6 +79,8 @@ IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'stale_odometry', 'controll
 # Two clocks agree when their offset varies by less than this (s): a simulated /clock at
 # 50 Hz read by the recorder lags the stamps by up to a tick or two.
 CLOCK_AGREEMENT = 0.1
+# A robot that moves less than this (m) from a sample to the end of the bag is at rest there.
+REST_DISTANCE = 1e-3
 # A command counts as beyond a bound when it exceeds it by more than this (float noise).
 BOUND_TOLERANCE = 1e-6
 PLOT_FILES = ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png')
@@ -395,8 +397,10 @@ def tracking(data: BagData, convergence_threshold: float, convergence_hold: floa
 
     Consecutive equal path messages are one segment (see ``path_segments``), tracked as one
     run with that path's own length and end. The tracked window starts at time zero (see
-    the module docstring) and ends at the goal: the first sample within ``goal_tolerance``
-    of its segment's end with the progress along it within ``goal_tolerance`` of the end
+    the module docstring) and ends at the goal: the first sample at rest (moving less than
+    REST_DISTANCE from then on) within ``goal_tolerance`` of its segment's end with the
+    progress along it within ``goal_tolerance`` of the end (or, for a robot that never rests
+    there, the first sample within it)
     (the geometric criterion of ``core.metrics``; the controller's own ``goal_reached``
     status is reported apart, in ``controller``, since its tolerance may differ). Samples
     after the goal (the robot standing at it) are counted in ``after_goal``.
@@ -432,10 +436,18 @@ def tracking(data: BagData, convergence_threshold: float, convergence_hold: floa
         before = np.nonzero(keep & (data.odom_t <= data.cmd_t[moving[0]]))[0]
         if before.size:
             keep &= data.odom_t >= data.odom_t[before[-1]]
-    at_goal = np.nonzero(keep & (to_end <= goal_tolerance) & (remaining <= goal_tolerance))[0]
+    at_goal = keep & (to_end <= goal_tolerance) & (remaining <= goal_tolerance)
+    # The goal is where the robot comes to rest within the tolerance (it keeps approaching the
+    # end inside the tolerance circle): the first sample there after which it moves less than
+    # REST_DISTANCE; a robot that never rests there ends at its first sample within it.
+    still = np.maximum.accumulate(np.hypot(*(data.poses[::-1, :2] - data.poses[-1, :2]).T))
+    at_rest = still[::-1] <= REST_DISTANCE
+    goal_at = np.nonzero(at_goal & at_rest)[0]
+    if not goal_at.size:
+        goal_at = np.nonzero(at_goal)[0]
     after_goal = np.zeros(n, dtype=bool)
-    if at_goal.size:
-        after_goal = keep & (np.arange(n) > at_goal[0])
+    if goal_at.size:
+        after_goal = keep & (np.arange(n) > goal_at[0])
         keep &= ~after_goal
     # The goal is the end of the last segment tracked; each sample keeps its distance to
     # its own segment's end (progress is re-based on the last segment's length).
