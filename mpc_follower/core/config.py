@@ -147,6 +147,11 @@ class MpcConfig:
         return 1.0 / self.controller_frequency
 
     @property
+    def input_steps(self) -> tuple[float, float]:
+        """Return the largest change of (v, w) in one step: the accelerations times dt."""
+        return (self.max_linear_accel * self.dt, self.max_angular_accel * self.dt)
+
+    @property
     def v_lower(self) -> float:
         """Lower bound on v actually used by the QP."""
         return -self.max_linear_vel if self.allow_reversing else self.min_linear_vel

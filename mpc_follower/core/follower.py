@@ -236,7 +236,7 @@ class PathFollower:
             if to_goal <= cfg.xy_goal_tolerance and (
                     to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
                 self._near_goal += 1
-                step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+                step = np.array(cfg.input_steps)
                 if np.all(np.abs(self._u_prev) <= step + 1e-9) or \
                         self._near_goal >= 2.0 * cfg.controller_frequency:
                     self._goal = True
@@ -247,7 +247,7 @@ class PathFollower:
         cfg = self._cfg
         lo, hi = input_bounds(cfg)
         u = np.where(np.isfinite(u), u, 0.0)
-        step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+        step = np.array(cfg.input_steps)
         u = np.minimum(np.maximum(u, self._u_prev - step), self._u_prev + step)
         u = np.minimum(np.maximum(u, lo), hi)
         if cfg.max_wheel_speed > 0.0:

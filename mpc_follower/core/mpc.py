@@ -91,7 +91,7 @@ class LinearMpc:
         self._n = n
         self._dt = cfg.dt
         self._u_lo, self._u_hi = input_bounds(cfg)
-        self._rate = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * cfg.dt
+        self._rate = np.array(cfg.input_steps)
         self._reach = self._rate * np.arange(1, n + 1)[:, None]
         self._wheel = cfg.max_wheel_speed > 0.0
         self._half_b = 0.5 * cfg.wheel_separation
@@ -191,8 +191,6 @@ class LinearMpc:
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._consistent_nominal = True
         self._y: FloatArray | None = None
-        self._jac: tuple[FloatArray, ...] = ()
-        self._jac_for: FloatArray | None = None
 
     def reset(self) -> None:
         """Forget the previous plan and the warm start."""
@@ -211,18 +209,20 @@ class LinearMpc:
         u = np.minimum(np.maximum(u, u_prev - self._reach), u_prev + self._reach)
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
 
-    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray]:
+    def nominal(self, problem: MpcProblem
+                ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, ...]]:
         """
-        Return the trajectory (x_nom (N+1, 3), u_nom (N, 2)) to linearize about.
+        Return the trajectory to linearize about and its Jacobian entries.
 
-        Real-time iteration: the nominal inputs rolled out from the measured state, so the
-        nominal is exactly consistent with the model (dx_0 = 0, no residuals).
+        That is x_nom (N+1, 3), u_nom (N, 2) and the entries of ``model.exact_jacobian_entries``
+        along them. Real-time iteration: the nominal inputs rolled out from the measured state,
+        so the nominal is exactly consistent with the model (dx_0 = 0, no residuals); the
+        rollout and the Jacobians share one pass.
         """
         u_nom = self.nominal_inputs(problem)
-        x_nom, self._jac = rollout_exact_linearized(problem.x0, u_nom, self._dt,
-                                                    self.cfg.min_approach_linear_velocity)
-        self._jac_for = x_nom
-        return x_nom, u_nom
+        x_nom, jac = rollout_exact_linearized(problem.x0, u_nom, self._dt,
+                                              self.cfg.min_approach_linear_velocity)
+        return x_nom, u_nom, jac
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -232,24 +232,20 @@ class LinearMpc:
         The QP minimizes 0.5 z'Pz + q'z subject to l <= Az <= u, z the deviations from the
         nominal. Used by ``solve``; public so that tests can solve it independently.
         """
-        x_nom, u_nom = self.nominal(problem)
-        self._fill(problem, x_nom, u_nom)
+        x_nom, u_nom, jac = self.nominal(problem)
+        self._fill(problem, x_nom, u_nom, jac)
         p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
                          format='csc')
         a = sparse.csc_matrix((self._ax.copy(), self._a_template.indices,
                                self._a_template.indptr), shape=self._a_template.shape)
         return p, self._q.copy(), a, self._l.copy(), self._u.copy(), x_nom, u_nom
 
-    def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray) -> None:
+    def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray,
+              jac: tuple[FloatArray, ...]) -> None:
         n, dt = self._n, self._dt
         # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
         # the seed's forward-Euler ones are its first-order part), only the entries that
         # change; |v| clamped from below so that the heading keeps steering the position.
-        if self._jac_for is x_nom:
-            jac = self._jac                   # computed with the nominal rollout
-        else:
-            jac = exact_jacobian_entries(x_nom[:-1, 2], u_nom, dt,
-                                         self.cfg.min_approach_linear_velocity)
         ax = self._ax
         for slots, value in zip(self._slots, jac):
             ax[slots] = value[self._slot_from[len(slots) != n]:]
@@ -291,8 +287,8 @@ class LinearMpc:
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
         """Linearize about the nominal, update the QP, solve it and return the plan."""
-        x_nom, u_nom = self.nominal(problem)
-        self._fill(problem, x_nom, u_nom)
+        x_nom, u_nom, jac = self.nominal(problem)
+        self._fill(problem, x_nom, u_nom, jac)
         start = time.perf_counter()
         y0 = self._y[self._y_shift] if self._y is not None else None
         status_val, status, iterations, z, y = self._solver.solve(
@@ -380,7 +376,10 @@ class ReferenceLinearizedMpc(LinearMpc):
         super().__init__(cfg)
         self._consistent_nominal = False
 
-    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray]:
-        """Return the reference itself as the nominal trajectory."""
+    def nominal(self, problem: MpcProblem
+                ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, ...]]:
+        """Return the reference itself as the nominal trajectory, and its Jacobians."""
         u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi)
-        return problem.x_ref.copy(), u_ref
+        x_ref = problem.x_ref.copy()
+        return x_ref, u_ref, exact_jacobian_entries(x_ref[:-1, 2], u_ref, self._dt,
+                                                    self.cfg.min_approach_linear_velocity)
