@@ -138,7 +138,7 @@ class CasadiNmpc:
         q = np.asarray(cfg.state_weights, dtype=float)
         r = np.asarray(cfg.input_weights, dtype=float)
         half_track = 0.5 * cfg.wheel_separation
-        du_max = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * dt
+        du_max = np.array(cfg.input_steps)
         cost = 0
         g, lbg, ubg = [xk(0) - p_x0], [0.0] * nx, [0.0] * nx
         for k in range(n):
@@ -300,7 +300,7 @@ class CasadiNmpc:
         """Return a finite plan flagged as failed (ok=False): brake from u_prev within bounds."""
         cfg, n = self._cfg, self._n
         lo, hi = self._lbz[self._iu[0]], self._ubz[self._iu[0]]
-        step = np.array([cfg.max_linear_accel, cfg.max_angular_accel]) * self._dt
+        step = np.array(cfg.input_steps)
         u = np.empty((n, 2))
         prev = np.nan_to_num(u_prev, nan=0.0, posinf=0.0, neginf=0.0)
         for k in range(n):
