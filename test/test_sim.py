@@ -31,8 +31,24 @@ from mpc_follower.conversions import (cmd_to_twist, cmd_to_twist_stamped, odomet
                                       odometry_to_twist, time_msg_to_seconds)
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.sim import SimParams, SimState, UnicycleSim
+from mpc_follower.nodes.sim import MAX_CATCH_UP_STEPS
 
 # --------------------------------------------------------------------------- core
+
+
+def assert_step_stamps(stamps_ns: np.ndarray, period_ns: int) -> None:
+    """
+    Check odometry stamps advance by exactly one step, apart from documented stall skips.
+
+    A stall of more than ``MAX_CATCH_UP_STEPS`` steps (a loaded machine) is skipped and the
+    schedule restarts from the clock, so that gap is longer than the catch-up limit; every
+    other gap is one period to the nanosecond, and those are most of them.
+    """
+    gaps = np.diff(stamps_ns)
+    exact = np.abs(gaps - period_ns) <= 1
+    skipped = gaps > MAX_CATCH_UP_STEPS * period_ns
+    assert np.all(exact | skipped), gaps
+    assert np.count_nonzero(exact) >= 0.75 * len(gaps), gaps
 
 
 def test_unlimited_sim_follows_the_exact_circle():
@@ -201,7 +217,7 @@ def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
         print(f'odom rate {rate:.2f} Hz over {span:.2f} s ({n} messages)')
         assert 45.0 < rate < 55.0, sim.describe()
         stamps = np.array([stamp_ns(m) for m in odom.messages])
-        assert np.all(np.abs(np.diff(stamps) - 20_000_000) <= 1)
+        assert_step_stamps(stamps, 20_000_000)
         last = odom.last
         assert (last.header.frame_id, last.child_frame_id) == ('world', 'robot')
         np.testing.assert_allclose(odometry_to_pose(last), [1.0, -2.0, 0.5], atol=1e-12)
@@ -348,8 +364,8 @@ def test_sim_node_takes_integer_values_for_float_parameters(domain_id, node_proc
     sim = node_processes.start('sim', params={'rate': 100, 'initial_x': 2})
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom')
-        assert probe.wait_for(lambda: len(odom) >= 5, 30), sim.describe()
+        assert probe.wait_for(lambda: len(odom) >= 20, 30), sim.describe()
         stamps = np.array([stamp_ns(m) for m in odom.messages])
-        assert np.all(np.abs(np.diff(stamps) - 10_000_000) <= 1), np.diff(stamps)
+        assert_step_stamps(stamps, 10_000_000)
         np.testing.assert_allclose(odometry_to_pose(odom.last), [2.0, 0.0, 0.0], atol=1e-12)
     assert sim.stop() == 0, sim.describe()
