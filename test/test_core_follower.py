@@ -172,6 +172,24 @@ def test_last_command_anchors_the_acceleration_bound():
     assert again.v <= resumed.v + cfg.max_linear_accel * cfg.dt + 1e-9
 
 
+def test_reference_speeds_up_from_rest_and_from_an_outside_stop():
+    cfg = MpcConfig(desired_linear_vel=0.5, max_linear_accel=1.0)
+    f = PathFollower(cfg)
+    f.set_path(paths.straight_line(length=10.0))
+    a_dt2 = 0.8 * cfg.max_linear_accel * cfg.dt ** 2      # planning share, per step squared
+    k = np.arange(1, cfg.horizon + 1)
+    first = f.compute([1.0, 0.0, 0.0])
+    # From rest, the reference is one the robot can drive: step k covers at most a (k+1) dt^2.
+    assert np.all(np.diff(first.reference[:, 0]) <= a_dt2 * k + 1e-12)
+    x = np.array([1.0, 0.0, 0.0])
+    for _ in range(40):
+        cruising = f.compute(x)
+        x = x + [cruising.v * cfg.dt, 0.0, 0.0]
+    np.testing.assert_allclose(np.diff(cruising.reference[:, 0]), 0.5 * cfg.dt, rtol=1e-9)
+    resumed = f.compute(x, last_command=(0.0, 0.0))
+    assert np.all(np.diff(resumed.reference[:, 0]) <= a_dt2 * k + 1e-12)
+
+
 def test_toggling_reversing_mid_path_keeps_following():
     from mpc_follower.core.model import exact_step
     cfg = MpcConfig(allow_reversing=True)

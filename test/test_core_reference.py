@@ -77,6 +77,32 @@ def test_window_is_spaced_at_the_planned_speed():
     assert end.u_ref[-1, 0] == 0.0
 
 
+def test_window_from_rest_speeds_up_within_the_planning_acceleration():
+    cfg = MpcConfig(desired_linear_vel=0.5, max_linear_accel=1.0, horizon=20)
+    ref = PathReference(paths.straight_line(length=10.0), cfg)
+    a_dt = 0.8 * cfg.max_linear_accel * cfg.dt          # the planning share of the bound
+    win = ref.window(2.0, cfg.horizon, cfg.dt, 0.0, speed=0.0)
+    k = np.arange(1, cfg.horizon + 1)
+    np.testing.assert_allclose(win.u_ref[:, 0], np.minimum(a_dt * k, 0.5), atol=1e-12)
+    # Positions advance by exactly the reference speed over each step (zero-order hold).
+    np.testing.assert_allclose(np.diff(win.x_ref[:, 0]), win.u_ref[:, 0] * cfg.dt, atol=1e-12)
+    assert win.x_ref[0, 0] == pytest.approx(2.0)
+    # Already at the planned speed, the cap does not bind: the planned window.
+    planned = ref.window(2.0, cfg.horizon, cfg.dt, 0.0)
+    cruising = ref.window(2.0, cfg.horizon, cfg.dt, 0.0, speed=0.5)
+    np.testing.assert_array_equal(cruising.x_ref, planned.x_ref)
+    np.testing.assert_array_equal(cruising.u_ref, planned.u_ref)
+
+
+def test_window_from_rest_near_the_end_still_reaches_the_goal():
+    cfg = MpcConfig(desired_linear_vel=0.5, horizon=20)
+    ref = PathReference(paths.straight_line(length=10.0), cfg)
+    win = ref.window(9.97, cfg.horizon, cfg.dt, 0.0, speed=0.0)
+    assert win.x_ref[-1, 0] == pytest.approx(10.0)
+    assert win.u_ref[-1, 0] == 0.0
+    assert np.all(np.diff(win.x_ref[:, 0]) >= 0.0)
+
+
 def test_window_heading_is_aligned_to_the_robot_and_w_ref_is_v_times_curvature():
     cfg = MpcConfig(desired_linear_vel=0.5, horizon=10)
     ref = PathReference(paths.circle(radius=2.0, laps=3.0), cfg)

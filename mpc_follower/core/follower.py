@@ -117,6 +117,9 @@ class PathFollower:
         self._near_goal = 0
         self._fallbacks = 0
         self._plan: FloatArray | None = None
+        # The reference's own speed at the robot (m/s): each window may speed up from it at
+        # most at the planning acceleration. None: start from the last command's |v|.
+        self._ref_speed: float | None = None
 
     def set_path(self, path: ArrayLike) -> None:
         """
@@ -169,6 +172,8 @@ class PathFollower:
             if lc.shape == (2,) and np.all(np.isfinite(lc)):
                 lo, hi = input_bounds(self._cfg)
                 self._u_prev = np.minimum(np.maximum(lc, lo), hi)
+                if self._ref_speed is not None:
+                    self._ref_speed = min(self._ref_speed, abs(float(self._u_prev[0])))
         try:
             px, py, pyaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         except (TypeError, ValueError):
@@ -185,7 +190,12 @@ class PathFollower:
         if self._goal:
             return self._stop(Status.GOAL_REACHED, start, proj, ref)
 
-        win = ref.window(proj.s, cfg.horizon, cfg.dt, x0[2])
+        # The window speeds up from the reference's own speed, not the robot's: a robot that
+        # lags (turning in place at a corner) must not hold its reference back, or the two
+        # can wait for each other for good.
+        speed = abs(float(self._u_prev[0])) if self._ref_speed is None else self._ref_speed
+        win = ref.window(proj.s, cfg.horizon, cfg.dt, x0[2], speed=speed)
+        self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy()))
         if sol.ok and np.all(np.isfinite(sol.u)):
@@ -259,6 +269,7 @@ class PathFollower:
     def _stop(self, status: Status, start: float, proj: Any = None,
               ref: PathReference | None = None) -> Command:
         self._u_prev = np.zeros(2)
+        self._ref_speed = 0.0
         if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
             self._solver.reset()
         return Command(

@@ -20,8 +20,10 @@ seed's reference headings are all zeros), finds cusps (direction changes) when r
 allowed, and plans a speed profile: the desired speed, limited by curvature (so that
 ``v * curvature`` stays within ``max_angular_vel`` and ``v**2 * curvature`` within
 ``max_lateral_accel``), ramped down to zero at the path's end and at cusps with
-``max_linear_accel``. It is immutable: per-tick queries (``project``, ``window``) take the
-follower's progress as arguments and cost the same for a path of 1,000 or 100,000 points.
+``max_linear_accel``. A window can also be made drivable from a given current speed: from
+rest, it speeds up within the same planning acceleration. It is immutable: per-tick queries
+(``project``, ``window``) take the follower's progress as arguments and cost the same for a
+path of 1,000 or 100,000 points.
 """
 
 from __future__ import annotations
@@ -171,6 +173,7 @@ class PathReference:
         self._table = np.column_stack([pts, heading, v, curvature])
         self._dtable = np.diff(self._table, axis=0)
         self._ds = np.diff(s)
+        self._accel = _ACCEL_MARGIN * cfg.max_linear_accel
 
     @property
     def end_point(self) -> FloatArray:
@@ -255,28 +258,50 @@ class PathReference:
                           distance=float(np.sqrt(dist_sq[k])), cross_track=float(cross),
                           point=self.points[i0 + k] + t[k] * d)
 
-    def window(self, s0: float, horizon: int, dt: float, yaw: float) -> ReferenceWindow:
+    def window(self, s0: float, horizon: int, dt: float, yaw: float,
+               speed: float | None = None) -> ReferenceWindow:
         """
         Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
 
         The states are one step ``dt`` apart in time; the headings are shifted by a multiple
-        of 2 pi so that the first is within pi of the robot's ``yaw``.
+        of 2 pi so that the first is within pi of the robot's ``yaw``. With ``speed`` (the
+        robot's current |v|), the reference is also one the robot can drive from there: its
+        speed over step k is at most ``speed + a (k + 1) dt`` (``a``, the planning share of
+        ``max_linear_accel``), so a robot at rest is not handed a reference that left at
+        cruise speed (which it could only chase, and which takes the QP hundreds of
+        iterations to settle). Where the cap does not bind this is the planned window.
         """
         t0 = np.interp(s0, self.s, self.time)
         s_k = np.interp(t0 + dt * np.arange(horizon + 1), self.time, self.s)
-        # One lookup for every quantity: segment index and fraction along it.
+        idx, row = self._rows(s_k)
+        planned = row[:-1, 3]
+        if speed is not None:
+            cap = abs(speed) + self._accel * dt * np.arange(1, horizon + 1)
+            if np.any(planned > cap):
+                # Advance at the capped speed (floored as the travel-time map is) from s0,
+                # then once more with the profile looked up where that puts the reference.
+                floor = self._cfg.min_approach_linear_velocity
+                for _ in range(2):
+                    step = np.minimum(np.maximum(planned, floor), cap)
+                    s_k = np.minimum(s0 + dt * np.concatenate(([0.0], np.cumsum(step))),
+                                     self.length)
+                    idx, row = self._rows(s_k)
+                    planned = row[:-1, 3]
+                np.minimum(planned, cap, out=planned)
+        h = row[:, 2]
+        h += (yaw + wrap_angle(h[0] - yaw)) - h[0]
+        planned[s_k[:-1] >= self.length] = 0.0
+        u_ref = np.column_stack([self.segment_direction[idx[:-1]] * planned,
+                                 row[:-1, 4] * planned])
+        x_ref = row[:, :3]
+        return ReferenceWindow(s=s_k, x_ref=x_ref, u_ref=u_ref)
+
+    def _rows(self, s_k: FloatArray) -> tuple[IntArray, FloatArray]:
+        """Segment index and interpolated (x, y, heading, speed, curvature) at each ``s_k``."""
         idx = np.minimum(np.maximum(np.searchsorted(self.s, s_k, side='right') - 1, 0),
                          len(self._seg) - 1)
         frac = ((s_k - self.s[idx]) / self._ds[idx])[:, None]
-        row = self._table[idx] + frac * self._dtable[idx]       # x, y, heading, speed, k
-        h = row[:, 2]
-        h += (yaw + wrap_angle(h[0] - yaw)) - h[0]
-        speed = row[:-1, 3]
-        speed[s_k[:-1] >= self.length] = 0.0
-        u_ref = np.column_stack([self.segment_direction[idx[:-1]] * speed,
-                                 row[:-1, 4] * speed])
-        x_ref = row[:, :3]
-        return ReferenceWindow(s=s_k, x_ref=x_ref, u_ref=u_ref)
+        return idx, self._table[idx] + frac * self._dtable[idx]
 
 
 def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
