@@ -132,7 +132,10 @@ def test_fused_rollout_and_jacobians_equal_the_separate_ones():
     x0 = np.array([0.5, -0.2, 3.0])
     u = rng.uniform([-1, -2], [1, 2], (25, 2))
     u[3, 0] = 0.0
+    u[5, 1] = 0.0                      # straight: S = 1 exactly
+    u[6, 1] = 1e-7                     # nearly straight: dS/dh from its series
     x, jac = rollout_exact_linearized(x0, u, 0.05, 0.05)
+    assert jac.shape == (6, 25)
     np.testing.assert_allclose(x, rollout_exact(x0, u, 0.05), atol=1e-12)
     for fused, separate in zip(jac, exact_jacobian_entries(x[:-1, 2], u, 0.05, 0.05)):
         np.testing.assert_allclose(fused, separate, atol=1e-12)

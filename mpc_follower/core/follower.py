@@ -198,7 +198,7 @@ class PathFollower:
         self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy()))
-        if sol.ok and np.all(np.isfinite(sol.u)):
+        if sol.ok and np.isfinite(sol.u).all():
             self._plan, self._fallbacks = sol.u, 0
             u, status, predicted = sol.u[0], Status.OK, sol.x
         elif self._plan is not None and self._fallbacks < min(cfg.max_fallback_steps,
@@ -255,16 +255,19 @@ class PathFollower:
     def _guard(self, u: FloatArray) -> tuple[float, float]:
         """Last line of defence: a finite command within every bound, whatever the solver said."""
         cfg = self._cfg
-        lo, hi = input_bounds(cfg)
-        u = np.where(np.isfinite(u), u, 0.0)
-        step = np.array(cfg.input_steps)
-        u = np.minimum(np.maximum(u, self._u_prev - step), self._u_prev + step)
-        u = np.minimum(np.maximum(u, lo), hi)
+        dv, dw = cfg.input_steps
+        pv, pw = float(self._u_prev[0]), float(self._u_prev[1])
+        v, w = float(u[0]), float(u[1])
+        v = min(max(v if math.isfinite(v) else 0.0, pv - dv), pv + dv)
+        w = min(max(w if math.isfinite(w) else 0.0, pw - dw), pw + dw)
+        v = min(max(v, cfg.v_lower), cfg.max_linear_vel)
+        w = min(max(w, -cfg.max_angular_vel), cfg.max_angular_vel)
         if cfg.max_wheel_speed > 0.0:
-            need = abs(u[0]) + abs(u[1]) * cfg.wheel_separation / 2.0
+            need = abs(v) + abs(w) * cfg.wheel_separation / 2.0
             if need > cfg.max_wheel_speed:
-                u = u * (cfg.max_wheel_speed / need)
-        return float(u[0]), float(u[1])
+                scale = cfg.max_wheel_speed / need
+                v, w = v * scale, w * scale
+        return v, w
 
     def _stop(self, status: Status, start: float, proj: Any = None,
               ref: PathReference | None = None) -> Command:

@@ -78,7 +78,8 @@ def linearize(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
 
 def _clamp_speed(v: FloatArray, min_speed: float) -> FloatArray:
     """Return v with |v| >= min_speed, keeping its sign (+ for 0)."""
-    return np.where(v < 0.0, np.minimum(v, -min_speed), np.maximum(v, min_speed))
+    out = np.maximum(np.abs(v), min_speed)
+    return np.copysign(out, v + 0.0, out=out)          # v + 0.0 turns -0.0 into +0.0
 
 
 def _assemble(dt: float, entries: tuple[FloatArray, ...]) -> tuple[FloatArray, FloatArray]:
@@ -124,39 +125,49 @@ def _stack(x0: FloatArray, yaw: FloatArray, dx: FloatArray, dy: FloatArray) -> F
 
 def _sinc_half(w: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return h = w dt / 2, S = sin(h) / h and dS/dh (a series near h = 0)."""
-    h = 0.5 * dt * np.asarray(w, dtype=float)
-    sinc = np.sinc(h / np.pi)
-    small = np.abs(h) < 1e-4
-    hs = np.where(small, 1.0, h)
-    dsinc = np.where(small, -h / 3.0, (np.cos(hs) - sinc) / hs)
+    h = (0.5 * dt) * np.asarray(w, dtype=float)
+    sinc = np.empty_like(h)
+    sinc.fill(1.0)
+    np.divide(np.sin(h), h, out=sinc, where=h != 0.0)
+    dsinc = h * (-1.0 / 3.0)
+    np.divide(np.cos(h) - sinc, h, out=dsinc, where=np.abs(h) >= 1e-4)
     return h, sinc, dsinc
 
 
 def exact_jacobian_entries(yaw: ArrayLike, u: ArrayLike, dt: float,
-                           min_speed: float = 0.0) -> tuple[FloatArray, ...]:
+                           min_speed: float = 0.0) -> FloatArray:
     """
     Return the entries of ``linearize_exact``'s A and B that are not constant, vectorized.
 
-    (A[0,2], A[1,2], B[0,0], B[1,0], B[0,1], B[1,1]) at headings ``yaw`` (N,) and inputs
-    ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
+    Rows (A[0,2], A[1,2], B[0,0], B[1,0], B[0,1], B[1,1]) of a (6, N) array, at headings
+    ``yaw`` (N,) and inputs ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
     """
     u = np.asarray(u, dtype=float)
-    return _exact_terms(np.asarray(yaw, dtype=float), u, dt, min_speed)[1]
+    yaw = np.asarray(yaw, dtype=float)
+    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
+    return _exact_terms(np.exp(1j * (yaw + h)), u[:, 0], sinc, dsinc, dt, min_speed)[1]
 
 
-def _exact_terms(yaw: FloatArray, u: FloatArray, dt: float, min_speed: float
-                 ) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, ...]]:
-    """Per-step displacements (dx, dy) of ``exact_step`` and its Jacobian entries."""
-    v, w = u[:, 0], u[:, 1]
-    _, sinc, dsinc = _sinc_half(w, dt)
-    mid = yaw + 0.5 * dt * w
-    c, s = np.cos(mid), np.sin(mid)
-    sdt = sinc * dt
-    v_lin = _clamp_speed(v, min_speed)
-    half = 0.5 * dt * dt * v
-    return ((v * sdt * c, v * sdt * s),
-            (-v_lin * sdt * s, v_lin * sdt * c, sdt * c, sdt * s,
-             half * (dsinc * c - sinc * s), half * (dsinc * s + sinc * c)))
+def _exact_terms(turn: NDArray[np.complex128], v: FloatArray, sinc: FloatArray,
+                 dsinc: FloatArray, dt: float, min_speed: float
+                 ) -> tuple[NDArray[np.complex128], FloatArray]:
+    """
+    Per-step displacements of ``exact_step`` (as dx + i dy) and its Jacobian entries (6, N).
+
+    ``turn`` = exp(i (yaw_k + h_k)), the direction of each step's chord. In complex form
+    (position x + i y) each pair of entries is one product: dx + i dy = v dt S turn,
+    A[0,2] + i A[1,2] = i v dt S turn, B[0,0] + i B[1,0] = dt S turn and
+    B[0,1] + i B[1,1] = (v dt^2 / 2) (dS/dh + i S) turn.
+    """
+    n = len(v)
+    sdt_turn = (sinc * dt) * turn
+    pairs = np.empty((3, n), dtype=complex)
+    np.multiply(sdt_turn, 1j * _clamp_speed(v, min_speed), out=pairs[0])
+    pairs[1] = sdt_turn
+    np.multiply(((0.5 * dt * dt) * v) * (dsinc + 1j * sinc), turn, out=pairs[2])
+    # Real and imaginary parts interleaved -> rows (re0, im0, re1, im1, re2, im2).
+    jac = pairs.view(float).reshape(3, n, 2).transpose(0, 2, 1).reshape(6, n)
+    return v * sdt_turn, jac
 
 
 def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
@@ -183,13 +194,25 @@ def rollout_exact(x0: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
 
 
 def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: float = 0.0
-                             ) -> tuple[FloatArray, tuple[FloatArray, ...]]:
+                             ) -> tuple[FloatArray, FloatArray]:
     """
     Return ``rollout_exact(x0, u, dt)`` and the Jacobian entries along it, in one pass.
 
-    The same values as ``rollout_exact`` and ``exact_jacobian_entries(X[:-1, 2], u, ...)``,
-    sharing their trigonometry (the MPC needs both every tick).
+    The same values as ``rollout_exact`` and ``exact_jacobian_entries(X[:-1, 2], u, ...)``
+    ((6, N)), sharing their trigonometry: the MPC needs both every tick.
     """
-    x0, u, yaw = _headings(x0, u, dt)
-    (dx, dy), entries = _exact_terms(yaw[:-1], u, dt, min_speed)
-    return _stack(x0, yaw, dx, dy), entries
+    x0 = np.asarray(x0, dtype=float)
+    u = np.asarray(u, dtype=float)
+    n = len(u)
+    x = np.empty((n + 1, 3))
+    x[0] = x0
+    yaw = x[:, 2]
+    np.add.accumulate(u[:, 1], out=yaw[1:])
+    yaw[1:] *= dt
+    yaw[1:] += x0[2]
+    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
+    step, jac = _exact_terms(np.exp(1j * (yaw[:-1] + h)), u[:, 0], sinc, dsinc, dt, min_speed)
+    path = np.add.accumulate(step)
+    path += complex(x0[0], x0[1])
+    x[1:, :2] = path.view(float).reshape(n, 2)
+    return x, jac

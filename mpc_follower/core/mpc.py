@@ -92,6 +92,7 @@ class LinearMpc:
         self._dt = cfg.dt
         self._u_lo, self._u_hi = input_bounds(cfg)
         self._rate = np.array(cfg.input_steps)
+        self._neg_rate = -self._rate
         self._reach = self._rate * np.arange(1, n + 1)[:, None]
         self._wheel = cfg.max_wheel_speed > 0.0
         self._half_b = 0.5 * cfg.wheel_separation
@@ -161,11 +162,12 @@ class LinearMpc:
         self._slot_b10 = slot_of[base + 2 * m + n:base + 2 * m + 2 * n]
         self._slot_b01 = slot_of[base + 2 * m + 2 * n:base + 2 * m + 3 * n]
         self._slot_b11 = slot_of[base + 2 * m + 3 * n:base + 2 * m + 4 * n]
-        # In the order of model.exact_jacobian_entries; the A entries exist for k >= 1 only.
-        self._slots = (self._slot_a02, self._slot_a12, self._slot_b00, self._slot_b10,
-                       self._slot_b01, self._slot_b11)
-        self._slot_from = (0, 1)
-        self._slots_neg = np.concatenate(self._slots)
+        # The changing entries (all negated: -A_k, -B_k) gathered from the (6, N) Jacobian
+        # entries of model.exact_jacobian_entries in one go; A's exist for k >= 1 only.
+        self._slots = np.concatenate([self._slot_a02, self._slot_a12, self._slot_b00,
+                                      self._slot_b10, self._slot_b01, self._slot_b11])
+        flat = np.arange(6 * n).reshape(6, n)
+        self._jac_take = np.concatenate([flat[0, 1:], flat[1, 1:], flat[2:].ravel()])
         self._ax = self._a_template.data.copy()
 
         q = np.asarray(cfg.state_weights)
@@ -185,6 +187,15 @@ class LinearMpc:
 
         self._l = np.zeros(self._nc)
         self._u = np.zeros(self._nc)
+        self._q = np.zeros(self._nz)
+        # Views of q, l and u by block, filled in place each tick.
+        self._q_x = self._q[:nx].reshape(n, 3)
+        self._q_u = self._q[nx:].reshape(n, 2)
+        self._box = (self._l[nx:nx + nu].reshape(n, 2), self._u[nx:nx + nu].reshape(n, 2))
+        self._steps = (self._l[nx + nu:nx + 2 * nu].reshape(n, 2),
+                       self._u[nx + nu:nx + 2 * nu].reshape(n, 2))
+        self._change = np.empty((n, 2))
+        self._z0 = np.zeros(self._nz)
         self._solver = OsqpQp(
             P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=self._a_template,
             lower=self._l, upper=self._u, eps=cfg.solver_eps, max_iter=cfg.solver_max_iter)
@@ -199,25 +210,27 @@ class LinearMpc:
 
     def nominal_inputs(self, problem: MpcProblem) -> FloatArray:
         """Return the inputs to linearize about: the last plan shifted, or the reference."""
+        u = np.empty((self._n, 2))
         if self._plan is None:
-            u = problem.u_ref
+            u[:] = problem.u_ref
         else:
-            u = np.vstack([self._plan[1:], self._plan[-1:]])
+            u[:-1] = self._plan[1:]
+            u[-1] = self._plan[-1]
         # Keep the nominal within reach of the last command under the acceleration bounds, so
-        # that the QP starts from a feasible point (dx = 0, du = 0).
+        # that the QP starts from a feasible point (dx = 0, du = 0): one clamp to the
+        # intersection of the reach and the box (both contain the clamped last command).
         u_prev = np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi)
-        u = np.minimum(np.maximum(u, u_prev - self._reach), u_prev + self._reach)
-        return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
+        np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
+        return np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
 
-    def nominal(self, problem: MpcProblem
-                ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, ...]]:
+    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray, FloatArray]:
         """
         Return the trajectory to linearize about and its Jacobian entries.
 
-        That is x_nom (N+1, 3), u_nom (N, 2) and the entries of ``model.exact_jacobian_entries``
-        along them. Real-time iteration: the nominal inputs rolled out from the measured state,
-        so the nominal is exactly consistent with the model (dx_0 = 0, no residuals); the
-        rollout and the Jacobians share one pass.
+        That is x_nom (N+1, 3), u_nom (N, 2) and the (6, N) entries of
+        ``model.exact_jacobian_entries`` along them. Real-time iteration: the nominal inputs
+        rolled out from the measured state, so the nominal is exactly consistent with the
+        model (dx_0 = 0, no residuals); the rollout and the Jacobians share one pass.
         """
         u_nom = self.nominal_inputs(problem)
         x_nom, jac = rollout_exact_linearized(problem.x0, u_nom, self._dt,
@@ -241,28 +254,29 @@ class LinearMpc:
         return p, self._q.copy(), a, self._l.copy(), self._u.copy(), x_nom, u_nom
 
     def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray,
-              jac: tuple[FloatArray, ...]) -> None:
+              jac: FloatArray) -> None:
         n, dt = self._n, self._dt
         # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
         # the seed's forward-Euler ones are its first-order part), only the entries that
         # change; |v| clamped from below so that the heading keeps steering the position.
-        ax = self._ax
-        for slots, value in zip(self._slots, jac):
-            ax[slots] = value[self._slot_from[len(slots) != n]:]
-        ax[self._slots_neg] *= -1.0
-
-        err = x_nom[1:] - problem.x_ref[1:]
-        err[:, 2] = wrap_angle(err[:, 2])
-        self._q = np.concatenate([(self._q_diag * err).ravel(),
-                                  (self._r_diag * (u_nom - problem.u_ref)).ravel()])
+        self._ax[self._slots] = -np.asarray(jac).ravel()[self._jac_take]
+        # Linear cost: Q (x_nom - x_ref) with the heading error wrapped, R (u_nom - u_ref).
+        q_x, q_u = self._q_x, self._q_u
+        np.subtract(x_nom[1:], problem.x_ref[1:], out=q_x)
+        heading = q_x[:, 2]
+        heading += np.pi
+        np.remainder(heading, 2.0 * np.pi, out=heading)
+        heading -= np.pi
+        q_x *= self._q_diag
+        np.subtract(u_nom, problem.u_ref, out=q_u)
+        q_u *= self._r_diag
         lo, hi = self._l, self._u
         nx, nu = 3 * n, 2 * n
-        if self._consistent_nominal:
-            lo[:nx] = 0.0
-            hi[:nx] = 0.0
-        else:
+        if not self._consistent_nominal:
             # dx_{k+1} = A_k dx_k + B_k du_k + r_k, r_k = f(x_nom_k, u_nom_k) - x_nom_{k+1};
             # with dx_0 = x0 - x_nom_0 known, A_0 dx_0 moves into the first rows' bounds.
+            # (The consistent nominal of real-time iteration has r = 0 and dx_0 = 0: those
+            # bounds stay zero.)
             res = exact_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
             dx0 = problem.x0 - x_nom[0]
             dx0[2] = wrap_angle(dx0[2])
@@ -270,13 +284,15 @@ class LinearMpc:
             res[0] += dx0 + np.array([a02 * dx0[2], a12 * dx0[2], 0.0])
             lo[:nx] = res.ravel()
             hi[:nx] = res.ravel()
-        lo[nx:nx + nu] = (self._u_lo - u_nom).ravel()
-        hi[nx:nx + nu] = (self._u_hi - u_nom).ravel()
-        prev = np.vstack([np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi),
-                          u_nom[:-1]])
-        change = u_nom - prev
-        lo[nx + nu:nx + 2 * nu] = (-self._rate - change).ravel()
-        hi[nx + nu:nx + 2 * nu] = (self._rate - change).ravel()
+        np.subtract(self._u_lo, u_nom, out=self._box[0])
+        np.subtract(self._u_hi, u_nom, out=self._box[1])
+        # Input changes of the nominal: the first against the (clamped) last command.
+        change = self._change
+        np.subtract(u_nom[0], np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi),
+                    out=change[0])
+        np.subtract(u_nom[1:], u_nom[:-1], out=change[1:])
+        np.subtract(self._neg_rate, change, out=self._steps[0])
+        np.subtract(self._rate, change, out=self._steps[1])
         if self._wheel:
             w_max = self.cfg.max_wheel_speed
             plus = u_nom[:, 0] + self._half_b * u_nom[:, 1]
@@ -292,16 +308,17 @@ class LinearMpc:
         start = time.perf_counter()
         y0 = self._y[self._y_shift] if self._y is not None else None
         status_val, status, iterations, z, y = self._solver.solve(
-            self._q, self._l, self._u, self._ax, np.zeros(self._nz), y0)
+            self._q, self._l, self._u, self._ax, self._z0, y0)
         elapsed = time.perf_counter() - start
-        ok = solver_status_ok(status_val) and z is not None and bool(np.all(np.isfinite(z)))
+        ok = solver_status_ok(status_val) and z is not None and bool(np.isfinite(z).all())
         if ok:
-            du = z[3 * self._n:].reshape(self._n, 2)
-            u = np.minimum(np.maximum(u_nom + du, self._u_lo), self._u_hi)
+            nx = 3 * self._n
+            u = u_nom + z[nx:].reshape(self._n, 2)
+            np.minimum(np.maximum(u, self._u_lo, out=u), self._u_hi, out=u)
             # The QP's own prediction: nominal plus the state deviations it solved for.
-            x = x_nom.copy()
+            x = x_nom
             x[0] = problem.x0
-            x[1:] += z[:3 * self._n].reshape(self._n, 3)
+            x[1:] += z[:nx].reshape(self._n, 3)
             self._plan = u
             self._y = y
         else:
@@ -328,7 +345,12 @@ class OsqpQp:
         self._osqp = osqp.OSQP()
         self._osqp.setup(P=P, q=q, A=A, l=lower, u=upper, verbose=False, warm_starting=True,
                          polishing=False, eps_abs=eps, eps_rel=eps, max_iter=max_iter,
-                         check_termination=10, adaptive_rho=True)
+                         check_termination=10, adaptive_rho=True,
+                         # OSQP redoes its Ruiz equilibration on every matrix update: that
+                         # was 80 % of update_data_mat here (30 of 37 us at N = 20). This QP
+                         # is scaled by construction (deviations, diagonal weights), and
+                         # without it the benchmark takes 10 iterations a tick (at most 20; 60 with).
+                         scaling=0)
         ext = getattr(self._osqp, '_solver', None)
         self._ext = ext if direct and all(
             hasattr(ext, name) for name in ('update_data_vec', 'update_data_mat', 'warm_start',
@@ -376,8 +398,7 @@ class ReferenceLinearizedMpc(LinearMpc):
         super().__init__(cfg)
         self._consistent_nominal = False
 
-    def nominal(self, problem: MpcProblem
-                ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, ...]]:
+    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Return the reference itself as the nominal trajectory, and its Jacobians."""
         u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi)
         x_ref = problem.x_ref.copy()

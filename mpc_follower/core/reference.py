@@ -29,6 +29,7 @@ path of 1,000 or 100,000 points.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -174,6 +175,14 @@ class PathReference:
         self._dtable = np.diff(self._table, axis=0)
         self._ds = np.diff(s)
         self._accel = _ACCEL_MARGIN * cfg.max_linear_accel
+        self._inv_ds = 1.0 / self._ds
+        # Segment starts and directions by component, for the progress search.
+        self._col_x, self._col_y = pts[:-1, 0].copy(), pts[:-1, 1].copy()
+        self._col_dx, self._col_dy = gseg[:, 0].copy(), gseg[:, 1].copy()
+        self._dtime = np.diff(self.time)
+        self._reversing = bool(np.any(gseg_dir < 0))
+        self._steps_key: tuple[int, float] | None = None
+        self._steps_cache: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
 
     @property
     def end_point(self) -> FloatArray:
@@ -186,8 +195,8 @@ class PathReference:
         return min(max(i, 0), len(self.sections) - 2)
 
     def _index(self, s: float) -> int:
-        # The grid is uniform but for inserted cusp points: start from the uniform guess.
-        return min(max(int(np.searchsorted(self.s, s, side='right')) - 1, 0), len(self.s) - 2)
+        """Index of the segment containing arc length ``s`` (clamped to the path)."""
+        return min(max(int(self.s.searchsorted(s, 'right')) - 1, 0), len(self.s) - 2)
 
     def project(self, xy: ArrayLike, s_from: float | None = None,
                 section: int | None = None, ahead: float = np.inf) -> Projection:
@@ -240,16 +249,29 @@ class PathReference:
 
     def _segment_distances(self, p: FloatArray, i0: int,
                            i1: int) -> tuple[FloatArray, FloatArray]:
-        a = self.points[i0:i1]
-        d = self._seg[i0:i1]
-        t = np.minimum(np.maximum(np.einsum('ij,ij->i', p - a, d) / self._seg_len_sq[i0:i1],
-                                  0.0), 1.0)
-        near = a + t[:, None] * d
-        return t, np.einsum('ij,ij->i', p - near, p - near)
+        """
+        Return, for segments i0..i1-1, where their point nearest to ``p`` is, and its distance.
+
+        That is its fraction t along the segment (0..1) and the squared distance; computed by
+        components (cheaper than on (M, 2) arrays for the short windows of the search).
+        """
+        rx = float(p[0]) - self._col_x[i0:i1]
+        ry = float(p[1]) - self._col_y[i0:i1]
+        dx, dy = self._col_dx[i0:i1], self._col_dy[i0:i1]
+        t = rx * dx
+        t += ry * dy
+        t /= self._seg_len_sq[i0:i1]
+        np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
+        rx -= t * dx
+        ry -= t * dy
+        rx *= rx
+        ry *= ry
+        rx += ry
+        return t, rx
 
     def _nearest(self, p: FloatArray, i0: int, i1: int) -> Projection:
         t, dist_sq = self._segment_distances(p, i0, i1)
-        k = int(np.argmin(dist_sq))
+        k = int(dist_sq.argmin())
         d = self._seg[i0 + k]
         seg_len = np.sqrt(self._seg_len_sq[i0 + k])
         rel = p - self.points[i0 + k]
@@ -271,13 +293,16 @@ class PathReference:
         cruise speed (which it could only chase, and which takes the QP hundreds of
         iterations to settle). Where the cap does not bind this is the planned window.
         """
-        t0 = np.interp(s0, self.s, self.time)
-        s_k = np.interp(t0 + dt * np.arange(horizon + 1), self.time, self.s)
+        s0 = min(max(s0, 0.0), self.length)
+        i = self._index(s0)
+        t0 = self.time[i] + (s0 - self.s[i]) * self._dtime[i] * self._inv_ds[i]
+        k_dt, ramp = self._steps(horizon, dt)
+        s_k = np.interp(t0 + k_dt, self.time, self.s)
         idx, row = self._rows(s_k)
         planned = row[:-1, 3]
         if speed is not None:
-            cap = abs(speed) + self._accel * dt * np.arange(1, horizon + 1)
-            if np.any(planned > cap):
+            cap = ramp + abs(speed)
+            if (planned > cap).any():
                 # Advance at the capped speed (floored as the travel-time map is) from s0,
                 # then once more with the profile looked up where that puts the reference.
                 floor = self._cfg.min_approach_linear_velocity
@@ -289,19 +314,36 @@ class PathReference:
                     planned = row[:-1, 3]
                 np.minimum(planned, cap, out=planned)
         h = row[:, 2]
-        h += (yaw + wrap_angle(h[0] - yaw)) - h[0]
-        planned[s_k[:-1] >= self.length] = 0.0
-        u_ref = np.column_stack([self.segment_direction[idx[:-1]] * planned,
-                                 row[:-1, 4] * planned])
-        x_ref = row[:, :3]
-        return ReferenceWindow(s=s_k, x_ref=x_ref, u_ref=u_ref)
+        h0 = float(h[0])
+        h += yaw + ((h0 - yaw + math.pi) % (2.0 * math.pi) - math.pi) - h0
+        if s_k[-2] >= self.length:
+            planned[s_k[:-1] >= self.length] = 0.0
+        u_ref = np.empty((horizon, 2))
+        if self._reversing:
+            np.multiply(self.segment_direction[idx[:-1]], planned, out=u_ref[:, 0])
+        else:
+            u_ref[:, 0] = planned
+        np.multiply(row[:-1, 4], planned, out=u_ref[:, 1])
+        return ReferenceWindow(s=s_k, x_ref=row[:, :3], u_ref=u_ref)
+
+    def _steps(self, horizon: int, dt: float) -> tuple[FloatArray, FloatArray]:
+        """Return k dt (k = 0..N) and the speed-up ramp a (k + 1) dt (k = 0..N-1), cached."""
+        if self._steps_key != (horizon, dt):
+            self._steps_key = (horizon, dt)
+            self._steps_cache = (dt * np.arange(horizon + 1),
+                                 self._accel * dt * np.arange(1, horizon + 1))
+        return self._steps_cache
 
     def _rows(self, s_k: FloatArray) -> tuple[IntArray, FloatArray]:
         """Segment index and interpolated (x, y, heading, speed, curvature) at each ``s_k``."""
-        idx = np.minimum(np.maximum(np.searchsorted(self.s, s_k, side='right') - 1, 0),
-                         len(self._seg) - 1)
-        frac = ((s_k - self.s[idx]) / self._ds[idx])[:, None]
-        return idx, self._table[idx] + frac * self._dtable[idx]
+        idx = self.s.searchsorted(s_k, 'right')
+        idx -= 1
+        np.minimum(np.maximum(idx, 0, out=idx), len(self._seg) - 1, out=idx)
+        frac = (s_k - self.s[idx]) * self._inv_ds[idx]
+        row = self._dtable[idx]
+        row *= frac[:, None]
+        row += self._table[idx]
+        return idx, row
 
 
 def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
