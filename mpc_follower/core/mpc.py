@@ -348,8 +348,8 @@ class OsqpQp:
                          check_termination=10, adaptive_rho=True,
                          # OSQP redoes its Ruiz equilibration on every matrix update: that
                          # was 80 % of update_data_mat here (30 of 37 us at N = 20). This QP
-                         # is scaled by construction (deviations, diagonal weights), and
-                         # without it the benchmark takes 10 iterations a tick (at most 20; 60 with).
+                         # is scaled by construction (deviations, diagonal weights); without
+                         # it the benchmark needs 10 iterations a tick, at most 20 (60 with).
                          scaling=0)
         ext = getattr(self._osqp, '_solver', None)
         self._ext = ext if direct and all(
