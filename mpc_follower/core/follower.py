@@ -90,10 +90,22 @@ class PathFollower:
 
     def __init__(self, cfg: MpcConfig | None = None, solver: Any = None) -> None:
         self._cfg = cfg if cfg is not None else MpcConfig()
+        self._derive()
         self._solver = solver if solver is not None else LinearMpc(self._cfg)
         self._ref: PathReference | None = None
         self._u_prev = np.zeros(2)
         self._reset_progress()
+
+    def _derive(self) -> None:
+        """Precompute what each tick needs from the configuration."""
+        cfg = self._cfg
+        dv, dw = cfg.input_steps
+        self._limits = (dv, dw, cfg.v_lower, cfg.max_linear_vel, cfg.max_angular_vel,
+                        cfg.wheel_separation / 2.0, cfg.max_wheel_speed)
+        # The robot moves at most max_linear_vel * dt a tick: the progress search looks ten
+        # ticks of that ahead, at least 1 m, and never the horizon (a long one would reach
+        # the far side of a crossing).
+        self._ahead = max(1.0, 10.0 * cfg.max_linear_vel * cfg.dt)
 
     @property
     def config(self) -> MpcConfig:
@@ -152,6 +164,7 @@ class PathFollower:
         ref = PathReference(self._ref.raw, cfg) if self._ref is not None else None
         solver = type(self._solver)(cfg)
         self._cfg, self._ref, self._solver = cfg, ref, solver
+        self._derive()
         self._plan = None
         self._fallbacks = 0
         if ref is not None and self._s is not None:
@@ -175,7 +188,10 @@ class PathFollower:
                 if self._ref_speed is not None:
                     self._ref_speed = min(self._ref_speed, abs(float(self._u_prev[0])))
         try:
-            px, py, pyaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
+            if type(pose) is np.ndarray and pose.shape == (3,):
+                px, py, pyaw = (float(c) for c in pose.tolist())
+            else:
+                px, py, pyaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         except (TypeError, ValueError):
             return self._stop(Status.INVALID_POSE, start)
         if not (abs(px) <= MAX_COORDINATE and abs(py) <= MAX_COORDINATE and
@@ -184,9 +200,10 @@ class PathFollower:
         ref = self._ref
         if ref is None:
             return self._stop(Status.NO_PATH, start)
-        x0 = np.array([px, py, (pyaw + math.pi) % (2.0 * math.pi) - math.pi])
+        yaw = (pyaw + math.pi) % (2.0 * math.pi) - math.pi
+        x0 = np.array([px, py, yaw])
         cfg = self._cfg
-        proj = self._advance(ref, x0)
+        proj = self._advance(ref, px, py)
         if self._goal:
             return self._stop(Status.GOAL_REACHED, start, proj, ref)
 
@@ -194,11 +211,12 @@ class PathFollower:
         # lags (turning in place at a corner) must not hold its reference back, or the two
         # can wait for each other for good.
         speed = abs(float(self._u_prev[0])) if self._ref_speed is None else self._ref_speed
-        win = ref.window(proj.s, cfg.horizon, cfg.dt, x0[2], speed=speed)
+        win = ref.window(proj.s, cfg.horizon, cfg.dt, yaw, speed=speed, segment=proj.segment)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy()))
-        if sol.ok and np.isfinite(sol.u).all():
+        # One sum is finite exactly when every entry is (NaN and inf propagate).
+        if sol.ok and math.isfinite(float(sol.u.sum())):
             self._plan, self._fallbacks = sol.u, 0
             u, status, predicted = sol.u[0], Status.OK, sol.x
         elif self._plan is not None and self._fallbacks < min(cfg.max_fallback_steps,
@@ -215,34 +233,31 @@ class PathFollower:
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations)
 
-    def _advance(self, ref: PathReference, x0: FloatArray):
+    def _advance(self, ref: PathReference, px: float, py: float):
         """Project the robot on the path, move progress and sections on, check the goal."""
         cfg = self._cfg
         if self._s is None:
-            proj = ref.project_start(x0[:2])
+            proj = ref.project_start((px, py))
         else:
-            # The robot moves at most max_linear_vel * dt a tick: ten ticks of that, at least
-            # 1 m, and never the horizon (a long one would reach the far side of a crossing).
-            ahead = max(1.0, 10.0 * cfg.max_linear_vel * cfg.dt)
-            proj = ref.project(x0[:2], self._s, self._section, ahead)
+            proj = ref.project_xy(px, py, self._s, self._section, self._ahead)
         last = len(ref.sections) - 2
         section_end = ref.sections[self._section + 1]
         at_end = proj.s >= section_end - 1e-6 or (
             proj.s >= section_end - cfg.xy_goal_tolerance and
-            np.hypot(*(x0[:2] - ref.points[np.searchsorted(ref.s, section_end)])) <=
+            math.hypot(*(np.array([px, py]) - ref.points[np.searchsorted(ref.s, section_end)])) <=
             cfg.xy_goal_tolerance)
         if at_end and self._section < last:
             self._section += 1
             self._solver.reset()
             self._plan = None
-            proj = ref.project(x0[:2], section_end, self._section, 1.0)
+            proj = ref.project_xy(px, py, section_end, self._section, 1.0)
         self._s = proj.s
         if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance:
             # Within tolerance of the end, and either close to it or level with it (so the
             # robot does not stop at the rim of the tolerance circle while it can do better),
             # and slow enough to stop within the acceleration bounds (the MPC brings it to
             # rest at the end; after two seconds in the tolerance the goal counts anyway).
-            to_goal = float(np.hypot(*(x0[:2] - ref.points[-1])))
+            to_goal = math.hypot(px - float(ref.points[-1, 0]), py - float(ref.points[-1, 1]))
             if to_goal <= cfg.xy_goal_tolerance and (
                     to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
                 self._near_goal += 1
@@ -254,18 +269,17 @@ class PathFollower:
 
     def _guard(self, u: FloatArray) -> tuple[float, float]:
         """Last line of defence: a finite command within every bound, whatever the solver said."""
-        cfg = self._cfg
-        dv, dw = cfg.input_steps
-        pv, pw = float(self._u_prev[0]), float(self._u_prev[1])
-        v, w = float(u[0]), float(u[1])
+        dv, dw, v_lo, v_hi, w_max, half_b, wheel_max = self._limits
+        pv, pw = self._u_prev.tolist()
+        v, w = (float(c) for c in u)
         v = min(max(v if math.isfinite(v) else 0.0, pv - dv), pv + dv)
         w = min(max(w if math.isfinite(w) else 0.0, pw - dw), pw + dw)
-        v = min(max(v, cfg.v_lower), cfg.max_linear_vel)
-        w = min(max(w, -cfg.max_angular_vel), cfg.max_angular_vel)
-        if cfg.max_wheel_speed > 0.0:
-            need = abs(v) + abs(w) * cfg.wheel_separation / 2.0
-            if need > cfg.max_wheel_speed:
-                scale = cfg.max_wheel_speed / need
+        v = min(max(v, v_lo), v_hi)
+        w = min(max(w, -w_max), w_max)
+        if wheel_max > 0.0:
+            need = abs(v) + abs(w) * half_b
+            if need > wheel_max:
+                scale = wheel_max / need
                 v, w = v * scale, w * scale
         return v, w
 

@@ -213,6 +213,7 @@ def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: 
     h, sinc, dsinc = _sinc_half(u[:, 1], dt)
     step, jac = _exact_terms(np.exp(1j * (yaw[:-1] + h)), u[:, 0], sinc, dsinc, dt, min_speed)
     path = np.add.accumulate(step)
-    path += complex(x0[0], x0[1])
+    px, py, _ = x0.tolist()
+    path += complex(px, py)
     x[1:, :2] = path.view(float).reshape(n, 2)
     return x, jac

@@ -32,6 +32,7 @@ e_k = x_k - x_ref_k with the heading error wrapped, Q_N = terminal_weight * Q.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import time
 
 import numpy as np
@@ -219,9 +220,13 @@ class LinearMpc:
         # Keep the nominal within reach of the last command under the acceleration bounds, so
         # that the QP starts from a feasible point (dx = 0, du = 0): one clamp to the
         # intersection of the reach and the box (both contain the clamped last command).
-        u_prev = np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi)
+        u_prev = self._clamped_prev(problem)
         np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
         return np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
+
+    def _clamped_prev(self, problem: MpcProblem) -> FloatArray:
+        """Return the last command clamped to the input box (what the steps start from)."""
+        return np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi)
 
     def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray, FloatArray]:
         """
@@ -288,8 +293,7 @@ class LinearMpc:
         np.subtract(self._u_hi, u_nom, out=self._box[1])
         # Input changes of the nominal: the first against the (clamped) last command.
         change = self._change
-        np.subtract(u_nom[0], np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi),
-                    out=change[0])
+        np.subtract(u_nom[0], self._clamped_prev(problem), out=change[0])
         np.subtract(u_nom[1:], u_nom[:-1], out=change[1:])
         np.subtract(self._neg_rate, change, out=self._steps[0])
         np.subtract(self._rate, change, out=self._steps[1])
@@ -310,7 +314,8 @@ class LinearMpc:
         status_val, status, iterations, z, y = self._solver.solve(
             self._q, self._l, self._u, self._ax, self._z0, y0)
         elapsed = time.perf_counter() - start
-        ok = solver_status_ok(status_val) and z is not None and bool(np.isfinite(z).all())
+        # One sum is finite exactly when every entry is (NaN and inf propagate).
+        ok = solver_status_ok(status_val) and z is not None and math.isfinite(float(z.sum()))
         if ok:
             nx = 3 * self._n
             u = u_nom + z[nx:].reshape(self._n, 2)
@@ -374,8 +379,9 @@ class OsqpQp:
             ext.warm_start(x0, y0)
             ext.solve()
             info, sol = ext.info, ext.solution
+            # x is used before the next solve; y is kept for the next warm start: a copy.
             return (int(info.status_val), str(info.status), int(info.iter),
-                    np.array(sol.x), np.array(sol.y))
+                    np.asarray(sol.x), np.array(sol.y))
         self._osqp.update(q=q, l=lower, u=upper, Ax=ax)
         self._osqp.warm_start(x=x0, y=y0)
         res = self._osqp.solve(raise_error=False)

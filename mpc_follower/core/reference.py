@@ -64,6 +64,7 @@ class Projection:
     distance: float          # unsigned distance to it (m)
     cross_track: float       # signed lateral error, positive left of the path (m)
     point: FloatArray        # (2,) the nearest point
+    segment: int = 0         # index of the path segment it is on (a hint for ``window``)
 
 
 @dataclass(frozen=True)
@@ -176,10 +177,13 @@ class PathReference:
         self._ds = np.diff(s)
         self._accel = _ACCEL_MARGIN * cfg.max_linear_accel
         self._inv_ds = 1.0 / self._ds
+        self._time_rate = np.diff(self.time) * self._inv_ds
+        self._last_segment = len(s) - 2
+        self._table2 = np.hstack([self._table[:-1], self._dtable])
+        self._grid = _TimeGrid.build(self, cfg.horizon, cfg.dt)
         # Segment starts and directions by component, for the progress search.
         self._col_x, self._col_y = pts[:-1, 0].copy(), pts[:-1, 1].copy()
         self._col_dx, self._col_dy = gseg[:, 0].copy(), gseg[:, 1].copy()
-        self._dtime = np.diff(self.time)
         self._reversing = bool(np.any(gseg_dir < 0))
         self._steps_key: tuple[int, float] | None = None
         self._steps_cache: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
@@ -196,7 +200,7 @@ class PathReference:
 
     def _index(self, s: float) -> int:
         """Index of the segment containing arc length ``s`` (clamped to the path)."""
-        return min(max(int(self.s.searchsorted(s, 'right')) - 1, 0), len(self.s) - 2)
+        return min(max(int(self.s.searchsorted(s, 'right')) - 1, 0), self._last_segment)
 
     def project(self, xy: ArrayLike, s_from: float | None = None,
                 section: int | None = None, ahead: float = np.inf) -> Projection:
@@ -208,23 +212,33 @@ class PathReference:
         whole path (or ``section``) is searched. ``section`` restricts the search to that
         section, between cusps.
         """
-        p = np.asarray(xy, dtype=float)[:2]
+        px, py = (float(c) for c in np.asarray(xy, dtype=float).reshape(-1)[:2])
+        return self.project_xy(px, py, s_from, section, ahead)
+
+    def project_xy(self, px: float, py: float, s_from: float | None = None,
+                   section: int | None = None, ahead: float = np.inf) -> Projection:
+        """Return ``project((px, py), s_from, section, ahead)`` (the per-tick form)."""
         lo_s, hi_s = 0.0, self.length
         if section is not None:
-            lo_s, hi_s = self.sections[section], self.sections[section + 1]
+            lo_s, hi_s = float(self.sections[section]), float(self.sections[section + 1])
         if s_from is not None:
             lo_s = max(lo_s, s_from - _SEARCH_BACK)
             hi_s = min(hi_s, s_from + ahead)
-        i0 = self._index(lo_s)
-        i1 = max(self._index(hi_s), i0) + 1
+        i0, i1 = (min(max(int(i) - 1, 0), self._last_segment)
+                  for i in self.s.searchsorted((lo_s, hi_s), 'right'))
+        i1 = max(i1, i0) + 1
         if i1 - i0 > 2 * _COARSE:
             # A dense path: the nearest of ~_COARSE evenly spaced vertices first, then the
             # segments around it, so a query costs the same for any number of points.
             stride = -(-(i1 - i0) // _COARSE)
-            coarse = self.points[i0:i1:stride]
-            j = i0 + stride * int(np.argmin(np.einsum('ij,ij->i', coarse - p, coarse - p)))
+            rx = px - self._col_x[i0:i1:stride]
+            ry = py - self._col_y[i0:i1:stride]
+            rx *= rx
+            ry *= ry
+            rx += ry
+            j = i0 + stride * int(rx.argmin())
             i0, i1 = max(i0, j - stride), min(i1, j + stride + 1)
-        return self._nearest(p, i0, i1)
+        return self._nearest(px, py, i0, i1)
 
     def project_start(self, xy: ArrayLike, section: int = 0) -> Projection:
         """
@@ -235,10 +249,10 @@ class PathReference:
         taken, so that a robot near a closed path's closing edge, or with a little odometry
         noise at a crossing, does not start mid-path or at its goal.
         """
-        p = np.asarray(xy, dtype=float)[:2]
+        p = np.asarray(xy, dtype=float).reshape(-1)[:2]
         lo_s, hi_s = self.sections[section], self.sections[section + 1]
         i0, i1 = self._index(lo_s), self._index(hi_s) + 1
-        t, dist_sq = self._segment_distances(p, i0, i1)
+        t, dist_sq = self._segment_distances(float(p[0]), float(p[1]), i0, i1)
         dist = np.sqrt(dist_sq)
         first = i0 + int(np.argmax(dist <= dist.min() + _START_MARGIN))
         s_first = float(self.s[first] + t[first - i0] * np.sqrt(self._seg_len_sq[first]))
@@ -247,16 +261,16 @@ class PathReference:
         reach = 2.0 * np.sqrt((dist.min() + _START_MARGIN) ** 2 - dist.min() ** 2)
         return self.project(p, s_first + _SEARCH_BACK, section, reach + _SEARCH_BACK)
 
-    def _segment_distances(self, p: FloatArray, i0: int,
+    def _segment_distances(self, px: float, py: float, i0: int,
                            i1: int) -> tuple[FloatArray, FloatArray]:
         """
-        Return, for segments i0..i1-1, where their point nearest to ``p`` is, and its distance.
+        Return, for segments i0..i1-1, where their point nearest to (px, py) is, and its distance.
 
         That is its fraction t along the segment (0..1) and the squared distance; computed by
         components (cheaper than on (M, 2) arrays for the short windows of the search).
         """
-        rx = float(p[0]) - self._col_x[i0:i1]
-        ry = float(p[1]) - self._col_y[i0:i1]
+        rx = px - self._col_x[i0:i1]
+        ry = py - self._col_y[i0:i1]
         dx, dy = self._col_dx[i0:i1], self._col_dy[i0:i1]
         t = rx * dx
         t += ry * dy
@@ -269,19 +283,21 @@ class PathReference:
         rx += ry
         return t, rx
 
-    def _nearest(self, p: FloatArray, i0: int, i1: int) -> Projection:
-        t, dist_sq = self._segment_distances(p, i0, i1)
+    def _nearest(self, px: float, py: float, i0: int, i1: int) -> Projection:
+        t, dist_sq = self._segment_distances(px, py, i0, i1)
         k = int(dist_sq.argmin())
-        d = self._seg[i0 + k]
-        seg_len = np.sqrt(self._seg_len_sq[i0 + k])
-        rel = p - self.points[i0 + k]
-        cross = (d[0] * rel[1] - d[1] * rel[0]) / seg_len
-        return Projection(s=float(self.s[i0 + k] + t[k] * seg_len),
-                          distance=float(np.sqrt(dist_sq[k])), cross_track=float(cross),
-                          point=self.points[i0 + k] + t[k] * d)
+        j = i0 + k
+        tk = float(t[k])
+        ax, ay = float(self._col_x[j]), float(self._col_y[j])
+        dx, dy = float(self._col_dx[j]), float(self._col_dy[j])
+        seg_len = math.sqrt(float(self._seg_len_sq[j]))
+        return Projection(s=float(self.s[j]) + tk * seg_len,
+                          distance=math.sqrt(float(dist_sq[k])),
+                          cross_track=(dx * (py - ay) - dy * (px - ax)) / seg_len,
+                          point=np.array([ax + tk * dx, ay + tk * dy]), segment=j)
 
     def window(self, s0: float, horizon: int, dt: float, yaw: float,
-               speed: float | None = None) -> ReferenceWindow:
+               speed: float | None = None, segment: int | None = None) -> ReferenceWindow:
         """
         Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
 
@@ -292,39 +308,59 @@ class PathReference:
         ``max_linear_accel``), so a robot at rest is not handed a reference that left at
         cruise speed (which it could only chase, and which takes the QP hundreds of
         iterations to settle). Where the cap does not bind this is the planned window.
+        ``segment``: the index of the segment holding ``s0``, when known (``Projection``).
         """
         s0 = min(max(s0, 0.0), self.length)
-        i = self._index(s0)
-        t0 = self.time[i] + (s0 - self.s[i]) * self._dtime[i] * self._inv_ds[i]
+        i = self._index(s0) if segment is None else segment
+        t0 = float(self.time[i]) + (s0 - float(self.s[i])) * float(self._time_rate[i])
         k_dt, ramp = self._steps(horizon, dt)
-        s_k = np.interp(t0 + k_dt, self.time, self.s)
-        idx, row = self._rows(s_k)
-        planned = row[:-1, 3]
+        grid = self._grid
+        if grid is not None and grid.fits(horizon, dt):
+            rows = grid.sample(t0, horizon)
+            planned = rows[:-1, 3]
+        else:
+            s_k = np.interp(t0 + k_dt, self.time, self.s)
+            idx, rows = self._rows(s_k)
+            planned = rows[:-1, 3]
         if speed is not None:
             cap = ramp + abs(speed)
-            if (planned > cap).any():
-                # Advance at the capped speed (floored as the travel-time map is) from s0,
-                # then once more with the profile looked up where that puts the reference.
-                floor = self._cfg.min_approach_linear_velocity
-                for _ in range(2):
-                    step = np.minimum(np.maximum(planned, floor), cap)
-                    s_k = np.minimum(s0 + dt * np.concatenate(([0.0], np.cumsum(step))),
-                                     self.length)
-                    idx, row = self._rows(s_k)
-                    planned = row[:-1, 3]
-                np.minimum(planned, cap, out=planned)
-        h = row[:, 2]
-        h0 = float(h[0])
-        h += yaw + ((h0 - yaw + math.pi) % (2.0 * math.pi) - math.pi) - h0
-        if s_k[-2] >= self.length:
-            planned[s_k[:-1] >= self.length] = 0.0
+            capped = planned.max() > cap[0] and (planned > cap).any()
+        else:
+            cap, capped = None, False
+        if not capped:
+            if grid is not None and grid.fits(horizon, dt):
+                return self._finish(rows, rows[:, 4], rows[:-1, 5:7], yaw)
+            row = rows
+        else:
+            # Advance from s0 at the capped speed (floored as the travel-time map is), with
+            # the profile as planned for each step, then look everything up where that puts
+            # the reference; its speed is the profile there, capped.
+            step = np.minimum(np.maximum(planned, self._cfg.min_approach_linear_velocity), cap)
+            s_k = np.empty(horizon + 1)
+            s_k[0] = s0
+            np.add.accumulate(step * dt, out=s_k[1:])
+            s_k[1:] += s0
+            np.minimum(s_k, self.length, out=s_k)
+            idx, row = self._rows(s_k)
+            planned = row[:-1, 3]
+            np.minimum(planned, cap, out=planned)
         u_ref = np.empty((horizon, 2))
         if self._reversing:
             np.multiply(self.segment_direction[idx[:-1]], planned, out=u_ref[:, 0])
         else:
             u_ref[:, 0] = planned
         np.multiply(row[:-1, 4], planned, out=u_ref[:, 1])
-        return ReferenceWindow(s=s_k, x_ref=row[:, :3], u_ref=u_ref)
+        return self._finish(row, s_k, u_ref, yaw)
+
+    def _finish(self, rows: FloatArray, s_k: FloatArray, u_ref: FloatArray,
+                yaw: float) -> ReferenceWindow:
+        """Align the headings to ``yaw``, stop the reference at the end, wrap it up."""
+        h = rows[:, 2]
+        h0 = float(h[0])
+        h += yaw + ((h0 - yaw + math.pi) % (2.0 * math.pi) - math.pi) - h0
+        if s_k[-2] >= self.length:
+            u_ref[s_k[:-1] >= self.length] = 0.0
+        return ReferenceWindow(s=s_k, x_ref=rows[:, :3], u_ref=u_ref)
 
     def _steps(self, horizon: int, dt: float) -> tuple[FloatArray, FloatArray]:
         """Return k dt (k = 0..N) and the speed-up ramp a (k + 1) dt (k = 0..N-1), cached."""
@@ -337,13 +373,72 @@ class PathReference:
     def _rows(self, s_k: FloatArray) -> tuple[IntArray, FloatArray]:
         """Segment index and interpolated (x, y, heading, speed, curvature) at each ``s_k``."""
         idx = self.s.searchsorted(s_k, 'right')
-        idx -= 1
-        np.minimum(np.maximum(idx, 0, out=idx), len(self._seg) - 1, out=idx)
+        idx -= 1                                  # >= 0: s_k >= 0 = s[0]
+        np.minimum(idx, self._last_segment, out=idx)
         frac = (s_k - self.s[idx]) * self._inv_ds[idx]
-        row = self._dtable[idx]
+        both = self._table2[idx]                  # values at the segment start | increments
+        row = both[:, 5:]
         row *= frac[:, None]
-        row += self._table[idx]
+        row += both[:, :5]
         return idx, row
+
+
+class _TimeGrid:
+    """
+    The planned reference sampled in time, for the configured horizon and step.
+
+    Rows (x, y, heading, |v|, s, v_ref, w_ref) at t = j dt / sub, j = 0..J, padded past the
+    path's end with its final point at rest, so that a window is two strided slices and one
+    interpolation: no search, no gather. ``sub`` samples per step keep the interpolation
+    within a few micrometres of the path on curves.
+    """
+
+    SUB = 4
+    MAX_ROWS = 1_000_000
+
+    def __init__(self, table: FloatArray, horizon: int, dt: float, sub: int) -> None:
+        self._table = table
+        self._diff = np.diff(table, axis=0)
+        self._horizon, self._dt, self._sub = horizon, dt, sub
+        self._rate = sub / dt
+        self._last = len(table) - 2
+
+    @classmethod
+    def build(cls, ref: 'PathReference', horizon: int, dt: float) -> '_TimeGrid | None':
+        """Sample ``ref`` in time (None for a path too long to sample: the window searches)."""
+        steps = float(ref.time[-1]) / dt
+        sub = int(min(cls.SUB, cls.MAX_ROWS // max(steps, 1.0)))
+        if sub < 1:
+            return None
+        h = dt / sub
+        n_path = int(np.ceil(float(ref.time[-1]) / h)) + 1
+        t = h * np.arange(n_path)
+        s_j = np.interp(t, ref.time, ref.s)
+        idx, row = ref._rows(s_j)
+        speed = row[:, 3].copy()
+        speed[s_j >= ref.length] = 0.0
+        table = np.empty((n_path + sub * horizon + 2, 7))
+        table[:n_path, :3] = row[:, :3]
+        table[:n_path, 3] = speed
+        table[:n_path, 4] = s_j
+        table[:n_path, 5] = ref.segment_direction[idx] * speed
+        table[:n_path, 6] = row[:, 4] * speed
+        table[n_path:] = table[n_path - 1]            # at the end, at rest
+        table[n_path:, [3, 5, 6]] = 0.0
+        return cls(table, horizon, dt, sub)
+
+    def fits(self, horizon: int, dt: float) -> bool:
+        """Whether this grid serves windows of ``horizon`` steps of ``dt``."""
+        return horizon == self._horizon and dt == self._dt
+
+    def sample(self, t0: float, horizon: int) -> FloatArray:
+        """Return the rows at t0 + k dt, k = 0..N (a new array)."""
+        g = t0 * self._rate
+        j = min(int(g), self._last)
+        stop = j + self._sub * horizon + 1
+        rows = self._diff[j:stop:self._sub] * (g - j)
+        rows += self._table[j:stop:self._sub]
+        return rows
 
 
 def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
