@@ -11,7 +11,7 @@ inputs="$(cat "$here/requirements-ros.txt" "$here/requirements-test.txt" "$here/
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$inputs" ]; then
   echo "[setup] creating $venv with $($python --version 2>&1)"
   "$python" -m venv "$venv"
-  "$venv/bin/python" -m pip install -q --upgrade pip setuptools wheel
+  "$venv/bin/python" -m pip install -q --upgrade pip 'setuptools<80' wheel
   "$venv/bin/python" -m pip install -q -r "$here/requirements-ros.txt" -r "$here/requirements-test.txt"
   "$venv/bin/python" -m pip install -q --no-build-isolation -e "$here"
   echo "$inputs" > "$stamp"
