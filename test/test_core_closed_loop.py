@@ -137,6 +137,21 @@ def test_tight_acceleration_bounds_are_respected():
     assert_within_bounds(cfg, result.commands)
 
 
+@pytest.mark.parametrize('max_angular_vel', [0.7, 1.0])
+@pytest.mark.parametrize('shape', ['square', 'zigzag'])
+def test_sharp_corners_with_a_low_turn_rate_do_not_stall(shape, max_angular_vel):
+    # Slow turning makes the robot stop short of a corner; a window anchored at its nearest
+    # point alone then had staying put as its optimum, for good (a square with
+    # max_angular_vel 1.0 was still at its first corner after 90 s).
+    path = paths.square() if shape == 'square' else np.array(
+        [[0, 0], [1, 0], [1, 1], [0, 1], [0, 2], [1.5, 2], [0.2, 2.3]], dtype=float)
+    cfg = MpcConfig(max_angular_vel=max_angular_vel)
+    result = run_closed_loop(cfg, path, (0.0, 0.0, 0.0), 90.0)
+    assert result.goal_reached
+    assert result.t[-1] < 45.0
+    assert_within_bounds(cfg, result.commands)
+
+
 def test_plant_mismatch_actuator_lag_and_noise_still_tracks():
     from mpc_follower.core.model import exact_step
     rng = np.random.default_rng(5)

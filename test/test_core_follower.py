@@ -190,6 +190,25 @@ def test_reference_speeds_up_from_rest_and_from_an_outside_stop():
     assert np.all(np.diff(resumed.reference[:, 0]) <= a_dt2 * k + 1e-12)
 
 
+def test_passing_back_its_own_commands_changes_nothing():
+    # A node hands the follower what it last published; when that is the follower's own
+    # answer, the run is the same as without it (the reference speed is not held back).
+    from mpc_follower.core.model import exact_step
+    cfg = MpcConfig(max_angular_vel=1.0)
+    runs = []
+    for pass_back in (False, True):
+        f = PathFollower(cfg)
+        f.set_path(paths.square())
+        x, last, cmds = np.zeros(3), None, []
+        for _ in range(400):
+            cmd = f.compute(x, last_command=last if pass_back else None)
+            last = (cmd.v, cmd.w)
+            cmds.append(last)
+            x = exact_step(x, cmd.u, cfg.dt)
+        runs.append(np.array(cmds))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_toggling_reversing_mid_path_keeps_following():
     from mpc_follower.core.model import exact_step
     cfg = MpcConfig(allow_reversing=True)

@@ -103,6 +103,55 @@ def test_window_from_rest_near_the_end_still_reaches_the_goal():
     assert np.all(np.diff(win.x_ref[:, 0]) >= 0.0)
 
 
+@pytest.mark.parametrize('rate', [20.0, 2.0, 0.5])
+def test_window_from_the_time_grid_matches_the_exact_window(rate):
+    # The time grid (what each tick uses) against the window found by search (what it
+    # stands for): within a millimetre on curves and corners, at any control rate.
+    cfg = MpcConfig(controller_frequency=rate, horizon=10)
+    for path in (paths.figure_eight(), paths.square()):
+        ref = PathReference(path, cfg)
+        assert ref._grid is not None
+        for s0 in np.linspace(0.0, ref.length, 97):
+            fast = ref.window(s0, cfg.horizon, cfg.dt, 0.3)
+            exact = _searched_window(ref, s0, cfg)
+            np.testing.assert_allclose(fast.x_ref[:, :2], exact.x_ref[:, :2], atol=1e-3)
+            np.testing.assert_allclose(fast.s, exact.s, atol=1e-3)
+
+
+def _searched_window(ref, s0, cfg):
+    grid, ref._grid = ref._grid, None
+    try:
+        return ref.window(s0, cfg.horizon, cfg.dt, 0.3)
+    finally:
+        ref._grid = grid
+
+
+def test_window_at_the_end_is_the_goal_at_rest():
+    cfg = MpcConfig()
+    ref = PathReference(paths.sine_path(), cfg)
+    end = ref.window(ref.length, cfg.horizon, cfg.dt, 0.0)
+    np.testing.assert_allclose(end.x_ref[:, :2], np.tile(ref.points[-1], (cfg.horizon + 1, 1)),
+                               atol=1e-12)
+    assert np.all(end.u_ref == 0.0)
+    one = ref.window(1.0, 0, cfg.dt, 0.0, speed=0.0)
+    assert one.x_ref.shape == (1, 3) and one.u_ref.shape == (0, 2)
+
+
+@pytest.mark.parametrize('s0', [2.0, 9.8])
+def test_capped_window_positions_agree_with_its_speeds(s0):
+    cfg = MpcConfig(desired_linear_vel=0.5, horizon=20)
+    ref = PathReference(paths.straight_line(length=10.0), cfg)
+    win = ref.window(s0, cfg.horizon, cfg.dt, 0.0, speed=0.3)
+    advance = np.diff(win.s) / cfg.dt
+    floor = cfg.min_approach_linear_velocity
+    before_end = win.s[1:] < ref.length - 1e-9
+    # Each step moves at its reference speed (floored, as the travel-time map does).
+    np.testing.assert_allclose(advance[before_end],
+                               np.maximum(win.u_ref[before_end, 0], floor), atol=2e-3)
+    assert np.all(win.u_ref[:, 0] <= 0.3 + 0.8 * cfg.max_linear_accel * cfg.dt *
+                  np.arange(1, cfg.horizon + 1) + 1e-12)
+
+
 def test_window_heading_is_aligned_to_the_robot_and_w_ref_is_v_times_curvature():
     cfg = MpcConfig(desired_linear_vel=0.5, horizon=10)
     ref = PathReference(paths.circle(radius=2.0, laps=3.0), cfg)

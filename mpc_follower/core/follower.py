@@ -31,6 +31,9 @@ from mpc_follower.core.reference import MAX_COORDINATE, PathReference
 
 FloatArray = NDArray[np.float64]
 
+# A last command slower than this (m/s) counts as a stop for the window start.
+_STOPPED = 1e-3
+
 
 def _empty() -> FloatArray:
     return np.zeros((0, 3))
@@ -106,6 +109,9 @@ class PathFollower:
         # ticks of that ahead, at least 1 m, and never the horizon (a long one would reach
         # the far side of a crossing).
         self._ahead = max(1.0, 10.0 * cfg.max_linear_vel * cfg.dt)
+        # The window start's least advance a tick and its most lead on the robot (m).
+        self._creep = cfg.min_approach_linear_velocity * cfg.dt
+        self._lead = cfg.horizon * self._creep
 
     @property
     def config(self) -> MpcConfig:
@@ -132,6 +138,9 @@ class PathFollower:
         # The reference's own speed at the robot (m/s): each window may speed up from it at
         # most at the planning acceleration. None: start from the last command's |v|.
         self._ref_speed: float | None = None
+        # Where the last window started, and the robot's progress then (m along the path).
+        self._s_ref: float | None = None
+        self._s_robot = 0.0
 
     def set_path(self, path: ArrayLike) -> None:
         """
@@ -183,10 +192,13 @@ class PathFollower:
         if last_command is not None:
             lc = np.asarray(last_command, dtype=float).reshape(-1)
             if lc.shape == (2,) and np.all(np.isfinite(lc)):
+                told = abs(float(lc[0]))
+                if self._ref_speed is not None and told < abs(float(self._u_prev[0])) - 1e-9:
+                    # Someone else slowed the robot (a node's stop): the reference restarts
+                    # from there. The follower's own answer, passed back, changes nothing.
+                    self._ref_speed = min(self._ref_speed, told)
                 lo, hi = input_bounds(self._cfg)
                 self._u_prev = np.minimum(np.maximum(lc, lo), hi)
-                if self._ref_speed is not None:
-                    self._ref_speed = min(self._ref_speed, abs(float(self._u_prev[0])))
         try:
             if type(pose) is np.ndarray and pose.shape == (3,):
                 px, py, pyaw = (float(c) for c in pose.tolist())
@@ -211,7 +223,9 @@ class PathFollower:
         # lags (turning in place at a corner) must not hold its reference back, or the two
         # can wait for each other for good.
         speed = abs(float(self._u_prev[0])) if self._ref_speed is None else self._ref_speed
-        win = ref.window(proj.s, cfg.horizon, cfg.dt, yaw, speed=speed, segment=proj.segment)
+        s_ref = self._window_start(ref, proj.s)
+        win = ref.window(s_ref, cfg.horizon, cfg.dt, yaw, speed=speed,
+                         segment=proj.segment if s_ref == proj.s else None)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy()))
@@ -232,6 +246,30 @@ class PathFollower:
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations)
+
+    def _window_start(self, ref: PathReference, s_robot: float) -> float:
+        """
+        Return where this tick's window starts: at the robot's progress, or a little ahead.
+
+        A window anchored at the robot's nearest point alone has a fixed point: a robot told
+        to stop (halfway round a tight corner with a low max_angular_vel) gets the same
+        window every tick, and staying put can be that window's optimum, for good. So while
+        the last command is a stop the start gains min_approach_linear_velocity * dt a tick
+        on the robot, up to horizon * dt * min_approach_linear_velocity and never past the
+        section; the robot's forward progress takes that lead back. A robot that is never
+        stopped mid-path never sees the difference.
+        """
+        lead = 0.0
+        if self._s_ref is not None and self._creep > 0.0:
+            lead = self._s_ref - self._s_robot
+            if abs(float(self._u_prev[0])) <= _STOPPED:
+                lead = min(lead + self._creep, self._lead)
+            else:
+                lead = max(0.0, lead - max(0.0, s_robot - self._s_robot))
+        section_end = float(ref.sections[self._section + 1])
+        start = min(s_robot + lead, max(section_end, s_robot))
+        self._s_ref, self._s_robot = start, s_robot
+        return start
 
     def _advance(self, ref: PathReference, px: float, py: float):
         """Project the robot on the path, move progress and sections on, check the goal."""

@@ -21,9 +21,10 @@ allowed, and plans a speed profile: the desired speed, limited by curvature (so 
 ``v * curvature`` stays within ``max_angular_vel`` and ``v**2 * curvature`` within
 ``max_lateral_accel``), ramped down to zero at the path's end and at cusps with
 ``max_linear_accel``. A window can also be made drivable from a given current speed: from
-rest, it speeds up within the same planning acceleration. It is immutable: per-tick queries
-(``project``, ``window``) take the follower's progress as arguments and cost the same for a
-path of 1,000 or 100,000 points.
+rest, it speeds up within the same planning acceleration. Its path data are fixed when it is
+made (a small cache of per-horizon constants aside): per-tick queries (``project``,
+``window``) take the follower's progress as arguments and cost the same for a path of 1,000
+or 100,000 points.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ IntArray = NDArray[np.int64]
 _ANGULAR_MARGIN = 0.8
 # Share of the acceleration bound used to plan the reference slow-downs.
 _ACCEL_MARGIN = 0.8
+# At most this many passes settle a window capped by the speed-up ramp.
+_CAP_PASSES = 8
 # Arc length behind the last progress searched for the nearest point (m).
 _SEARCH_BACK = 0.25
 # Dense search windows are searched coarse-then-fine over about this many vertices.
@@ -64,7 +67,7 @@ class Projection:
     distance: float          # unsigned distance to it (m)
     cross_track: float       # signed lateral error, positive left of the path (m)
     point: FloatArray        # (2,) the nearest point
-    segment: int = 0         # index of the path segment it is on (a hint for ``window``)
+    segment: int | None = None   # index of the path segment it is on (a hint for ``window``)
 
 
 @dataclass(frozen=True)
@@ -156,6 +159,7 @@ class PathReference:
         v = _limit_acceleration(s, v, _ACCEL_MARGIN * cfg.max_linear_accel)
 
         self._cfg = cfg
+        self.resolution = resolution                # arc-length spacing of the points (m)
         self.raw = arr
         self.s = s
         self.points = pts
@@ -302,8 +306,9 @@ class PathReference:
         Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
 
         The states are one step ``dt`` apart in time; the headings are shifted by a multiple
-        of 2 pi so that the first is within pi of the robot's ``yaw``. With ``speed`` (the
-        robot's current |v|), the reference is also one the robot can drive from there: its
+        of 2 pi so that the first is within pi of the robot's ``yaw``. With ``speed`` (a
+        current speed: ``PathFollower`` passes the reference's own), the reference is also one
+        that can be driven from there: its
         speed over step k is at most ``speed + a (k + 1) dt`` (``a``, the planning share of
         ``max_linear_accel``), so a robot at rest is not handed a reference that left at
         cruise speed (which it could only chase, and which takes the QP hundreds of
@@ -315,34 +320,43 @@ class PathReference:
         t0 = float(self.time[i]) + (s0 - float(self.s[i])) * float(self._time_rate[i])
         k_dt, ramp = self._steps(horizon, dt)
         grid = self._grid
-        if grid is not None and grid.fits(horizon, dt):
+        use_grid = grid is not None and grid.serves(t0, horizon, dt)
+        if use_grid:
             rows = grid.sample(t0, horizon)
             planned = rows[:-1, 3]
         else:
             s_k = np.interp(t0 + k_dt, self.time, self.s)
             idx, rows = self._rows(s_k)
             planned = rows[:-1, 3]
-        if speed is not None:
+        if speed is not None and horizon > 0:
             cap = ramp + abs(speed)
             capped = planned.max() > cap[0] and (planned > cap).any()
         else:
             cap, capped = None, False
         if not capped:
-            if grid is not None and grid.fits(horizon, dt):
+            if use_grid:
                 return self._finish(rows, rows[:, 4], rows[:-1, 5:7], yaw)
             row = rows
         else:
-            # Advance from s0 at the capped speed (floored as the travel-time map is), with
-            # the profile as planned for each step, then look everything up where that puts
-            # the reference; its speed is the profile there, capped.
-            step = np.minimum(np.maximum(planned, self._cfg.min_approach_linear_velocity), cap)
+            # Advance from s0 at the capped speed (floored as the travel-time map is), the
+            # profile looked up where the reference is: a fixed point, iterated from the
+            # profile of the uncapped window. Step k depends only on the steps before it, so
+            # each pass settles at least one more; most windows settle in two, and a slow-down
+            # to a stop within reach of the ramp takes up to _CAP_PASSES.
+            floor = self._cfg.min_approach_linear_velocity
             s_k = np.empty(horizon + 1)
             s_k[0] = s0
-            np.add.accumulate(step * dt, out=s_k[1:])
-            s_k[1:] += s0
-            np.minimum(s_k, self.length, out=s_k)
-            idx, row = self._rows(s_k)
-            planned = row[:-1, 3]
+            previous = None
+            for _ in range(_CAP_PASSES):
+                step = np.minimum(np.maximum(planned, floor), cap)
+                np.add.accumulate(step * dt, out=s_k[1:])
+                s_k[1:] += s0
+                np.minimum(s_k, self.length, out=s_k)
+                idx, row = self._rows(s_k)
+                planned = row[:-1, 3]
+                if previous is not None and np.abs(s_k - previous).max() <= 1e-9:
+                    break
+                previous = s_k.copy()
             np.minimum(planned, cap, out=planned)
         u_ref = np.empty((horizon, 2))
         if self._reversing:
@@ -358,7 +372,7 @@ class PathReference:
         h = rows[:, 2]
         h0 = float(h[0])
         h += yaw + ((h0 - yaw + math.pi) % (2.0 * math.pi) - math.pi) - h0
-        if s_k[-2] >= self.length:
+        if len(s_k) > 1 and s_k[-2] >= self.length:
             u_ref[s_k[:-1] >= self.length] = 0.0
         return ReferenceWindow(s=s_k, x_ref=rows[:, :3], u_ref=u_ref)
 
@@ -387,54 +401,55 @@ class _TimeGrid:
     """
     The planned reference sampled in time, for the configured horizon and step.
 
-    Rows (x, y, heading, |v|, s, v_ref, w_ref) at t = j dt / sub, j = 0..J, padded past the
-    path's end with its final point at rest, so that a window is two strided slices and one
-    interpolation: no search, no gather. ``sub`` samples per step keep the interpolation
-    within a few micrometres of the path on curves.
+    Rows (x, y, heading, |v|, s, v_ref, w_ref) at t = j dt / sub, j = 0..J, so that a window
+    is two strided slices and one interpolation: no search, no gather. ``sub`` samples per
+    step, at least 4 and enough that consecutive samples are no farther apart than the
+    path's own resolution, keep the linear interpolation as close to the path as its points.
+    Windows that reach the path's end (within one sample of it) are not served: the exact
+    search handles them. A path that would need more than ``MAX_ROWS`` samples gets no grid.
     """
 
     SUB = 4
-    MAX_ROWS = 1_000_000
+    MAX_ROWS = 200_000
 
-    def __init__(self, table: FloatArray, horizon: int, dt: float, sub: int) -> None:
+    def __init__(self, table: FloatArray, horizon: int, dt: float, sub: int,
+                 t_end: float) -> None:
         self._table = table
         self._diff = np.diff(table, axis=0)
         self._horizon, self._dt, self._sub = horizon, dt, sub
         self._rate = sub / dt
-        self._last = len(table) - 2
+        # The last start time whose window stays clear of the end's sample.
+        self._t_last = t_end - horizon * dt - 2.0 * dt / sub
 
     @classmethod
     def build(cls, ref: 'PathReference', horizon: int, dt: float) -> '_TimeGrid | None':
-        """Sample ``ref`` in time (None for a path too long to sample: the window searches)."""
-        steps = float(ref.time[-1]) / dt
-        sub = int(min(cls.SUB, cls.MAX_ROWS // max(steps, 1.0)))
-        if sub < 1:
+        """Sample ``ref`` in time (None when that would take too many samples)."""
+        t_end = float(ref.time[-1])
+        fastest = float(np.max(ref.speed, initial=0.0))
+        sub = max(cls.SUB, int(np.ceil(fastest * dt / ref.resolution)))
+        n_path = int(np.ceil(t_end * sub / dt)) + 1
+        if n_path > cls.MAX_ROWS:
             return None
-        h = dt / sub
-        n_path = int(np.ceil(float(ref.time[-1]) / h)) + 1
-        t = h * np.arange(n_path)
+        t = (dt / sub) * np.arange(n_path)
         s_j = np.interp(t, ref.time, ref.s)
         idx, row = ref._rows(s_j)
         speed = row[:, 3].copy()
-        speed[s_j >= ref.length] = 0.0
-        table = np.empty((n_path + sub * horizon + 2, 7))
-        table[:n_path, :3] = row[:, :3]
-        table[:n_path, 3] = speed
-        table[:n_path, 4] = s_j
-        table[:n_path, 5] = ref.segment_direction[idx] * speed
-        table[:n_path, 6] = row[:, 4] * speed
-        table[n_path:] = table[n_path - 1]            # at the end, at rest
-        table[n_path:, [3, 5, 6]] = 0.0
-        return cls(table, horizon, dt, sub)
+        table = np.empty((n_path, 7))
+        table[:, :3] = row[:, :3]
+        table[:, 3] = speed
+        table[:, 4] = s_j
+        table[:, 5] = ref.segment_direction[idx] * speed
+        table[:, 6] = row[:, 4] * speed
+        return cls(table, horizon, dt, sub, t_end)
 
-    def fits(self, horizon: int, dt: float) -> bool:
-        """Whether this grid serves windows of ``horizon`` steps of ``dt``."""
-        return horizon == self._horizon and dt == self._dt
+    def serves(self, t0: float, horizon: int, dt: float) -> bool:
+        """Whether this grid gives the window of ``horizon`` steps of ``dt`` from ``t0``."""
+        return horizon == self._horizon and dt == self._dt and 0.0 <= t0 <= self._t_last
 
     def sample(self, t0: float, horizon: int) -> FloatArray:
         """Return the rows at t0 + k dt, k = 0..N (a new array)."""
         g = t0 * self._rate
-        j = min(int(g), self._last)
+        j = int(g)
         stop = j + self._sub * horizon + 1
         rows = self._diff[j:stop:self._sub] * (g - j)
         rows += self._table[j:stop:self._sub]
