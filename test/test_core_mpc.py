@@ -184,3 +184,23 @@ def test_direct_and_public_osqp_paths_agree():
     assert (sv1, st1, it1) == (sv2, st2, it2) and st1 == 'solved'
     np.testing.assert_allclose(x1, x2, atol=1e-12)
     np.testing.assert_allclose(y1, y2, atol=1e-12)
+
+
+def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():
+    from scipy import sparse
+    from mpc_follower.core.mpc import equilibrate
+    rng = np.random.default_rng(3)
+    p = sparse.diags(10.0 ** rng.uniform(-4, 4, 8), format='csc')
+    a = sparse.random(6, 8, density=0.6, random_state=4, format='csc')
+    a.data *= 10.0 ** rng.uniform(-4, 4, a.nnz)
+    d, e = equilibrate(sparse.triu(p, format='csc'), a)
+    kkt = sparse.bmat([[sparse.diags(d) @ p @ sparse.diags(d), None],
+                       [sparse.diags(e) @ a @ sparse.diags(d), None]]).tocsc()
+    cols = abs(kkt).max(axis=0).toarray().ravel()
+    rows = abs(sparse.diags(e) @ a @ sparse.diags(d)).max(axis=1).toarray().ravel()
+    before = np.concatenate([abs(sparse.vstack([p, a])).max(axis=0).toarray().ravel(),
+                             abs(a).max(axis=1).toarray().ravel()])
+    after = np.concatenate([cols, rows[rows > 0]])
+    assert before.max() / before.min() > 1e2
+    assert after.max() / after.min() < 3.0
+    assert np.all(d > 0) and np.all(e > 0)

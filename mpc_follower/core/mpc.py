@@ -197,8 +197,16 @@ class LinearMpc:
                        self._u[nx + nu:nx + 2 * nu].reshape(n, 2))
         self._change = np.empty((n, 2))
         self._z0 = np.zeros(self._nz)
+        # The solver is scaled once, for A with typical values of the changing entries: at
+        # the cruise speed, half the turn rate, heading 45 degrees (both sine and cosine).
+        typical = self._a_template.copy()
+        typical.data[self._slots] = -exact_jacobian_entries(
+            np.full(n, 0.25 * np.pi),
+            np.tile([max(cfg.desired_linear_vel, cfg.min_approach_linear_velocity),
+                     0.5 * cfg.max_angular_vel], (n, 1)),
+            cfg.dt, cfg.min_approach_linear_velocity).ravel()[self._jac_take]
         self._solver = OsqpQp(
-            P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=self._a_template,
+            P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=typical,
             lower=self._l, upper=self._u, eps=cfg.solver_eps, max_iter=cfg.solver_max_iter)
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._consistent_nominal = True
@@ -333,9 +341,48 @@ class LinearMpc:
                            iterations=iterations)
 
 
+def equilibrate(P: sparse.csc_matrix, A: sparse.csc_matrix, iterations: int = 10
+                ) -> tuple[FloatArray, FloatArray]:
+    """
+    Ruiz equilibration of the QP's KKT matrix, as OSQP does it, without its cost scaling.
+
+    Returns (D, E): the scaled problem is D P D, D q, E A D, E l, E u, and its solution x~
+    gives x = D x~. Column and row norms are clipped to [1e-4, 1e4], zero norms count as 1.
+    (OSQP also scales the cost by the norms of P and q; with q changing every tick that does
+    not hold still, and without it the benchmark's ticks all converge in 10 iterations.)
+    """
+    p = sparse.csc_matrix(P + sparse.triu(P, k=1).T)     # full symmetric P from its triangle
+    a = sparse.csc_matrix(A)
+    n, m = p.shape[0], a.shape[0]
+    d, e = np.ones(n), np.ones(m)
+
+    def safe(norms: FloatArray) -> FloatArray:
+        return np.minimum(np.where(norms < 1e-4, 1.0, norms), 1e4)
+
+    for _ in range(iterations):
+        col = abs(p).max(axis=0).toarray().ravel()
+        if m:
+            col = np.maximum(col, abs(a).max(axis=0).toarray().ravel())
+            e_step = 1.0 / np.sqrt(safe(abs(a).max(axis=1).toarray().ravel()))
+        else:
+            e_step = np.ones(0)
+        d_step = 1.0 / np.sqrt(safe(col))
+        p = sparse.diags(d_step) @ p @ sparse.diags(d_step)
+        a = sparse.diags(e_step) @ a @ sparse.diags(d_step)
+        d *= d_step
+        e *= e_step
+    return d, e
+
+
 class OsqpQp:
     """
     One OSQP problem, set up once; each ``solve`` updates q, l, u and A's values, then solves.
+
+    Scaling: OSQP would redo its Ruiz equilibration on every matrix update (that was 30 of the
+    37 us of ``update_data_mat`` at N = 20, every tick). Here it is done once, at setup, for
+    the A given there (``equilibrate``), and applied to each tick's data by elementwise
+    products; OSQP itself runs unscaled on the scaled problem, so its tolerances apply to
+    the scaled residuals. The A values change each tick but stay of the same size.
 
     OSQP's Python wrapper costs about 40 us a tick beyond the solver itself (it rebuilds an
     info namespace, clamps the bounds and caches data for derivatives on every call), as much
@@ -347,15 +394,22 @@ class OsqpQp:
     def __init__(self, P: sparse.csc_matrix, q: FloatArray, A: sparse.csc_matrix,
                  lower: FloatArray, upper: FloatArray, eps: float, max_iter: int,
                  direct: bool = True) -> None:
+        P = sparse.csc_matrix(P)
+        A = sparse.csc_matrix(A)
+        d, e = equilibrate(P, A)
+        self._d, self._e = d, e
+        cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+        self._a_factor = e[A.indices] * d[cols]              # per stored entry of A (CSC)
+        p_cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))
+        p_scaled = sparse.csc_matrix((d[P.indices] * P.data * d[p_cols], P.indices,
+                                      P.indptr), shape=P.shape)
+        a_scaled = sparse.csc_matrix((A.data * self._a_factor, A.indices, A.indptr),
+                                     shape=A.shape)
         self._osqp = osqp.OSQP()
-        self._osqp.setup(P=P, q=q, A=A, l=lower, u=upper, verbose=False, warm_starting=True,
-                         polishing=False, eps_abs=eps, eps_rel=eps, max_iter=max_iter,
-                         check_termination=10, adaptive_rho=True,
-                         # OSQP redoes its Ruiz equilibration on every matrix update: that
-                         # was 80 % of update_data_mat here (30 of 37 us at N = 20). This QP
-                         # is scaled by construction (deviations, diagonal weights); without
-                         # it the benchmark needs 10 iterations a tick, at most 20 (60 with).
-                         scaling=0)
+        self._osqp.setup(P=p_scaled, q=d * q, A=a_scaled, l=e * lower, u=e * upper,
+                         verbose=False, warm_starting=True, polishing=False, eps_abs=eps,
+                         eps_rel=eps, max_iter=max_iter, check_termination=10,
+                         adaptive_rho=True, scaling=0)
         ext = getattr(self._osqp, '_solver', None)
         self._ext = ext if direct and all(
             hasattr(ext, name) for name in ('update_data_vec', 'update_data_mat', 'warm_start',
@@ -370,8 +424,16 @@ class OsqpQp:
     def solve(self, q: FloatArray, lower: FloatArray, upper: FloatArray, ax: FloatArray,
               x0: FloatArray, y0: FloatArray | None
               ) -> tuple[int, str, int, FloatArray | None, FloatArray | None]:
-        """Update, warm-start from (x0, y0) and solve: status value and text, iterations, x, y."""
+        """
+        Update, warm-start from (x0, y0) and solve: status value and text, iterations, x, y.
+
+        q, l, u, A's values and x are the problem's own (unscaled); y is the scaled problem's
+        (what to hand back, shifted or not, as the next warm start).
+        """
         y0 = self._y_zero if y0 is None else y0
+        q, lower, upper = self._d * q, self._e * lower, self._e * upper
+        ax = ax * self._a_factor
+        x0 = x0 / self._d
         ext = self._ext
         if ext is not None:
             ext.update_data_vec(q=q, l=lower, u=upper)
@@ -379,14 +441,14 @@ class OsqpQp:
             ext.warm_start(x0, y0)
             ext.solve()
             info, sol = ext.info, ext.solution
-            # x is used before the next solve; y is kept for the next warm start: a copy.
+            # y is kept for the next warm start: a copy (x is scaled into a new array).
             return (int(info.status_val), str(info.status), int(info.iter),
-                    np.asarray(sol.x), np.array(sol.y))
+                    self._d * np.asarray(sol.x), np.array(sol.y))
         self._osqp.update(q=q, l=lower, u=upper, Ax=ax)
         self._osqp.warm_start(x=x0, y=y0)
         res = self._osqp.solve(raise_error=False)
         return (int(res.info.status_val), str(res.info.status), int(res.info.iter),
-                None if res.x is None else np.array(res.x),
+                None if res.x is None else self._d * np.asarray(res.x),
                 None if res.y is None else np.array(res.y))
 
 
