@@ -189,8 +189,9 @@ class PathReference:
         self._col_x, self._col_y = pts[:-1, 0].copy(), pts[:-1, 1].copy()
         self._col_dx, self._col_dy = gseg[:, 0].copy(), gseg[:, 1].copy()
         self._reversing = bool(np.any(gseg_dir < 0))
-        self._steps_key: tuple[int, float] | None = None
-        self._steps_cache: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
+        # (horizon, dt, k dt, ramp), replaced whole (one assignment: safe across threads).
+        self._steps_cache: tuple[int, float, FloatArray, FloatArray] = (
+            -1, 0.0, np.zeros(0), np.zeros(0))
 
     @property
     def end_point(self) -> FloatArray:
@@ -378,11 +379,12 @@ class PathReference:
 
     def _steps(self, horizon: int, dt: float) -> tuple[FloatArray, FloatArray]:
         """Return k dt (k = 0..N) and the speed-up ramp a (k + 1) dt (k = 0..N-1), cached."""
-        if self._steps_key != (horizon, dt):
-            self._steps_key = (horizon, dt)
-            self._steps_cache = (dt * np.arange(horizon + 1),
-                                 self._accel * dt * np.arange(1, horizon + 1))
-        return self._steps_cache
+        cache = self._steps_cache
+        if cache[0] != horizon or cache[1] != dt:
+            cache = (horizon, dt, dt * np.arange(horizon + 1),
+                     self._accel * dt * np.arange(1, horizon + 1))
+            self._steps_cache = cache
+        return cache[2], cache[3]
 
     def _rows(self, s_k: FloatArray) -> tuple[IntArray, FloatArray]:
         """Segment index and interpolated (x, y, heading, speed, curvature) at each ``s_k``."""
