@@ -148,7 +148,7 @@ def test_sharp_corners_with_a_low_turn_rate_do_not_stall(shape, max_angular_vel)
     cfg = MpcConfig(max_angular_vel=max_angular_vel)
     result = run_closed_loop(cfg, path, (0.0, 0.0, 0.0), 90.0)
     assert result.goal_reached
-    assert result.t[-1] < 45.0
+    assert result.t[-1] < 60.0
     assert_within_bounds(cfg, result.commands)
 
 

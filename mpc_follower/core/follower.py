@@ -31,8 +31,12 @@ from mpc_follower.core.reference import MAX_COORDINATE, PathReference
 
 FloatArray = NDArray[np.float64]
 
-# A last command slower than this (m/s) counts as a stop for the window start.
+# The follower's own last answer counts as standing still below this |v| (m/s) and below
+# this share of max_angular_vel in |w| (turning in place is not a stall).
 _STOPPED = 1e-3
+_STILL_TURN = 0.05
+# The window start leads a standing robot by at most this much (m).
+_MAX_LEAD = 0.1
 
 
 def _empty() -> FloatArray:
@@ -111,7 +115,8 @@ class PathFollower:
         self._ahead = max(1.0, 10.0 * cfg.max_linear_vel * cfg.dt)
         # The window start's least advance a tick and its most lead on the robot (m).
         self._creep = cfg.min_approach_linear_velocity * cfg.dt
-        self._lead = cfg.horizon * self._creep
+        self._lead = min(cfg.horizon * self._creep, _MAX_LEAD)
+        self._still_w = _STILL_TURN * cfg.max_angular_vel
 
     @property
     def config(self) -> MpcConfig:
@@ -141,6 +146,7 @@ class PathFollower:
         # Where the last window started, and the robot's progress then (m along the path).
         self._s_ref: float | None = None
         self._s_robot = 0.0
+        self._answer = (0.0, 0.0)     # the follower's own last command (v, w)
 
     def set_path(self, path: ArrayLike) -> None:
         """
@@ -174,6 +180,7 @@ class PathFollower:
         solver = type(self._solver)(cfg)
         self._cfg, self._ref, self._solver = cfg, ref, solver
         self._derive()
+        self._s_ref = None                             # the lead's bound may have changed
         self._plan = None
         self._fallbacks = 0
         if ref is not None and self._s is not None:
@@ -242,6 +249,7 @@ class PathFollower:
             return self._stop(Status.SOLVER_FAILED, start, proj, ref)
         v, w = self._guard(u)
         self._u_prev = np.array([v, w])
+        self._answer = (v, w)
         return Command(v=v, w=w, status=status, predicted=predicted, reference=win.x_ref,
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
@@ -254,15 +262,18 @@ class PathFollower:
         A window anchored at the robot's nearest point alone has a fixed point: a robot told
         to stop (halfway round a tight corner with a low max_angular_vel) gets the same
         window every tick, and staying put can be that window's optimum, for good. So while
-        the last command is a stop the start gains min_approach_linear_velocity * dt a tick
-        on the robot, up to horizon * dt * min_approach_linear_velocity and never past the
-        section; the robot's forward progress takes that lead back. A robot that is never
-        stopped mid-path never sees the difference.
+        the follower's own last answer is to stand still (|v| <= 1e-3 m/s and |w| at most 5 %
+        of max_angular_vel: turning in place does not count), the start gains
+        min_approach_linear_velocity * dt a tick on the robot, up to
+        horizon * dt * min_approach_linear_velocity or 0.1 m and never past the section; the
+        robot's forward progress takes that lead back. A robot that never stands still
+        mid-path never sees the difference.
         """
         lead = 0.0
         if self._s_ref is not None and self._creep > 0.0:
             lead = self._s_ref - self._s_robot
-            if abs(float(self._u_prev[0])) <= _STOPPED:
+            v, w = self._answer
+            if abs(v) <= _STOPPED and abs(w) <= self._still_w:
                 lead = min(lead + self._creep, self._lead)
             else:
                 lead = max(0.0, lead - max(0.0, s_robot - self._s_robot))
@@ -286,6 +297,7 @@ class PathFollower:
             cfg.xy_goal_tolerance)
         if at_end and self._section < last:
             self._section += 1
+            self._s_ref = None                         # no lead carried past a cusp
             self._solver.reset()
             self._plan = None
             proj = ref.project_xy(px, py, section_end, self._section, 1.0)
@@ -324,6 +336,7 @@ class PathFollower:
     def _stop(self, status: Status, start: float, proj: Any = None,
               ref: PathReference | None = None) -> Command:
         self._u_prev = np.zeros(2)
+        self._answer = (0.0, 0.0)
         self._ref_speed = 0.0
         if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
             self._solver.reset()

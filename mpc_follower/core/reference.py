@@ -45,8 +45,6 @@ IntArray = NDArray[np.int64]
 _ANGULAR_MARGIN = 0.8
 # Share of the acceleration bound used to plan the reference slow-downs.
 _ACCEL_MARGIN = 0.8
-# At most this many passes settle a window capped by the speed-up ramp.
-_CAP_PASSES = 8
 # Arc length behind the last progress searched for the nearest point (m).
 _SEARCH_BACK = 0.25
 # Dense search windows are searched coarse-then-fine over about this many vertices.
@@ -342,13 +340,13 @@ class PathReference:
             # Advance from s0 at the capped speed (floored as the travel-time map is), the
             # profile looked up where the reference is: a fixed point, iterated from the
             # profile of the uncapped window. Step k depends only on the steps before it, so
-            # each pass settles at least one more; most windows settle in two, and a slow-down
-            # to a stop within reach of the ramp takes up to _CAP_PASSES.
+            # each pass settles at least one more: N + 1 passes settle any window, and most
+            # settle in two (this branch runs only while speeding up after a stop).
             floor = self._cfg.min_approach_linear_velocity
             s_k = np.empty(horizon + 1)
             s_k[0] = s0
             previous = None
-            for _ in range(_CAP_PASSES):
+            for _ in range(horizon + 1):
                 step = np.minimum(np.maximum(planned, floor), cap)
                 np.add.accumulate(step * dt, out=s_k[1:])
                 s_k[1:] += s0
