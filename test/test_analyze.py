@@ -321,6 +321,22 @@ def test_time_zero_is_the_first_motion_command(tmp_path, messages):
     assert m['commands']['count'] == 400
 
 
+def test_time_zero_is_the_first_motion_when_the_first_commands_are_missing(tmp_path,
+                                                                           messages):
+    # A wait where the run starts, but the recorder found the commands 2 s late: the first
+    # motion in the odometry starts the tracking, not the first command in the bag.
+    wait = [('/odom', SIM0 - 5.0 + k / 50.0, odom(SIM0 - 5.0 + k / 50.0, 0.0, OFFSET, 0.0))
+            for k in range(250)]
+    path_first = [(m[0], SIM0 - 5.5, m[2]) for m in messages if m[0] == '/path']
+    rest = [m for m in messages if m[0] != '/path' and
+            not (m[0] == '/cmd_vel' and m[1] < SIM0 + 2.0)]
+    bag = write_bagio(tmp_path / 'late', sorted(path_first + wait + rest, key=lambda m: m[1]))
+    m = analyze.analyze_bag(bag, plots=False).metrics
+    assert m['time_zero'] == pytest.approx(SIM0)
+    assert m['tracking']['samples'] == 1001
+    assert m['commands']['count'] < 400
+
+
 def square_lap_messages(copy_at: float | None) -> list[tuple[str, float, object]]:
     """
     Return a closed 4 m square lap driven exactly at 0.5 m/s, then 5 s at the goal.

@@ -26,7 +26,9 @@ Topics are found by type unless given: ``nav_msgs/msg/Odometry`` (odometry),
 ``diagnostic_msgs/msg/DiagnosticArray`` (the controller's diagnostics).
 
 Time zero is the first odometry sample with a path, or if later, the last one before the
-first non-zero command after it (a robot waiting for its controller is not tracking).
+first non-zero command after it (a robot waiting for its controller is not tracking) or
+before the odometry first moves (turns) by more than REST_DISTANCE (rad), whichever comes
+first: a recorder that discovered the commands late does not have the first ones.
 Odometry and diagnostics use their header stamps (simulated time in a sim-time run);
 commands without a stamp (a Twist) are put on that clock by their MCAP publish time (the
 middleware's source timestamp) or log time, whichever agrees with the odometry stamps (a
@@ -429,13 +431,24 @@ def tracking(data: BagData, convergence_threshold: float, convergence_hold: floa
     if not ends:
         raise BagError('no odometry sample came after a usable path')
     # Time zero: the first motion command once odometry had a path (the robot waiting for
-    # its controller is not tracking); the tracking starts with the pose it moved from.
-    t_first = data.odom_t[keep][0]
+    # its controller is not tracking), or the first motion in the odometry if that came
+    # first (a recorder that discovered the commands late has not got the first ones); the
+    # tracking starts with the pose it moved from.
+    kept = np.nonzero(keep)[0]
+    t_first = data.odom_t[kept[0]]
     moving = np.nonzero(np.any(data.cmd != 0.0, axis=1) & (data.cmd_t >= t_first))[0]
-    if moving.size:
-        before = np.nonzero(keep & (data.odom_t <= data.cmd_t[moving[0]]))[0]
-        if before.size:
-            keep &= data.odom_t >= data.odom_t[before[-1]]
+    start_pose = data.poses[kept[0]]
+    turned = np.abs((data.poses[kept, 2] - start_pose[2] + np.pi) % (2.0 * np.pi) - np.pi)
+    moved = kept[(np.hypot(*(data.poses[kept, :2] - start_pose[:2]).T) > REST_DISTANCE) |
+                 (turned > REST_DISTANCE)]
+    t_cmd = data.cmd_t[moving[0]] if moving.size else np.inf
+    t_moved = data.odom_t[moved[0]] if moved.size else np.inf
+    if t_moved < t_cmd:
+        before = np.nonzero(keep & (data.odom_t < t_moved))[0]
+    else:
+        before = np.nonzero(keep & (data.odom_t <= t_cmd))[0]
+    if before.size:
+        keep &= data.odom_t >= data.odom_t[before[-1]]
     at_goal = keep & (to_end <= goal_tolerance) & (remaining <= goal_tolerance)
     # The goal is where the robot comes to rest within the tolerance (it keeps approaching the
     # end inside the tolerance circle): the first sample there after which it moves less than
