@@ -16,8 +16,9 @@
 Closed loop over DDS: ``controller`` + ``sim`` + ``path_publisher``, three processes.
 
 Each scenario (``core.scenarios``: the seed's sine and the figure-eight) runs on simulated
-time: the sim publishes ``/clock`` at ``REAL_TIME_FACTOR`` times real time and every node
-uses ``use_sim_time:=true``, so the seed's ~195 s run takes under a minute of wall time and
+time: the sim publishes ``/clock`` at ``REAL_TIME_FACTOR`` times real time (4x for the
+seed, 2x for the figure-eight) and every node uses ``use_sim_time:=true``, so the seed's
+~195 s run takes under a minute of wall time and
 the controller still ticks at 20 Hz of simulated time. The probe records ``odom`` (stamped
 with simulated time) and the controller's ``/diagnostics`` (to cut the run at the goal).
 
@@ -44,7 +45,10 @@ from mpc_follower.core.closed_loop import run_closed_loop
 from mpc_follower.core.metrics import tracking_metrics
 from mpc_follower.core.scenarios import make_scenario
 
-REAL_TIME_FACTOR = 4.0
+# Simulated time runs this many times faster than the wall clock. The figure-eight's ticks
+# are the tightest (0.5 m/s, N = 20): at 2x a tick has 25 ms of wall time, enough on a
+# loaded 2-core machine running the other tests beside it.
+REAL_TIME_FACTOR = {'seed': 4.0, 'figure_eight': 2.0}
 SIM_RATE = 50.0        # Hz of simulated time
 RMS_TOLERANCE = 0.2    # relative
 
@@ -58,6 +62,7 @@ def config_params(cfg) -> dict:
 def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes):
     """Track the scenario through three processes as well as the in-process core does."""
     scenario = make_scenario(name)
+    rtf = REAL_TIME_FACTOR[name]
     x0, y0, yaw0 = scenario.start
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom', 100)
@@ -67,7 +72,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         # The sim first, and the probe hearing it, so that the record starts at the start.
         procs = [node_processes.start('sim', params={
             'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': SIM_RATE,
-            'publish_clock': True, 'real_time_factor': REAL_TIME_FACTOR})]
+            'publish_clock': True, 'real_time_factor': rtf})]
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         procs += [
             node_processes.start('path_publisher', params={'shape': scenario.path_shape}),
@@ -77,7 +82,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         assert probe.wait_for(lambda: path.last is not None, WAIT), node_processes.describe()
         received_path, _ = conversions.path_to_array(path.last)
         wall_start = time.monotonic()
-        budget = scenario.duration / REAL_TIME_FACTOR + 2 * WAIT
+        budget = scenario.duration / rtf + 2 * WAIT
 
         def goal() -> bool:
             return diag.last is not None and \
@@ -95,10 +100,10 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         conversions.time_msg_to_seconds(diag.messages[first].header.stamp)
     n_cmds = sum(diag.times[first] < t <= diag.times[last] for t in cmds.times)
     rate = n_cmds / sim_span
-    report(f'{name}: command rate on sim time x{REAL_TIME_FACTOR:g} (controller_frequency '
+    report(f'{name}: command rate on sim time x{rtf:g} (controller_frequency '
            f'{scenario.config.controller_frequency:g} Hz)', rate, 'Hz')
     assert abs(rate - scenario.config.controller_frequency) < \
-        0.1 * scenario.config.controller_frequency
+        0.1 * scenario.config.controller_frequency, f'{rate:.2f} Hz'
 
     t = np.array([conversions.time_msg_to_seconds(m.header.stamp) for m in odom.messages])
     poses = np.array([conversions.odometry_to_pose(m) for m in odom.messages])
@@ -112,7 +117,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
     ref = run_closed_loop(scenario.config, received_path, scenario.start, scenario.duration)
     core = ref.metrics
 
-    print(f'\n[controller] closed loop {name} over DDS (sim time x{REAL_TIME_FACTOR:g}, '
+    print(f'\n[controller] closed loop {name} over DDS (sim time x{rtf:g}, '
           f'{wall:.1f} s wall, {dds.duration:.1f} s sim):')
     for label, m in (('DDS', dds), ('in-process', core)):
         print(f'[controller]   {label:10s} cross-track RMS converged '
@@ -127,6 +132,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
     assert dds.goal_reached, dds
     assert dds.cross_track_rms_converged is not None
     assert abs(dds.cross_track_rms_converged - core.cross_track_rms_converged) <= \
-        RMS_TOLERANCE * core.cross_track_rms_converged
+        RMS_TOLERANCE * core.cross_track_rms_converged, (dds, core)
     # Both runs drive the whole path in about the same time.
-    assert abs(dds.time_to_goal - core.time_to_goal) < 0.05 * core.time_to_goal + 1.0
+    assert abs(dds.time_to_goal - core.time_to_goal) < 0.05 * core.time_to_goal + 1.0, \
+        (dds.time_to_goal, core.time_to_goal)
