@@ -43,6 +43,11 @@ def _empty() -> FloatArray:
     return np.zeros((0, 3))
 
 
+def _distance(px: float, py: float, point: FloatArray) -> float:
+    """Return the distance from (px, py) to a path point (m)."""
+    return math.hypot(px - float(point[0]), py - float(point[1]))
+
+
 class Status(str, enum.Enum):
     """What the follower did this tick."""
 
@@ -293,7 +298,7 @@ class PathFollower:
         section_end = ref.sections[self._section + 1]
         at_end = proj.s >= section_end - 1e-6 or (
             proj.s >= section_end - cfg.xy_goal_tolerance and
-            math.hypot(*(np.array([px, py]) - ref.points[np.searchsorted(ref.s, section_end)])) <=
+            _distance(px, py, ref.points[np.searchsorted(ref.s, section_end)]) <=
             cfg.xy_goal_tolerance)
         if at_end and self._section < last:
             self._section += 1
@@ -307,7 +312,7 @@ class PathFollower:
             # robot does not stop at the rim of the tolerance circle while it can do better),
             # and slow enough to stop within the acceleration bounds (the MPC brings it to
             # rest at the end; after two seconds in the tolerance the goal counts anyway).
-            to_goal = math.hypot(px - float(ref.points[-1, 0]), py - float(ref.points[-1, 1]))
+            to_goal = _distance(px, py, ref.points[-1])
             if to_goal <= cfg.xy_goal_tolerance and (
                     to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
                 self._near_goal += 1

@@ -172,24 +172,24 @@ class PathReference:
         # Travel time along the path at the planned speed, floored so the window always moves.
         v_floor = np.maximum(0.5 * (v[1:] + v[:-1]), cfg.min_approach_linear_velocity)
         self.time = np.concatenate(([0.0], np.cumsum(np.diff(s) / v_floor)))
-        self._seg = gseg
         self._seg_len_sq = np.maximum(np.einsum('ij,ij->i', gseg, gseg), 1e-18)
-        self._table = np.column_stack([pts, heading, v, curvature])
-        self._dtable = np.diff(self._table, axis=0)
-        self._ds = np.diff(s)
-        self._accel = _ACCEL_MARGIN * cfg.max_linear_accel
-        self._inv_ds = 1.0 / self._ds
-        self._time_rate = np.diff(self.time) * self._inv_ds
-        self._last_segment = len(s) - 2
-        self._table2 = np.hstack([self._table[:-1], self._dtable])
-        self._grid = _TimeGrid.build(self, cfg.horizon, cfg.dt)
         # Segment starts and directions by component, for the progress search.
         self._col_x, self._col_y = pts[:-1, 0].copy(), pts[:-1, 1].copy()
         self._col_dx, self._col_dy = gseg[:, 0].copy(), gseg[:, 1].copy()
         self._reversing = bool(np.any(gseg_dir < 0))
+        # Per segment: (x, y, heading, speed, curvature) at its start, then their increments
+        # along it (one gather interpolates all five).
+        values = np.column_stack([pts, heading, v, curvature])
+        self._table = np.hstack([values[:-1], np.diff(values, axis=0)])
+        self._ds = np.diff(s)
+        self._inv_ds = 1.0 / self._ds
+        self._time_rate = np.diff(self.time) * self._inv_ds
+        self._last_segment = len(s) - 2
+        self._accel = _ACCEL_MARGIN * cfg.max_linear_accel
         # (horizon, dt, k dt, ramp), replaced whole (one assignment: safe across threads).
         self._steps_cache: tuple[int, float, FloatArray, FloatArray] = (
             -1, 0.0, np.zeros(0), np.zeros(0))
+        self._grid = _TimeGrid.build(self, cfg.horizon, cfg.dt)
 
     @property
     def end_point(self) -> FloatArray:
@@ -390,7 +390,7 @@ class PathReference:
         idx -= 1                                  # >= 0: s_k >= 0 = s[0]
         np.minimum(idx, self._last_segment, out=idx)
         frac = (s_k - self.s[idx]) * self._inv_ds[idx]
-        both = self._table2[idx]                  # values at the segment start | increments
+        both = self._table[idx]                   # values at the segment start | increments
         row = both[:, 5:]
         row *= frac[:, None]
         row += both[:, :5]
@@ -433,10 +433,9 @@ class _TimeGrid:
         t = (dt / sub) * np.arange(n_path)
         s_j = np.interp(t, ref.time, ref.s)
         idx, row = ref._rows(s_j)
-        speed = row[:, 3].copy()
+        speed = row[:, 3]
         table = np.empty((n_path, 7))
-        table[:, :3] = row[:, :3]
-        table[:, 3] = speed
+        table[:, :4] = row[:, :4]
         table[:, 4] = s_j
         table[:, 5] = ref.segment_direction[idx] * speed
         table[:, 6] = row[:, 4] * speed
