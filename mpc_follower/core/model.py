@@ -143,23 +143,24 @@ def exact_jacobian_entries(yaw: ArrayLike, u: ArrayLike, dt: float,
     ``yaw`` (N,) and inputs ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
     """
     u = np.asarray(u, dtype=float)
-    yaw = np.asarray(yaw, dtype=float)
-    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
-    return _exact_terms(np.exp(1j * (yaw + h)), u[:, 0], sinc, dsinc, dt, min_speed)[1]
+    return _exact_terms(np.asarray(yaw, dtype=float), u, dt, min_speed)[1]
 
 
-def _exact_terms(turn: NDArray[np.complex128], v: FloatArray, sinc: FloatArray,
-                 dsinc: FloatArray, dt: float, min_speed: float
+def _exact_terms(yaw: FloatArray, u: FloatArray, dt: float, min_speed: float
                  ) -> tuple[NDArray[np.complex128], FloatArray]:
     """
     Per-step displacements of ``exact_step`` (as dx + i dy) and its Jacobian entries (6, N).
 
-    ``turn`` = exp(i (yaw_k + h_k)), the direction of each step's chord. In complex form
+    At headings ``yaw`` (N,) and inputs ``u`` (N, 2); ``turn`` = exp(i (yaw_k + h_k)) is the
+    direction of each step's chord, h_k = w_k dt / 2. In complex form
     (position x + i y) each pair of entries is one product: dx + i dy = v dt S turn,
     A[0,2] + i A[1,2] = i v dt S turn, B[0,0] + i B[1,0] = dt S turn and
     B[0,1] + i B[1,1] = (v dt^2 / 2) (dS/dh + i S) turn.
     """
+    v = u[:, 0]
     n = len(v)
+    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
+    turn = np.exp(1j * (yaw + h))
     sdt_turn = (sinc * dt) * turn
     pairs = np.empty((3, n), dtype=complex)
     np.multiply(sdt_turn, 1j * _clamp_speed(v, min_speed), out=pairs[0])
@@ -210,8 +211,7 @@ def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: 
     np.add.accumulate(u[:, 1], out=yaw[1:])
     yaw[1:] *= dt
     yaw[1:] += x0[2]
-    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
-    step, jac = _exact_terms(np.exp(1j * (yaw[:-1] + h)), u[:, 0], sinc, dsinc, dt, min_speed)
+    step, jac = _exact_terms(yaw[:-1], u, dt, min_speed)
     path = np.add.accumulate(step)
     px, py, _ = x0.tolist()
     path += complex(px, py)
