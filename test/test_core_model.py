@@ -139,3 +139,20 @@ def test_fused_rollout_and_jacobians_equal_the_separate_ones():
     np.testing.assert_allclose(x, rollout_exact(x0, u, 0.05), atol=1e-12)
     for fused, separate in zip(jac, exact_jacobian_entries(x[:-1, 2], u, 0.05, 0.05)):
         np.testing.assert_allclose(fused, separate, atol=1e-12)
+
+
+def test_pairs_in_place_match_the_fused_rollout_and_the_forward_clamp_is_the_same():
+    from mpc_follower.core.model import rollout_exact_linearized, rollout_exact_pairs
+    rng = np.random.default_rng(5)
+    x0 = np.array([0.3, 0.1, -2.5])
+    u = rng.uniform([0.0, -2.0], [1.0, 2.0], (16, 2))
+    u[2, 0] = 0.0                      # at rest: the speed clamp lifts it to min_speed
+    u[4, 1] = 0.0
+    x_ref, jac = rollout_exact_linearized(x0, u, 0.1, 0.05)
+    for forward in (False, True):
+        x = np.full((17, 3), np.nan)
+        pairs = np.full((3, 16), np.nan, dtype=complex)
+        rollout_exact_pairs(x0, u, 0.1, 0.05, x, pairs, forward)
+        np.testing.assert_array_equal(x, x_ref)
+        np.testing.assert_array_equal(pairs.real, jac[0::2])
+        np.testing.assert_array_equal(pairs.imag, jac[1::2])

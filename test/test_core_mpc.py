@@ -204,3 +204,56 @@ def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():
     assert before.max() / before.min() > 1e2
     assert after.max() / after.min() < 3.0
     assert np.all(d > 0) and np.all(e > 0)
+
+
+@pytest.mark.parametrize('changes', [{}, {'max_wheel_speed': 0.45, 'wheel_separation': 0.4},
+                                      {'allow_reversing': True}])
+def test_qp_data_are_the_stated_problem(changes):
+    # The per-tick data come from one affine map with the solver's scaling folded in; the
+    # unscaled problem it gives must be the one the module states, entry by entry.
+    from mpc_follower.core.model import linearize_exact
+    cfg = MpcConfig(horizon=7, max_linear_accel=0.8, max_angular_accel=2.0, **changes)
+    n, dt = cfg.horizon, cfg.dt
+    x_ref, u_ref = _reference(n, dt, v=0.45, w=0.6)
+    x_ref[3:, 2] += 2.0 * np.pi                      # headings that need wrapping
+    mpc = LinearMpc(cfg)
+    problem = MpcProblem(x0=np.array([0.05, -0.1, 0.2]), x_ref=x_ref, u_ref=u_ref,
+                         u_prev=np.array([0.3, -0.2]))
+    mpc.solve(problem)                               # a plan to shift: a nominal != u_ref
+    p, q, a, lo, hi, x_nom, u_nom = mpc.qp(problem)
+    assert not np.allclose(u_nom, np.clip(u_ref, -cfg.max_angular_vel, cfg.max_angular_vel))
+    e = x_nom[1:] - x_ref[1:]
+    e[:, 2] = wrap_angle(e[:, 2])
+    weights = np.tile(cfg.state_weights, (n, 1))
+    weights[-1] *= cfg.terminal_weight
+    np.testing.assert_allclose(q[:3 * n], (weights * e).ravel(), atol=1e-12)
+    np.testing.assert_allclose(q[3 * n:], (np.array(cfg.input_weights) * (u_nom - u_ref)).ravel(),
+                               atol=1e-12)
+    nx, nu = 3 * n, 2 * n
+    assert np.all(lo[:nx] == 0.0) and np.all(hi[:nx] == 0.0)
+    u_lo = np.array([cfg.v_lower, -cfg.max_angular_vel])
+    u_hi = np.array([cfg.max_linear_vel, cfg.max_angular_vel])
+    np.testing.assert_allclose(lo[nx:nx + nu], (u_lo - u_nom).ravel(), atol=1e-12)
+    np.testing.assert_allclose(hi[nx:nx + nu], (u_hi - u_nom).ravel(), atol=1e-12)
+    change = np.diff(np.vstack([np.clip(problem.u_prev, u_lo, u_hi), u_nom]), axis=0)
+    rate = np.array(cfg.input_steps)
+    np.testing.assert_allclose(lo[nx + nu:nx + 2 * nu], (-rate - change).ravel(), atol=1e-12)
+    np.testing.assert_allclose(hi[nx + nu:nx + 2 * nu], (rate - change).ravel(), atol=1e-12)
+    if cfg.max_wheel_speed > 0.0:
+        half = cfg.wheel_separation / 2.0
+        comb = np.column_stack([u_nom[:, 0] + half * u_nom[:, 1],
+                                u_nom[:, 0] - half * u_nom[:, 1]]).ravel()
+        np.testing.assert_allclose(lo[nx + 2 * nu:], -cfg.max_wheel_speed - comb, atol=1e-12)
+        np.testing.assert_allclose(hi[nx + 2 * nu:], cfg.max_wheel_speed - comb, atol=1e-12)
+    else:
+        assert len(lo) == nx + 2 * nu
+    # Dynamics rows: dx_{k+1} - A_k dx_k - B_k du_k = 0, with the exact model's Jacobians.
+    jac_a, jac_b = linearize_exact(x_nom[:-1], u_nom, dt, cfg.min_approach_linear_velocity)
+    dense = a.toarray()
+    for k in range(n):
+        rows = slice(3 * k, 3 * k + 3)
+        np.testing.assert_allclose(dense[rows, 3 * k:3 * k + 3], np.eye(3), atol=1e-12)
+        if k > 0:
+            np.testing.assert_allclose(dense[rows, 3 * (k - 1):3 * k], -jac_a[k], atol=1e-12)
+        np.testing.assert_allclose(dense[rows, nx + 2 * k:nx + 2 * k + 2], -jac_b[k],
+                                   atol=1e-12)

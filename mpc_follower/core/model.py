@@ -202,18 +202,50 @@ def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: 
     The same values as ``rollout_exact`` and ``exact_jacobian_entries(X[:-1, 2], u, ...)``
     ((6, N)), sharing their trigonometry: the MPC needs both every tick.
     """
-    x0 = np.asarray(x0, dtype=float)
     u = np.asarray(u, dtype=float)
     n = len(u)
     x = np.empty((n + 1, 3))
+    pairs = np.empty((3, n), dtype=complex)
+    rollout_exact_pairs(np.asarray(x0, dtype=float), u, dt, min_speed, x, pairs)
+    # Real and imaginary parts interleaved -> rows (re0, im0, re1, im1, re2, im2).
+    return x, pairs.view(float).reshape(3, n, 2).transpose(0, 2, 1).reshape(6, n)
+
+
+def rollout_exact_pairs(x0: FloatArray, u: FloatArray, dt: float, min_speed: float,
+                        x: FloatArray, pairs: NDArray[np.complex128],
+                        forward: bool = False) -> None:
+    """
+    Write ``rollout_linearized``'s states into ``x`` (N+1, 3) and its entries into ``pairs``.
+
+    ``pairs`` (3, N) complex: A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1] (the
+    form of ``_exact_terms``). The MPC's per-tick form: no new arrays beyond the
+    temporaries, float arrays as given. ``forward``: every v >= 0 (the speed clamp is then
+    one maximum).
+    """
+    v = u[:, 0]
+    n = len(v)
     x[0] = x0
     yaw = x[:, 2]
     np.add.accumulate(u[:, 1], out=yaw[1:])
     yaw[1:] *= dt
     yaw[1:] += x0[2]
-    step, jac = _exact_terms(yaw[:-1], u, dt, min_speed)
-    path = np.add.accumulate(step)
+    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
+    angle = yaw[:-1] + h
+    turn = np.empty(n, dtype=complex)
+    np.cos(angle, out=turn.real)
+    np.sin(angle, out=turn.imag)
+    p2 = pairs[2]
+    p2.real = dsinc
+    p2.imag = sinc
+    p2 *= (0.5 * dt * dt) * v
+    p2 *= turn
+    sinc *= dt
+    sdt_turn = np.multiply(sinc, turn, out=pairs[1])
+    speed = np.maximum(v, min_speed) if forward else _clamp_speed(v, min_speed)
+    np.multiply(sdt_turn, speed, out=pairs[0])
+    pairs[0] *= 1j
+    step = v * sdt_turn
+    path = np.add.accumulate(step, out=step)
     px, py, _ = x0.tolist()
     path += complex(px, py)
     x[1:, :2] = path.view(float).reshape(n, 2)
-    return x, jac

@@ -36,13 +36,13 @@ import math
 import time
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.model import (exact_jacobian_entries, exact_step,
-                                     rollout_exact_linearized, wrap_angle)
+                                     rollout_exact_pairs, wrap_angle)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -93,9 +93,10 @@ class LinearMpc:
         self._dt = cfg.dt
         self._u_lo, self._u_hi = input_bounds(cfg)
         self._rate = np.array(cfg.input_steps)
-        self._neg_rate = -self._rate
         self._reach = self._rate * np.arange(1, n + 1)[:, None]
         self._wheel = cfg.max_wheel_speed > 0.0
+        self._forward = cfg.v_lower >= 0.0            # no v < 0 in any nominal
+        self._shift = np.minimum(np.arange(1, n + 1), n - 1)   # plan rows shifted by one
         self._half_b = 0.5 * cfg.wheel_separation
         nx, nu = 3 * n, 2 * n
         self._nz = nx + nu
@@ -169,7 +170,6 @@ class LinearMpc:
                                       self._slot_b10, self._slot_b01, self._slot_b11])
         flat = np.arange(6 * n).reshape(6, n)
         self._jac_take = np.concatenate([flat[0, 1:], flat[1, 1:], flat[2:].ravel()])
-        self._ax = self._a_template.data.copy()
 
         q = np.asarray(cfg.state_weights)
         q_diag = np.tile(q, (n, 1))
@@ -186,17 +186,6 @@ class LinearMpc:
             shift[lo:hi] = nxt
         self._y_shift = shift
 
-        self._l = np.zeros(self._nc)
-        self._u = np.zeros(self._nc)
-        self._q = np.zeros(self._nz)
-        # Views of q, l and u by block, filled in place each tick.
-        self._q_x = self._q[:nx].reshape(n, 3)
-        self._q_u = self._q[nx:].reshape(n, 2)
-        self._box = (self._l[nx:nx + nu].reshape(n, 2), self._u[nx:nx + nu].reshape(n, 2))
-        self._steps = (self._l[nx + nu:nx + 2 * nu].reshape(n, 2),
-                       self._u[nx + nu:nx + 2 * nu].reshape(n, 2))
-        self._change = np.empty((n, 2))
-        self._z0 = np.zeros(self._nz)
         # The solver is scaled once, for A with typical values of the changing entries: at
         # the cruise speed, half the turn rate, heading 45 degrees (both sine and cosine).
         typical = self._a_template.copy()
@@ -207,10 +196,97 @@ class LinearMpc:
             cfg.dt, cfg.min_approach_linear_velocity).ravel()[self._jac_take]
         self._solver = OsqpQp(
             P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=typical,
-            lower=self._l, upper=self._u, eps=cfg.solver_eps, max_iter=cfg.solver_max_iter)
+            lower=np.zeros(self._nc), upper=np.zeros(self._nc), eps=cfg.solver_eps,
+            max_iter=cfg.solver_max_iter)
+        self._build_map()
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._consistent_nominal = True
         self._y: FloatArray | None = None
+
+    def _build_map(self) -> None:
+        """
+        Lay out the tick's data as one affine map from a workspace, with the scaling folded in.
+
+        Every number the QP gets each tick (q, l, u and A's values) is an affine function of
+        a few arrays the tick computes: the Jacobian entries, the state and input errors of
+        the nominal, the nominal inputs and the clamped last command. They are written into
+        one workspace ``w`` (its last entry a constant 1), and the QP data are
+        ``bincount(rows, w[cols] * coef)``: three array operations for all of it, the solver's
+        equilibration (D, E) already in ``coef``. ``_unscaled`` holds the same map without
+        it (for ``qp``).
+        """
+        n, nx, nu, nz, nc = self._n, 3 * self._n, 2 * self._n, self._nz, self._nc
+        qp = self._solver
+        d, e, a_factor = qp.d, qp.e, qp.a_factor
+        w_jac, w_ex, w_eu, w_u, w_prev = 0, 6 * n, 9 * n, 11 * n, 13 * n
+        one = 13 * n + 2
+        self._w = np.zeros(one + 1)
+        self._w[one] = 1.0
+        w = self._w
+        # The Jacobian entries as model.rollout_exact_pairs writes them: (3, N) complex,
+        # real and imaginary parts interleaved.
+        self._w_pairs = w[w_jac:w_ex].view(complex).reshape(3, n)
+        self._w_ex = w[w_ex:w_eu].reshape(n, 3)
+        self._w_eu = w[w_eu:w_u].reshape(n, 2)
+        self._w_u = w[w_u:w_prev].reshape(n, 2)
+        self._w_prev = w[w_prev:one]
+        lo0, hi0, ax0 = nz, nz + nc, nz + 2 * nc
+        self._out_len = ax0 + self._a_template.nnz
+        self._out_q, self._out_lo, self._out_hi = (slice(0, nz), slice(lo0, hi0),
+                                                   slice(hi0, ax0))
+        self._out_ax = slice(ax0, self._out_len)
+        rows: list[IntArray] = []
+        cols: list[IntArray] = []
+        coef: list[FloatArray] = []            # unscaled coefficients
+        scale: list[FloatArray] = []           # the scaling of each output row
+
+        def add(out: ArrayLike, col: ArrayLike, c: ArrayLike, factor: ArrayLike) -> None:
+            out, col, c, factor = np.broadcast_arrays(out, col, c, factor)
+            rows.append(out.ravel())
+            cols.append(col.ravel())
+            coef.append(c.ravel().astype(float))
+            scale.append(factor.ravel().astype(float))
+
+        k = np.arange(n)[:, None]
+        j2 = np.arange(2)[None, :]
+        iq_x = np.arange(nx).reshape(n, 3)
+        iq_u = nx + np.arange(nu).reshape(n, 2)
+        # Linear cost: Q (x_nom - x_ref), R (u_nom - u_ref).
+        add(iq_x, w_ex + iq_x, self._q_diag, d[iq_x])
+        add(iq_u, w_eu + 2 * k + j2, self._r_diag, d[iq_u])
+        u_col = w_u + 2 * k + j2                                 # u_nom[k, j]
+        prev_col = np.where(k > 0, u_col - 2, w_prev + j2)       # u_nom[k-1, j] or u_prev[j]
+        for base, sign in ((lo0, -1.0), (hi0, 1.0)):
+            # Input box: bound - u_nom.
+            box = nx + 2 * k + j2
+            bound = self._u_lo if sign < 0 else self._u_hi
+            add(base + box, one, bound[None, :], e[box])
+            add(base + box, u_col, -1.0, e[box])
+            # Rate: +-rate - (u_nom[k] - u_nom[k-1]), the first against the last command.
+            rate = nx + nu + 2 * k + j2
+            add(base + rate, one, sign * self._rate[None, :], e[rate])
+            add(base + rate, u_col, -1.0, e[rate])
+            add(base + rate, prev_col, 1.0, e[rate])
+            if self._wheel:
+                # Wheels: +-max_wheel_speed - (v +- b/2 w).
+                wheel = nx + 2 * nu + 2 * k + j2
+                add(base + wheel, one, sign * self.cfg.max_wheel_speed, e[wheel])
+                add(base + wheel, w_u + 2 * k, -1.0, e[wheel])
+                add(base + wheel, w_u + 2 * k + 1, -self._half_b * np.array([[1.0, -1.0]]),
+                    e[wheel])
+        # A's values: the fixed ones from the template, the changing ones -jac.
+        fixed = np.ones(self._a_template.nnz, dtype=bool)
+        fixed[self._slots] = False
+        slots = np.flatnonzero(fixed & (self._a_template.data != 0.0))
+        add(ax0 + slots, one, self._a_template.data[slots], a_factor[slots])
+        row, step = np.divmod(self._jac_take, n)                # (6, N) entry -> pair layout
+        pair_col = (row // 2) * 2 * n + 2 * step + row % 2
+        add(ax0 + self._slots, w_jac + pair_col, -1.0, a_factor[self._slots])
+        self._map_rows = np.concatenate(rows)
+        self._map_cols = np.concatenate(cols)
+        self._unscaled = np.concatenate(coef)
+        self._coef = self._unscaled * np.concatenate(scale)
+        self._terms = np.empty(len(self._coef))
 
     def reset(self) -> None:
         """Forget the previous plan and the warm start."""
@@ -219,12 +295,13 @@ class LinearMpc:
 
     def nominal_inputs(self, problem: MpcProblem) -> FloatArray:
         """Return the inputs to linearize about: the last plan shifted, or the reference."""
-        u = np.empty((self._n, 2))
+        return self._nominal_inputs_into(problem, np.empty((self._n, 2)))
+
+    def _nominal_inputs_into(self, problem: MpcProblem, u: FloatArray) -> FloatArray:
         if self._plan is None:
-            u[:] = problem.u_ref
+            u[...] = problem.u_ref
         else:
-            u[:-1] = self._plan[1:]
-            u[-1] = self._plan[-1]
+            np.take(self._plan, self._shift, axis=0, out=u)
         # Keep the nominal within reach of the last command under the acceleration bounds, so
         # that the QP starts from a feasible point (dx = 0, du = 0): one clamp to the
         # intersection of the reach and the box (both contain the clamped last command).
@@ -233,8 +310,9 @@ class LinearMpc:
         return np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
 
     def _clamped_prev(self, problem: MpcProblem) -> FloatArray:
-        """Return the last command clamped to the input box (what the steps start from)."""
-        return np.minimum(np.maximum(problem.u_prev, self._u_lo), self._u_hi)
+        """Return the last command clamped to the input box, in the workspace."""
+        return np.minimum(np.maximum(problem.u_prev, self._u_lo, out=self._w_prev),
+                          self._u_hi, out=self._w_prev)
 
     def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray, FloatArray]:
         """
@@ -245,10 +323,18 @@ class LinearMpc:
         rolled out from the measured state, so the nominal is exactly consistent with the
         model (dx_0 = 0, no residuals); the rollout and the Jacobians share one pass.
         """
-        u_nom = self.nominal_inputs(problem)
-        x_nom, jac = rollout_exact_linearized(problem.x0, u_nom, self._dt,
-                                              self.cfg.min_approach_linear_velocity)
-        return x_nom, u_nom, jac
+        x_nom = self._nominal_into(problem)
+        jac = self._w_pairs.view(float).reshape(3, self._n, 2).transpose(0, 2, 1)
+        return x_nom, self._w_u.copy(), jac.reshape(6, self._n)
+
+    def _nominal_into(self, problem: MpcProblem) -> FloatArray:
+        """Return x_nom; u_nom, the clamped last command and the Jacobians go to the workspace."""
+        u_nom = self._nominal_inputs_into(problem, self._w_u)
+        x_nom = np.empty((self._n + 1, 3))
+        rollout_exact_pairs(np.asarray(problem.x0, dtype=float), u_nom, self._dt,
+                            self.cfg.min_approach_linear_velocity, x_nom, self._w_pairs,
+                            self._forward)
+        return x_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -256,71 +342,69 @@ class LinearMpc:
         Build this tick's QP: P, q, A, l, u and the nominal (x_nom, u_nom) it is about.
 
         The QP minimizes 0.5 z'Pz + q'z subject to l <= Az <= u, z the deviations from the
-        nominal. Used by ``solve``; public so that tests can solve it independently.
+        nominal (unscaled: as the problem is stated). Used by ``solve`` (scaled); public so
+        that tests can solve it independently.
         """
-        x_nom, u_nom, jac = self.nominal(problem)
-        self._fill(problem, x_nom, u_nom, jac)
+        x_nom = self._nominal_into(problem)
+        out = self._fill(problem, x_nom, self._unscaled, np.ones(self._nc))
         p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
                          format='csc')
-        a = sparse.csc_matrix((self._ax.copy(), self._a_template.indices,
+        a = sparse.csc_matrix((out[self._out_ax].copy(), self._a_template.indices,
                                self._a_template.indptr), shape=self._a_template.shape)
-        return p, self._q.copy(), a, self._l.copy(), self._u.copy(), x_nom, u_nom
+        return (p, out[self._out_q].copy(), a, out[self._out_lo].copy(),
+                out[self._out_hi].copy(), x_nom, self._w_u.copy())
 
-    def _fill(self, problem: MpcProblem, x_nom: FloatArray, u_nom: FloatArray,
-              jac: FloatArray) -> None:
-        n, dt = self._n, self._dt
-        # A(k), B(k) of the exact discretization at the nominal (``model.linearize_exact``;
-        # the seed's forward-Euler ones are its first-order part), only the entries that
-        # change; |v| clamped from below so that the heading keeps steering the position.
-        self._ax[self._slots] = -np.asarray(jac).ravel()[self._jac_take]
-        # Linear cost: Q (x_nom - x_ref) with the heading error wrapped, R (u_nom - u_ref).
-        q_x, q_u = self._q_x, self._q_u
-        np.subtract(x_nom[1:], problem.x_ref[1:], out=q_x)
-        heading = q_x[:, 2]
+    def _fill(self, problem: MpcProblem, x_nom: FloatArray, coef: FloatArray | None = None,
+              row_scale: FloatArray | None = None) -> FloatArray:
+        """
+        Return this tick's [q | l | u | A values], scaled for the solver (see ``_build_map``).
+
+        The workspace holds the nominal inputs, the clamped last command and the Jacobian
+        entries already (``_nominal_into``): A(k), B(k) of the exact discretization at the
+        nominal (``model.linearize_exact``; the seed's forward-Euler ones are its first-order
+        part), |v| clamped from below so that the heading keeps steering the position.
+        ``coef`` and ``row_scale`` (E) replace the scaled map and the solver's E: ``qp`` asks
+        for the unscaled problem.
+        """
+        # State errors with the heading wrapped, input errors.
+        e_x = self._w_ex
+        np.subtract(x_nom[1:], problem.x_ref[1:], out=e_x)
+        heading = e_x[:, 2]
         heading += np.pi
         np.remainder(heading, 2.0 * np.pi, out=heading)
         heading -= np.pi
-        q_x *= self._q_diag
-        np.subtract(u_nom, problem.u_ref, out=q_u)
-        q_u *= self._r_diag
-        lo, hi = self._l, self._u
-        nx, nu = 3 * n, 2 * n
+        u_nom = self._w_u
+        np.subtract(u_nom, problem.u_ref, out=self._w_eu)
+        terms = self._terms
+        np.take(self._w, self._map_cols, out=terms)
+        terms *= self._coef if coef is None else coef
+        out = np.bincount(self._map_rows, weights=terms, minlength=self._out_len)
         if not self._consistent_nominal:
             # dx_{k+1} = A_k dx_k + B_k du_k + r_k, r_k = f(x_nom_k, u_nom_k) - x_nom_{k+1};
             # with dx_0 = x0 - x_nom_0 known, A_0 dx_0 moves into the first rows' bounds.
             # (The consistent nominal of real-time iteration has r = 0 and dx_0 = 0: those
             # bounds stay zero.)
-            res = exact_step(x_nom[:-1], u_nom, dt) - x_nom[1:]
+            nx = 3 * self._n
+            res = exact_step(x_nom[:-1], u_nom, self._dt) - x_nom[1:]
             dx0 = problem.x0 - x_nom[0]
             dx0[2] = wrap_angle(dx0[2])
-            a02, a12 = jac[0][0], jac[1][0]
-            res[0] += dx0 + np.array([a02 * dx0[2], a12 * dx0[2], 0.0])
-            lo[:nx] = res.ravel()
-            hi[:nx] = res.ravel()
-        np.subtract(self._u_lo, u_nom, out=self._box[0])
-        np.subtract(self._u_hi, u_nom, out=self._box[1])
-        # Input changes of the nominal: the first against the (clamped) last command.
-        change = self._change
-        np.subtract(u_nom[0], self._clamped_prev(problem), out=change[0])
-        np.subtract(u_nom[1:], u_nom[:-1], out=change[1:])
-        np.subtract(self._neg_rate, change, out=self._steps[0])
-        np.subtract(self._rate, change, out=self._steps[1])
-        if self._wheel:
-            w_max = self.cfg.max_wheel_speed
-            plus = u_nom[:, 0] + self._half_b * u_nom[:, 1]
-            minus = u_nom[:, 0] - self._half_b * u_nom[:, 1]
-            comb = np.column_stack([plus, minus]).ravel()
-            lo[nx + 2 * nu:] = -w_max - comb
-            hi[nx + 2 * nu:] = w_max - comb
+            a0 = complex(self._w_pairs[0, 0])                 # A_0[0,2] + i A_0[1,2]
+            res[0] += dx0 + np.array([a0.real * dx0[2], a0.imag * dx0[2], 0.0])
+            e = (self._solver.e if row_scale is None else row_scale)[:nx]
+            lo0, hi0 = self._out_lo.start, self._out_hi.start
+            out[lo0:lo0 + nx] = e * res.ravel()
+            out[hi0:hi0 + nx] = e * res.ravel()
+        return out
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
         """Linearize about the nominal, update the QP, solve it and return the plan."""
-        x_nom, u_nom, jac = self.nominal(problem)
-        self._fill(problem, x_nom, u_nom, jac)
+        x_nom = self._nominal_into(problem)
+        u_nom = self._w_u
+        out = self._fill(problem, x_nom)
         start = time.perf_counter()
         y0 = self._y[self._y_shift] if self._y is not None else None
-        status_val, status, iterations, z, y = self._solver.solve(
-            self._q, self._l, self._u, self._ax, self._z0, y0)
+        status_val, status, iterations, z, y = self._solver.solve_scaled(
+            out[self._out_q], out[self._out_lo], out[self._out_hi], out[self._out_ax], y0)
         elapsed = time.perf_counter() - start
         # One sum is finite exactly when every entry is (NaN and inf propagate).
         ok = solver_status_ok(status_val) and z is not None and math.isfinite(float(z.sum()))
@@ -335,7 +419,7 @@ class LinearMpc:
             self._plan = u
             self._y = y
         else:
-            u, x = u_nom, x_nom
+            u, x = u_nom.copy(), x_nom
             self.reset()
         return MpcSolution(ok=ok, status=status, u=u, x=x, solve_time=elapsed,
                            iterations=iterations)
@@ -415,11 +499,27 @@ class OsqpQp:
             hasattr(ext, name) for name in ('update_data_vec', 'update_data_mat', 'warm_start',
                                             'solve', 'info', 'solution')) else None
         self._y_zero = np.zeros(A.shape[0])
+        self._x_zero = np.zeros(A.shape[1])
 
     @property
     def direct(self) -> bool:
         """Whether the extension solver is used directly."""
         return self._ext is not None
+
+    @property
+    def d(self) -> FloatArray:
+        """Return the variables' scaling D (x = D x~)."""
+        return self._d
+
+    @property
+    def e(self) -> FloatArray:
+        """Return the constraints' scaling E (rows of A, l and u times E)."""
+        return self._e
+
+    @property
+    def a_factor(self) -> FloatArray:
+        """Return the scaling of each stored entry of A (CSC order): E_i D_j."""
+        return self._a_factor
 
     def solve(self, q: FloatArray, lower: FloatArray, upper: FloatArray, ax: FloatArray,
               x0: FloatArray, y0: FloatArray | None
@@ -430,10 +530,19 @@ class OsqpQp:
         q, l, u, A's values and x are the problem's own (unscaled); y is the scaled problem's
         (what to hand back, shifted or not, as the next warm start).
         """
+        return self.solve_scaled(self._d * q, self._e * lower, self._e * upper,
+                                 ax * self._a_factor, y0, x0 / self._d)
+
+    def solve_scaled(self, q: FloatArray, lower: FloatArray, upper: FloatArray,
+                     ax: FloatArray, y0: FloatArray | None, x0: FloatArray | None = None
+                     ) -> tuple[int, str, int, FloatArray | None, FloatArray | None]:
+        """
+        Return ``solve`` for data already scaled (D q, E l, E u, A's values times ``a_factor``).
+
+        ``x0`` is scaled too (x~ = x / D; None: zero); the x returned is the problem's own.
+        """
         y0 = self._y_zero if y0 is None else y0
-        q, lower, upper = self._d * q, self._e * lower, self._e * upper
-        ax = ax * self._a_factor
-        x0 = x0 / self._d
+        x0 = self._x_zero if x0 is None else x0
         ext = self._ext
         if ext is not None:
             ext.update_data_vec(q=q, l=lower, u=upper)
@@ -466,9 +575,13 @@ class ReferenceLinearizedMpc(LinearMpc):
         super().__init__(cfg)
         self._consistent_nominal = False
 
-    def nominal(self, problem: MpcProblem) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Return the reference itself as the nominal trajectory, and its Jacobians."""
-        u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi)
-        x_ref = problem.x_ref.copy()
-        return x_ref, u_ref, exact_jacobian_entries(x_ref[:-1, 2], u_ref, self._dt,
-                                                    self.cfg.min_approach_linear_velocity)
+    def _nominal_into(self, problem: MpcProblem) -> FloatArray:
+        """Linearize about the reference itself: return x_ref; u_ref and its Jacobians go in."""
+        self._clamped_prev(problem)
+        u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi, out=self._w_u)
+        x_ref = np.array(problem.x_ref, dtype=float)
+        jac = exact_jacobian_entries(x_ref[:-1, 2], u_ref, self._dt,
+                                     self.cfg.min_approach_linear_velocity)
+        self._w_pairs.view(float).reshape(3, self._n, 2)[...] = (
+            jac.reshape(3, 2, self._n).transpose(0, 2, 1))
+        return x_ref
