@@ -326,7 +326,8 @@ class PathFollower:
         """Last line of defence: a finite command within every bound, whatever the solver said."""
         dv, dw, v_lo, v_hi, w_max, half_b, wheel_max = self._limits
         pv, pw = self._u_prev.tolist()
-        v, w = (float(c) for c in u)
+        v, w = u.tolist()                                # Python numbers: cheap to compare
+        v, w = float(v), float(w)
         v = min(max(v if math.isfinite(v) else 0.0, pv - dv), pv + dv)
         w = min(max(w if math.isfinite(w) else 0.0, pw - dw), pw + dw)
         v = min(max(v, v_lo), v_hi)
