@@ -120,6 +120,10 @@ def test_figure_eight_end_to_end(tmp_path):
     assert len(msgs['/path']) >= 1 and len(msgs['/path'][-1].poses) > 100
     odom = msgs['/odom']
     assert len(odom) > 500 and len(msgs['/cmd_vel']) > 300
+    # The whole run's commands: the recorder was subscribed before the controller had the
+    # path, so the bag starts with the zero commands sent while it waited for it.
+    first = msgs['/cmd_vel'][0]
+    assert first.linear.x == 0.0 and first.angular.z == 0.0
     last = odom[-1].pose.pose.position
     goal = msgs['/path'][-1].poses[-1].pose.position
     assert math.hypot(last.x - goal.x, last.y - goal.y) < 0.1

@@ -23,10 +23,13 @@ node tests use too. By default the run is on simulated time: the sim
 publishes ``/clock`` ``--real-time-factor`` times faster than the wall clock and every other
 node has ``use_sim_time:=true`` (``--real-time``: factor 1).
 
-Sequence: the recorder, the sim and the path publisher start; once the recorder is
-subscribed to odometry and the path, the controller starts (so the bag holds the whole run;
-the recorder only subscribes to a topic once it has a publisher, so the controller's first
-commands, sent while the recorder discovers them, can be missing). A monitor node in this
+Sequence: the recorder, the sim and the controller start; the controller, without a path,
+commands zero. Once the recorder is subscribed to odometry and to every output of the
+controller, the path publisher starts: the robot moves only then, so the bag holds the whole
+run, its first commands included (the recorder subscribes to a topic only once it has a
+publisher; started with the path already there, the controller's first commands were sent
+while the recorder was still discovering them, and one run's bag lacked 11 s of them). The
+path is latched, so the recorder gets it whenever it subscribes. A monitor node in this
 process prints a progress line every few seconds from the controller's diagnostics. The run
 ends when the controller reports ``goal_reached``, when ``--timeout`` simulated seconds have
 passed since the path came, or on Ctrl-C (SIGINT) or SIGTERM. The nodes are then stopped
@@ -75,8 +78,9 @@ from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 CONTROLLER_NODE = 'mpc_follower'
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
-# Topics the recorder must be subscribed to before the controller starts.
-START_TOPICS = ('/odom', '/path')
+# Topics the recorder must be subscribed to before the path publisher starts (the robot
+# moves once the controller has a path): all but the latched path.
+START_TOPICS = tuple(t for t in RECORDED_TOPICS if t != '/path')
 DEFAULT_REAL_TIME_FACTOR = 4.0
 PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
 STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
@@ -345,10 +349,10 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
         try:
             monitor = Monitor(dom)
             extra = ['--params-file', str(params_file)] if params_file is not None else []
-            for name in ('recorder', 'sim', 'path_publisher', 'controller'):
-                if name == 'controller':
+            for name in ('recorder', 'sim', 'controller', 'path_publisher'):
+                if name == 'path_publisher':
                     # The robot moves as soon as the controller has the path: the bag must
-                    # hold odometry and the path from before then.
+                    # hold odometry and the controller's outputs from before then.
                     _wait_until(lambda: all(monitor.subscribed(t, 'recorder')
                                             for t in START_TOPICS),
                                 monitor, children, stop,
