@@ -206,8 +206,11 @@ def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():
     assert np.all(d > 0) and np.all(e > 0)
 
 
-@pytest.mark.parametrize('changes', [{}, {'max_wheel_speed': 0.45, 'wheel_separation': 0.4},
-                                      {'allow_reversing': True}])
+@pytest.mark.parametrize('changes', [
+    {},
+    {'max_wheel_speed': 0.45, 'wheel_separation': 0.4},
+    {'allow_reversing': True},
+])
 def test_qp_data_are_the_stated_problem(changes):
     # The per-tick data come from one affine map with the solver's scaling folded in; the
     # unscaled problem it gives must be the one the module states, entry by entry.
