@@ -215,7 +215,7 @@ def rollout_exact_pairs(x0: FloatArray, u: FloatArray, dt: float, min_speed: flo
                         x: FloatArray, pairs: NDArray[np.complex128],
                         forward: bool = False) -> None:
     """
-    Write ``rollout_linearized``'s states into ``x`` (N+1, 3) and its entries into ``pairs``.
+    Write ``rollout_exact_linearized``'s states into ``x`` (N+1, 3), its entries in ``pairs``.
 
     ``pairs`` (3, N) complex: A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1] (the
     form of ``_exact_terms``). The MPC's per-tick form: no new arrays beyond the

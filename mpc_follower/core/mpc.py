@@ -325,7 +325,7 @@ class LinearMpc:
         """
         x_nom = self._nominal_into(problem)
         jac = self._w_pairs.view(float).reshape(3, self._n, 2).transpose(0, 2, 1)
-        return x_nom, self._w_u.copy(), jac.reshape(6, self._n)
+        return x_nom, self._w_u.copy(), jac.reshape(6, self._n).copy()
 
     def _nominal_into(self, problem: MpcProblem) -> FloatArray:
         """Return x_nom; u_nom, the clamped last command and the Jacobians go to the workspace."""
@@ -346,7 +346,7 @@ class LinearMpc:
         that tests can solve it independently.
         """
         x_nom = self._nominal_into(problem)
-        out = self._fill(problem, x_nom, self._unscaled, np.ones(self._nc))
+        out = self._fill(problem, x_nom, scaled=False)
         p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
                          format='csc')
         a = sparse.csc_matrix((out[self._out_ax].copy(), self._a_template.indices,
@@ -354,8 +354,7 @@ class LinearMpc:
         return (p, out[self._out_q].copy(), a, out[self._out_lo].copy(),
                 out[self._out_hi].copy(), x_nom, self._w_u.copy())
 
-    def _fill(self, problem: MpcProblem, x_nom: FloatArray, coef: FloatArray | None = None,
-              row_scale: FloatArray | None = None) -> FloatArray:
+    def _fill(self, problem: MpcProblem, x_nom: FloatArray, scaled: bool = True) -> FloatArray:
         """
         Return this tick's [q | l | u | A values], scaled for the solver (see ``_build_map``).
 
@@ -363,8 +362,7 @@ class LinearMpc:
         entries already (``_nominal_into``): A(k), B(k) of the exact discretization at the
         nominal (``model.linearize_exact``; the seed's forward-Euler ones are its first-order
         part), |v| clamped from below so that the heading keeps steering the position.
-        ``coef`` and ``row_scale`` (E) replace the scaled map and the solver's E: ``qp`` asks
-        for the unscaled problem.
+        ``scaled=False``: the problem as stated, without the solver's scaling (for ``qp``).
         """
         # State errors with the heading wrapped, input errors.
         e_x = self._w_ex
@@ -377,7 +375,7 @@ class LinearMpc:
         np.subtract(u_nom, problem.u_ref, out=self._w_eu)
         terms = self._terms
         np.take(self._w, self._map_cols, out=terms)
-        terms *= self._coef if coef is None else coef
+        terms *= self._coef if scaled else self._unscaled
         out = np.bincount(self._map_rows, weights=terms, minlength=self._out_len)
         if not self._consistent_nominal:
             # dx_{k+1} = A_k dx_k + B_k du_k + r_k, r_k = f(x_nom_k, u_nom_k) - x_nom_{k+1};
@@ -390,10 +388,10 @@ class LinearMpc:
             dx0[2] = wrap_angle(dx0[2])
             a0 = complex(self._w_pairs[0, 0])                 # A_0[0,2] + i A_0[1,2]
             res[0] += dx0 + np.array([a0.real * dx0[2], a0.imag * dx0[2], 0.0])
-            e = (self._solver.e if row_scale is None else row_scale)[:nx]
+            rows = res.ravel() * self._solver.e[:nx] if scaled else res.ravel()
             lo0, hi0 = self._out_lo.start, self._out_hi.start
-            out[lo0:lo0 + nx] = e * res.ravel()
-            out[hi0:hi0 + nx] = e * res.ravel()
+            out[lo0:lo0 + nx] = rows
+            out[hi0:hi0 + nx] = rows
         return out
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
