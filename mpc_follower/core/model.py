@@ -142,33 +142,52 @@ def exact_jacobian_entries(yaw: ArrayLike, u: ArrayLike, dt: float,
     Rows (A[0,2], A[1,2], B[0,0], B[1,0], B[0,1], B[1,1]) of a (6, N) array, at headings
     ``yaw`` (N,) and inputs ``u`` (N, 2); the rest of A is the identity and B[2,1] = dt.
     """
+    return entries_from_pairs(exact_jacobian_pairs(yaw, u, dt, min_speed))
+
+
+def exact_jacobian_pairs(yaw: ArrayLike, u: ArrayLike, dt: float,
+                         min_speed: float = 0.0) -> NDArray[np.complex128]:
+    """Return ``exact_jacobian_entries`` as (3, N) complex pairs (see ``_jacobian_pairs``)."""
     u = np.asarray(u, dtype=float)
-    return _exact_terms(np.asarray(yaw, dtype=float), u, dt, min_speed)[1]
+    pairs = np.empty((3, len(u)), dtype=complex)
+    _jacobian_pairs(np.asarray(yaw, dtype=float), u, dt, min_speed, pairs)
+    return pairs
 
 
-def _exact_terms(yaw: FloatArray, u: FloatArray, dt: float, min_speed: float
-                 ) -> tuple[NDArray[np.complex128], FloatArray]:
+def entries_from_pairs(pairs: NDArray[np.complex128]) -> FloatArray:
+    """Return (3, N) complex pairs as the (6, N) rows (re0, im0, re1, im1, re2, im2), a copy."""
+    n = pairs.shape[1]
+    return pairs.view(float).reshape(3, n, 2).transpose(0, 2, 1).reshape(6, n).copy()
+
+
+def _jacobian_pairs(yaw: FloatArray, u: FloatArray, dt: float, min_speed: float,
+                    pairs: NDArray[np.complex128], forward: bool = False) -> None:
     """
-    Per-step displacements of ``exact_step`` (as dx + i dy) and its Jacobian entries (6, N).
+    Write the Jacobian entries of ``exact_step`` at headings ``yaw`` (N,) into ``pairs``.
 
-    At headings ``yaw`` (N,) and inputs ``u`` (N, 2); ``turn`` = exp(i (yaw_k + h_k)) is the
-    direction of each step's chord, h_k = w_k dt / 2. In complex form
-    (position x + i y) each pair of entries is one product: dx + i dy = v dt S turn,
-    A[0,2] + i A[1,2] = i v dt S turn, B[0,0] + i B[1,0] = dt S turn and
-    B[0,1] + i B[1,1] = (v dt^2 / 2) (dS/dh + i S) turn.
+    ``pairs`` (3, N) complex: A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1]. With
+    ``turn`` = exp(i (yaw_k + h_k)), the direction of each step's chord (h_k = w_k dt / 2),
+    and positions as x + i y, each pair is one product: A[0,2] + i A[1,2] = i v dt S turn,
+    B[0,0] + i B[1,0] = dt S turn (also the step per unit speed: dx + i dy = v dt S turn) and
+    B[0,1] + i B[1,1] = (v dt^2 / 2) (dS/dh + i S) turn. ``forward``: every v >= 0 (the
+    speed clamp is then one maximum).
     """
     v = u[:, 0]
-    n = len(v)
     h, sinc, dsinc = _sinc_half(u[:, 1], dt)
-    turn = np.exp(1j * (yaw + h))
-    sdt_turn = (sinc * dt) * turn
-    pairs = np.empty((3, n), dtype=complex)
-    np.multiply(sdt_turn, 1j * _clamp_speed(v, min_speed), out=pairs[0])
-    pairs[1] = sdt_turn
-    np.multiply(((0.5 * dt * dt) * v) * (dsinc + 1j * sinc), turn, out=pairs[2])
-    # Real and imaginary parts interleaved -> rows (re0, im0, re1, im1, re2, im2).
-    jac = pairs.view(float).reshape(3, n, 2).transpose(0, 2, 1).reshape(6, n)
-    return v * sdt_turn, jac
+    angle = yaw + h
+    turn = np.empty(len(v), dtype=complex)
+    np.cos(angle, out=turn.real)
+    np.sin(angle, out=turn.imag)
+    p2 = pairs[2]
+    p2.real = dsinc
+    p2.imag = sinc
+    p2 *= (0.5 * dt * dt) * v
+    p2 *= turn
+    sinc *= dt
+    sdt_turn = np.multiply(sinc, turn, out=pairs[1])
+    speed = np.maximum(v, min_speed) if forward else _clamp_speed(v, min_speed)
+    np.multiply(sdt_turn, speed, out=pairs[0])
+    pairs[0] *= 1j
 
 
 def linearize_exact(x_nom: ArrayLike, u_nom: ArrayLike, dt: float,
@@ -203,12 +222,10 @@ def rollout_exact_linearized(x0: ArrayLike, u: ArrayLike, dt: float, min_speed: 
     ((6, N)), sharing their trigonometry: the MPC needs both every tick.
     """
     u = np.asarray(u, dtype=float)
-    n = len(u)
-    x = np.empty((n + 1, 3))
-    pairs = np.empty((3, n), dtype=complex)
+    x = np.empty((len(u) + 1, 3))
+    pairs = np.empty((3, len(u)), dtype=complex)
     rollout_exact_pairs(np.asarray(x0, dtype=float), u, dt, min_speed, x, pairs)
-    # Real and imaginary parts interleaved -> rows (re0, im0, re1, im1, re2, im2).
-    return x, pairs.view(float).reshape(3, n, 2).transpose(0, 2, 1).reshape(6, n)
+    return x, entries_from_pairs(pairs)
 
 
 def rollout_exact_pairs(x0: FloatArray, u: FloatArray, dt: float, min_speed: float,
@@ -217,34 +234,17 @@ def rollout_exact_pairs(x0: FloatArray, u: FloatArray, dt: float, min_speed: flo
     """
     Write ``rollout_exact_linearized``'s states into ``x`` (N+1, 3), its entries in ``pairs``.
 
-    ``pairs`` (3, N) complex: A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1] (the
-    form of ``_exact_terms``). The MPC's per-tick form: no new arrays beyond the
-    temporaries, float arrays as given. ``forward``: every v >= 0 (the speed clamp is then
-    one maximum).
+    The MPC's per-tick form: ``pairs`` as ``exact_jacobian_pairs`` gives them, no new arrays
+    beyond the temporaries, float arrays as given; ``forward`` as in ``_jacobian_pairs``.
     """
-    v = u[:, 0]
-    n = len(v)
+    n = len(u)
     x[0] = x0
     yaw = x[:, 2]
     np.add.accumulate(u[:, 1], out=yaw[1:])
     yaw[1:] *= dt
     yaw[1:] += x0[2]
-    h, sinc, dsinc = _sinc_half(u[:, 1], dt)
-    angle = yaw[:-1] + h
-    turn = np.empty(n, dtype=complex)
-    np.cos(angle, out=turn.real)
-    np.sin(angle, out=turn.imag)
-    p2 = pairs[2]
-    p2.real = dsinc
-    p2.imag = sinc
-    p2 *= (0.5 * dt * dt) * v
-    p2 *= turn
-    sinc *= dt
-    sdt_turn = np.multiply(sinc, turn, out=pairs[1])
-    speed = np.maximum(v, min_speed) if forward else _clamp_speed(v, min_speed)
-    np.multiply(sdt_turn, speed, out=pairs[0])
-    pairs[0] *= 1j
-    step = v * sdt_turn
+    _jacobian_pairs(yaw[:-1], u, dt, min_speed, pairs, forward)
+    step = u[:, 0] * pairs[1]                       # dx + i dy = v dt S turn
     path = np.add.accumulate(step, out=step)
     px, py, _ = x0.tolist()
     path += complex(px, py)

@@ -41,8 +41,9 @@ import osqp
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import (exact_jacobian_entries, exact_step,
-                                     rollout_exact_pairs, wrap_angle)
+from mpc_follower.core.model import (entries_from_pairs, exact_jacobian_entries,
+                                     exact_jacobian_pairs, exact_step, rollout_exact_pairs,
+                                     wrap_angle)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -324,8 +325,7 @@ class LinearMpc:
         model (dx_0 = 0, no residuals); the rollout and the Jacobians share one pass.
         """
         x_nom = self._nominal_into(problem)
-        jac = self._w_pairs.view(float).reshape(3, self._n, 2).transpose(0, 2, 1)
-        return x_nom, self._w_u.copy(), jac.reshape(6, self._n).copy()
+        return x_nom, self._w_u.copy(), entries_from_pairs(self._w_pairs)
 
     def _nominal_into(self, problem: MpcProblem) -> FloatArray:
         """Return x_nom; u_nom, the clamped last command and the Jacobians go to the workspace."""
@@ -578,8 +578,6 @@ class ReferenceLinearizedMpc(LinearMpc):
         self._clamped_prev(problem)
         u_ref = np.minimum(np.maximum(problem.u_ref, self._u_lo), self._u_hi, out=self._w_u)
         x_ref = np.array(problem.x_ref, dtype=float)
-        jac = exact_jacobian_entries(x_ref[:-1, 2], u_ref, self._dt,
-                                     self.cfg.min_approach_linear_velocity)
-        self._w_pairs.view(float).reshape(3, self._n, 2)[...] = (
-            jac.reshape(3, 2, self._n).transpose(0, 2, 1))
+        self._w_pairs[...] = exact_jacobian_pairs(x_ref[:-1, 2], u_ref, self._dt,
+                                                  self.cfg.min_approach_linear_velocity)
         return x_ref
