@@ -21,11 +21,12 @@ from mpc_follower.tools.params_doc import parameter_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
+PARAMETERS = (ROOT / 'docs' / 'parameters.md').read_text()
 
 
 def test_parameter_table_is_current():
-    assert parameter_table() in README, \
-        'README parameter table is stale: paste `python -m mpc_follower.tools.params_doc`'
+    assert parameter_table() in PARAMETERS, \
+        'docs/parameters.md table is stale: paste `python -m mpc_follower.tools.params_doc`'
 
 
 def test_the_two_commands_exist_and_ci_runs_the_test_command():
@@ -38,3 +39,12 @@ def test_the_two_commands_exist_and_ci_runs_the_test_command():
 
 def test_no_placeholders_left():
     assert not re.search(r'^[A-Z_]{6,}$', README, re.M), 'unfilled README placeholder'
+
+
+def test_front_page_is_short_and_links_resolve():
+    assert len(README.splitlines()) < 200
+    for link in re.findall(r'\]\(((?:docs/)?[\w./-]+\.(?:md|png))\)', README):
+        assert (ROOT / link).is_file(), link
+    for doc in (ROOT / 'docs').glob('*.md'):
+        for link in re.findall(r'\]\(([\w./-]+\.(?:md|png))\)', doc.read_text()):
+            assert (doc.parent / link).is_file(), f'{doc.name}: {link}'
