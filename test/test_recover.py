@@ -42,6 +42,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import get_typestore, Stores
 
 from mpc_follower import bagio
+from mpc_follower.bagio import recovery as bag_recovery
 
 ODOM = '/odom'
 RATE = 50.0
@@ -258,17 +259,17 @@ def test_recovery_interrupted_before_its_replace_can_be_run_again(
     bag = tmp_path / 'cut'
     data = cut_bag(finished_bag, bag)
     expected = complete_chunk_messages(finished_bag / 'full_0.mcap', len(data))
-    real_replace = bagio.os.replace
+    real_replace = bag_recovery.os.replace
 
     def killed(src: Any, dst: Any) -> None:
         if str(src).endswith('.recovering'):
             raise KeyboardInterrupt('killed before the rewrite was put in place')
         real_replace(src, dst)
 
-    monkeypatch.setattr(bagio.os, 'replace', killed)
+    monkeypatch.setattr(bag_recovery.os, 'replace', killed)
     with pytest.raises(KeyboardInterrupt):
         bagio.recover_bag(bag)
-    monkeypatch.setattr(bagio.os, 'replace', real_replace)
+    monkeypatch.setattr(bag_recovery.os, 'replace', real_replace)
     # The original is still in place (and linked to the backup name).
     assert (bag / 'full_0.mcap').read_bytes() == data
     assert (bag / 'full_0.mcap.truncated').read_bytes() == data
