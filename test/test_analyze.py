@@ -38,6 +38,8 @@ from rclpy.serialization import serialize_message
 
 from mpc_follower import bagio
 from mpc_follower.tools import analyze
+from mpc_follower.tools.analysis.table import format_table
+from mpc_follower.tools.units import format_quantity
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 WALL0 = 1_700_000_000_000_000_000   # receive (wall) clock of the bag, ns
@@ -288,7 +290,7 @@ def test_command_line(bag, tmp_path):
          str(tmp_path), '--no-plots', '--json', str(json_path), '--odom-topic', '/odom',
          '--max-linear-vel', '0.7'], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert 'cross-track error RMS' in proc.stdout and '12 cm' in proc.stdout
+    assert 'cross-track error RMS' in proc.stdout and '12.0 cm' in proc.stdout
     m = json.loads(json_path.read_text())
     assert m['bound_violations']['linear'] == 0
     assert not list(tmp_path.glob('*.png'))
@@ -426,3 +428,57 @@ def test_command_timing_on_the_recording_clock(tmp_path, messages):
     theirs = analyze.analyze_bag(write_rosbags(tmp_path / 'theirs', messages), plots=False)
     assert theirs.metrics['commands']['clock'].startswith('send time interpolated')
     assert 'command times from' in analyze.report(theirs)
+
+
+@pytest.mark.parametrize('value, unit, text', [
+    (1.62e-15, 's', '< 0.001 ms'),      # a jitter of float noise (printed 1.62e-12 ms once)
+    (10.8, 'm', '10.8 m'),              # a distance of metres (printed 1.08e+03 cm once)
+    (0.12, 'm', '12.0 cm'),
+    (0.00205, 'm', '2.05 mm'),
+    (0.9996, 'm', '1.00 m'),            # rounds up into the next unit
+    (0.009996, 'm', '1.00 cm'),
+    (-0.5, 'm', '-50.0 cm'),
+    (0.000208, 's', '0.208 ms'),
+    (0.075, 's', '75.0 ms'),
+    (192.4, 's', '192 s'),
+    (3874.2, 's', '3874 s'),            # no digit before the point is rounded away
+    (math.radians(2.0), 'rad', '2.00 deg'),
+    (20.0, 'Hz', '20.0 Hz'),
+    (0.0, 'm', '0 m'),
+    (0.0, 'rad', '0 deg'),
+    (None, 's', '-'),
+    (math.nan, 's', '-'),
+    (True, '', 'yes'),
+    (np.int64(1001), '', '1001'),
+])
+def test_format_quantity(value, unit, text):
+    assert format_quantity(value, unit) == text
+
+
+def test_format_quantity_never_uses_an_exponent():
+    for exponent in range(-18, 10):
+        for unit in ('m', 's', 'rad', 'Hz'):
+            for sign in (1.0, -1.0):
+                text = format_quantity(sign * 1.234 * 10.0 ** exponent, unit)
+                assert 'e' not in text.split()[0].lower(), (exponent, unit, text)
+
+
+def table_rows(document: dict) -> dict[str, str]:
+    """Return the printed table's rows, name -> value."""
+    rows = (line.split('  ', 1) for line in format_table(document).splitlines())
+    return {name.strip(): value.strip() for name, value in rows}
+
+
+def test_table_prints_every_figure_in_its_unit(bag, tmp_path):
+    document = analyze.analyze_bag(bag, output=tmp_path, plots=False).metrics
+    rows = table_rows(document)
+    assert rows['cross-track error RMS'] == '12.0 cm'
+    assert rows['command interval std (jitter)'] == '10.0 ms'
+    assert rows['command interval p99'] == '60.0 ms'
+    assert rows['duration'] == '20.0 s'
+    assert rows['path length'] == '10.0 m'
+    document['commands']['interval_std'] = 1.62e-15
+    document['tracking']['final_distance_to_goal'] = 10.8
+    rows = table_rows(document)
+    assert rows['command interval std (jitter)'] == '< 0.001 ms'
+    assert rows['final distance to goal'] == '10.8 m'

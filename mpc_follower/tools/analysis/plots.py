@@ -1,0 +1,191 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The four PNG figures of an analysis (matplotlib, imported when they are drawn).
+
+The path with the driven trajectory and robot poses, the tracking errors over time, v and w
+against their bounds, and the solve-time histogram.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpc_follower.tools.analysis.load import BagData
+from mpc_follower.tools.analysis.metrics import solve_times, Tracking, violation_masks
+
+FloatArray = NDArray[np.float64]
+
+PLOT_FILES = ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png')
+ROBOT_COLOUR = (0.25, 0.41, 0.88)   # the seed's robot markers
+
+
+def _robot_triangle(x: float, y: float, yaw: float, size: float) -> FloatArray:
+    """Return the corners (3, 2) of a triangle at (x, y) pointing along yaw."""
+    local = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * size
+    c, s = math.cos(yaw), math.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+
+
+def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
+                out: Path) -> tuple[Path, ...]:
+    """
+    Write the four PNG figures of an analysis (``PLOT_FILES``) into ``out``; return them.
+
+    ``document`` is the metrics document (its bounds and command rate are drawn).
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    from matplotlib.patches import Circle, Polygon
+
+    written = []
+    t0 = float(track.t[0])
+    t = track.t - t0
+    m = track.metrics
+    name = data.bag.name
+
+    # 1. path, driven trajectory and robot poses.
+    path = track.path
+    xy = track.poses[:, :2]
+    both = np.vstack([path[:, :2], xy])
+    lo, hi = both.min(axis=0), both.max(axis=0)
+    span = np.maximum(hi - lo, 1e-3)
+    width = float(np.clip(10.0 * span[0] / max(span[0], span[1]), 4.0, 12.0))
+    height = float(np.clip(width * span[1] / span[0], 3.5, 9.0)) + 1.0
+    fig, ax = plt.subplots(figsize=(width, height))
+    ax.plot(path[:, 0], path[:, 1], 'r--', lw=1.5, label='path')
+    ax.plot(xy[:, 0], xy[:, 1], '-', color=ROBOT_COLOUR, lw=1.2, label='driven trajectory')
+    n_marks = 30
+    # Small against the plot and against the spacing of the marks along the trajectory.
+    size = min(0.02 * float(max(span)), 0.3 * max(m.distance_travelled, 1e-3) / n_marks)
+    marks = np.unique(np.searchsorted(t, np.linspace(0.0, t[-1], n_marks)))
+    for i in marks[marks < t.size]:
+        x, y, yaw = track.poses[i]
+        if np.all(np.isfinite([x, y, yaw])):
+            ax.add_patch(Polygon(_robot_triangle(x, y, yaw, size), closed=True,
+                                 facecolor=ROBOT_COLOUR, edgecolor='k', lw=0.5))
+    ax.plot([], [], '>', color=ROBOT_COLOUR, mec='k', mew=0.5, ls='none',
+            label=f'robot pose (every {t[-1] / max(n_marks - 1, 1):.1f} s)')
+    ax.plot(*xy[0], 'o', color='tab:green', ms=7, label='start')
+    ax.add_patch(Circle(tuple(path[-1, :2]), m.goal_tolerance, fill=False, color='k', lw=1.0))
+    ax.plot(*path[-1, :2], 'kx', ms=8, label=f'goal (tolerance {m.goal_tolerance:g} m)')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.grid(True, alpha=0.4)
+    ax.set_title(f'{name}: cross-track RMS {m.cross_track_rms * 100:.1f} cm, '
+                 f'max {m.cross_track_max * 100:.1f} cm; goal '
+                 + (f'reached at {m.time_to_goal:.1f} s' if m.goal_reached else 'not reached'))
+    ax.legend(loc='best', fontsize=8, framealpha=0.85)
+    fig.tight_layout()
+    written.append(_save(fig, out / PLOT_FILES[0]))
+
+    # 2. tracking errors over time.
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    ax1.plot(t, track.cross_track * 100.0, color=ROBOT_COLOUR, lw=1.0,
+             label='cross-track error (+ left of path)')
+    thr = m.convergence_threshold * 100.0
+    ax1.axhspan(-thr, thr, color='tab:green', alpha=0.12,
+                label=f'convergence band (\u00b1{thr:g} cm)')
+    ax2.plot(t, np.degrees(track.heading), color='tab:orange', lw=1.0, label='heading error')
+    for ax in (ax1, ax2):
+        if m.convergence_time is not None:
+            ax.axvline(m.convergence_time, color='tab:green', ls=':', lw=1.2,
+                       label=f'converged at {m.convergence_time:.1f} s')
+        if m.time_to_goal is not None:
+            ax.axvline(m.time_to_goal, color='k', ls='--', lw=1.0,
+                       label=f'goal at {m.time_to_goal:.1f} s')
+        ax.grid(True, alpha=0.4)
+        ax.legend(loc='upper right', fontsize=8)
+    ax1.set_ylabel('cross-track error [cm]')
+    ax2.set_ylabel('heading error [deg]')
+    ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
+    ax1.set_title(f'{name}: tracking error (RMS {m.cross_track_rms * 100:.2f} cm, heading RMS '
+                  f'{math.degrees(m.heading_rms):.2f} deg)')
+    fig.tight_layout()
+    written.append(_save(fig, out / PLOT_FILES[1]))
+
+    # 3. commands against bounds.
+    bounds = document['bounds']
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    tc = data.cmd_t - t0
+    ax1.step(tc, data.cmd[:, 0], where='post', color=ROBOT_COLOUR, lw=1.0, label='v command')
+    ax2.step(tc, data.cmd[:, 1], where='post', color='tab:purple', lw=1.0, label='w command')
+    lines = ((ax1, bounds.get('max_linear_vel'), 'max_linear_vel'),
+             (ax1, bounds.get('min_linear_vel'), 'min_linear_vel'),
+             (ax2, bounds.get('max_angular_vel'), 'max_angular_vel'),
+             (ax2, -bounds['max_angular_vel'] if bounds.get('max_angular_vel') is not None
+              else None, '-max_angular_vel'))
+    for ax, value, label in lines:
+        if value is not None:
+            ax.axhline(value, color='r', ls='--', lw=1.0, label=f'{label} = {value:.3g}')
+    if data.cmd.size:
+        masks = violation_masks(data.cmd, bounds)
+        for ax, column, key in ((ax1, 0, 'linear'), (ax2, 1, 'angular')):
+            bad = masks[key]
+            if bad is not None and bad.any():
+                ax.plot(tc[bad], data.cmd[bad, column], 'rx', ms=5,
+                        label=f'beyond bounds ({int(bad.sum())})')
+    else:
+        ax1.text(0.5, 0.5, 'no commands in the bag', transform=ax1.transAxes, ha='center')
+    ax1.set_ylabel('v [m/s]')
+    ax2.set_ylabel('w [rad/s]')
+    ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
+    ax2.set_xlim(-0.02 * t[-1] - 0.5, 1.02 * t[-1] + 0.5)   # the tracked span (sharex)
+    rate = document['commands']['rate_hz']
+    known = (f'bounds from {bounds["source"]}' if bounds['source'] != 'unknown'
+             else 'bounds unknown: see --max-linear-vel')
+    ax1.set_title(f'{name}: velocity commands ('
+                  + (f'{rate:.1f} Hz, ' if rate else '') + f'{known})')
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.4)
+        ax.legend(loc='upper right', fontsize=8)
+    fig.tight_layout()
+    written.append(_save(fig, out / PLOT_FILES[2]))
+
+    # 4. solve-time histogram.
+    solve = solve_times(data.diag_values) * 1e3
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if solve.size:
+        ax.hist(solve, bins=60, range=(0.0, float(solve.max()) * 1.02), color=ROBOT_COLOUR,
+                edgecolor='white', lw=0.5, label=f'{solve.size} ticks')
+        ax.set_yscale('log')        # the tail of rare slow ticks stays visible
+        for q, style in ((50.0, '-'), (99.0, '--')):
+            value = float(np.percentile(solve, q))
+            ax.axvline(value, color='k', ls=style, lw=1.0, label=f'p{q:g} = {value:.2f} ms')
+        ax.legend(loc='upper right', fontsize=8)
+    else:
+        ax.text(0.5, 0.5, 'no solve_time in the diagnostics', transform=ax.transAxes,
+                ha='center')
+    ax.set_xlabel('solve time per controller tick [ms]')
+    ax.set_ylabel('controller ticks (sampled by the diagnostics)')
+    ax.grid(True, which='major', alpha=0.4)
+    ax.set_title(f'{name}: histogram of MPC solve times (from /diagnostics)')
+    fig.tight_layout()
+    written.append(_save(fig, out / PLOT_FILES[3]))
+    return tuple(written)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    from matplotlib import pyplot as plt
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
