@@ -21,7 +21,9 @@ Follow a path in simulation: the simulated robot, a path and the MPC controller.
     ros2 launch mpc_follower follow_path.launch.py stamped_cmd_vel:=true
 
 Starts ``sim`` (node ``unicycle_sim``), ``path_publisher`` and ``controller`` (node
-``mpc_follower``, with ``params_file``), and the ``recorder`` with ``record:=true``.
+``mpc_follower``, with ``params_file``), and the ``recorder`` with ``record:=true``: the
+graph of ``mpc_follower.graph``, which ``demo`` runs too (executables, node names,
+remappings, and which parameters carry the clock and the cmd_vel stamping).
 
 ``params_file`` goes to the controller only: it matches every node (``/**``), and its
 ``odom_frame_id`` and ``max_*`` entries would also set the sim's parameters of those names.
@@ -41,7 +43,7 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
-PACKAGE = 'mpc_follower'
+from mpc_follower import graph
 
 ARGUMENTS = (
     ('use_sim_time', 'false', 'run on the simulated clock published by the sim'),
@@ -62,46 +64,37 @@ ARGUMENTS = (
 def generate_launch_description() -> LaunchDescription:
     """Return the launch description of a simulated path-following run."""
     default_params = PathJoinSubstitution(
-        [FindPackageShare(PACKAGE), 'config', 'mpc_follower.yaml'])
+        [FindPackageShare(graph.PACKAGE), 'config', 'mpc_follower.yaml'])
     arguments = [
         DeclareLaunchArgument(name, default_value=default_params if default is None
                               else default, description=text)
         for name, default, text in ARGUMENTS]
-    use_sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
-    # One switch for both ends of cmd_vel: a stamped publisher and a Twist subscriber (or the
-    # reverse) do not match, and the robot would silently not move.
-    stamped = ParameterValue(LaunchConfiguration('stamped_cmd_vel'), value_type=bool)
 
-    sim = Node(
-        package=PACKAGE, executable='sim', name='unicycle_sim', output='screen',
-        parameters=[{
-            'publish_clock': use_sim_time,
-            'cmd_vel_stamped': stamped,
-            'real_time_factor': ParameterValue(LaunchConfiguration('real_time_factor'),
-                                               value_type=float),
-            'initial_x': ParameterValue(LaunchConfiguration('initial_x'), value_type=float),
-            'initial_y': ParameterValue(LaunchConfiguration('initial_y'), value_type=float),
-            'initial_yaw': ParameterValue(LaunchConfiguration('initial_yaw'),
-                                          value_type=float),
-        }])
-    path_publisher = Node(
-        package=PACKAGE, executable='path_publisher', name='path_publisher', output='screen',
-        parameters=[{
-            'use_sim_time': use_sim_time,
-            'shape': ParameterValue(LaunchConfiguration('shape'), value_type=str),
-            'shape_params': ParameterValue(LaunchConfiguration('shape_params'),
-                                           value_type=str),
-            'file': ParameterValue(LaunchConfiguration('path_file'), value_type=str),
-        }])
-    controller = Node(
-        package=PACKAGE, executable='controller', name='mpc_follower', output='screen',
-        parameters=[LaunchConfiguration('params_file'),
-                    {'use_sim_time': use_sim_time, 'enable_stamped_cmd_vel': stamped}])
-    recorder = Node(
-        package=PACKAGE, executable='recorder', name='recorder', output='screen',
-        condition=IfCondition(LaunchConfiguration('record')),
-        parameters=[{
-            'use_sim_time': use_sim_time,
-            'output_dir': ParameterValue(LaunchConfiguration('bag_dir'), value_type=str),
-        }])
-    return LaunchDescription([*arguments, sim, path_publisher, controller, recorder])
+    def arg(name: str, value_type: type) -> ParameterValue:
+        return ParameterValue(LaunchConfiguration(name), value_type=value_type)
+
+    use_sim_time = arg('use_sim_time', bool)
+    # One switch for both ends of cmd_vel: a stamped publisher and a Twist subscriber (or the
+    # reverse) do not match, and the robot would silently not move (graph.parameters sets
+    # the sim's and the controller's).
+    stamped = arg('stamped_cmd_vel', bool)
+    values = {
+        graph.SIM: {name: arg(name, float) for name in
+                    ('real_time_factor', 'initial_x', 'initial_y', 'initial_yaw')},
+        graph.PATH_PUBLISHER: {'shape': arg('shape', str),
+                               'shape_params': arg('shape_params', str),
+                               'file': arg('path_file', str)},
+        graph.CONTROLLER: {},
+        graph.RECORDER: {'output_dir': arg('bag_dir', str)},
+    }
+    nodes = []
+    for node in graph.NODES.values():
+        parameters = [node.parameters(use_sim_time, stamped, **values[node])]
+        if node is graph.CONTROLLER:    # the params file matches every node: controller only
+            parameters.insert(0, LaunchConfiguration('params_file'))
+        nodes.append(Node(
+            package=graph.PACKAGE, executable=node.executable, name=node.name,
+            output='screen', parameters=parameters, remappings=list(node.remappings),
+            condition=IfCondition(LaunchConfiguration('record'))
+            if node is graph.RECORDER else None))
+    return LaunchDescription([*arguments, *nodes])

@@ -74,14 +74,19 @@ def sourced_env(workspace: pathlib.Path, env: dict) -> dict:
 
 @pytest.fixture(scope='module')
 def workspace(tmp_path_factory):
+    """Build a scratch workspace; yield it and its environment; remove it afterwards."""
     ws = tmp_path_factory.mktemp('colcon_ws')
-    shutil.copytree(ROOT, ws / 'src' / PACKAGE, ignore=shutil.ignore_patterns(*EXCLUDE))
-    env = clean_env(ws / 'colcon_home')
-    result = subprocess.run(
-        ['colcon', 'build', '--base-paths', 'src'], cwd=ws, env=env, capture_output=True,
-        text=True, timeout=BUILD_TIMEOUT)
-    assert result.returncode == 0, f'colcon build failed:\n{result.stdout}\n{result.stderr}'
-    return ws, env
+    try:
+        shutil.copytree(ROOT, ws / 'src' / PACKAGE, ignore=shutil.ignore_patterns(*EXCLUDE))
+        env = clean_env(ws / 'colcon_home')
+        result = subprocess.run(
+            ['colcon', 'build', '--base-paths', 'src'], cwd=ws, env=env, capture_output=True,
+            text=True, timeout=BUILD_TIMEOUT)
+        assert result.returncode == 0, \
+            f'colcon build failed:\n{result.stdout}\n{result.stderr}'
+        yield ws, env
+    finally:
+        shutil.rmtree(ws, ignore_errors=True)
 
 
 def test_colcon_build_installs_executables_and_share_files(workspace):
@@ -131,11 +136,14 @@ def test_ament_index_finds_the_installed_package(workspace):
 
 def test_installed_nodes_run_and_stop_cleanly(workspace, domain_id, node_processes):
     ws, env = workspace
+    # The sourced environment is a whole copy of this one, a shell's ROS_DOMAIN_ID included:
+    # the test's domain must win over it (ros_env), or the probe below would see nothing.
     env = sourced_env(ws, env)
     prefix = ws / 'install' / PACKAGE
     lib, share = prefix / 'lib' / PACKAGE, prefix / 'share' / PACKAGE
     with_controller = importlib.util.find_spec('mpc_follower.nodes.controller') is not None
     sim = node_processes.start(str(lib / 'sim'), env=env, cwd=ws)
+    assert sim.domain_id == domain_id, sim.describe()
     path = node_processes.start(str(lib / 'path_publisher'), env=env, cwd=ws, params={
         'shape': 'straight_line', 'shape_params': '{length: 3.0}'})
     controller = None

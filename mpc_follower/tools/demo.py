@@ -70,12 +70,13 @@ from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
 import numpy as np
 import yaml
 
+from mpc_follower import graph
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.scenarios import make_scenario, Scenario, SCENARIO_NAMES
 from mpc_follower.tools import analyze, processes
 from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 
-CONTROLLER_NODE = 'mpc_follower'
+CONTROLLER_NODE = graph.CONTROLLER.name
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
 # Topics the recorder must be subscribed to before the path publisher starts (the robot
@@ -292,26 +293,25 @@ def sim_rate(cfg: MpcConfig) -> float:
 
 
 def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
-               bag_name: str) -> dict[str, tuple[str, dict]]:
+               bag_name: str) -> dict[str, tuple[graph.GraphNode, dict]]:
     """
-    Return each node's console script and parameters, by node name.
+    Return each node of the graph (``mpc_follower.graph``) and its parameters, by executable.
 
     The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
-    with ``rtf`` 1); every other node runs on it.
+    with ``rtf`` 1); every other node runs on it. Plain ``Twist`` on ``cmd_vel``.
     """
-    clock = {'use_sim_time': True}
     x, y, yaw = scenario.start
     controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
-    return {
-        'recorder': ('recorder', {**clock, 'topics': RECORDED_TOPICS,
-                                  'output_dir': str(output), 'bag_name': bag_name}),
-        'controller': ('controller', {**clock, **controller}),
-        'sim': ('sim', {'initial_x': float(x), 'initial_y': float(y),
-                        'initial_yaw': float(yaw), 'rate': sim_rate(cfg),
-                        'publish_clock': True, 'real_time_factor': rtf, 'cmd_timeout': 0.5}),
-        'path_publisher': ('path_publisher', {**clock, 'file': str(path_csv),
-                                              'frame_id': 'odom'}),
+    values = {
+        graph.RECORDER: {'topics': RECORDED_TOPICS, 'output_dir': str(output),
+                         'bag_name': bag_name},
+        graph.CONTROLLER: controller,
+        graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
+                    'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5},
+        graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom'},
     }
+    return {node.executable: (node, node.parameters(True, False, **values[node]))
+            for node in graph.NODES.values()}
 
 
 def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time: bool = False,
@@ -353,13 +353,14 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                 if name == 'path_publisher':
                     # The robot moves as soon as the controller has the path: the bag must
                     # hold odometry and the controller's outputs from before then.
-                    _wait_until(lambda: all(monitor.subscribed(t, 'recorder')
+                    _wait_until(lambda: all(monitor.subscribed(t, graph.RECORDER.name)
                                             for t in START_TOPICS),
                                 monitor, children, stop,
                                 'the recorder to subscribe to ' + ', '.join(START_TOPICS))
-                executable, params = specs[name]
-                children.append(start_child(name, executable, params, dom, log_dir,
-                                            extra if name == 'controller' else ()))
+                node, params = specs[name]
+                children.append(start_child(
+                    name, node.executable, params, dom, log_dir,
+                    [*node.ros_args(), *(extra if node is graph.CONTROLLER else ())]))
                 log(f'demo: started {name} (pid {children[-1].pid})')
             outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
         except Interrupted:

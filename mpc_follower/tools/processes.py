@@ -20,10 +20,15 @@ it works without a ROS environment (the processes it starts bring their own).
 
 * ``ros_env(domain_id)``: the environment of every ROS process: ``ROS_DOMAIN_ID``, DDS on
   this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no ``ROS_STATIC_PEERS``),
-  unbuffered Python output and ROS logging, no colours in logs.
+  unbuffered Python output and ROS logging, no colours in logs. These win over the
+  shell's environment and over any extra variables.
 * ``allocate_domain_id()``: a ROS_DOMAIN_ID in 1..100 held exclusively (``fcntl.flock`` on
   ``/tmp/mpc_follower_domains/<id>.lock``) while a block runs, so that test runs under
   pytest-xdist, demos and other people's runs on the same machine never share a domain.
+  Never the shell's ``ROS_DOMAIN_ID`` (where a real robot may listen to ``cmd_vel``), and
+  never a domain on which DDS participants already run here (``busy_domains``: the UDP
+  ports they bind, from ``/proc/net/udp*``). The lock file goes when it is released, the
+  directory when it is empty.
 * ``NodeProcess``: an installed console script run as its own process (own session, so
   its own process group) with ``--ros-args -p name:=value`` parameters (``format_param``),
   stdout and stderr captured to a log file; ``stop()`` sends SIGINT, waits, then SIGKILLs
@@ -52,6 +57,9 @@ HARD_TIMEOUT = 60.0          # s: the longest any wait here lasts
 STOP_TIMEOUT = 10.0          # s a process gets to exit after the stop signal
 DOMAIN_LOCK_DIR = '/tmp/mpc_follower_domains'
 DOMAIN_IDS = range(1, 101)
+DDS_PORT_BASE = 7400         # RTPS well-known ports: PB
+DDS_DOMAIN_GAIN = 250        # ... and DG, ports per domain
+UDP_TABLES = ('/proc/net/udp', '/proc/net/udp6')
 _PR_SET_PDEATHSIG = 1        # prctl option (linux/prctl.h)
 
 
@@ -71,13 +79,16 @@ def localhost_dds(environ: MutableMapping[str, str]) -> MutableMapping[str, str]
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
     """
-    Return os.environ plus the ROS settings every node process needs, then ``extra``.
+    Return os.environ, then ``extra``, then the ROS settings every node process needs.
 
-    Sets ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (DDS stays on this machine;
-    ROS_STATIC_PEERS is removed), unbuffered Python output and ROS logging, and no colours
-    in logs.
+    The ROS settings come last, so they win over both (a ``ROS_DOMAIN_ID`` exported in the
+    shell, or carried by a copy of the environment in ``extra``, never moves a node to
+    another domain): ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (DDS stays on
+    this machine; ROS_STATIC_PEERS is removed), unbuffered Python output and ROS logging,
+    and no colours in logs.
     """
     env = dict(os.environ)
+    env.update(extra or {})
     env.update({
         'ROS_DOMAIN_ID': str(int(domain_id)),
         'PYTHONUNBUFFERED': '1',
@@ -85,62 +96,148 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
         'RCUTILS_COLORIZED_OUTPUT': '0',
     })
     localhost_dds(env)
-    if extra:
-        env.update(extra)
     return env
 
 
 # --------------------------------------------------------------------------- domains
 
 
-def _lock_domain(domain_id: int, lock_dir: str) -> int | None:
-    """Return the descriptor of the locked ``<lock_dir>/<id>.lock``, or None if taken."""
+def _bound_udp_ports(tables: Sequence[str] = UDP_TABLES) -> set[int]:
+    """Return the local ports of every UDP socket on this machine (``/proc/net/udp*``)."""
+    ports: set[int] = set()
+    for table in tables:
+        try:
+            with open(table, encoding='ascii') as f:
+                lines = f.read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 1 and ':' in fields[1]:
+                with contextlib.suppress(ValueError):
+                    ports.add(int(fields[1].rsplit(':', 1)[1], 16))
+    return ports
+
+
+def dds_port_range(domain_id: int) -> range:
+    """
+    Return the UDP ports of DDS domain ``domain_id`` (RTPS well-known ports).
+
+    Port base 7400, domain gain 250: every Fast DDS participant binds, on its domain,
+    unicast discovery and user ports ``7410 + 250 d + 2 i`` and ``7411 + 250 d + 2 i``
+    (i: its participant index) and, with multicast discovery, ``7400 + 250 d``; all in
+    ``[7400 + 250 d, 7400 + 250 d + 249]``. For d in 1..100 the range stays below
+    Linux's ephemeral ports (32768 and up), so no unrelated socket falls in it.
+    """
+    base = DDS_PORT_BASE + DDS_DOMAIN_GAIN * int(domain_id)
+    return range(base, base + DDS_DOMAIN_GAIN)
+
+
+def busy_domains(tables: Sequence[str] = UDP_TABLES) -> set[int]:
+    """
+    Return the domain ids (0..232) on which some DDS participant runs on this machine.
+
+    Read from the UDP ports bound here (``dds_port_range``): with discovery on localhost
+    that is every participant that could be seen. Participants in other network
+    namespaces (containers) are not seen.
+    """
+    return {(port - DDS_PORT_BASE) // DDS_DOMAIN_GAIN
+            for port in _bound_udp_ports(tables) if DDS_PORT_BASE <= port < 65536}
+
+
+def shell_domain_id(environ: Mapping[str, str] | None = None) -> int | None:
+    """Return the ROS_DOMAIN_ID of ``environ`` (default os.environ), None if unset or bad."""
+    value = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '').strip()
     try:
-        fd = os.open(os.path.join(lock_dir, f'{domain_id}.lock'), os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError:
+        return int(value)
+    except ValueError:
+        return None
+
+
+def _lock_path(lock_dir: str, domain_id: int) -> str:
+    return os.path.join(lock_dir, f'{domain_id}.lock')
+
+
+def _lock_domain(domain_id: int, lock_dir: str) -> int | None:
+    """
+    Return the descriptor of the locked ``<lock_dir>/<id>.lock``, or None if taken.
+
+    A lock file is unlinked when its holder releases it (``_release_domain``), so a lock
+    taken on a file that was unlinked meanwhile is worthless: the lock counts only if the
+    path still names the locked file afterwards.
+    """
+    path = _lock_path(lock_dir, domain_id)
+    try:
+        if not os.path.isdir(lock_dir):
+            os.makedirs(lock_dir, exist_ok=True)
+            with contextlib.suppress(OSError):
+                os.chmod(lock_dir, 0o1777)      # shared by every user, like /tmp
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:     # the directory went away meanwhile, or is not ours: try later
         return None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if os.stat(path).st_ino != os.fstat(fd).st_ino:
+            raise FileNotFoundError(path)
     except OSError as exc:
         os.close(fd)
-        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK, errno.ENOENT):
             return None
         raise
+    with contextlib.suppress(OSError):
+        os.fchmod(fd, 0o666)        # others may unlink it too (the directory is sticky)
     return fd
+
+
+def _release_domain(fd: int, domain_id: int, lock_dir: str) -> None:
+    """Unlink the lock file (still locked), unlock it; remove the directory once empty."""
+    with contextlib.suppress(OSError):
+        os.unlink(_lock_path(lock_dir, domain_id))
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.rmdir(lock_dir)          # fails while another id is held (or by another user)
 
 
 @contextlib.contextmanager
 def allocate_domain_id(timeout: float = HARD_TIMEOUT, requested: int | None = None,
-                       lock_dir: str = DOMAIN_LOCK_DIR) -> Iterator[int]:
+                       lock_dir: str = DOMAIN_LOCK_DIR,
+                       busy: Callable[[], set[int]] = busy_domains,
+                       domain_ids: Sequence[int] = DOMAIN_IDS) -> Iterator[int]:
     """
     Hold an exclusive lock on a free ROS domain id while the block runs; yield the id.
 
-    ``requested``: that id only; else any of ``DOMAIN_IDS``, tried in a random order. All
-    are tried again every 0.2 s until ``timeout`` s have passed (0: once), then
-    DomainBusyError. The lock is an ``fcntl.flock`` on ``<lock_dir>/<id>.lock``: it is
-    released when the block ends or the process dies, and child processes do not inherit
-    it.
+    ``requested``: that id only (even the shell's, or one with participants: the caller
+    asked for it). Else one of ``domain_ids`` (1..100) in a random order, never the shell's
+    ``ROS_DOMAIN_ID`` (a robot may listen there) and none on which ``busy()`` sees DDS
+    participants already. Tried again every 0.2 s until ``timeout`` s have passed (0:
+    once), then DomainBusyError. The lock is an ``fcntl.flock`` on ``<lock_dir>/<id>.lock``:
+    released when the block ends or the process dies; child processes do not inherit it.
+    On release the file is unlinked and the directory removed once empty, so nothing is
+    left in /tmp (a holder that died leaves its file, which the next holder reuses).
     """
-    os.makedirs(lock_dir, exist_ok=True)
-    with contextlib.suppress(OSError):
-        os.chmod(lock_dir, 0o1777)
-    ids = [int(requested)] if requested is not None else list(DOMAIN_IDS)
+    shell = shell_domain_id()
+    ids = [int(requested)] if requested is not None else \
+        [int(d) for d in domain_ids if d != shell]
     random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
     deadline = time.monotonic() + timeout
     while True:
+        taken = busy() if requested is None else set()
         for candidate in ids:
+            if candidate in taken:
+                continue
             fd = _lock_domain(candidate, lock_dir)
             if fd is None:
                 continue
             try:
                 yield candidate
             finally:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-                os.close(fd)
+                _release_domain(fd, candidate, lock_dir)
             return
         if time.monotonic() >= deadline:
-            what = f'ROS_DOMAIN_ID {requested} is' if requested is not None else \
-                f'no ROS_DOMAIN_ID in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is'
+            what = f'ROS_DOMAIN_ID {requested} is' if requested is not None else (
+                f'no ROS_DOMAIN_ID in {min(domain_ids)}..{max(domain_ids)} (but the '
+                f"shell's {shell}) without DDS participants is")
             raise DomainBusyError(f'{what} free ({lock_dir}) after {timeout:g} s')
         time.sleep(0.2)
 
@@ -233,8 +330,10 @@ class NodeProcess:
     A ROS node run as its own process (own session and process group) from a console script.
 
     Output (stdout and stderr, interleaved) goes to ``log_path``: ``log_dir/log_name``, or a
-    new unique ``<name>_*.log`` in ``log_dir`` (default: a new temporary folder); ROS's own
-    log files go to ``log_dir/ros_log``. ``env`` is added to ``ros_env(domain_id)``.
+    new unique ``<name>_*.log`` in ``log_dir`` (default: a new temporary folder, removed
+    when the process is stopped); ROS's own log files go to ``log_dir/ros_log`` unless
+    ``env`` sets ``ROS_LOG_DIR``. The environment is ``ros_env(domain_id, env)``: ``env``
+    cannot change the domain nor the discovery range.
     ``die_with_parent``: the kernel sends the node SIGTERM should this process die (Linux).
     ``stop()`` always ends the process: a signal, wait, then SIGKILL to its process group.
     """
@@ -247,12 +346,13 @@ class NodeProcess:
         self.cmd = node_command(executable, args, params, ros_args)
         self.executable = self.cmd[0]
         self.name = name or os.path.basename(executable)
-        self.domain_id = domain_id
         self.cwd = cwd
         self.die_with_parent = die_with_parent
+        self._own_log_dir = log_dir is None
         log_dir = str(log_dir) if log_dir is not None else \
             tempfile.mkdtemp(prefix='mpc_follower_node_')
         os.makedirs(log_dir, exist_ok=True)
+        self.log_dir = log_dir
         if log_name is not None:
             self.log_path = os.path.join(log_dir, log_name)
         else:
@@ -261,6 +361,7 @@ class NodeProcess:
             os.close(fd)
         self.env = ros_env(domain_id, {'ROS_LOG_DIR': os.path.join(log_dir, 'ros_log'),
                                        **(env or {})})
+        self.domain_id = int(self.env['ROS_DOMAIN_ID'])     # what the process really gets
         self._log_file: IO[bytes] | None = None
         self.process: subprocess.Popen | None = None
         self.returncode: int | None = None
@@ -354,6 +455,12 @@ class NodeProcess:
         self._finish(self.process.returncode)
         return self.returncode
 
+    def remove_log_dir(self) -> None:
+        """Remove the temporary log folder made for this process (none given), once ended."""
+        if self._own_log_dir and self.returncode is not None:
+            shutil.rmtree(self.log_dir, ignore_errors=True)
+            self._own_log_dir = False
+
     def stop(self, timeout: float = STOP_TIMEOUT, sig: int = signal.SIGINT,
              group: bool = False) -> int:
         """
@@ -405,7 +512,7 @@ class NodeProcess:
 
     def describe(self) -> str:
         """Return the command, exit code and output, for assertion messages."""
-        return (f'$ {" ".join(self.cmd)}\n(ROS_DOMAIN_ID={self.domain_id}, '
+        return (f'$ {" ".join(self.cmd)}\n(ROS_DOMAIN_ID={self.env["ROS_DOMAIN_ID"]}, '
                 f'exit code {self.returncode})\n{self.output()}')
 
     def __enter__(self) -> 'NodeProcess':
@@ -417,3 +524,4 @@ class NodeProcess:
         self.stop()
         if exc[0] is not None:
             sys.stdout.write(f'\n--- {self.name} ---\n{self.describe()}\n')
+        self.remove_log_dir()
