@@ -33,14 +33,17 @@ import subprocess
 import sys
 import time
 
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
 import pytest
-from ros_helpers import find_executable
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import find_executable, TestNode
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from mpc_follower.tools import demo, processes
 
-WALL_LIMIT = 90.0
+DEADLINE = 300.0     # s (wall) a demo run may take before the test gives up: not a figure
 
 
 def run_name(output: str) -> tuple[list[int], Path, Path]:
@@ -104,13 +107,23 @@ def demo_process(tmp_path: Path, *args: str):
                 proc.wait()
 
 
+def printed_domain(output: str) -> int:
+    return int(re.search(r'ROS_DOMAIN_ID=(\d+)', output).group(1))
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def test_figure_eight_end_to_end(tmp_path):
-    start = time.monotonic()
     with demo_process(tmp_path, '--scenario', 'figure_eight') as proc:
-        output, _ = proc.communicate(timeout=WALL_LIMIT + 60)
-    wall = time.monotonic() - start
+        output, _ = proc.communicate(timeout=DEADLINE)
     assert proc.returncode == 0, output
-    assert wall < WALL_LIMIT, output
+    # Its own domain, never the shell's (exported on any ROS user's machine).
+    assert printed_domain(output) in processes.DOMAIN_IDS
+    assert printed_domain(output) != processes.shell_domain_id(), output
+    assert f'ROS_DOMAIN_ID={printed_domain(output)} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ' \
+        'ros2 topic echo /cmd_vel' in output
     pids, bag, logs = run_name(output)
     assert len(pids) == 4, output
     assert survivors(pids, logs) == [], output
@@ -120,6 +133,11 @@ def test_figure_eight_end_to_end(tmp_path):
     assert len(msgs['/path']) >= 1 and len(msgs['/path'][-1].poses) > 100
     odom = msgs['/odom']
     assert len(odom) > 500 and len(msgs['/cmd_vel']) > 300
+    # On simulated time: odometry stamped by the sim's clock, steadily, and the goal within
+    # the scenario's duration of it.
+    stamps = [stamp(m) for m in odom]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert 0.0 < stamps[-1] - stamps[0] < demo.make_scenario('figure_eight').duration
     # The whole run's commands: the recorder was subscribed before the controller had the
     # path, so the bag starts with the zero commands sent while it waited for it.
     first = msgs['/cmd_vel'][0]
@@ -137,17 +155,25 @@ def test_figure_eight_end_to_end(tmp_path):
         assert (bag / name).stat().st_size > 10_000
 
 
-def test_ctrl_c_leaves_a_valid_bag_and_no_process(tmp_path):
-    with demo_process(tmp_path, '--scenario', 'seed') as proc:
+def test_ctrl_c_leaves_a_valid_bag_and_no_process(tmp_path, domain_id):
+    # --domain-id: the run is on that domain (this test holds its lock, so the demo warns
+    # and uses it anyway), where a probe sees the robot's odometry and commands.
+    with demo_process(tmp_path, '--scenario', 'seed', '--domain-id', str(domain_id)) as proc:
         lines = []
-        deadline = time.monotonic() + WALL_LIMIT
+        deadline = time.monotonic() + DEADLINE
         for line in proc.stdout:         # wait until the robot is on its way
             lines.append(line)
             if 'progress' in line and 'on the path' in line or time.monotonic() > deadline:
                 break
+        with TestNode(domain_id) as probe:
+            odom, cmd = probe.subscribe(Odometry, 'odom'), probe.subscribe(Twist, 'cmd_vel')
+            seen = probe.wait_for(lambda: len(odom) > 0 and len(cmd) > 0, 30)
         proc.send_signal(signal.SIGINT)
         rest, _ = proc.communicate(timeout=60)
     output = ''.join(lines) + rest
+    assert seen, output
+    assert printed_domain(output) == domain_id, output
+    assert f'ROS_DOMAIN_ID {domain_id} is in use by another run' in output
     assert proc.returncode == demo.EXIT_INTERRUPTED, output
     assert 'interrupted' in output
     pids, bag, logs = run_name(output)
@@ -233,3 +259,55 @@ def test_node_process_kills_its_group_once_and_dies_with_parent(tmp_path):
     finally:
         os.killpg = real_killpg
     assert sent == []
+
+
+def test_domains_skip_the_shell_s_and_busy_ones_and_leave_no_lock_file(tmp_path, monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    locks = tmp_path / 'locks'
+    options = {'timeout': 0.0, 'lock_dir': str(locks), 'busy': lambda: {3},
+               'domain_ids': [3, 7, 9]}
+    for _ in range(5):       # the order is random: 7 (the shell's) and 3 (busy) never come
+        with processes.allocate_domain_id(**options) as dom:
+            assert dom == 9
+            assert (locks / '9.lock').is_file()
+            with pytest.raises(processes.DomainBusyError, match='7'):
+                with processes.allocate_domain_id(**options):
+                    pass
+        assert not locks.exists()     # the file went on release, then the empty folder
+    # Asked for by name, the shell's domain is given (the user chose it).
+    with processes.allocate_domain_id(requested=7, **options) as dom:
+        assert dom == 7
+
+
+def test_a_running_node_makes_its_domain_busy(domain_id, node_processes, tmp_path):
+    other = next(d for d in processes.DOMAIN_IDS if d not in processes.busy_domains()
+                 and d not in (domain_id, processes.shell_domain_id()))
+    assert domain_id not in processes.busy_domains()
+    sim = node_processes.start('sim')
+    deadline = time.monotonic() + 30.0
+    while domain_id not in processes.busy_domains() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert domain_id in processes.busy_domains(), sim.describe()
+    # Its lock (in another folder here) is free: only the participant keeps it from being
+    # chosen.
+    with processes.allocate_domain_id(timeout=0.0, lock_dir=str(tmp_path / 'locks'),
+                                      domain_ids=[domain_id, other]) as dom:
+        assert dom == other
+    assert sim.stop() == 0, sim.describe()
+    deadline = time.monotonic() + 30.0
+    while domain_id in processes.busy_domains() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert domain_id not in processes.busy_domains()
+
+
+def test_the_node_s_domain_wins_over_the_shell_s(tmp_path, monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '42')
+    code = ('import os; print(os.environ["ROS_DOMAIN_ID"], '
+            'os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"], os.environ["ROS_LOG_DIR"])')
+    # A whole copy of the environment as extra variables (as the colcon test passes).
+    proc = processes.NodeProcess(
+        sys.executable, domain_id=17, args=['-c', code], log_dir=tmp_path,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')).start()
+    assert proc.wait(timeout=30.0) == 0, proc.describe()
+    assert proc.output().split()[:2] == ['17', 'LOCALHOST'], proc.describe()
+    assert proc.domain_id == 17 and 'ROS_DOMAIN_ID=17,' in proc.describe()

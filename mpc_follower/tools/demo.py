@@ -141,9 +141,14 @@ def domain_id(requested: Optional[int] = None) -> Iterator[int]:
     Hold a ROS_DOMAIN_ID in 1..100 (``requested``, else a free random one).
 
     The lock is ``processes.allocate_domain_id``'s, on the same files the tests lock, so a
-    demo and a test run never share a domain. A requested id that is taken is used anyway,
-    with a warning.
+    demo and a test run never share a domain; a random one is never the shell's
+    ``ROS_DOMAIN_ID`` (on a robot's computer the real base listens to ``cmd_vel`` there)
+    nor one with DDS participants. A requested id is used even if it is taken, with a
+    warning.
     """
+    if requested is not None and requested in processes.busy_domains():
+        print(f'demo: warning: DDS participants already run on ROS_DOMAIN_ID {requested}: '
+              "they see this demo's /cmd_vel", file=sys.stderr)
     with contextlib.ExitStack() as stack:
         try:
             dom = stack.enter_context(processes.allocate_domain_id(timeout=0.0,
@@ -155,6 +160,25 @@ def domain_id(requested: Optional[int] = None) -> Iterator[int]:
                   file=sys.stderr)
             dom = requested
         yield dom
+
+
+def domain_banner(dom: int) -> str:
+    """Return the lines that tell which domain the run is on and how to watch it."""
+    env = f'ROS_DOMAIN_ID={dom} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST'
+    echo = ('python -c "import rclpy; from geometry_msgs.msg import Twist; rclpy.init(); '
+            "n = rclpy.create_node('echo'); n.create_subscription(Twist, 'cmd_vel', print, "
+            '10); rclpy.spin(n)"')
+    rule = '=' * 78
+    return '\n'.join([
+        rule,
+        f'demo: this run is on its own ROS domain: ROS_DOMAIN_ID={dom} (--domain-id N to '
+        'choose)',
+        "      (a random one is never the shell's ROS_DOMAIN_ID: a robot there obeys cmd_vel)",
+        '  watch it with a ROS 2 install:',
+        f'    {env} ros2 topic echo /cmd_vel',
+        '  or here, without the ros2 command (in another shell: source scripts/env.sh):',
+        f'    {env} {echo}',
+        rule])
 
 
 # --------------------------------------------------------------------------- processes
@@ -341,6 +365,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
     outcome = EXIT_ERROR
     with domain_id(domain) as dom:
         log(f'demo: scenario {scenario.name}: {scenario.description}')
+        log(domain_banner(dom))
         log(f'demo: ROS_DOMAIN_ID={dom}, '
             + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
             + f', timeout {sim_timeout:g} s of simulated time; logs in {log_dir}')
