@@ -28,10 +28,13 @@ Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mo
         assert sim.stop() == 0
 
 * ``domain_id``: a ROS_DOMAIN_ID in 1..100 held exclusively (``fcntl.flock`` on
-  ``/tmp/mpc_follower_domains/<id>.lock``) for the test's duration, so that tests under
-  pytest-xdist, demos and other people's runs on the same machine never share a domain.
+  ``/tmp/mpc_follower_domains/<id>.lock``, unlinked on release) for the test's duration, so
+  that tests under pytest-xdist, demos and other people's runs on the same machine never
+  share a domain; never the shell's ``ROS_DOMAIN_ID`` nor one with DDS participants.
 * ``ros_env(domain_id)``: the environment every ROS process must get (DDS on localhost only,
-  unbuffered logs).
+  unbuffered logs); its domain wins over the shell's and over any ``env`` given.
+* ROS log files: a node process's go to its test's ``tmp_path/ros_log``; everything else's
+  to the session's folder (``conftest.py`` sets ``ROS_LOG_DIR``), never ``~/.ros/log``.
 * ``NodeProcess`` / ``start_node``: an installed console script run as its own process with
   ``--ros-args``, stdout and stderr captured to a file; ``stop()`` sends SIGINT, waits, then
   SIGKILLs, and returns the exit code. Use it as a context manager or through the
@@ -123,7 +126,8 @@ def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProces
     """
     Yield a NodeProcesses on the test's domain; every process is stopped on teardown.
 
-    The processes' output is printed at teardown, so a failing test shows it.
+    The processes' output and ROS logs go to the test's ``tmp_path``; the output is
+    printed at teardown, so a failing test shows it (with the domain the nodes really got).
     """
     procs = NodeProcesses(domain_id, str(tmp_path))
     try:
