@@ -19,7 +19,7 @@ run_stage() {
   "$@" 2>&1 | tee "$summary.out" || code=$?
   last="$(grep -E '(passed|failed|error|no tests ran)' "$summary.out" | tail -n 1 | tr -d '=')"
   rm -f "$summary.out"
-  echo "[test] ${name}: $([ "$code" -eq 0 ] && echo ok || echo "FAILED (exit $code)"):${last:- no result line}" >> "$summary"
+  echo "[test] ${name}: $([ "$code" -eq 0 ] && echo ok || echo "FAILED (exit $code)"): ${last:-no result line}" >> "$summary"
   return "$code"
 }
 
