@@ -70,12 +70,13 @@ from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
 import numpy as np
 import yaml
 
+from mpc_follower import graph
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.scenarios import make_scenario, Scenario, SCENARIO_NAMES
 from mpc_follower.tools import analyze, processes
 from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 
-CONTROLLER_NODE = 'mpc_follower'
+CONTROLLER_NODE = graph.CONTROLLER.name
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
 # Topics the recorder must be subscribed to before the path publisher starts (the robot
@@ -140,9 +141,14 @@ def domain_id(requested: Optional[int] = None) -> Iterator[int]:
     Hold a ROS_DOMAIN_ID in 1..100 (``requested``, else a free random one).
 
     The lock is ``processes.allocate_domain_id``'s, on the same files the tests lock, so a
-    demo and a test run never share a domain. A requested id that is taken is used anyway,
-    with a warning.
+    demo and a test run never share a domain; a random one is never the shell's
+    ``ROS_DOMAIN_ID`` (on a robot's computer the real base listens to ``cmd_vel`` there)
+    nor one with DDS participants. A requested id is used even if it is taken, with a
+    warning.
     """
+    if requested is not None and requested in processes.busy_domains():
+        print(f'demo: warning: DDS participants already run on ROS_DOMAIN_ID {requested}: '
+              "they see this demo's /cmd_vel", file=sys.stderr)
     with contextlib.ExitStack() as stack:
         try:
             dom = stack.enter_context(processes.allocate_domain_id(timeout=0.0,
@@ -154,6 +160,25 @@ def domain_id(requested: Optional[int] = None) -> Iterator[int]:
                   file=sys.stderr)
             dom = requested
         yield dom
+
+
+def domain_banner(dom: int) -> str:
+    """Return the lines that tell which domain the run is on and how to watch it."""
+    env = f'ROS_DOMAIN_ID={dom} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST'
+    echo = ('python -c "import rclpy; from geometry_msgs.msg import Twist; rclpy.init(); '
+            "n = rclpy.create_node('echo'); n.create_subscription(Twist, 'cmd_vel', print, "
+            '10); rclpy.spin(n)"')
+    rule = '=' * 78
+    return '\n'.join([
+        rule,
+        f'demo: this run is on its own ROS domain: ROS_DOMAIN_ID={dom} (--domain-id N to '
+        'choose)',
+        "      (a random one is never the shell's ROS_DOMAIN_ID: a robot there obeys cmd_vel)",
+        '  watch it with a ROS 2 install:',
+        f'    {env} ros2 topic echo /cmd_vel',
+        '  or here, without the ros2 command (in another shell: source scripts/env.sh):',
+        f'    {env} {echo}',
+        rule])
 
 
 # --------------------------------------------------------------------------- processes
@@ -292,26 +317,25 @@ def sim_rate(cfg: MpcConfig) -> float:
 
 
 def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
-               bag_name: str) -> dict[str, tuple[str, dict]]:
+               bag_name: str) -> dict[str, tuple[graph.GraphNode, dict]]:
     """
-    Return each node's console script and parameters, by node name.
+    Return each node of the graph (``mpc_follower.graph``) and its parameters, by executable.
 
     The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
-    with ``rtf`` 1); every other node runs on it.
+    with ``rtf`` 1); every other node runs on it. Plain ``Twist`` on ``cmd_vel``.
     """
-    clock = {'use_sim_time': True}
     x, y, yaw = scenario.start
     controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
-    return {
-        'recorder': ('recorder', {**clock, 'topics': RECORDED_TOPICS,
-                                  'output_dir': str(output), 'bag_name': bag_name}),
-        'controller': ('controller', {**clock, **controller}),
-        'sim': ('sim', {'initial_x': float(x), 'initial_y': float(y),
-                        'initial_yaw': float(yaw), 'rate': sim_rate(cfg),
-                        'publish_clock': True, 'real_time_factor': rtf, 'cmd_timeout': 0.5}),
-        'path_publisher': ('path_publisher', {**clock, 'file': str(path_csv),
-                                              'frame_id': 'odom'}),
+    values = {
+        graph.RECORDER: {'topics': RECORDED_TOPICS, 'output_dir': str(output),
+                         'bag_name': bag_name},
+        graph.CONTROLLER: controller,
+        graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
+                    'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5},
+        graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom'},
     }
+    return {node.executable: (node, node.parameters(True, False, **values[node]))
+            for node in graph.NODES.values()}
 
 
 def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time: bool = False,
@@ -341,6 +365,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
     outcome = EXIT_ERROR
     with domain_id(domain) as dom:
         log(f'demo: scenario {scenario.name}: {scenario.description}')
+        log(domain_banner(dom))
         log(f'demo: ROS_DOMAIN_ID={dom}, '
             + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
             + f', timeout {sim_timeout:g} s of simulated time; logs in {log_dir}')
@@ -353,13 +378,14 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                 if name == 'path_publisher':
                     # The robot moves as soon as the controller has the path: the bag must
                     # hold odometry and the controller's outputs from before then.
-                    _wait_until(lambda: all(monitor.subscribed(t, 'recorder')
+                    _wait_until(lambda: all(monitor.subscribed(t, graph.RECORDER.name)
                                             for t in START_TOPICS),
                                 monitor, children, stop,
                                 'the recorder to subscribe to ' + ', '.join(START_TOPICS))
-                executable, params = specs[name]
-                children.append(start_child(name, executable, params, dom, log_dir,
-                                            extra if name == 'controller' else ()))
+                node, params = specs[name]
+                children.append(start_child(
+                    name, node.executable, params, dom, log_dir,
+                    [*node.ros_args(), *(extra if node is graph.CONTROLLER else ())]))
                 log(f'demo: started {name} (pid {children[-1].pid})')
             outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
         except Interrupted:
