@@ -13,7 +13,7 @@ if ! command -v cmake >/dev/null 2>&1 || ! command -v c++ >/dev/null 2>&1; then
   exit 0
 fi
 echo "[setup] installing the rosidl generators and ament_cmake (requirements-build.txt)"
-"$py" -m pip install -q -r "$here/requirements-build.txt" 2>&1 | { grep -v 'is ignored' || true; }
+"$py" -m pip install -q -r "$here/requirements-build.txt" 2> >(grep -v "is ignored" >&2)
 # The wheels' CMake exports name the include directories of the machine they were built on.
 py_include="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_include="$("$py" -c 'import numpy; print(numpy.get_include())')"

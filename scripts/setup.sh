@@ -7,7 +7,9 @@ venv="${MPC_FOLLOWER_VENV:-$here/.venv}"
 python="${PYTHON:-python3.11}"
 command -v "$python" >/dev/null 2>&1 || python=python3
 stamp="$venv/.mpc_follower_setup"
-inputs="$(cat "$here/requirements-ros.txt" "$here/requirements-test.txt" "$here/setup.py" | sha1sum)"
+inputs="$(cat "$here/requirements-ros.txt" "$here/requirements-test.txt" "$here/setup.py" \
+  "$here/requirements-build.txt" "$here/scripts/build_interfaces.sh" \
+  $(find "$here/interfaces" -type f | sort) | sha1sum)"
 
 # pip, quietly; its "Location 'file:///...' is ignored" warnings (this machine's pip
 # configuration names package folders that do not exist) are dropped, every other line kept.
@@ -28,6 +30,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$inputs" ]; then
   pip_install -r "$here/requirements-test.txt"
   echo "[setup] installing mpc_follower (editable: the console scripts run this checkout)"
   pip_install --no-build-isolation -e "$here"
+  # tf2_msgs is not on PyPI: built from its upstream definition (interfaces/) where cmake and
+  # a compiler exist; without it the controller follows paths in odometry's frame only.
+  MPC_FOLLOWER_VENV="$venv" bash "$here/scripts/build_interfaces.sh"
   echo "$inputs" > "$stamp"
   echo "[setup] done in $((SECONDS - start)) s: $(du -sh "$venv" | cut -f1) in $venv"
 fi
