@@ -57,8 +57,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_follower.core.footprint import circumradius, edge_planes, parse_footprint
-from mpc_follower.core.footprint import polygon_distance
+from mpc_follower.core.footprint import circumradius, ConvexPolygon, edge_planes
+from mpc_follower.core.footprint import parse_footprint
 from mpc_follower.core.scan import inverse_transform_points, transform_points
 
 FloatArray = NDArray[np.float64]
@@ -92,7 +92,7 @@ class CollisionConfig:
         'polygon footprint: largest motion of a footprint point between two checked poses; '
         'the polygon is inflated by half of it', 'm', 1e-3, 0.5))
     unseen_is_obstacle: bool = field(default=True, metadata=_desc(
-        'the area outside the scan\'s angular range counts as occupied near the robot'))
+        "the area outside the scan's angular range counts as occupied near the robot"))
     unseen_resolution: float = field(default=0.05, metadata=_desc(
         'grid spacing of the virtual points that fill the unseen area', 'm', 5e-3, 1.0))
 
@@ -245,6 +245,8 @@ class CollisionChecker:
     def __init__(self, config: CollisionConfig | None = None) -> None:
         """Check with ``config`` (the defaults: a 0.2 m disc, 0.05 m margin)."""
         self.config = config or CollisionConfig()
+        polygon = self.config.polygon
+        self._polygon = None if polygon is None else ConvexPolygon(polygon)
         self._grid_key: tuple | None = None
         self._grid = np.zeros((0, 2))
         self._grid_norm = np.zeros(0)
@@ -310,11 +312,16 @@ class CollisionChecker:
     def _clearance(self, points: FloatArray, pose: FloatArray) -> float:
         if not len(points):
             return math.inf
-        polygon = self.config.polygon
+        polygon = self._polygon
         if polygon is None:
             d = np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1]).min()
             return max(float(d) - self.config.robot_radius, 0.0)
-        return float(polygon_distance(inverse_transform_points(points, pose), polygon).min())
+        # Only points within (nearest centre distance + circumradius) can be the nearest.
+        centre = np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1])
+        local = inverse_transform_points(points[np.argmin(centre)], pose)
+        bound = float(polygon.distance(local)[0]) + self.config.radius
+        near = inverse_transform_points(points[centre <= bound], pose)
+        return float(polygon.distance(near).min())
 
     def _unseen(self, pose: FloatArray, coverage: ScanCoverage, radius: float) -> FloatArray:
         """Return the virtual points of the unseen area within ``radius`` of the robot (odom)."""
@@ -344,11 +351,12 @@ class CollisionChecker:
                          pts: FloatArray) -> tuple[float, int, int]:
         cfg = self.config
         rho, infl = cfg.radius, cfg.inflation
-        xy, yaw, s, step, circle = _samples(poses, s_way, rho, cfg.sample_spacing)
-        q = _prefilter(xy, pts, rho + cfg.collision_margin + cfg.sample_spacing)
+        # Candidates: the points the circumscribed circle touches along the way (exact).
+        q = _disc_candidates(poses[:, :2], pts, rho + cfg.collision_margin + cfg.sample_spacing)
         if not len(q):
             return math.inf, -1, -1
-        normals, offsets = edge_planes(cfg.polygon)
+        xy, yaw, s, step, circle = _samples(poses, s_way, rho, cfg.sample_spacing)
+        normals, offsets = self._polygon.normals, self._polygon.offsets
         c, sn = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         mx = c * normals[:, 0] - sn * normals[:, 1]          # (S, E) world-frame normals
         my = sn * normals[:, 0] + c * normals[:, 1]
@@ -384,10 +392,17 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
     index = np.arange(len(pred))
     if reference is None or s_pred[-1] >= length:
         return pred, s_pred, index, len(pred)
-    ref = np.asarray(reference, dtype=float).reshape(-1, 3)
-    if not len(ref) or not np.all(np.isfinite(ref)):
-        return pred, s_pred, index, len(pred)
-    s_ref = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(ref[:, :2], axis=0).T))))
+    full = np.asarray(reference, dtype=float).reshape(-1, 3)
+    # Only as much of the path as the way needs (a path may hold 100,000 poses).
+    n = 64
+    while True:
+        ref = full[:n]
+        if not len(ref) or not np.all(np.isfinite(ref)):
+            return pred, s_pred, index, len(pred)
+        s_ref = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(ref[:, :2], axis=0).T))))
+        if n >= len(full) or s_ref[-1] > s_pred[-1] + length:
+            break
+        n *= 4
     j0 = int(np.searchsorted(s_ref, s_pred[-1], side='right'))
     if j0 >= len(ref):
         return pred, s_pred, index, len(pred)
@@ -399,11 +414,37 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
 
 
 def _prefilter(centers: FloatArray, pts: FloatArray, reach: float) -> NDArray[np.int_]:
-    """Indices of the points within the centers' bounding box grown by ``reach``."""
+    """Return the indices of the points in the centers' bounding box grown by ``reach``."""
     lo = centers.min(axis=0) - reach
     hi = centers.max(axis=0) + reach
     x, y = pts[:, 0], pts[:, 1]
     return np.flatnonzero((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]))
+
+
+def _segment_terms(centers: FloatArray, q: FloatArray) -> tuple[FloatArray, ...]:
+    """Offsets (S, P) of points q from each segment start, w.d, |d|^2 and squared distances."""
+    if len(centers) == 1:
+        centers = np.concatenate([centers, centers])
+    a = centers[:-1]
+    d = centers[1:] - a
+    len2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    inv = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0.0)
+    wx = q[:, 0] - a[:, :1]                                 # (S, P)
+    wy = q[:, 1] - a[:, 1:]
+    wd = wx * d[:, :1] + wy * d[:, 1:]
+    t = np.clip(wd * inv[:, None], 0.0, 1.0)
+    ex = wx - t * d[:, :1]
+    ey = wy - t * d[:, 1:]
+    return wx, wy, wd, len2, ex * ex + ey * ey
+
+
+def _disc_candidates(centers: FloatArray, pts: FloatArray, reach: float) -> NDArray[np.int_]:
+    """Return the indices of the points within ``reach`` of the polyline of centers."""
+    q = _prefilter(centers, pts, reach)
+    if not len(q):
+        return q
+    d2 = _segment_terms(centers, pts[q])[-1]
+    return q[np.any(d2 < reach * reach, axis=0)]
 
 
 def _disc_contact(centers: FloatArray, s_way: FloatArray, pts: FloatArray,
@@ -418,20 +459,10 @@ def _disc_contact(centers: FloatArray, s_way: FloatArray, pts: FloatArray,
     if not len(q):
         return math.inf, -1, -1
     if len(centers) == 1:
-        centers = np.concatenate([centers, centers])
         s_way = np.concatenate([s_way, s_way])
-    a = centers[:-1]
-    d = centers[1:] - a
-    len2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    inv = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0.0)
-    wx = pts[q, 0] - a[:, :1]                               # (S, P)
-    wy = pts[q, 1] - a[:, 1:]
-    wd = wx * d[:, :1] + wy * d[:, 1:]
-    t = np.clip(wd * inv[:, None], 0.0, 1.0)
-    ex = wx - t * d[:, :1]
-    ey = wy - t * d[:, 1:]
+    wx, wy, wd, len2, d2 = _segment_terms(centers, pts[q])
     r2 = reach * reach
-    hit = ex * ex + ey * ey < r2
+    hit = d2 < r2
     cols = np.flatnonzero(hit.any(axis=0))
     if not len(cols):
         return math.inf, -1, -1

@@ -122,18 +122,31 @@ def edge_planes(polygon: FloatArray) -> tuple[FloatArray, FloatArray]:
     return normals, np.einsum('ij,ij->i', normals, polygon)
 
 
+class ConvexPolygon:
+    """A convex CCW polygon with its edges precomputed (for repeated distance queries)."""
+
+    def __init__(self, vertices: ArrayLike) -> None:
+        """Hold ``vertices`` (P, 2), convex and counter-clockwise."""
+        self.vertices = np.asarray(vertices, dtype=float)
+        self.edges = np.roll(self.vertices, -1, axis=0) - self.vertices
+        self.len2 = np.einsum('ij,ij->i', self.edges, self.edges)
+        self.normals, self.offsets = edge_planes(self.vertices)
+
+    def distance(self, points: ArrayLike) -> FloatArray:
+        """Return the distances (K,) from the points to the polygon (0 inside), in m."""
+        q = np.asarray(points, dtype=float).reshape(-1, 2)
+        a, d = self.vertices, self.edges
+        wx = q[:, :1] - a[:, 0]
+        wy = q[:, 1:] - a[:, 1]
+        t = np.clip((wx * d[:, 0] + wy * d[:, 1]) / self.len2, 0.0, 1.0)
+        edge = np.hypot(wx - t * d[:, 0], wy - t * d[:, 1]).min(axis=1)
+        inside = np.all(q @ self.normals.T <= self.offsets, axis=1)
+        return np.where(inside, 0.0, edge)
+
+
 def polygon_distance(points: ArrayLike, polygon: FloatArray) -> FloatArray:
     """Return the distance (K,) from each point to a convex CCW polygon (0 inside), in m."""
-    q = np.asarray(points, dtype=float).reshape(-1, 2)
-    a = polygon
-    d = np.roll(polygon, -1, axis=0) - a
-    wx = q[:, None, 0] - a[None, :, 0]
-    wy = q[:, None, 1] - a[None, :, 1]
-    t = np.clip((wx * d[:, 0] + wy * d[:, 1]) / np.einsum('ij,ij->i', d, d), 0.0, 1.0)
-    edge = np.hypot(wx - t * d[:, 0], wy - t * d[:, 1]).min(axis=1)
-    normals, offsets = edge_planes(polygon)
-    inside = np.all(q @ normals.T <= offsets, axis=1)
-    return np.where(inside, 0.0, edge)
+    return ConvexPolygon(polygon).distance(points)
 
 
 def describe_footprint(polygon: FloatArray | None, radius: float) -> str:

@@ -225,4 +225,3 @@ def _convex_overlap(a: FloatArray, b: FloatArray) -> bool:
         if np.any((pa.max(axis=0) <= pb.min(axis=0)) | (pb.max(axis=0) <= pa.min(axis=0))):
             return False
     return True
-

@@ -69,7 +69,7 @@ def check_scan_geometry(count: int, angle_min: float, angle_increment: float,
     if not 0.0 <= range_min < range_max:
         raise ValueError(f'scan: range limits must satisfy 0 <= range_min < range_max, got '
                          f'range_min={range_min!r}, range_max={range_max!r}')
-    if count > 1 and abs(angle_increment) * (count - 1) > 2.0 * math.pi + abs(angle_increment):
+    if count > 1 and abs(angle_increment) * (count - 1) > 2.0 * math.pi + 1e-3:
         raise ValueError(f'scan: {count} beams of {angle_increment!r} rad span more than a '
                          'full turn')
     if angle_max is not None:

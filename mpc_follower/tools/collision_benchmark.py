@@ -1,0 +1,186 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark the collision check's time per tick (core.collision.CollisionChecker.check).
+
+The robot drives at 1 m/s along a gentle bend (radius 5 m; the path at 0.02 m spacing) with
+the MPC's horizon N = 20 at 20 Hz (the prediction: 1 m along the path); braking at 0.5 m/s^2
+after the reaction time (0.1 s scan period + one tick) from 1.05 m/s takes 1.26 m, so the
+reference poses beyond the horizon are checked too. The scan is
+ray-cast (core.raycast) with 1,000 beams over 270 degrees from a sensor 0.1 m ahead of the
+base, in a corridor 0.8 m wide with a post 1.2 m ahead, 0.15 m beside the way: the obstacles near
+the way put hundreds of points in the checked region. The clear-scan baseline is the same
+robot in a room whose walls are 6 m away. Cases: disc and polygon footprints, with and
+without the unseen-area check. ``run()`` returns the rows (for tools/benchmark.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import gc
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpc_follower.core.collision import CollisionChecker, CollisionConfig, CollisionResult
+from mpc_follower.core.collision import ScanCoverage
+from mpc_follower.core.raycast import parse_obstacles, simulate_scan
+from mpc_follower.core.scan import compose, scan_points, transform_points
+
+FloatArray = NDArray[np.float64]
+
+BEAMS = 1000
+FIELD = 1.5 * math.pi                  # 270 degrees
+SENSOR = (0.1, 0.0, 0.0)               # sensor pose in the base frame
+RECT = '[[0.3, 0.2], [0.3, -0.2], [-0.3, -0.2], [-0.3, 0.2]]'
+ACCEL = 0.5                            # braking (m/s^2)
+TARGET_MS = 0.1                        # the check adds at most this to the tick's p50
+
+
+@dataclass(frozen=True)
+class Row:
+    """Timing of one case (ms) and what the check found."""
+
+    case: str
+    points: int
+    p50_ms: float
+    p99_ms: float
+    result: CollisionResult
+
+
+def bend(length: float = 6.0, radius: float = 5.0, spacing: float = 0.02) -> FloatArray:
+    """Return poses (M, 3) along a left bend of the given radius from the origin."""
+    s = np.arange(0.0, length + 0.5 * spacing, spacing)
+    yaw = s / radius
+    return np.column_stack([radius * np.sin(yaw), radius * (1.0 - np.cos(yaw)), yaw])
+
+
+def corridor_world(path: FloatArray, half_width: float = 0.4) -> list[dict]:
+    """Return posts along both sides of the path, a box wall, and a post beside the way ahead."""
+    items = []
+    for x, y, yaw in path[::10]:
+        for side in (-1.0, 1.0):
+            items.append({'type': 'circle', 'x': x - side * half_width * math.sin(yaw),
+                          'y': y + side * half_width * math.cos(yaw), 'radius': 0.05})
+    x, y, yaw = path[60]
+    items.append({'type': 'circle', 'x': x - 0.15 * math.sin(yaw),
+                  'y': y + 0.15 * math.cos(yaw), 'radius': 0.05})
+    items.append({'type': 'box', 'x': 0.0, 'y': -0.6, 'width': 2.0, 'height': 0.1,
+                  'yaw': 0.0})
+    return items
+
+
+def room_world() -> list[dict]:
+    """Four walls 6 m from the robot."""
+    return [{'type': 'box', 'x': x, 'y': y, 'width': w, 'height': h}
+            for x, y, w, h in ((6.0, 0.0, 0.2, 12.0), (-6.0, 0.0, 0.2, 12.0),
+                               (0.0, 6.0, 12.0, 0.2), (0.0, -6.0, 12.0, 0.2))]
+
+
+def odom_points(items: list[dict], pose: FloatArray, seed: int = 0) -> FloatArray:
+    """Ray-cast a scan from the sensor at ``pose`` and return its points in odom."""
+    world = parse_obstacles(items)
+    inc = FIELD / (BEAMS - 1)
+    ranges = simulate_scan(world, compose(pose, SENSOR), -0.5 * FIELD, inc, BEAMS, 0.05,
+                           12.0, noise_std=0.005, rng=seed)
+    return transform_points(transform_points(
+        scan_points(ranges, -0.5 * FIELD, inc, 0.05, 12.0), SENSOR), pose)
+
+
+def time_check(checker: CollisionChecker, points: FloatArray, predicted: FloatArray,
+               reference: FloatArray, coverage: ScanCoverage | None, speed: float,
+               ticks: int) -> tuple[FloatArray, CollisionResult]:
+    """Time ``ticks`` calls of the check (after 100 untimed ones); return ms and a result."""
+    def call() -> CollisionResult:
+        return checker.check(points, predicted, reference, speed=speed, max_linear_accel=ACCEL,
+                             scan_period=0.1, tick_period=0.05, coverage=coverage)
+
+    for _ in range(100):
+        result = call()
+    gc.collect()
+    out = np.empty(ticks)
+    for i in range(ticks):
+        t0 = time.perf_counter_ns()
+        call()
+        out[i] = time.perf_counter_ns() - t0
+    return out / 1e6, result
+
+
+def run(ticks: int = 3000, speed: float = 1.0) -> list[Row]:
+    """Time every case; return the rows."""
+    path = bend()
+    predicted = _horizon(path, speed)
+    pose = predicted[0]
+    near = odom_points(corridor_world(path), pose)
+    clear = odom_points(room_world(), pose)
+    coverage = ScanCoverage.from_scan(-0.5 * FIELD, FIELD / (BEAMS - 1), BEAMS, SENSOR)
+    cases = [('disc, clear scan (baseline)', CollisionConfig(), clear, None),
+             ('disc, obstacles near the way', CollisionConfig(), near, None),
+             ('disc, obstacles + unseen area', CollisionConfig(), near, coverage),
+             ('polygon, clear scan (baseline)', CollisionConfig(footprint=RECT), clear, None),
+             ('polygon, obstacles near the way', CollisionConfig(footprint=RECT), near, None),
+             ('polygon, obstacles + unseen area', CollisionConfig(footprint=RECT), near,
+              coverage)]
+    rows = []
+    for name, cfg, pts, cov in cases:
+        ms, result = time_check(CollisionChecker(cfg), pts, predicted, path, cov, speed, ticks)
+        rows.append(Row(name, len(pts), float(np.percentile(ms, 50)),
+                        float(np.percentile(ms, 99)), result))
+    return rows
+
+
+def _horizon(path: FloatArray, speed: float, steps: int = 20, dt: float = 0.05) -> FloatArray:
+    """Return N + 1 poses along the path at ``speed`` (the MPC's prediction, idealized)."""
+    s = np.hypot(*np.diff(path[:, :2], axis=0).T).cumsum()
+    s = np.concatenate(([0.0], s))
+    want = speed * dt * np.arange(steps + 1)
+    return np.column_stack([np.interp(want, s, path[:, i]) for i in range(3)])
+
+
+def table(rows: Sequence[Row]) -> str:
+    """Format the rows as a markdown table."""
+    lines = ['| case | scan points | p50 ms | p99 ms | free distance m | allowed speed m/s | '
+             'first contact |', '|---|---:|---:|---:|---:|---:|---|']
+    for r in rows:
+        res = r.result
+        where = 'none' if res.clear else \
+            f'{res.source}[{res.index}]{" (unseen)" if res.unseen else ""}'
+        lines.append(f'| {r.case} | {r.points} | {r.p50_ms:.4f} | {r.p99_ms:.4f} | '
+                     f'{res.free_distance:.3f} | {res.allowed_speed:.3f} | {where} |')
+    return '\n'.join(lines)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the benchmark and print a markdown table and the check against the target."""
+    parser = argparse.ArgumentParser(prog='collision_benchmark',
+                                     description=__doc__.strip().split('\n\n')[0])
+    parser.add_argument('--ticks', type=int, default=3000, help='timed checks per case')
+    parser.add_argument('--speed', type=float, default=1.0, help='robot speed (m/s)')
+    opts = parser.parse_args(args)
+    rows = run(opts.ticks, opts.speed)
+    print(table(rows))
+    disc = next(r for r in rows if r.case == 'disc, obstacles near the way')
+    verdict = 'PASS' if disc.p50_ms <= TARGET_MS else 'FAIL'
+    print(f'\n{verdict}: disc, obstacles near the way, N = 20, {BEAMS} beams: p50 '
+          f'{disc.p50_ms:.4f} ms <= {TARGET_MS:g} ms')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
