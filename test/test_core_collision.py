@@ -256,14 +256,20 @@ def test_simulated_scan_of_a_box_ahead_gives_the_free_distance():
 coord = st.floats(-2.0, 2.0, allow_nan=False)
 
 
+def turning_poses(turns, step):
+    """Poses of a robot that turns by each angle in turn after each step of ``step`` m."""
+    yaw = np.cumsum([0.0] + turns)
+    xy = np.vstack([[0.0, 0.0], np.cumsum(step * np.column_stack(
+        [np.cos(yaw[:-1]), np.sin(yaw[:-1])]), axis=0)])
+    return np.column_stack([xy, yaw])
+
+
 @settings(max_examples=200, deadline=None)
 @given(px=coord, py=coord, turns=st.lists(st.floats(-0.5, 0.5), min_size=1, max_size=20),
        step=st.floats(0.0, 0.2))
 def test_disc_blocks_iff_the_point_is_near_the_swept_centers(px, py, turns, step):
-    yaw = np.cumsum([0.0] + turns)
-    xy = np.vstack([[0.0, 0.0], np.cumsum(step * np.column_stack(
-        [np.cos(yaw[:-1]), np.sin(yaw[:-1])]), axis=0)])
-    poses = np.column_stack([xy, yaw])
+    poses = turning_poses(turns, step)
+    xy = poses[:, :2]
     p = np.array([px, py])
     dist = segment_distance(p, poses) if len(poses) > 1 else float(np.hypot(*p))
     assume(abs(dist - (R + M)) > 1e-9)
@@ -286,10 +292,8 @@ def test_disc_blocks_iff_the_point_is_near_the_swept_centers(px, py, turns, step
 @given(px=coord, py=coord, turns=st.lists(st.floats(-0.8, 0.8), min_size=1, max_size=12),
        step=st.floats(0.0, 0.15))
 def test_polygon_never_misses_a_point_inside_the_footprint_at_a_pose(px, py, turns, step):
-    yaw = np.cumsum([0.0] + turns)
-    xy = np.vstack([[0.0, 0.0], np.cumsum(step * np.column_stack(
-        [np.cos(yaw[:-1]), np.sin(yaw[:-1])]), axis=0)])
-    poses = np.column_stack([xy, yaw])
+    poses = turning_poses(turns, step)
+    xy = poses[:, :2]
     hull = parse_footprint(RECT)
     cfg = CollisionConfig(footprint=RECT)
     res = CollisionChecker(cfg).check([[px, py]], poses, speed=0.0, max_linear_accel=100.0,
