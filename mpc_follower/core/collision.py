@@ -233,10 +233,9 @@ def allowed_speed(free_distance: float, reaction: float, accel: float) -> float:
     if math.isinf(free_distance):
         return math.inf
     s = max(float(free_distance), 0.0)
-    if s == 0.0:
-        return 0.0
     # The root of v^2 / (2 a) + v t - s = 0 in the form without cancellation.
-    return 2.0 * s / (reaction + math.sqrt(reaction * reaction + 2.0 * s / accel))
+    denom = reaction + math.sqrt(reaction * reaction + 2.0 * s / accel)
+    return 2.0 * s / denom if denom > 0.0 else 0.0
 
 
 class CollisionChecker:
