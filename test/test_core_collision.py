@@ -293,7 +293,6 @@ def test_disc_blocks_iff_the_point_is_near_the_swept_centers(px, py, turns, step
        step=st.floats(0.0, 0.15))
 def test_polygon_never_misses_a_point_inside_the_footprint_at_a_pose(px, py, turns, step):
     poses = turning_poses(turns, step)
-    xy = poses[:, :2]
     hull = parse_footprint(RECT)
     cfg = CollisionConfig(footprint=RECT)
     res = CollisionChecker(cfg).check([[px, py]], poses, speed=0.0, max_linear_accel=100.0,
