@@ -427,7 +427,8 @@ def _segment_terms(centers: FloatArray, q: FloatArray) -> tuple[FloatArray, ...]
     a = centers[:-1]
     d = centers[1:] - a
     len2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    inv = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0.0)
+    # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
+    inv = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 1e-24)
     wx = q[:, 0] - a[:, :1]                                 # (S, P)
     wy = q[:, 1] - a[:, 1:]
     wd = wx * d[:, :1] + wy * d[:, 1:]
