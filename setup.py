@@ -45,10 +45,10 @@ setup(
     },
     entry_points={
         'console_scripts': [
-            'controller = mpc_follower.nodes.controller:main',
-            'sim = mpc_follower.nodes.sim:main',
-            'path_publisher = mpc_follower.nodes.path_publisher:main',
-            'recorder = mpc_follower.nodes.recorder:main',
+            'controller = mpc_follower.nodes:controller',
+            'sim = mpc_follower.nodes:sim',
+            'path_publisher = mpc_follower.nodes:path_publisher',
+            'recorder = mpc_follower.nodes:recorder',
             'recover = mpc_follower.tools.recover:main',
             'analyze = mpc_follower.tools.analyze:main',
             'demo = mpc_follower.tools.demo:main',

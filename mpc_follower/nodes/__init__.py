@@ -13,38 +13,48 @@
 # limitations under the License.
 
 """
-ROS 2 nodes of mpc_follower, and how their processes take SIGINT and SIGTERM.
+ROS 2 nodes of mpc_follower, their console scripts, and how they take SIGINT and SIGTERM.
 
 A node process ends on SIGINT (Ctrl-C) or SIGTERM with exit code 0 and no traceback, at
 any moment of its life:
 
-* While the node module is still being imported (rclpy, numpy, scipy, osqp: about 0.3 s,
-  before ``main`` runs): this package is imported first, and when the process is one of the
-  node console scripts (``NODE_SCRIPTS``, the script name of ``__main__``) it installs
-  handlers that only record the signal (raising there would break the import of a C
-  extension half-way). ``main`` then returns 0 at once, before ``rclpy.init``. Other
-  importers (tests, tools, ``python -c``) keep their own handling. This package imports no
-  ROS module, so that it is in place before rclpy is.
-* From the first line of ``main`` on (``runner.run_node``): ``StopSignals`` records the
-  signals (taking over those recorded during the imports), and the node stops between two
+* The console scripts (setup.py) enter here, at ``controller()``, ``sim()``,
+  ``path_publisher()`` and ``recorder()``: this package imports no ROS module, so the first
+  thing that runs installs handlers that only record the signal (``StartupSignals``; raising
+  there would break the import of a C extension half-way), then the node module is imported
+  (rclpy, numpy, scipy, osqp: about 0.3 s) and its ``main`` runs. A signal recorded so far
+  makes ``main`` return 0 at once, before ``rclpy.init``. Importing a node module (tests,
+  tools, ``python -c``) changes no signal handling.
+* From the first line of a node's ``main`` on (``runner.run_node``): ``StopSignals`` records
+  the signals (taking over those recorded during the imports), and the node stops between two
   callbacks (the controller publishes zero, the recorder finishes the bag), also when the
   signal came during ``rclpy.init`` or the node's construction.
 
-Not covered: the Python start-up before this package is imported (the interpreter's own
-start and the ROS wheels' re-exec, the first 20 ms or so) and the interpreter's teardown
-after ``main`` returned, where Python's default handling applies.
+Not covered: the Python start-up before the console script runs (the interpreter's own start
+and the ROS wheels' re-exec, the first 20 ms or so) and the interpreter's teardown after
+``main`` returned, where Python's default handling applies.
+
+``STARTUP_PAUSE_ENV`` is a test hook: set to a phase name (``STARTUP_PHASES``), the process
+writes ``startup phase: <name>`` to stderr there and waits (at most ``STARTUP_PAUSE_MAX``
+s) until a stop signal is recorded, so that a test can signal it in that phase for sure.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import sys
+import time
 from types import FrameType
-from typing import Any
+from typing import Any, Callable
 
-NODE_SCRIPTS = frozenset({'controller', 'sim', 'path_publisher', 'recorder'})
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STARTUP_PAUSE_ENV = 'MPC_FOLLOWER_STARTUP_PAUSE'
+# Where the hook can pause: before the node module is imported, after rclpy.init, after
+# the node is built (before it spins).
+STARTUP_PHASES = ('imports', 'rclpy_init', 'node_built')
+STARTUP_PAUSE_MAX = 30.0    # s
 
 
 class StartupSignals:
@@ -55,27 +65,6 @@ class StartupSignals:
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         self.received.append(signum)
-
-
-def install_startup_handlers(script: str | None = None) -> StartupSignals | None:
-    """
-    Record SIGINT and SIGTERM while a node console script imports its module.
-
-    Only for a process whose ``__main__`` is one of ``NODE_SCRIPTS`` (``script`` overrides
-    the name) and whose SIGINT handler is still Python's default; returns the handler
-    installed, or None.
-    """
-    if script is None:
-        main_file = getattr(sys.modules.get('__main__'), '__file__', None) or ''
-        script = os.path.basename(main_file)
-    if script not in NODE_SCRIPTS:
-        return None
-    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        return None
-    handler = StartupSignals()
-    for signum in STOP_SIGNALS:
-        signal.signal(signum, handler)
-    return handler
 
 
 class StopSignals:
@@ -111,4 +100,45 @@ class StopSignals:
             signal.signal(signum, previous)
 
 
-install_startup_handlers()
+def startup_pause(phase: str, stopped: Callable[[], bool]) -> None:
+    """At ``phase`` named by ``STARTUP_PAUSE_ENV``: say so, wait until ``stopped()``."""
+    if os.environ.get(STARTUP_PAUSE_ENV) != phase:
+        return
+    print(f'startup phase: {phase}', file=sys.stderr, flush=True)
+    deadline = time.monotonic() + STARTUP_PAUSE_MAX
+    while not stopped() and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def console_script(module: str) -> int:
+    """
+    Run node module ``mpc_follower.nodes.<module>``'s ``main``; stop signals recorded first.
+
+    The handlers go in before the module (and rclpy with it) is imported; ``main`` takes the
+    recorded signals over (``StopSignals``).
+    """
+    handler = StartupSignals()
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, handler)
+    startup_pause('imports', lambda: bool(handler.received))
+    return importlib.import_module(f'mpc_follower.nodes.{module}').main()
+
+
+def controller() -> int:
+    """Console script ``controller``."""
+    return console_script('controller')
+
+
+def sim() -> int:
+    """Console script ``sim``."""
+    return console_script('sim')
+
+
+def path_publisher() -> int:
+    """Console script ``path_publisher``."""
+    return console_script('path_publisher')
+
+
+def recorder() -> int:
+    """Console script ``recorder``."""
+    return console_script('recorder')

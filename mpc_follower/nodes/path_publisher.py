@@ -57,8 +57,6 @@ from typing import Any, Mapping
 from nav_msgs.msg import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -68,7 +66,8 @@ from mpc_follower.conversions import array_to_path
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
 from mpc_follower.core.reference import validate_path
-from mpc_follower.nodes.runner import float_overrides, run_node
+from mpc_follower.nodes.parameters import declare_parameters
+from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 FloatArray = NDArray[np.float64]
 
@@ -225,10 +224,7 @@ class PathPublisherNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('path_publisher', **kwargs)
-        float_overrides(self, {name: default for name, default, _ in PARAMETERS})
-        for name, default, text in PARAMETERS:
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         if p['file']:
             points = load_path_file(str(p['file']))
             source = f'file {p["file"]}'
@@ -261,13 +257,20 @@ class PathPublisherNode(Node):
                                         self.get_clock().now()))
 
 
+INFO = NodeInfo(
+    prog='path_publisher',
+    summary='Publishes one reference path (a built-in shape or a CSV/YAML file), latched '
+            '(reliable, transient local, depth 1), and keeps serving it; exits 1 on a bad '
+            'file, shape or path.',
+    topics=(Topic('out', 'path', 'nav_msgs/msg/Path', 'reliable, transient local, depth 1'),),
+    parameters=PARAMETERS)
+
+
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
-    def fail(exc: BaseException) -> None:
-        rclpy.logging.get_logger('path_publisher').error(f'cannot publish a path: {exc}')
-
-    return run_node(PathPublisherNode, args, errors=(ValueError, ParameterException),
-                    on_error=fail)
+    return run_node(PathPublisherNode, args, info=INFO,
+                    errors=(ValueError, ParameterException),
+                    error_prefix='cannot publish a path: ')
 
 
 if __name__ == '__main__':

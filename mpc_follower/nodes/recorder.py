@@ -57,7 +57,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 
 from mpc_follower import bagio
-from mpc_follower.nodes.runner import run_node
+from mpc_follower.nodes.parameters import declare_parameters
+from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
                   '/mpc_follower/reference_path', '/diagnostics']
@@ -66,6 +67,19 @@ SUBSCRIPTION_DEPTH = 100
 # With use_sim_time, what is held until the clock starts (see the module docstring).
 PENDING_MAX_MESSAGES = 5000
 PENDING_MAX_BYTES = 16 * 1024 * 1024
+
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ('topics', DEFAULT_TOPICS, 'topics to record (relative to the node namespace unless '
+     'absolute); each is subscribed once it has a publisher'),
+    ('output_dir', 'bags', 'folder of the bag folder'),
+    ('bag_name', '', "name of the bag folder; '' = rosbag2_YYYY_MM_DD-HH_MM_SS (now); an "
+     'existing one is refused'),
+    ('flush_period', 0.25, 'write the MCAP file out every this many seconds (wall clock), '
+     'in (0, 10]'),
+    ('chunk_size', bagio.DEFAULT_CHUNK_SIZE, 'largest MCAP chunk (bytes)'),
+    ('discovery_period', 0.2, 'look for new topics in the ROS graph every this many seconds '
+     '(wall clock), in (0, 10]'),
+)
 
 
 def default_bag_name(now: datetime.datetime | None = None) -> str:
@@ -106,12 +120,11 @@ class Recorder(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
-        topics = self.declare_parameter('topics', DEFAULT_TOPICS).value
-        output_dir = self.declare_parameter('output_dir', 'bags').value
-        bag_name = self.declare_parameter('bag_name', '').value or default_bag_name()
-        flush_period = float(self.declare_parameter('flush_period', 0.25).value)
-        chunk_size = int(self.declare_parameter('chunk_size', bagio.DEFAULT_CHUNK_SIZE).value)
-        discovery_period = float(self.declare_parameter('discovery_period', 0.2).value)
+        p = declare_parameters(self, PARAMETERS)
+        topics, output_dir = p['topics'], p['output_dir']
+        bag_name = p['bag_name'] or default_bag_name()
+        flush_period, chunk_size = float(p['flush_period']), int(p['chunk_size'])
+        discovery_period = float(p['discovery_period'])
         if not topics or not all(isinstance(t, str) and t for t in topics):
             raise ValueError(f'topics: must be a non-empty list of names, got {topics!r}')
         if not 0.0 < flush_period <= 10.0:
@@ -264,12 +277,21 @@ class Recorder(Node):
             f'{len(self.writer.topics)} topics')
 
 
+INFO = NodeInfo(
+    prog='recorder',
+    summary='Records topics to a rosbag2 MCAP bag (output_dir/bag_name), as ros2 bag record '
+            '-s mcap would: raw messages, QoS following the publishers, flushed every '
+            'flush_period s; SIGINT/SIGTERM finish the bag and exit 0.',
+    topics=tuple(Topic('in', t, 'any (learnt from the graph)', 'recorded raw')
+                 for t in DEFAULT_TOPICS),
+    parameters=PARAMETERS)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM, then finish the bag and return 0."""
     # The signals only set a flag (run_node): the bag is finished between two callbacks,
     # never in the middle of writing a record.
-    return run_node(Recorder, args, errors=(ValueError, OSError),
-                    on_error=lambda exc: print(f'recorder: {exc}', file=sys.stderr),
+    return run_node(Recorder, args, info=INFO, errors=(ValueError, OSError),
                     on_stop=lambda recorder, _signum: recorder.close())
 
 

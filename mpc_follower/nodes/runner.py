@@ -13,7 +13,12 @@
 # limitations under the License.
 
 """
-The ``main`` of every node here: init, construct, spin until SIGINT/SIGTERM, shut down.
+The ``main`` of every node here: help, init, construct, spin until SIGINT/SIGTERM, shut down.
+
+``run_node`` answers ``-h``/``--help`` (anywhere on the command line, also after
+``--ros-args``) with the node's ``NodeInfo`` (what it does, its topics, its parameters)
+without initializing rclpy; a params file that does not exist or does not parse, unknown ROS
+arguments and refused parameters are one line ``<prog>: <reason>`` on stderr and exit code 1.
 
 Signals are handled by ``mpc_follower.nodes.StopSignals`` (a flag, checked between two
 callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed; see the
@@ -22,44 +27,104 @@ callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from dataclasses import dataclass
+import os
+import re
+import sys
+import textwrap
+from typing import Any, Callable, NamedTuple, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from mpc_follower.nodes import StopSignals
+from mpc_follower.nodes import startup_pause, StopSignals
 
 SPIN_PERIOD = 0.1   # s: longest wait for work, so a stop signal is acted on within it
+HELP_FLAGS = ('-h', '--help')
 
 
-def float_overrides(node: Node, defaults: Mapping[str, Any]) -> None:
-    """
-    Turn integer start-up overrides of float parameters into doubles; call before declaring.
+class Topic(NamedTuple):
+    """One topic of a node, for its help: 'in' or 'out', name, message type, remark."""
 
-    ``-p max_linear_vel:=1`` arrives as an INTEGER, and ``declare_parameter`` with a float
-    default then raises "expecting type DOUBLE" (set-parameters callbacks do not run for
-    overrides). ``defaults`` maps parameter names to their defaults: a float default turns an
-    integer override into a double, a list/tuple of floats an integer array into a double
-    array. Relies on ``Node._parameter_overrides`` (what rclpy's declare consults); without
-    it nothing changes.
-    """
-    overrides = getattr(node, '_parameter_overrides', None)
-    if not isinstance(overrides, dict):
-        return
-    for name, default in defaults.items():
-        given = overrides.get(name)
-        if given is None:
-            continue
-        if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
-        elif isinstance(default, (list, tuple)) and default and \
-                all(isinstance(v, float) for v in default) and \
-                given.type_ == Parameter.Type.INTEGER_ARRAY:
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
-                                        [float(v) for v in given.value])
+    direction: str
+    name: str
+    msg_type: str
+    remark: str = ''
+
+
+def _format_default(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return f"'{value}'"
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_format_default(v) for v in value) + ']'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+@dataclass(frozen=True)
+class NodeInfo:
+    """What ``--help`` says about a node: program, summary, topics, parameters."""
+
+    prog: str
+    summary: str
+    topics: Sequence[Topic]
+    parameters: Sequence[tuple[str, Any, str]]   # (name, default, meaning)
+
+    def help_text(self) -> str:
+        """Return the help text."""
+        wrap = textwrap.TextWrapper(width=99, initial_indent='      ',
+                                    subsequent_indent='      ')
+        lines = [f'usage: {self.prog} [-h] [--ros-args [-p NAME:=VALUE ...] '
+                 '[--params-file FILE] [-r FROM:=TO ...]]', '']
+        lines += textwrap.wrap(' '.join(self.summary.split()), 99) + ['', 'topics:']
+        width = max(len(t.name) for t in self.topics)
+        kinds = max(len(t.msg_type) for t in self.topics)
+        for t in self.topics:
+            lines.append(f'  {t.direction:<3} {t.name:<{width}}  {t.msg_type:<{kinds}}'
+                         + (f'  {t.remark}' if t.remark else ''))
+        lines += ['', 'parameters (name = default):']
+        for name, default, meaning in self.parameters:
+            lines.append(f'  {name} = {_format_default(default)}')
+            lines += wrap.wrap(meaning)
+        return '\n'.join(lines) + '\n'
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """Return whether ``-h`` or ``--help`` is among the arguments (argv[0] aside)."""
+    return any(arg in HELP_FLAGS for arg in argv[1:])
+
+
+def params_file_problem(argv: Sequence[str]) -> str:
+    """Return why a ``--params-file`` of the ROS arguments cannot be read ('' if none)."""
+    in_ros = False
+    for k, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file':
+            if k + 1 >= len(argv):
+                return '--params-file needs a file name'
+            path = argv[k + 1]
+            if not os.path.exists(path):
+                return f"params file '{path}' does not exist"
+            if not os.path.isfile(path) or not os.access(path, os.R_OK):
+                return f"params file '{path}' is not a readable file"
+    return ''
+
+
+def rcl_error_line(exc: BaseException) -> str:
+    """Return rclpy.init's error as one line, without rcl's source locations."""
+    text = ' '.join(str(exc).split())
+    text = re.sub(r'(, at /\S+:\d+)+', '', text)
+    parse = re.search(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*)", text)
+    if parse:
+        return f"cannot parse params file '{parse.group(1)}': {parse.group(2).rstrip('. ')}"
+    return f'cannot start: {text}'
 
 
 def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
@@ -73,29 +138,56 @@ def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
-             errors: tuple[type[BaseException], ...] = (),
-             on_error: Callable[[BaseException], None] | None = None,
+             info: NodeInfo, errors: tuple[type[BaseException], ...] = (),
+             error_prefix: str = '',
              on_stop: Callable[[Any, int | None], None] | None = None) -> int:
     """
     Run the node ``make_node()`` builds until SIGINT or SIGTERM; return the exit code.
 
-    An exception of ``errors`` while building it (bad parameters, a bag that exists) is
-    passed to ``on_error`` and gives 1. Otherwise the node spins until a stop signal; then
-    ``on_stop(node, signal number or None)`` runs (zero command, finish the bag), the node
-    is destroyed, rclpy shut down, and the code is 0. A signal during the module imports
-    returns 0 before ``rclpy.init``.
+    ``args`` are the whole command line (default ``sys.argv``). ``-h``/``--help`` prints
+    ``info.help_text()`` and gives 0. A params file that is missing or does not parse, unknown
+    ROS arguments, or an exception of ``errors`` while building the node (bad parameters, a
+    bag that exists) is one line ``<prog>: <error_prefix><reason>`` on stderr and gives 1.
+    Otherwise the node spins until a stop signal; then ``on_stop(node, signal number or
+    None)`` runs (zero command, finish the bag), the node is destroyed, rclpy shut down, and
+    the code is 0. A signal during the module imports returns 0 before ``rclpy.init``.
     """
+    argv = list(sys.argv if args is None else args)
+
+    def fail(reason: str) -> int:
+        print(f'{info.prog}: {reason}', file=sys.stderr, flush=True)
+        return 1
+
     with StopSignals() as stop:
         if stop.requested is not None:
             return 0    # stopped while the module was imported: nothing started yet
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        if wants_help(argv):
+            sys.stdout.write(info.help_text())
+            return 0
+        problem = params_file_problem(argv)
+        if problem:
+            return fail(problem)
+        # rcl logs its own "Failed to parse global arguments" before raising: the line here
+        # says it all (unless the command line sets log levels: those stay as given).
+        quiet = '--log-level' not in argv
+        if quiet:
+            rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except _rclpy.UnknownROSArgsError as exc:
+            return fail(f'unknown ROS arguments: {exc} (see {info.prog} --help)')
+        except _rclpy.RCLError as exc:
+            return fail(rcl_error_line(exc))
+        finally:
+            if quiet:
+                rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
+        startup_pause('rclpy_init', lambda: stop.requested is not None)
         try:
             node = make_node()
         except errors as exc:
-            if on_error is not None:
-                on_error(exc)
             rclpy.try_shutdown()
-            return 1
+            return fail(f'{error_prefix}{exc}')
+        startup_pause('node_built', lambda: stop.requested is not None)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:

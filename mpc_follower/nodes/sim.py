@@ -46,7 +46,6 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -56,7 +55,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
                                       to_time_msg, twist_to_cmd)
 from mpc_follower.core.sim import SimParams, UnicycleSim
-from mpc_follower.nodes.runner import float_overrides, run_node
+from mpc_follower.nodes.parameters import float_overrides
+from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -231,13 +231,24 @@ class UnicycleSimNode(Node):
                 measured.pose, stamp, self._odom_frame, self._base_frame)]))
 
 
+INFO = NodeInfo(
+    prog='sim',
+    summary='Simulated differential-drive robot (node unicycle_sim): integrates the exact '
+            'unicycle from cmd_vel at `rate` Hz and publishes odometry (optionally /clock '
+            'and /tf); stops when no command came for cmd_timeout s.',
+    topics=(Topic('in', 'cmd_vel', 'geometry_msgs/msg/Twist',
+                  'or TwistStamped with cmd_vel_stamped'),
+            Topic('out', 'odom', 'nav_msgs/msg/Odometry', 'every step'),
+            Topic('out', '/clock', 'rosgraph_msgs/msg/Clock', 'with publish_clock'),
+            Topic('out', '/tf', 'tf2_msgs/msg/TFMessage',
+                  'with publish_tf, when tf2_msgs is installed')),
+    parameters=PARAMETERS)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the simulated robot until SIGINT or SIGTERM (exit code 0; bad parameters 1)."""
-    def fail(exc: BaseException) -> None:
-        rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
-
-    return run_node(UnicycleSimNode, args, errors=(ValueError, ParameterException),
-                    on_error=fail)
+    return run_node(UnicycleSimNode, args, info=INFO, errors=(ValueError, ParameterException),
+                    error_prefix='invalid parameter: ')
 
 
 if __name__ == '__main__':

@@ -1,0 +1,212 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Where the controller node's inputs become the core's: odometry and path messages in.
+
+``ControllerInputs`` holds the latest valid odometry and the followed path as arrays
+(``mpc_follower.conversions``), decides what is invalid (a non-finite pose, a frame other
+than odometry's, a path the follower refuses) or stale (``odom_age``), hands accepted paths
+to the ``PathFollower`` and gives the tick the pose to control from (``control_pose``, with
+latency compensation). It logs through the node's logger; the rules are in
+``docs/controller.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import time
+from typing import Any
+
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from numpy.typing import NDArray
+from rclpy.time import Time
+
+from mpc_follower import conversions
+from mpc_follower.core import PathFollower
+from mpc_follower.core.model import exact_step
+from mpc_follower.nodes.parameters import NodeSettings
+
+REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
+
+
+@dataclass(frozen=True)
+class Odom:
+    """The latest valid odometry."""
+
+    pose: NDArray[np.float64]
+    frame_id: str
+    received: Time
+    stamp_ns: int | None    # header.stamp in ns; None when unset (zero), negative or invalid
+
+
+class ControllerInputs:
+    """The latest odometry and path of the controller node, checked, as the core takes them."""
+
+    def __init__(self, follower: PathFollower, settings: NodeSettings, logger: Any) -> None:
+        self.follower = follower
+        self.settings = settings        # replaced by the node when parameters change
+        self._log = logger
+        self.odom: Odom | None = None
+        self.path_frame: str | None = None   # frame of the followed path ('' = odometry's)
+        self.path_points: NDArray[np.float64] | None = None   # as given to set_path
+        self.path_error = ''            # why the last path was refused ('' = not refused)
+        self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
+
+    def odom_frame(self) -> str:
+        """Return odometry's frame: ``odom_frame_id`` if set, else the latest odometry's."""
+        if self.settings.odom_frame_id:
+            return self.settings.odom_frame_id
+        return self.odom.frame_id if self.odom is not None else ''
+
+    # ------------------------------------------------------------------ messages
+
+    def on_odom(self, msg: Odometry, now: Time) -> None:
+        """Keep ``msg`` as the latest odometry (received ``now``) unless it is invalid."""
+        pose = conversions.odometry_to_pose(msg)
+        if not np.all(np.isfinite(pose)):
+            self._log.warning(f'ignoring odometry with a non-finite pose {pose.tolist()}',
+                              throttle_duration_sec=2.0)
+            return
+        frame = msg.header.frame_id
+        expected = self.settings.odom_frame_id
+        if expected and frame and frame != expected:
+            self._log.warning(
+                f"ignoring odometry in frame '{frame}': odom_frame_id is '{expected}'",
+                throttle_duration_sec=2.0)
+            return
+        self.odom = Odom(pose=pose, frame_id=frame or expected, received=now,
+                         stamp_ns=stamp_nanoseconds(msg.header.stamp))
+
+    def on_path(self, msg: Path) -> bool:
+        """Follow ``msg``, or stop (empty, refused); return whether a new path is followed."""
+        points, frame = conversions.path_to_array(msg)
+        if points.shape[0] == 0:
+            self.forget_path()
+            self.path_error = ''
+            self._log.info('received an empty path: stopping', throttle_duration_sec=1.0)
+            return False
+        if self.path_points is not None and frame == self.path_frame and \
+                np.array_equal(points, self.path_points):
+            return False   # the same path again (republished): keep progress and goal state
+        if not frame:
+            self._log.warning("path has an empty frame_id: taking it to be in odometry's frame",
+                              throttle_duration_sec=5.0)
+        expected = self.odom_frame()
+        if frame and expected and frame != expected:
+            self.refuse_path(frame_mismatch(frame, expected))
+            return False
+        try:
+            self.follower.set_path(points)
+        except ValueError as exc:
+            self.refuse_path(str(exc))
+            return False
+        self.path_frame = frame
+        self.path_points = points
+        self.path_error = ''
+        self._log.info(f'following a new path of {points.shape[0]} poses'
+                       + (f" in '{frame}'" if frame else ''), throttle_duration_sec=1.0)
+        return True
+
+    def forget_path(self) -> None:
+        """Stop following: the follower and the inputs forget the path."""
+        self.follower.clear_path()
+        self.path_frame = None
+        self.path_points = None
+
+    def refuse_path(self, reason: str) -> None:
+        """Forget the path (stop) and remember why."""
+        self.forget_path()
+        self.path_error = reason
+        # Throttled per reason (rclpy throttles per call site, which would hide a new reason).
+        now = time.monotonic()
+        if reason != self._last_refusal[0] or now - self._last_refusal[1] >= REPEAT_LOG_PERIOD:
+            self._last_refusal = (reason, now)
+            self._log.error(f'path refused, stopping: {reason}')
+
+    # ------------------------------------------------------------------ tick
+
+    def odom_age(self, now: Time) -> float | None:
+        """Return how long ago (node clock) the latest odometry came, None if none came."""
+        if self.odom is None:
+            return None
+        return (now - self.odom.received).nanoseconds * 1e-9
+
+    def fresh(self, odom_age: float | None) -> bool:
+        """Return whether odometry of this age is usable (within ``odom_timeout``)."""
+        return odom_age is not None and 0.0 <= odom_age <= self.settings.odom_timeout
+
+    def check_path_frame(self) -> None:
+        """Refuse the followed path if it is not (or no longer) in odometry's frame."""
+        expected = self.odom_frame()
+        if self.path_frame and expected and self.path_frame != expected:
+            self.refuse_path(frame_mismatch(self.path_frame, expected))
+
+    def control_pose(self, now: Time, last_command: tuple[float, float]) -> NDArray[np.float64]:
+        """
+        Return the pose to control from: odometry predicted to ``now`` with the last command.
+
+        Odometry is sampled up to a sim or driver period before the tick; at 0.5 m/s 20 ms of
+        that is a centimetre. The prediction uses the message stamp (the time the pose was
+        true) and only when its age on the node's clock is in (0, max_odom_latency]; a stamp
+        further off (other clocks, use_sim_time on one side only) is logged, not used.
+        """
+        pose = self.odom.pose
+        if not self.settings.latency_compensation or self.odom.stamp_ns is None:
+            return pose
+        age = (now.nanoseconds - self.odom.stamp_ns) * 1e-9
+        limit = self.settings.max_odom_latency
+        if age > limit or age < -limit:
+            self._log.warning(
+                f'odometry stamp is {age:.3f} s off the node clock (clock skew? use_sim_time '
+                f'mismatch?): no latency compensation (max_odom_latency {limit:g} s)',
+                throttle_duration_sec=5.0)
+        return predict_pose(pose, last_command, age, limit)
+
+
+def predict_pose(pose: NDArray[np.float64], command: tuple[float, float], age: float,
+                 max_latency: float) -> NDArray[np.float64]:
+    """
+    Return ``pose`` driven ``age`` s further with ``command`` when 0 < age <= max_latency.
+
+    Otherwise (no age, a stamp from the future or older than ``max_latency``) the pose is
+    returned unchanged: extrapolating by a clock offset would move it by a guess.
+    """
+    if not 0.0 < age <= max_latency:
+        return pose
+    return exact_step(pose, np.asarray(command, dtype=float), age)
+
+
+def stamp_nanoseconds(stamp: Any) -> int | None:
+    """
+    Return a ``builtin_interfaces/Time`` as integer nanoseconds, or None if it is not usable.
+
+    None for an unset (zero) stamp, a negative ``sec`` or ``nanosec`` >= 1e9: such stamps
+    say nothing about when the pose was true (``Time.from_msg`` raises on negative ones).
+    """
+    try:
+        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if sec < 0 or not 0 <= nanosec < 1_000_000_000 or (sec == 0 and nanosec == 0):
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+def frame_mismatch(path_frame: str, odom_frame: str) -> str:
+    """Return the refusal reason for a path not in odometry's frame."""
+    return (f"path frame_id '{path_frame}' is not the odometry frame '{odom_frame}' "
+            '(no tf here: publish the path in the odometry frame)')

@@ -1,0 +1,355 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The nodes' ROS parameters: schema, descriptors, declaration and integer-to-double coercion.
+
+* ``NodeSettings``: the controller node's own parameters (those that are not MpcConfig
+  fields), a frozen dataclass that validates itself, as MpcConfig does.
+* ``mpc_parameter_descriptor``: the ParameterDescriptor of an ``MpcConfig.describe()`` entry.
+* ``as_declared_type`` (used by ``float_overrides`` for start-up overrides and by
+  ``coerce_to_declared`` for later updates): ``1`` where a double is declared becomes ``1.0``.
+* ``declare``: ``declare_parameter`` whose refusals (out of range, wrong type) are a
+  ``ValueError`` naming the parameter, its value and the range or type expected.
+* ``ControllerParameters``: the controller's configuration (MpcConfig, NodeSettings), the
+  validation of a parameter update as a whole, and the updates waiting for the next tick.
+* ``controller_parameter_rows``: (name, default, meaning) per controller parameter, for
+  ``--help`` (the other nodes' (name, default, description) tuples serve as they are).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mpc_follower.core import MpcConfig
+
+PATH_DURABILITIES = ('transient_local', 'volatile')
+
+# ROS parameter type of each MpcConfig field type name (MpcConfig.describe()['type']).
+_ROS_TYPES = {
+    'int': ParameterType.PARAMETER_INTEGER,
+    'float': ParameterType.PARAMETER_DOUBLE,
+    'bool': ParameterType.PARAMETER_BOOL,
+    'str': ParameterType.PARAMETER_STRING,
+}
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """The controller node's own parameters (everything that is not an MpcConfig field)."""
+
+    odom_timeout: float = 0.5
+    enable_stamped_cmd_vel: bool = False
+    path_durability: str = 'transient_local'
+    odom_frame_id: str = ''
+    robot_base_frame: str = 'base_link'
+    publish_predictions: bool = True
+    latency_compensation: bool = True
+    max_odom_latency: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ('odom_timeout', 'max_odom_latency'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name}: must be a finite number > 0 s, got {value!r}')
+        if self.path_durability not in PATH_DURABILITIES:
+            raise ValueError(f'path_durability: must be one of {list(PATH_DURABILITIES)}, '
+                             f'got {self.path_durability!r}')
+
+    @staticmethod
+    def describe() -> list[dict[str, Any]]:
+        """Per node parameter: name, default, description, read_only (for declaration/docs)."""
+        return [
+            {'name': 'odom_timeout', 'default': 0.5, 'read_only': False,
+             'description': 'odometry received longer ago than this (node clock) is stale: '
+                            'zero velocity until fresh odometry arrives [s], > 0'},
+            {'name': 'enable_stamped_cmd_vel', 'default': False, 'read_only': True,
+             'description': 'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'},
+            {'name': 'path_durability', 'default': 'transient_local', 'read_only': True,
+             'description': "durability of the path subscription: 'transient_local' receives "
+                            'a latched path but does not match volatile publishers; '
+                            "'volatile' matches every publisher but misses latched paths"},
+            {'name': 'odom_frame_id', 'default': '', 'read_only': False,
+             'description': 'if set, odometry in another frame is ignored and paths must be '
+                            "in this frame; if empty, the frame is odometry's header.frame_id"},
+            {'name': 'robot_base_frame', 'default': 'base_link', 'read_only': False,
+             'description': 'header.frame_id of stamped cmd_vel (enable_stamped_cmd_vel)'},
+            {'name': 'publish_predictions', 'default': True, 'read_only': False,
+             'description': 'publish ~/predicted_path and ~/reference_path every tick'},
+            {'name': 'latency_compensation', 'default': True, 'read_only': False,
+             'description': 'predict the odometry pose forward to the tick time (by its '
+                            'header.stamp age, when that is between 0 and max_odom_latency) '
+                            'with the last command, before computing the next one'},
+            {'name': 'max_odom_latency', 'default': 0.1, 'read_only': False,
+             'description': 'latency compensation only for odometry stamps at most this old '
+                            '(node clock); an older or future stamp is not extrapolated and '
+                            'is reported as clock skew [s], > 0'},
+        ]
+
+
+# --------------------------------------------------------------------------- descriptors
+
+
+def _ros_type(type_name: str) -> int:
+    """Return the ROS parameter type of an MpcConfig field type name."""
+    if type_name in _ROS_TYPES:
+        return _ROS_TYPES[type_name]
+    if type_name.startswith('tuple[float'):
+        return ParameterType.PARAMETER_DOUBLE_ARRAY
+    raise TypeError(f'no ROS parameter type for MpcConfig field type {type_name!r}')
+
+
+def _range_text(lo: Any, hi: Any) -> str:
+    """Return 'lo to hi', '>= lo' or '<= hi' ('' without bounds)."""
+    if lo is not None and hi is not None:
+        return f'{lo:g} to {hi:g}'
+    if lo is not None:
+        return f'>= {lo:g}'
+    return f'<= {hi:g}' if hi is not None else ''
+
+
+def mpc_parameter_descriptor(field: Mapping[str, Any]) -> ParameterDescriptor:
+    """Return the ParameterDescriptor of one ``MpcConfig.describe()`` entry."""
+    ros_type = _ros_type(field['type'])
+    unit = field.get('unit') or ''
+    description = field.get('description', '') + (f' [{unit}]' if unit else '')
+    lo, hi = field.get('min'), field.get('max')
+    constraints = []
+    if lo is not None:
+        constraints.append(f'>= {lo}')
+    if hi is not None:
+        constraints.append(f'<= {hi}')
+    constraints.append('validated together with the other fields by MpcConfig')
+    descriptor = ParameterDescriptor(name=field['name'], type=ros_type, description=description,
+                                     additional_constraints='; '.join(constraints))
+    if lo is not None and hi is not None:
+        if ros_type == ParameterType.PARAMETER_INTEGER:
+            descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                                     step=1)]
+        elif ros_type == ParameterType.PARAMETER_DOUBLE:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(lo), to_value=float(hi), step=0.0)]
+    return descriptor
+
+
+def parameter_value(value: Any) -> Any:
+    """Return a default as a ROS-typed value (tuples become lists of floats)."""
+    if isinstance(value, tuple):
+        return [float(v) for v in value]
+    return value
+
+
+# --------------------------------------------------------------------------- coercion
+
+
+def _float_type(default: Any) -> int | None:
+    """Return DOUBLE / DOUBLE_ARRAY for a float / non-empty float sequence default, else None."""
+    if isinstance(default, float):
+        return ParameterType.PARAMETER_DOUBLE
+    if isinstance(default, (list, tuple)) and default and \
+            all(isinstance(v, float) for v in default):
+        return ParameterType.PARAMETER_DOUBLE_ARRAY
+    return None
+
+
+def as_declared_type(parameter: Parameter, declared: int | None) -> Parameter:
+    """
+    Return ``parameter`` as a double (array) if it is an integer (array) and ``declared`` is.
+
+    Users type ``1`` for ``1.0``; everything else is returned unchanged.
+    """
+    if parameter.type_ == Parameter.Type.INTEGER and \
+            declared == ParameterType.PARAMETER_DOUBLE:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+    if parameter.type_ == Parameter.Type.INTEGER_ARRAY and \
+            declared == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                         [float(v) for v in parameter.value])
+    return parameter
+
+
+def _overrides(node: Node) -> dict[str, Parameter] | None:
+    """Return the node's start-up overrides (what rclpy's declare consults), or None."""
+    overrides = getattr(node, '_parameter_overrides', None)
+    return overrides if isinstance(overrides, dict) else None
+
+
+def float_overrides(node: Node, defaults: Mapping[str, Any]) -> None:
+    """
+    Turn integer start-up overrides of float parameters into doubles; call before declaring.
+
+    ``-p max_linear_vel:=1`` arrives as an INTEGER, and ``declare_parameter`` with a float
+    default then raises "expecting type DOUBLE" (set-parameters callbacks do not run for
+    overrides). ``defaults`` maps parameter names to their defaults: a float default turns an
+    integer override into a double, a list/tuple of floats an integer array into a double
+    array. Relies on ``Node._parameter_overrides`` (what rclpy's declare consults); without
+    it nothing changes.
+    """
+    overrides = _overrides(node)
+    if overrides is None:
+        return
+    for name, default in defaults.items():
+        if name in overrides:
+            overrides[name] = as_declared_type(overrides[name], _float_type(default))
+
+
+def coerce_to_declared(node: Node) -> Callable[[list[Parameter]], list[Parameter]]:
+    """Return a pre-set-parameters callback accepting integers for declared doubles."""
+    def coerce(parameters: list[Parameter]) -> list[Parameter]:
+        return [as_declared_type(p, node.describe_parameter(p.name).type)
+                if node.has_parameter(p.name) else p for p in parameters]
+    return coerce
+
+
+# --------------------------------------------------------------------------- declaration
+
+
+_TYPE_NAMES = {value: name for name, value in vars(ParameterType).items()
+               if name.startswith('PARAMETER_') and isinstance(value, int)}
+
+
+def _type_name(ros_type: int) -> str:
+    return _TYPE_NAMES.get(ros_type, str(ros_type)).removeprefix('PARAMETER_').lower()
+
+
+def declare(node: Node, name: str, default: Any,
+            descriptor: ParameterDescriptor | None = None) -> Any:
+    """
+    Declare one parameter and return its value; a refused value raises ``ValueError``.
+
+    The message names the parameter, the value given and the range (with the parameter's
+    description: why) or the type expected, instead of rclpy's "Invalid parameter value".
+    """
+    descriptor = descriptor if descriptor is not None else ParameterDescriptor()
+    overrides = _overrides(node) or {}
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterValueException:
+        given = overrides[name].value if name in overrides else default
+        ranges = list(descriptor.integer_range) + list(descriptor.floating_point_range)
+        if not ranges:
+            raise
+        lo, hi = ranges[0].from_value, ranges[0].to_value
+        raise ValueError(f"parameter '{name}' = {given!r} is out of range: must be in "
+                         f'[{lo:g}, {hi:g}] ({descriptor.description})') from None
+    except InvalidParameterTypeException:
+        given = overrides[name].value if name in overrides else default
+        want = descriptor.type or Parameter.Type.from_parameter_value(
+            parameter_value(default)).value
+        raise ValueError(f"parameter '{name}' = {given!r} has the wrong type: "
+                         f'{_type_name(want)} expected') from None
+
+
+def declare_parameters(node: Node, parameters: Iterable[tuple[str, Any, str]],
+                       dynamic: Sequence[str] = ()) -> dict[str, Any]:
+    """
+    Declare (name, default, description) parameters; return their values by name.
+
+    Integer overrides of float parameters become doubles first (``float_overrides``);
+    ``dynamic`` names the parameters that take any type.
+    """
+    parameters = list(parameters)
+    float_overrides(node, {name: default for name, default, _ in parameters})
+    return {name: declare(node, name, default, ParameterDescriptor(
+                description=text, dynamic_typing=name in dynamic))
+            for name, default, text in parameters}
+
+
+# --------------------------------------------------------------------------- controller
+
+
+MPC_FIELDS = tuple(f['name'] for f in MpcConfig.describe())
+NODE_FIELDS = tuple(f['name'] for f in NodeSettings.describe())
+
+
+class ControllerParameters:
+    """
+    The controller's parameters: declared, validated as a whole, applied between ticks.
+
+    ``cfg`` and ``settings`` are in use; ``propose`` validates an update (MpcConfig's rules
+    and NodeSettings') against what is in use or already pending and keeps it pending;
+    ``take_pending`` hands the pending updates over (at the start of a tick).
+    """
+
+    def __init__(self, node: Node) -> None:
+        """Declare the parameters on ``node``; a refused value raises ``ValueError``."""
+        float_overrides(node, {f['name']: f['default']
+                               for f in MpcConfig.describe() + NodeSettings.describe()})
+        values = {}
+        for field in MpcConfig.describe():
+            values[field['name']] = declare(node, field['name'],
+                                            parameter_value(field['default']),
+                                            mpc_parameter_descriptor(field))
+        for field in NodeSettings.describe():
+            value = field['default']
+            ros_type = Parameter.Type.from_parameter_value(value).value
+            values[field['name']] = declare(node, field['name'], value, ParameterDescriptor(
+                name=field['name'], type=ros_type, description=field['description'],
+                read_only=field['read_only']))
+        try:
+            self.cfg = MpcConfig.from_mapping({name: values[name] for name in MPC_FIELDS})
+            self.settings = NodeSettings(**{name: values[name] for name in NODE_FIELDS})
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f'invalid parameters: {exc}') from None
+        self.pending_cfg: MpcConfig | None = None
+        self.pending_settings: NodeSettings | None = None
+
+    def propose(self, parameters: Iterable[Parameter]) -> str:
+        """Validate an update as a whole and keep it pending; return '' or why it is refused."""
+        parameters = list(parameters)
+        mpc_changes = {p.name: p.value for p in parameters if p.name in MPC_FIELDS}
+        node_changes = {p.name: p.value for p in parameters if p.name in NODE_FIELDS}
+        try:
+            cfg = (self.pending_cfg or self.cfg).replace(**mpc_changes) \
+                if mpc_changes else None
+            settings = replace(self.pending_settings or self.settings, **node_changes) \
+                if node_changes else None
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        if cfg is not None:
+            self.pending_cfg = cfg
+        if settings is not None:
+            self.pending_settings = settings
+        return ''
+
+    def take_pending(self) -> tuple[MpcConfig | None, NodeSettings | None]:
+        """Return the pending (MpcConfig, NodeSettings) updates (None: none) and forget them."""
+        pending = (self.pending_cfg, self.pending_settings)
+        self.pending_cfg = self.pending_settings = None
+        return pending
+
+
+# --------------------------------------------------------------------------- documentation
+
+
+def controller_parameter_rows() -> list[tuple[str, Any, str]]:
+    """Return (name, default, meaning) of every controller parameter, from the schema."""
+    rows = []
+    for d in MpcConfig.describe():
+        text = d['description'] + (f" [{d['unit']}]" if d['unit'] else '')
+        bounds = _range_text(d['min'], d['max'])
+        rows.append((d['name'], d['default'], text + (f'; {bounds}' if bounds else '')))
+    for d in NodeSettings.describe():
+        rows.append((d['name'], d['default'], d['description']
+                     + ('; read-only: set at start-up' if d['read_only'] else '')))
+    return rows
