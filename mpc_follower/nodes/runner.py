@@ -150,7 +150,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     bag that exists) is one line ``<prog>: <error_prefix><reason>`` on stderr and gives 1.
     Otherwise the node spins until a stop signal; then ``on_stop(node, signal number or
     None)`` runs (zero command, finish the bag), the node is destroyed, rclpy shut down, and
-    the code is 0. A signal during the module imports returns 0 before ``rclpy.init``.
+    the code is 0. A signal during the module imports returns 0 before ``rclpy.init``, one
+    during ``rclpy.init`` before the node is built.
     """
     argv = list(sys.argv if args is None else args)
 
@@ -182,6 +183,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
             if quiet:
                 rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
         startup_pause('rclpy_init', lambda: stop.requested is not None)
+        if stop.requested is not None:
+            rclpy.try_shutdown()
+            return 0    # stopped during rclpy.init: the node is not built
         try:
             node = make_node()
         except errors as exc:

@@ -12,11 +12,19 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Print the controller's parameters as the README's markdown table (kept in sync by a test)."""
+"""
+Print a node's parameters as a markdown table (the controller's is in README.md, a test checks).
+
+``python -m mpc_follower.tools.params_doc [--node NODE] [--output FILE]``: the controller's
+table (MpcConfig's fields and the node's own, ``nodes/parameters.py``) or that of ``sim``,
+``path_publisher``, ``recorder`` (their ``PARAMETERS``), on stdout or written to FILE.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+import argparse
+import importlib
+from typing import Any, Sequence
 
 from mpc_follower.core import MpcConfig
 
@@ -35,7 +43,7 @@ def _fmt(value: Any) -> str:
 
 def parameter_table() -> str:
     """Return every controller parameter (MpcConfig's and the node's) as a markdown table."""
-    from mpc_follower.nodes.controller import NodeSettings
+    from mpc_follower.nodes.parameters import NodeSettings
 
     lines = ['| parameter | default | unit | meaning |', '|---|---|---|---|']
     for d in MpcConfig.describe():
@@ -52,10 +60,37 @@ def parameter_table() -> str:
     return '\n'.join(lines) + '\n'
 
 
-def main() -> None:
-    """Print the table."""
-    print(parameter_table(), end='')
+def node_parameter_table(node: str) -> str:
+    """Return the parameters of node ``node`` (its module's ``PARAMETERS``) as a table."""
+    if node == 'controller':
+        return parameter_table()
+    module = importlib.import_module(f'mpc_follower.nodes.{node}')
+    lines = ['| parameter | default | meaning |', '|---|---|---|']
+    for name, default, text in module.PARAMETERS:
+        value = tuple(default) if isinstance(default, list) and \
+            all(isinstance(v, float) for v in default) else default
+        lines.append(f"| `{name}` | {_fmt(value)} | {text.replace('|', '&#124;')} |")
+    return '\n'.join(lines) + '\n'
+
+
+NODES = ('controller', 'sim', 'path_publisher', 'recorder')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print (or write) the table."""
+    parser = argparse.ArgumentParser(prog='params_doc', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--node', choices=NODES, default='controller',
+                        help='whose parameters (default: controller)')
+    parser.add_argument('-o', '--output', help='write the table to this file, not stdout')
+    args = parser.parse_args(argv)
+    table = node_parameter_table(args.node)
+    if args.output:
+        with open(args.output, 'w', encoding='utf-8') as f:
+            f.write(table)
+    else:
+        print(table, end='')
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
