@@ -45,10 +45,10 @@ setup(
     },
     entry_points={
         'console_scripts': [
-            'controller = mpc_follower.nodes:controller',
-            'sim = mpc_follower.nodes:sim',
-            'path_publisher = mpc_follower.nodes:path_publisher',
-            'recorder = mpc_follower.nodes:recorder',
+            'controller = mpc_follower.nodes:controller_script',
+            'sim = mpc_follower.nodes:sim_script',
+            'path_publisher = mpc_follower.nodes:path_publisher_script',
+            'recorder = mpc_follower.nodes:recorder_script',
             'recover = mpc_follower.tools.recover:main',
             'analyze = mpc_follower.tools.analyze:main',
             'demo = mpc_follower.tools.demo:main',

@@ -115,8 +115,8 @@ def test_missing_params_file_is_one_line(node, domain_id, tmp_path):
 def test_params_file_that_does_not_parse_is_one_line(content, reason, domain_id, tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(content)
-    proc = run('controller', domain_id, tmp_path / 'log', ['--ros-args', '--params-file',
-                                                          str(bad)])
+    proc = run('controller', domain_id, tmp_path / 'log',
+               ['--ros-args', '--params-file', str(bad)])
     one_line_error(proc, 'controller', f"cannot parse params file '{bad}'", reason)
 
 
@@ -138,8 +138,8 @@ def test_refused_start_up_parameters_are_one_line(ros_args, texts, domain_id, tm
 def test_out_of_range_value_in_a_params_file_is_one_line(domain_id, tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text('mpc_follower:\n  ros__parameters:\n    horizon: 1\n')
-    proc = run('controller', domain_id, tmp_path / 'log', ['--ros-args', '--params-file',
-                                                          str(params)])
+    proc = run('controller', domain_id, tmp_path / 'log',
+               ['--ros-args', '--params-file', str(params)])
     one_line_error(proc, 'controller', "parameter 'horizon' = 1 is out of range")
 
 

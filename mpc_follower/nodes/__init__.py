@@ -18,8 +18,9 @@ ROS 2 nodes of mpc_follower, their console scripts, and how they take SIGINT and
 A node process ends on SIGINT (Ctrl-C) or SIGTERM with exit code 0 and no traceback, at
 any moment of its life:
 
-* The console scripts (setup.py) enter here, at ``controller()``, ``sim()``,
-  ``path_publisher()`` and ``recorder()``: this package imports no ROS module, so the first
+* The console scripts (setup.py) enter here, at ``controller_script()``, ``sim_script()``,
+  ``path_publisher_script()`` and ``recorder_script()`` (not named as the modules, which
+  they would hide): this package imports no ROS module, so the first
   thing that runs installs handlers that only record the signal (``StartupSignals``; raising
   there would break the import of a C extension half-way), then the node module is imported
   (rclpy, numpy, scipy, osqp: about 0.3 s) and its ``main`` runs. A signal recorded so far
@@ -124,21 +125,21 @@ def console_script(module: str) -> int:
     return importlib.import_module(f'mpc_follower.nodes.{module}').main()
 
 
-def controller() -> int:
+def controller_script() -> int:
     """Console script ``controller``."""
     return console_script('controller')
 
 
-def sim() -> int:
+def sim_script() -> int:
     """Console script ``sim``."""
     return console_script('sim')
 
 
-def path_publisher() -> int:
+def path_publisher_script() -> int:
     """Console script ``path_publisher``."""
     return console_script('path_publisher')
 
 
-def recorder() -> int:
+def recorder_script() -> int:
     """Console script ``recorder``."""
     return console_script('recorder')
