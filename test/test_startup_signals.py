@@ -19,8 +19,8 @@ A node's module imports take about 0.3 s (rclpy, numpy, scipy, osqp), then ``rcl
 and the node's construction follow. It used to end the process with a ``KeyboardInterrupt``
 traceback and exit code -2. Each phase is hit for sure through the start-up pause hook
 (``mpc_follower.nodes.STARTUP_PAUSE_ENV``): the process says which phase it is in and waits
-there for the signal. The timed signals (0.1 to 0.3 s after the start) cover what lies
-between those points.
+there for the signal. The timed signals (0 to 0.3 s after the handlers are in) cover what
+lies between those points.
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ from typing import Any
 import pytest
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 
-from mpc_follower.nodes import STARTUP_PAUSE_ENV, STARTUP_PHASES
+from mpc_follower.nodes import STARTUP_PAUSE_ENV, STARTUP_PHASES, STARTUP_REPORT
 
-DELAYS = (0.1, 0.2, 0.3)   # s after the process starts
+DELAYS = (0.0, 0.05, 0.1, 0.2, 0.3)   # s after the handlers are in
 READY = {'controller': 'ready:', 'sim': 'unicycle sim at', 'path_publisher': 'published',
          'recorder': 'recording'}
 WAIT = 60.0
@@ -67,12 +67,16 @@ def test_sigint_in_each_startup_phase_exits_0_without_traceback(node: str, node_
 @pytest.mark.parametrize('node', sorted(READY))
 def test_sigint_during_startup_exits_0_without_traceback(node: str, node_processes: Any,
                                                          tmp_path: Any) -> None:
+    """SIGINT some time after the handlers are in (the 'imports' phase): exit 0, no traceback."""
     failures = []
     for k, delay in enumerate(DELAYS):
-        proc = node_processes.start(node, params=_params(node, tmp_path, k))
+        proc = node_processes.start(node, params=_params(node, tmp_path, k),
+                                    env={STARTUP_PAUSE_ENV: STARTUP_REPORT})
+        # Before that line the interpreter itself starts (not covered, see mpc_follower.nodes).
+        assert proc.wait_for_output('startup phase: imports', WAIT), proc.describe()
         time.sleep(delay)     # the signal's timing is the point, not a wait for discovery
         proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=20.0)
+        code = proc.wait(timeout=WAIT)
         if code != 0 or 'Traceback' in proc.output():
             failures.append(proc.describe())
     assert not failures, '\n\n'.join(failures)

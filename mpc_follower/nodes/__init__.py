@@ -37,7 +37,8 @@ and the ROS wheels' re-exec, the first 20 ms or so) and the interpreter's teardo
 
 ``STARTUP_PAUSE_ENV`` is a test hook: set to a phase name (``STARTUP_PHASES``), the process
 writes ``startup phase: <name>`` to stderr there and waits (at most ``STARTUP_PAUSE_MAX``
-s) until a stop signal is recorded, so that a test can signal it in that phase for sure.
+s) until a stop signal is recorded, so that a test can signal it in that phase for sure;
+set to ``STARTUP_REPORT`` it says every phase and does not wait.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ STARTUP_PAUSE_ENV = 'MPC_FOLLOWER_STARTUP_PAUSE'
 # the node is built (before it spins).
 STARTUP_PHASES = ('imports', 'rclpy_init', 'node_built')
 STARTUP_PAUSE_MAX = 30.0    # s
+STARTUP_REPORT = 'report'   # STARTUP_PAUSE_ENV value: say each phase, do not wait
 
 
 class StartupSignals:
@@ -103,7 +105,10 @@ class StopSignals:
 
 def startup_pause(phase: str, stopped: Callable[[], bool]) -> None:
     """At ``phase`` named by ``STARTUP_PAUSE_ENV``: say so, wait until ``stopped()``."""
-    if os.environ.get(STARTUP_PAUSE_ENV) != phase:
+    wanted = os.environ.get(STARTUP_PAUSE_ENV)
+    if wanted == STARTUP_REPORT:
+        print(f'startup phase: {phase}', file=sys.stderr, flush=True)
+    if wanted != phase:
         return
     print(f'startup phase: {phase}', file=sys.stderr, flush=True)
     deadline = time.monotonic() + STARTUP_PAUSE_MAX
