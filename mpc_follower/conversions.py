@@ -43,6 +43,9 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpc_follower.core.transforms import Transform, TransformBuffer
+from mpc_follower.pathcdr import path_array_from_cdr
+
 FloatArray = NDArray[np.float64]
 
 # Below this norm a quaternion carries no orientation (an all-zero, unset message).
@@ -329,3 +332,83 @@ def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, A
 def diagnostic_status_values(status: DiagnosticStatus) -> dict[str, str]:
     """Return the key/value pairs of a DiagnosticStatus as a dict (last key wins)."""
     return {kv.key: kv.value for kv in status.values}
+
+
+# --------------------------------------------------------------------------- paths, vectorized
+
+
+def path_points(xy: ArrayLike, quaternions: ArrayLike) -> FloatArray:
+    """
+    Return the follower's points of poses ``xy`` ``(M, 2)`` and orientations ``(M, 4)``.
+
+    ``quaternions`` are ``[x, y, z, w]``. The same answer as ``path_to_array`` for the
+    same poses (yaw to an ulp: numpy's arctan2), with no Python loop: ``(M, 2)`` when every
+    orientation is unset (identity, all zero or non-finite), else ``(M, 3)`` with the
+    tangent heading for the unset ones.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    norm_sq = x * x + y * y + z * z + w * w
+    with np.errstate(invalid='ignore', over='ignore'):
+        unset = (~np.isfinite(q).all(axis=1) | (norm_sq < _MIN_QUATERNION_NORM ** 2)
+                 | ((x == 0.0) & (y == 0.0) & (z == 0.0)))
+        if unset.all():
+            return xy
+        yaw = np.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+    yaw[unset] = tangent_headings(xy)[unset]
+    return np.column_stack([xy, yaw])
+
+
+def path_cdr_to_array(data: bytes | bytearray | memoryview) -> tuple[FloatArray, str]:
+    """
+    Return ``(points, frame_id)`` of a serialized Path, as ``path_to_array`` of its message.
+
+    ``data`` is the CDR of a ``raw=True`` subscription (``pathcdr.path_array_from_cdr``
+    reads it with numpy); a ValueError says what is wrong with malformed data.
+    """
+    path = path_array_from_cdr(data)
+    return path_points(path.poses[:, :2], path.poses[:, 3:]), path.frame_id
+
+
+# --------------------------------------------------------------------------- TF
+
+
+def transform_msg_to_transform(msg: Any) -> Transform:
+    """Return the ``core.transforms.Transform`` of a ``geometry_msgs/Transform``."""
+    t, r = msg.translation, msg.rotation
+    return Transform(np.array([t.x, t.y, t.z], dtype=float),
+                     np.array([r.x, r.y, r.z, r.w], dtype=float))
+
+
+def pose_msg_to_transform(msg: Any) -> Transform:
+    """Return the ``Transform`` of a ``geometry_msgs/Pose`` (e.g. an Odometry's pose)."""
+    p, r = msg.position, msg.orientation
+    return Transform(np.array([p.x, p.y, p.z], dtype=float),
+                     np.array([r.x, r.y, r.z, r.w], dtype=float))
+
+
+def add_tf_message(buffer: TransformBuffer, msg: Any, static: bool = False) -> list[str]:
+    """
+    Add every transform of a ``tf2_msgs/TFMessage`` to ``buffer``; return the refusals.
+
+    ``msg`` is anything with ``transforms``, a sequence of TransformStamped (tf2_msgs is
+    not imported here: it comes with a ROS install, not with the PyPI wheels).
+
+    A transform with a quaternion of zero or non-finite norm or a non-finite translation is
+    refused (its sentence names the edge), like the edges ``TransformBuffer.add`` refuses;
+    the others are added.
+    """
+    errors = []
+    for ts in msg.transforms:
+        parent, child = ts.header.frame_id, ts.child_frame_id
+        try:
+            transform = transform_msg_to_transform(ts.transform)
+        except ValueError as exc:
+            errors.append(f'transform {parent!r} -> {child!r}: {exc}')
+            continue
+        error = buffer.add(parent, child, time_msg_to_seconds(ts.header.stamp), transform,
+                           static)
+        if error:
+            errors.append(error)
+    return errors

@@ -244,3 +244,37 @@ def test_stamps():
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match='stamp'):
             to_time_msg(bad)
+
+
+def test_tf_message_transforms_reach_the_buffer_and_bad_ones_are_refused():
+    from types import SimpleNamespace
+
+    from geometry_msgs.msg import Pose
+
+    from mpc_follower.conversions import add_tf_message, pose_msg_to_transform
+    from mpc_follower.core.transforms import TransformBuffer
+
+    buf = TransformBuffer()
+    good = [pose_to_transform([1.0, 2.0, 0.5], 3.0, 'map', 'odom'),
+            pose_to_transform([0.5, 0.0, -0.5], 3.25, 'odom', 'base_link')]
+    bad = pose_to_transform([0.0, 0.0, 0.0], 3.0, 'base_link', 'laser')
+    bad.transform.rotation = Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)
+    tf_msg = SimpleNamespace(transforms=good + [bad])  # tf2_msgs/TFMessage's shape
+    errors = add_tf_message(buf, tf_msg)
+    assert len(errors) == 1 and "'base_link' -> 'laser'" in errors[0] and 'norm' in errors[0]
+    result = buf.lookup('map', 'base_link', now=3.5)
+    assert result.ok, result.error
+    assert result.stamp == 3.0
+    x, y, yaw = result.transform.to_2d()
+    assert (x, y) == pytest.approx((1.0 + 0.5 * math.cos(0.5), 2.0 + 0.5 * math.sin(0.5)))
+    assert yaw == pytest.approx(0.0, abs=1e-12)
+    # An odometry pose brought into map through TF: the planar composition.
+    odom = pose_twist_to_odometry([2.0, 0.0, math.pi / 2], (0.0, 0.0))
+    pose = pose_msg_to_transform(odom.pose.pose)
+    in_map = (buf.lookup('map', 'odom').transform * pose).to_2d()
+    assert in_map == pytest.approx((1.0 + 2.0 * math.cos(0.5), 2.0 + 2.0 * math.sin(0.5),
+                                    0.5 + math.pi / 2))
+    unset = Pose()
+    unset.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)
+    with pytest.raises(ValueError, match='norm'):
+        pose_msg_to_transform(unset)
