@@ -202,3 +202,12 @@ def test_a_view_of_a_larger_buffer_and_bytearrays_work():
     framed = memoryview(b'xxxx' + data + b'yyyy')[4:-4]
     np.testing.assert_array_equal(path_array_from_cdr(framed).poses, numbers)
     np.testing.assert_array_equal(path_array_from_cdr(bytearray(data)).poses, numbers)
+
+
+def test_intake_benchmark_in_process_rows_agree_with_today():
+    from mpc_follower.tools.intake_benchmark import in_process
+
+    rows = in_process([300], repeats=1)  # asserts raw and rclpy intake give the same points
+    assert [r['stage'] for r in rows] == ['serialize', 'deserialize', 'path_to_array',
+                                          'cdr parse', 'cdr points']
+    assert all(r['poses'] == 300 and r['median_ms'] > 0.0 for r in rows)
