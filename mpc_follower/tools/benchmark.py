@@ -29,6 +29,11 @@ scenario's path, after the scenario's settle time.
 
 The checks against the targets are computed from the numbers measured in this run and
 printed with PASS/FAIL. Everything is printed as markdown tables (for the README).
+
+``--versus TREE [TREE ...]`` compares source trees instead (a checkout of another commit, e.g.
+``git worktree add /tmp/base 95c6e37``, and ``.``): the N = 20 lap on the 1,000-point path,
+timed as above, in one subprocess per tree and round with ``PYTHONPATH`` at that tree, the
+trees alternating (``--rounds``), so that all of them see the same machine load.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ import gc
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from typing import Any, Callable, Sequence
@@ -390,13 +396,77 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--strict', action='store_true',
                         help='exit with status 1 when a check fails')
+    parser.add_argument('--versus', metavar='TREE', nargs='+',
+                        help='only compare the N = 20 tick time of these source trees')
+    parser.add_argument('--rounds', type=int, default=5,
+                        help='--versus: subprocesses per tree, alternating')
     return parser
+
+
+# One timed lap (as in ``main``) in a subprocess: uses only what benchmark.py has had since
+# the tick-time table first appeared, so that older trees can run it too.
+_VERSUS_CHILD = """
+import json, sys
+from dataclasses import asdict
+import numpy as np
+import mpc_follower
+from mpc_follower.core.mpc import LinearMpc
+from mpc_follower.tools import benchmark as b
+horizon, points, repeats = (int(a) for a in sys.argv[1:4])
+sc = b.make_scenario('figure_eight')
+geometry = b.resample(sc.path, 20001)
+spacing = b.path_length(geometry) / (points - 1)
+cfg = sc.config.replace(horizon=horizon, path_resolution=max(spacing, 1e-4))
+row = b.time_config('linear', LinearMpc, cfg, b.resample(geometry, points),
+                    np.asarray(sc.start, dtype=float), repeats)
+print(json.dumps({'source': mpc_follower.__file__, **asdict(row)}))
+"""
+
+
+def versus(trees: Sequence[str], rounds: int, repeats: int, horizon: int = 20,
+           points: int = 1000) -> list[list[dict[str, Any]]]:
+    """
+    Time the same lap for each source tree, alternating; print and return each tree's rows.
+
+    Parameters
+    ----------
+    trees : the source trees (directories holding ``mpc_follower/``).
+    rounds : subprocesses per tree; the trees take turns within each round.
+    repeats : timed laps per subprocess.
+    horizon, points : the configuration timed (N, path points).
+
+    Returns
+    -------
+    Per tree, one dict per round: ``TimingRow``'s fields (ms) and the ``source`` imported.
+
+    """
+    results: list[list[dict[str, Any]]] = [[] for _ in trees]
+    for r in range(rounds):
+        for i, tree in enumerate(trees):
+            root = os.path.abspath(tree)
+            env = dict(os.environ, PYTHONPATH=root)
+            out = subprocess.run(
+                [sys.executable, '-c', _VERSUS_CHILD, str(horizon), str(points), str(repeats)],
+                env=env, cwd=root, capture_output=True, text=True, check=True).stdout
+            row = json.loads(out.strip().splitlines()[-1])
+            results[i].append(row)
+            print(f'round {r + 1} {tree}: p50 {row["p50_ms"]:.4f} ms, p99 {row["p99_ms"]:.4f} '
+                  f'ms ({row["ticks"]} ticks, {row["source"]})', flush=True)
+    print(f'\nN = {horizon}, {points} points, {rounds} rounds x {repeats} laps; median over '
+          'rounds:\n\n| tree | p50 (ms) | p99 (ms) |\n|---|---|---|')
+    for tree, rows in zip(trees, results):
+        print(f'| {tree} | {np.median([r["p50_ms"] for r in rows]):.4f} | '
+              f'{np.median([r["p99_ms"] for r in rows]):.4f} |')
+    return results
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the benchmark and print markdown tables; return the exit status."""
     opts = build_parser().parse_args(args)
     repeats = 1 if opts.quick else opts.repeats
+    if opts.versus:
+        versus(opts.versus, opts.rounds, repeats)
+        return 0
     nmpc_horizons = [n for n in opts.nmpc_horizons if not (opts.quick and n > 50)]
     if repeats < 1 or any(n < 2 for n in opts.horizons + nmpc_horizons) or \
             any(m < 2 for m in opts.points):
