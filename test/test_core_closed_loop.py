@@ -169,7 +169,7 @@ def test_plant_mismatch_actuator_lag_and_noise_still_tracks():
 
 
 def test_the_seeds_linearization_about_the_reference_fails_where_ours_converges():
-    from mpc_follower.core.mpc import ReferenceLinearizedMpc
+    from mpc_follower.core.reference_linearized import ReferenceLinearizedMpc
     sc = make_scenario('far_start')
     ours = run_scenario(sc)
     seed = run_scenario(sc, solver=ReferenceLinearizedMpc(sc.config))

@@ -19,27 +19,37 @@ import pytest
 from scipy.optimize import minimize
 
 from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem
-from mpc_follower.core.model import exact_step, rollout_exact, wrap_angle
-from mpc_follower.core.mpc import solver_status_ok
+from mpc_follower.core.layout import Layout
+from mpc_follower.core.model import exact_step, wrap_angle
+from mpc_follower.core.mpc import QpLayout
+from mpc_follower.core.osqp_qp import accepted, equilibrate, OsqpQp
 
 
 def _reference(n, dt, v=0.5, w=0.4, x0=(0.0, 0.0, 0.0)):
     u_ref = np.tile([v, w], (n, 1))
-    return rollout_exact(np.array(x0), u_ref, dt), u_ref
+    x = [np.array(x0, dtype=float)]
+    for k in range(n):
+        x.append(exact_step(x[-1], u_ref[k], dt))
+    return np.array(x), u_ref
+
+
+def _jacobians(x_nom, u_nom, dt, eps=1e-7):
+    """Central differences of ``exact_step`` at each (x_nom[k], u_nom[k]): A_k, B_k."""
+    jac_a, jac_b = [], []
+    for x, u in zip(x_nom, u_nom):
+        jac_a.append(np.column_stack([(exact_step(x + eps * e, u, dt)
+                                       - exact_step(x - eps * e, u, dt)) / (2 * eps)
+                                      for e in np.eye(3)]))
+        jac_b.append(np.column_stack([(exact_step(x, u + eps * e, dt)
+                                       - exact_step(x, u - eps * e, dt)) / (2 * eps)
+                                      for e in np.eye(2)]))
+    return jac_a, jac_b
 
 
 def _independent_solution(cfg, problem, x_nom, u_nom):
     """Solve the same linearized problem by condensing it by hand and calling SLSQP."""
-    n, dt, eps = cfg.horizon, cfg.dt, 1e-7
-    jac_a, jac_b = [], []
-    for k in range(n):
-        f = lambda x, u: exact_step(x, u, dt)  # noqa: E731
-        jac_a.append(np.column_stack([(f(x_nom[k] + eps * e, u_nom[k])
-                                       - f(x_nom[k] - eps * e, u_nom[k])) / (2 * eps)
-                                      for e in np.eye(3)]))
-        jac_b.append(np.column_stack([(f(x_nom[k], u_nom[k] + eps * e)
-                                       - f(x_nom[k], u_nom[k] - eps * e)) / (2 * eps)
-                                      for e in np.eye(2)]))
+    n, dt = cfg.horizon, cfg.dt
+    jac_a, jac_b = _jacobians(x_nom[:n], u_nom, dt)
     q = np.diag(cfg.state_weights)
     r = np.diag(cfg.input_weights)
 
@@ -150,11 +160,15 @@ def test_heading_error_is_wrapped():
     assert np.all(np.abs(sol.u[:, 1]) < 1.0)
 
 
-def test_status_helper():
+def test_an_answer_is_accepted_when_solved_and_finite():
     import osqp
-    assert solver_status_ok(osqp.SolverStatus.OSQP_SOLVED)
-    assert not solver_status_ok(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
-    assert not solver_status_ok(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE)
+    x = np.ones(3)
+    assert accepted(osqp.SolverStatus.OSQP_SOLVED, x)
+    assert accepted(osqp.SolverStatus.OSQP_SOLVED_INACCURATE, x)
+    assert not accepted(osqp.SolverStatus.OSQP_MAX_ITER_REACHED, x)
+    assert not accepted(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, x)
+    assert not accepted(osqp.SolverStatus.OSQP_SOLVED, None)
+    assert not accepted(osqp.SolverStatus.OSQP_SOLVED, np.array([0.0, np.nan, 1.0]))
 
 
 def test_solve_does_not_modify_its_inputs():
@@ -169,7 +183,6 @@ def test_solve_does_not_modify_its_inputs():
 
 
 def test_direct_and_public_osqp_paths_agree():
-    from mpc_follower.core.mpc import OsqpQp
     cfg = MpcConfig(horizon=12)
     x_ref, u_ref = _reference(cfg.horizon, cfg.dt)
     problem = MpcProblem(x0=np.array([0.0, 0.2, 0.3]), x_ref=x_ref, u_ref=u_ref,
@@ -180,15 +193,15 @@ def test_direct_and_public_osqp_paths_agree():
         qp = OsqpQp(p, np.zeros_like(q), a, lo, hi, eps=1e-6, max_iter=10000, direct=direct)
         assert qp.direct is direct
         answers.append(qp.solve(q, lo, hi, a.data, np.zeros(len(q)), None))
-    (sv1, st1, it1, x1, y1), (sv2, st2, it2, x2, y2) = answers
-    assert (sv1, st1, it1) == (sv2, st2, it2) and st1 == 'solved'
-    np.testing.assert_allclose(x1, x2, atol=1e-12)
-    np.testing.assert_allclose(y1, y2, atol=1e-12)
+    first, second = answers
+    assert (first.ok, first.status, first.iterations) == \
+        (second.ok, second.status, second.iterations) == (True, 'solved', first.iterations)
+    np.testing.assert_allclose(first.x, second.x, atol=1e-12)
+    np.testing.assert_allclose(first.y, second.y, atol=1e-12)
 
 
 def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():
     from scipy import sparse
-    from mpc_follower.core.mpc import equilibrate
     rng = np.random.default_rng(3)
     p = sparse.diags(10.0 ** rng.uniform(-4, 4, 8), format='csc')
     a = sparse.random(6, 8, density=0.6, random_state=4, format='csc')
@@ -214,7 +227,6 @@ def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():
 def test_qp_data_are_the_stated_problem(changes):
     # The per-tick data come from one affine map with the solver's scaling folded in; the
     # unscaled problem it gives must be the one the module states, entry by entry.
-    from mpc_follower.core.model import linearize_exact
     cfg = MpcConfig(horizon=7, max_linear_accel=0.8, max_angular_accel=2.0, **changes)
     n, dt = cfg.horizon, cfg.dt
     x_ref, u_ref = _reference(n, dt, v=0.45, w=0.6)
@@ -229,34 +241,53 @@ def test_qp_data_are_the_stated_problem(changes):
     e[:, 2] = wrap_angle(e[:, 2])
     weights = np.tile(cfg.state_weights, (n, 1))
     weights[-1] *= cfg.terminal_weight
-    np.testing.assert_allclose(q[:3 * n], (weights * e).ravel(), atol=1e-12)
-    np.testing.assert_allclose(q[3 * n:], (np.array(cfg.input_weights) * (u_nom - u_ref)).ravel(),
+    z, rows = mpc.layout.z, mpc.layout.rows
+    np.testing.assert_allclose(z['dx'].view(q), weights * e, atol=1e-12)
+    np.testing.assert_allclose(z['du'].view(q), np.array(cfg.input_weights) * (u_nom - u_ref),
                                atol=1e-12)
-    nx, nu = 3 * n, 2 * n
-    assert np.all(lo[:nx] == 0.0) and np.all(hi[:nx] == 0.0)
+
+    def bounds(name):
+        return rows[name].view(lo), rows[name].view(hi)
+
+    assert all(np.all(b == 0.0) for b in bounds('dynamics'))
     u_lo = np.array([cfg.v_lower, -cfg.max_angular_vel])
     u_hi = np.array([cfg.max_linear_vel, cfg.max_angular_vel])
-    np.testing.assert_allclose(lo[nx:nx + nu], (u_lo - u_nom).ravel(), atol=1e-12)
-    np.testing.assert_allclose(hi[nx:nx + nu], (u_hi - u_nom).ravel(), atol=1e-12)
+    np.testing.assert_allclose(bounds('box'), [u_lo - u_nom, u_hi - u_nom], atol=1e-12)
     change = np.diff(np.vstack([np.clip(problem.u_prev, u_lo, u_hi), u_nom]), axis=0)
     rate = np.array(cfg.input_steps)
-    np.testing.assert_allclose(lo[nx + nu:nx + 2 * nu], (-rate - change).ravel(), atol=1e-12)
-    np.testing.assert_allclose(hi[nx + nu:nx + 2 * nu], (rate - change).ravel(), atol=1e-12)
+    np.testing.assert_allclose(bounds('rate'), [-rate - change, rate - change], atol=1e-12)
     if cfg.max_wheel_speed > 0.0:
         half = cfg.wheel_separation / 2.0
         comb = np.column_stack([u_nom[:, 0] + half * u_nom[:, 1],
-                                u_nom[:, 0] - half * u_nom[:, 1]]).ravel()
-        np.testing.assert_allclose(lo[nx + 2 * nu:], -cfg.max_wheel_speed - comb, atol=1e-12)
-        np.testing.assert_allclose(hi[nx + 2 * nu:], cfg.max_wheel_speed - comb, atol=1e-12)
+                                u_nom[:, 0] - half * u_nom[:, 1]])
+        np.testing.assert_allclose(bounds('wheel'), [-cfg.max_wheel_speed - comb,
+                                                     cfg.max_wheel_speed - comb], atol=1e-12)
     else:
-        assert len(lo) == nx + 2 * nu
+        assert 'wheel' not in rows
+    assert len(lo) == rows.size == sum(b.size for b in rows)
     # Dynamics rows: dx_{k+1} - A_k dx_k - B_k du_k = 0, with the exact model's Jacobians.
-    jac_a, jac_b = linearize_exact(x_nom[:-1], u_nom, dt, cfg.min_approach_linear_velocity)
+    jac_a, jac_b = _jacobians(x_nom[:-1], u_nom, dt)
     dense = a.toarray()
+    dyn, dx, du = rows['dynamics'].index(), z['dx'].index(), z['du'].index()
     for k in range(n):
-        rows = slice(3 * k, 3 * k + 3)
-        np.testing.assert_allclose(dense[rows, 3 * k:3 * k + 3], np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(dense[np.ix_(dyn[k], dx[k])], np.eye(3), atol=1e-12)
         if k > 0:
-            np.testing.assert_allclose(dense[rows, 3 * (k - 1):3 * k], -jac_a[k], atol=1e-12)
-        np.testing.assert_allclose(dense[rows, nx + 2 * k:nx + 2 * k + 2], -jac_b[k],
-                                   atol=1e-12)
+            np.testing.assert_allclose(dense[np.ix_(dyn[k], dx[k - 1])], -jac_a[k], atol=1e-8)
+        np.testing.assert_allclose(dense[np.ix_(dyn[k], du[k])], -jac_b[k], atol=1e-8)
+
+
+def test_layout_takes_more_states_and_extra_row_blocks():
+    # The seams: five states a step and an extra row block move offsets, nothing else.
+    lay = QpLayout(4, nx=5, wheel=True, extra_rows=(('obstacle', 3),))
+    assert [b.name for b in lay.z] == ['dx', 'du'] and lay.z.size == 4 * (5 + 2)
+    assert lay.z['du'].start == 20 and lay.z['du'].index()[1, 0] == 22
+    names = [b.name for b in lay.rows]
+    assert names == ['dynamics', 'box', 'rate', 'wheel', 'obstacle']
+    starts = [lay.rows[name].start for name in names]
+    assert starts == [0, 20, 28, 36, 44] and lay.rows.size == 56
+    assert lay.workspace['e_x'].shape == (4, 5)
+    shift = lay.shifted_rows()
+    obstacle = lay.rows['obstacle'].index()
+    np.testing.assert_array_equal(shift[obstacle], np.vstack([obstacle[1:], obstacle[-1:]]))
+    with pytest.raises(ValueError, match='twice'):
+        Layout([('a', 2), ('a', 3)])

@@ -16,7 +16,7 @@
 
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.follower import Command, PathFollower, Status
-from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution
+from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution, MpcSolver
 
-__all__ = ['Command', 'LinearMpc', 'MpcConfig', 'MpcProblem', 'MpcSolution', 'PathFollower',
-           'Status']
+__all__ = ['Command', 'LinearMpc', 'MpcConfig', 'MpcProblem', 'MpcSolution', 'MpcSolver',
+           'PathFollower', 'Status']

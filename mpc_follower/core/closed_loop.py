@@ -22,7 +22,7 @@ without ROS. The plant defaults to the exact zero-order-hold unicycle.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +31,7 @@ from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.follower import PathFollower, Status
 from mpc_follower.core.metrics import tracking_metrics, TrackingMetrics
 from mpc_follower.core.model import exact_step
+from mpc_follower.core.mpc import MpcSolver
 from mpc_follower.core.scenarios import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -58,9 +59,34 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration: float,
-                    solver: Any = None, plant: Plant = exact_step,
+                    solver: MpcSolver | None = None, plant: Plant = exact_step,
                     stop_at_goal: bool = True) -> ClosedLoopResult:
-    """Drive ``plant`` from ``start`` along ``path`` for up to ``duration`` s of sim time."""
+    """
+    Drive ``plant`` from ``start`` along ``path`` with a ``PathFollower``, tick by tick.
+
+    Parameters
+    ----------
+    cfg : MpcConfig
+        The controller's configuration (its dt is the tick).
+    path : array_like, shape (M, 2) or (M, 3)
+        The path (m, m[, rad]).
+    start : array_like, shape (3,)
+        The robot's start state (m, m, rad).
+    duration : float
+        The most simulated time to run (s).
+    solver : MpcSolver, optional
+        The follower's solver (default: ``LinearMpc``).
+    plant : callable
+        ``plant(x, u, dt)``: the next state (default: the exact zero-order-hold unicycle).
+    stop_at_goal : bool
+        End the run at the tick that reports the goal.
+
+    Returns
+    -------
+    ClosedLoopResult
+        States, commands, statuses and tick figures of every tick, and tracking metrics.
+
+    """
     follower = PathFollower(cfg, solver=solver)
     follower.set_path(path)
     x = np.asarray(start, dtype=float).copy()
@@ -86,8 +112,13 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
                             goal_reached=follower.goal_reached, metrics=metrics)
 
 
-def run_scenario(scenario: Scenario, solver: Any = None, plant: Plant = exact_step,
+def run_scenario(scenario: Scenario, solver: MpcSolver | None = None, plant: Plant = exact_step,
                  config: MpcConfig | None = None) -> ClosedLoopResult:
-    """Run a named scenario (optionally with another solver, plant or configuration)."""
+    """
+    Run a scenario (``scenarios.make_scenario``) with ``run_closed_loop``.
+
+    ``solver``, ``plant`` and ``config`` replace the defaults and the scenario's own
+    configuration; returns the ``ClosedLoopResult``.
+    """
     return run_closed_loop(config or scenario.config, scenario.path, scenario.start,
                            scenario.duration, solver=solver, plant=plant)

@@ -20,14 +20,14 @@ from dataclasses import dataclass, field
 import enum
 import math
 import time
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem
-from mpc_follower.core.reference import MAX_COORDINATE, PathReference
+from mpc_follower.core.model import wrap_angle
+from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem, MpcSolver
+from mpc_follower.core.reference import MAX_COORDINATE, PathReference, Projection
 
 FloatArray = NDArray[np.float64]
 
@@ -100,7 +100,8 @@ class PathFollower:
     and ``reset()``; it is rebuilt as ``type(solver)(cfg)`` when the configuration changes.
     """
 
-    def __init__(self, cfg: MpcConfig | None = None, solver: Any = None) -> None:
+    def __init__(self, cfg: MpcConfig | None = None, solver: MpcSolver | None = None) -> None:
+        """Follow with ``cfg`` (default: ``MpcConfig()``) and ``solver`` (default: LinearMpc)."""
         self._cfg = cfg if cfg is not None else MpcConfig()
         self._derive()
         self._solver = solver if solver is not None else LinearMpc(self._cfg)
@@ -194,11 +195,24 @@ class PathFollower:
 
     def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None) -> Command:
         """
-        Return the command for the robot at ``pose`` = (x, y, yaw); never raises on a pose.
+        Return the command for the robot at ``pose``; never raises on a pose.
 
-        ``last_command`` = (v, w) is what the robot was last told, when that is not this
-        follower's previous answer (a node that published zero while odometry was stale): the
-        acceleration bounds start from it. By default they start from the previous answer.
+        Parameters
+        ----------
+        pose : array_like, shape (3,)
+            (x, y, yaw) in m, m, rad; any yaw (it is wrapped to [-pi, pi)).
+        last_command : array_like, shape (2,), optional
+            (v, w) in m/s, rad/s: what the robot was last told, when that is not this
+            follower's previous answer (a node that published zero while odometry was stale):
+            the acceleration bounds start from it. By default they start from the previous
+            answer.
+
+        Returns
+        -------
+        Command
+            The command (m/s, rad/s) and what the controller saw and planned; a zero command
+            with a stop status for an invalid pose, no path, the goal or a failed solver.
+
         """
         start = time.perf_counter()
         if last_command is not None:
@@ -224,7 +238,7 @@ class PathFollower:
         ref = self._ref
         if ref is None:
             return self._stop(Status.NO_PATH, start)
-        yaw = (pyaw + math.pi) % (2.0 * math.pi) - math.pi
+        yaw = wrap_angle(pyaw)
         x0 = np.array([px, py, yaw])
         cfg = self._cfg
         proj = self._advance(ref, px, py)
@@ -287,8 +301,8 @@ class PathFollower:
         self._s_ref, self._s_robot = start, s_robot
         return start
 
-    def _advance(self, ref: PathReference, px: float, py: float):
-        """Project the robot on the path, move progress and sections on, check the goal."""
+    def _advance(self, ref: PathReference, px: float, py: float) -> Projection:
+        """Project the robot at (px, py) (m) on the path; move progress and sections on."""
         cfg = self._cfg
         if self._s is None:
             proj = ref.project_start((px, py))
@@ -339,8 +353,9 @@ class PathFollower:
                 v, w = v * scale, w * scale
         return v, w
 
-    def _stop(self, status: Status, start: float, proj: Any = None,
+    def _stop(self, status: Status, start: float, proj: Projection | None = None,
               ref: PathReference | None = None) -> Command:
+        """Return a zero command with ``status``; ``start``: the tick's perf_counter (s)."""
         self._u_prev = np.zeros(2)
         self._answer = (0.0, 0.0)
         self._ref_speed = 0.0

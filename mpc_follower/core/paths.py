@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Built-in reference paths: the seed's sine, a figure-eight, a square, a line, a circle, a cusp.
+Built-in paths: docs/method.md's sine, a figure-eight, a square, a line, a circle, a cusp.
 
 Each returns a float ndarray (M, 2) of [x, y] points, or (M, 3) [x, y, yaw] for the cusp path,
 whose yaw says which way the robot faces (and so where it drives backwards).
@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 
 def sine_path(length: float = 14.4, amplitude: float = 1.0, wavenumber: float = 1.0,
               spacing: float = 0.0045) -> FloatArray:
-    """Return y = amplitude * sin(wavenumber * x) for x in [0, length] (the seed's path)."""
+    """Return y = amplitude * sin(wavenumber * x) for x in [0, length] (docs/method.md's path)."""
     n = max(2, int(round(length / spacing)) + 1)
     x = np.linspace(0.0, length, n)
     return np.column_stack([x, amplitude * np.sin(wavenumber * x)])

@@ -16,15 +16,15 @@
 The reference: a path preprocessed once, and the horizon window sampled from it each tick.
 
 ``PathReference`` resamples the path by arc length, derives headings from its tangent (the
-seed's reference headings are all zeros), finds cusps (direction changes) when reversing is
-allowed, and plans a speed profile: the desired speed, limited by curvature (so that
-``v * curvature`` stays within ``max_angular_vel`` and ``v**2 * curvature`` within
-``max_lateral_accel``), ramped down to zero at the path's end and at cusps with
-``max_linear_accel``. A window can also be made drivable from a given current speed: from
-rest, it speeds up within the same planning acceleration. Its path data are fixed when it is
-made (a small cache of per-horizon constants aside): per-tick queries (``project``,
-``window``) take the follower's progress as arguments and cost the same for a path of 1,000
-or 100,000 points.
+reference headings of docs/method.md's first statement are all zeros), finds cusps
+(direction changes) when reversing is allowed, and plans a speed profile: the desired
+speed, limited by curvature (so that ``v * curvature`` stays within ``max_angular_vel`` and
+``v**2 * curvature`` within ``max_lateral_accel``), ramped down to zero at the path's end
+and at cusps with ``max_linear_accel``. A window can also be made drivable from a given
+current speed: from rest, it speeds up within the same planning acceleration. Its path data
+are fixed when it is made (a small cache of per-horizon constants aside): per-tick queries
+(``project``, ``window``) take the follower's progress as arguments and cost the same for a
+path of 1,000 or 100,000 points.
 """
 
 from __future__ import annotations
@@ -370,7 +370,7 @@ class PathReference:
         """Align the headings to ``yaw``, stop the reference at the end, wrap it up."""
         h = rows[:, 2]
         h0 = float(h[0])
-        h += yaw + ((h0 - yaw + math.pi) % (2.0 * math.pi) - math.pi) - h0
+        h += yaw + wrap_angle(h0 - yaw) - h0
         if len(s_k) > 1 and s_k[-2] >= self.length:
             u_ref[s_k[:-1] >= self.length] = 0.0
         return ReferenceWindow(s=s_k, x_ref=rows[:, :3], u_ref=u_ref)

@@ -47,7 +47,7 @@ class Scenario:
 
 
 def seed_config() -> MpcConfig:
-    """Return the seed document's controller: N = 6, Q = diag(1e3, 1e3, 1), R = diag(1, 1)."""
+    """Return the controller of docs/method.md's sine run: N = 6, Q = diag(1e3, 1e3, 1), R = I."""
     return MpcConfig(horizon=6, controller_frequency=20.0, desired_linear_vel=0.09,
                      min_linear_vel=0.0, max_linear_vel=0.2, max_angular_vel=math.pi / 6.0,
                      state_weights=(1e3, 1e3, 1.0), input_weights=(1.0, 1.0))
@@ -57,9 +57,9 @@ def make_scenario(name: str) -> Scenario:
     """Build a named scenario (see ``SCENARIO_NAMES``)."""
     if name == 'seed':
         return Scenario(
-            'seed', "the seed's run: y = sin(x), x in [0, 14.4], 0.09 m/s, start (0, 0.25, "
-            'pi/2)', 'sine', paths.sine_path(), (0.0, 0.25, math.pi / 2.0), seed_config(),
-            250.0, 20.0)
+            'seed', 'the sine-wave run of the original method description (docs/method.md): '
+            'y = sin(x), x in [0, 14.4], 0.09 m/s, start (0, 0.25, pi/2)', 'sine',
+            paths.sine_path(), (0.0, 0.25, math.pi / 2.0), seed_config(), 250.0, 20.0)
     if name == 'figure_eight':
         return Scenario('figure_eight', 'a self-crossing figure-eight at 0.5 m/s, N = 20',
                         'figure_eight', paths.figure_eight(), (0.0, 0.0, math.pi / 4.0),

@@ -430,14 +430,22 @@ def versus(trees: Sequence[str], rounds: int, repeats: int, horizon: int = 20,
 
     Parameters
     ----------
-    trees : the source trees (directories holding ``mpc_follower/``).
-    rounds : subprocesses per tree; the trees take turns within each round.
-    repeats : timed laps per subprocess.
-    horizon, points : the configuration timed (N, path points).
+    trees : sequence of str
+        The source trees (directories holding ``mpc_follower/``).
+    rounds : int
+        Subprocesses per tree; the trees take turns within each round.
+    repeats : int
+        Timed laps per subprocess.
+    horizon : int
+        The horizon N timed.
+    points : int
+        The timing path's number of points.
 
     Returns
     -------
-    Per tree, one dict per round: ``TimingRow``'s fields (ms) and the ``source`` imported.
+    list of list of dict
+        Per tree, one dict per round: ``TimingRow``'s fields (ms) and the ``source`` file
+        imported (to show which tree ran).
 
     """
     results: list[list[dict[str, Any]]] = [[] for _ in trees]
