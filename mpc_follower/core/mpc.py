@@ -203,6 +203,7 @@ class LinearMpc:
         lay = QpLayout(n, wheel=self._wheel)
         self._layout = lay
         self._nz, self._nc = lay.z.size, lay.rows.size
+        self._z_dx, self._z_du = lay.z['dx'].span, lay.z['du'].span
         dx, du = lay.z['dx'].index(), lay.z['du'].index()        # columns: (N, 3), (N, 2)
         dyn = lay.rows['dynamics'].index()
         pairs = lay.workspace['pairs'].index()                    # (3, N, 2)
@@ -455,13 +456,12 @@ class LinearMpc:
         elapsed = time.perf_counter() - start
         if res.ok:
             z = res.x
-            dx, du = self._layout.z['dx'], self._layout.z['du']
-            u = u_nom + du.view(z)
+            u = u_nom + z[self._z_du].reshape(u_nom.shape)
             np.minimum(np.maximum(u, self._u_lo, out=u), self._u_hi, out=u)
             # The QP's own prediction: nominal plus the state deviations it solved for.
             x = x_nom
             x[0] = problem.x0
-            x[1:] += dx.view(z)
+            x[1:] += z[self._z_dx].reshape(x[1:].shape)
             self._plan = u
             self._y = res.y
         else:

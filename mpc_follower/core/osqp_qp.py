@@ -56,9 +56,9 @@ def accepted(status_val: int, x: FloatArray | None) -> bool:
     return status_val in _ACCEPTED and x is not None and math.isfinite(float(x.sum()))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class QpResult:
-    """OSQP's answer to one solve."""
+    """OSQP's answer to one solve (not frozen: one is made every tick, and frozen costs 4x)."""
 
     ok: bool                   # ``accepted``: usable
     status: str                # OSQP's status text

@@ -459,12 +459,13 @@ def versus(trees: Sequence[str], rounds: int, repeats: int, horizon: int = 20,
             row = json.loads(out.strip().splitlines()[-1])
             results[i].append(row)
             print(f'round {r + 1} {tree}: p50 {row["p50_ms"]:.4f} ms, p99 {row["p99_ms"]:.4f} '
-                  f'ms ({row["ticks"]} ticks, {row["source"]})', flush=True)
+                  f'ms, CPU p99 {row["cpu_p99_ms"]:.4f} ms ({row["ticks"]} ticks, '
+                  f'{row["source"]})', flush=True)
     print(f'\nN = {horizon}, {points} points, {rounds} rounds x {repeats} laps; median over '
-          'rounds:\n\n| tree | p50 (ms) | p99 (ms) |\n|---|---|---|')
+          'rounds:\n\n| tree | p50 (ms) | p99 (ms) | CPU p99 (ms) |\n|---|---|---|---|')
     for tree, rows in zip(trees, results):
-        print(f'| {tree} | {np.median([r["p50_ms"] for r in rows]):.4f} | '
-              f'{np.median([r["p99_ms"] for r in rows]):.4f} |')
+        figures = (np.median([r[key] for r in rows]) for key in ('p50_ms', 'p99_ms', 'cpu_p99_ms'))
+        print(f'| {tree} | ' + ' | '.join(f'{f:.4f}' for f in figures) + ' |')
     return results
 
 
