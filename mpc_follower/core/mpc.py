@@ -78,10 +78,11 @@ class MpcSolution:
 
 
 class MpcSolver(Protocol):
-    """What ``PathFollower`` needs of a solver (``LinearMpc``, or any other: ``solver=``)."""
+    """
+    What ``PathFollower`` needs of a solver (``LinearMpc``, or any other: ``solver=``).
 
-    def __init__(self, cfg: MpcConfig) -> None:
-        """Build the solver for ``cfg`` (``PathFollower.update_config`` rebuilds it so)."""
+    ``PathFollower.update_config`` rebuilds it as ``type(solver)(cfg)``.
+    """
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
         """Return the plan for one tick's problem."""
@@ -172,7 +173,7 @@ class _Coo:
                                  shape=shape)
 
 
-def csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArray:
+def _csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArray:
     """Return where entries (rows, cols) (broadcast, flattened) are stored in ``a.data``."""
     rows, cols = (x.ravel() for x in np.broadcast_arrays(np.asarray(rows), np.asarray(cols)))
     stored_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
@@ -180,7 +181,7 @@ def csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArra
     want = cols * a.shape[0] + rows
     slots = np.searchsorted(keys, want)
     if np.any(slots >= len(keys)) or np.any(keys[np.minimum(slots, len(keys) - 1)] != want):
-        raise ValueError('csc_slots: an entry is not stored')
+        raise ValueError('_csc_slots: an entry is not stored')
     return slots
 
 
@@ -209,8 +210,8 @@ class LinearMpc:
         pairs = lay.workspace['pairs'].index()                    # (3, N, 2)
 
         # The QP in z = [dx_1 .. dx_N, du_0 .. du_{N-1}] (deviations from the nominal):
-        #   minimize   0.5 z' P z + q' z,  P = diag(Q_1 .. Q_N, R .. R),
-        #              q = [Q_k (x_nom_k - x_ref_k), R (u_nom_k - u_ref_k)]
+        #   minimize   0.5 z' P z + q' z,  P = diag(Q_1 .. Q_N, R .. R),      (half the cost,
+        #              q = [Q_k (x_nom_k - x_ref_k), R (u_nom_k - u_ref_k)]    less a constant)
         #   subject to dx_{k+1} - A_k dx_k - B_k du_k = 0                  (dynamics, dx_0 = 0)
         #              u_lo - u_nom_k <= du_k <= u_hi - u_nom_k             (box)
         #              -rate - (u_nom_k - u_nom_{k-1}) <= du_k - du_{k-1}
@@ -239,7 +240,7 @@ class LinearMpc:
             a.add(wheel[:, 0], du[:, 1], self._half_b)
             a.add(wheel[:, 1], du[:, 1], -self._half_b)
         self._a_template = a.csc((self._nc, self._nz))
-        self._slots = np.concatenate([csc_slots(self._a_template, r, c)
+        self._slots = np.concatenate([_csc_slots(self._a_template, r, c)
                                       for r, c, _ in changing])
         self._slot_source = np.concatenate([np.broadcast_arrays(src, r)[0].ravel()
                                             for r, _, src in changing])
