@@ -168,7 +168,7 @@ def test_plant_mismatch_actuator_lag_and_noise_still_tracks():
     assert result.metrics.cross_track_rms < 0.05
 
 
-def test_the_seeds_linearization_about_the_reference_fails_where_ours_converges():
+def test_linearization_about_the_reference_fails_where_ours_converges():
     from mpc_follower.core.reference_linearized import ReferenceLinearizedMpc
     sc = make_scenario('far_start')
     ours = run_scenario(sc)

@@ -316,7 +316,7 @@ def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     text = proc.stdout
     assert '| solver | N | path points | ticks | p50 ms | p99 ms | max ms | mean ms |' in text
     assert '## Checks' in text
-    assert 'N=20, 500 pts: linear tick p99 <= NMPC tick p99 / 10' in text
+    assert 'N=20, 500 pts: linear tick p99 <= NMPC tick p99' in text
     data = json.loads(out.read_text())
     rows = {(r['solver'], r['horizon'], r['points']) for r in data['timing']}
     assert rows == {('linear', 10, 500), ('linear', 20, 500), ('linear', 10, 2000),
