@@ -17,8 +17,8 @@ echo "[setup] installing the rosidl generators and ament_cmake (requirements-bui
 # The wheels' CMake exports name the include directories of the machine they were built on.
 py_include="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_include="$("$py" -c 'import numpy; print(numpy.get_include())')"
-grep -rlE '/opt/python/cp311-cp311/(include|lib/python3.11/site-packages/numpy)' \
-    "$venv/share" --include='*.cmake' 2>/dev/null | while read -r f; do
+{ grep -rlE '/opt/python/cp311-cp311/(include|lib/python3.11/site-packages/numpy)' \
+    "$venv/share" --include='*.cmake' 2>/dev/null || true; } | while read -r f; do
   sed -i -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$np_include#g" \
          -e "s#/opt/python/cp311-cp311/include/python3.11#$py_include#g" "$f"
 done
