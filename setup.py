@@ -53,6 +53,8 @@ setup(
             'analyze = mpc_follower.tools.analyze:main',
             'demo = mpc_follower.tools.demo:main',
             'benchmark = mpc_follower.tools.benchmark:main',
+            'identify = mpc_follower.tools.identify:main',
+            'excite = mpc_follower.nodes.excite:main',
         ],
     },
 )

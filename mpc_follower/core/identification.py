@@ -28,7 +28,9 @@ Fit (``identify``): output error, i.e. the model is simulated and compared to th
 twist at the odometry times. The model is simulated on a uniform grid of step ``h`` (at most
 ``max_grid_step``, at most half the odometry spacing) with ``scipy.signal.lfilter``, the
 delayed command sampled exactly at ``t - delay``. The sum of squared errors ``J(delay, tau)``
-is evaluated on a grid (delays ``0..max_delay`` at ``h``, taus ``0`` and geometric up to
+is evaluated on a grid (delays ``min_delay..max_delay`` at ``h``; a small negative delay
+is allowed: odometry stamped at the end of the base's cycle that applied a command received
+during it, or clocks apart), taus ``0`` and geometric up to
 ``max_time_constant``), then refined by Nelder-Mead from the best grid point.
 
 Uncertainty: a profile-likelihood interval (95 %): the values whose profile cost is within
@@ -81,7 +83,9 @@ UNKNOWN_COVARIANCE = 1e3
 class IdentifySettings:
     """What the fit searches and what it needs to tell (times in s)."""
 
-    max_delay: float = 0.5           # s: delays searched 0..max_delay
+    max_delay: float = 0.5           # s: delays searched min_delay..max_delay
+    min_delay: float = -0.1          # s: < 0 allows odometry stamped late (or a base that
+    #                                  applies a command from its previous cycle on)
     max_time_constant: float = 2.0   # s: taus searched 0..max_time_constant
     max_grid_step: float = 0.005     # s: simulation step (and delay grid) at most
     cmd_timeout: float = 0.5         # s: a held command older than this counts as zero
@@ -100,6 +104,9 @@ class IdentifySettings:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name}: must be finite and > 0, got {value!r}')
+        if not (math.isfinite(self.min_delay) and self.min_delay < self.max_delay):
+            raise ValueError(f'min_delay: must be finite and < max_delay, got '
+                             f'{self.min_delay!r}')
         if not math.isfinite(self.cmd_timeout):
             raise ValueError(f'cmd_timeout: must be finite (<= 0: never), got '
                              f'{self.cmd_timeout!r}')
@@ -304,8 +311,8 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
     cmd_std = float(np.std(held))
     steps = count_steps(held, max(0.5 * cmd_std, 1e-9)) if cmd_std > 0.0 else 0
     accel = max_acceleration(t, y, s.accel_window) if np.all(np.isfinite(y)) else math.nan
-    base = dict(axis=axis, samples=int(t.size), cmd_std=cmd_std, steps=steps,
-                max_accel=accel)
+    base = {'axis': axis, 'samples': int(t.size), 'cmd_std': cmd_std, 'steps': steps,
+            'max_accel': accel}
     if not np.all(np.isfinite(y)):
         return AxisFit(identified=False, reason='the measured twist is NaN', **base), None
     if cmd_std < s.min_cmd_std[i]:
@@ -321,14 +328,15 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
             f'no measured {axis} twist (all zero) although it was commanded'), **base), None
 
     problem = _AxisProblem(cmd_t, cmd, t, y, h, s.cmd_timeout)
-    delays = h * np.arange(int(math.floor(s.max_delay / h + 1e-9)) + 1)
+    delays = s.min_delay + h * np.arange(int(math.floor((s.max_delay - s.min_delay) / h
+                                                         + 1e-9)) + 1)
     taus = _tau_grid(s.max_time_constant, h)
     costs = problem.costs(delays, taus)
     k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
 
     def objective(x: FloatArray) -> float:
         d, tau = float(x[0]), float(x[1])
-        if not (0.0 <= d <= s.max_delay and 0.0 <= tau <= s.max_time_constant):
+        if not (s.min_delay <= d <= s.max_delay and 0.0 <= tau <= s.max_time_constant):
             return math.inf
         return problem.cost(d, tau)
 
@@ -355,17 +363,18 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
                                      lambda d, tau: problem.cost(d, tau))
     tau_profile = _refined_profile(costs.T, taus, delays, j_min + 50.0 * margin,
                                    lambda tau, d: problem.cost(d, tau))
-    delay_iv = _interval(delays, delay_profile, threshold, delay, h, 0.0, s.max_delay)
+    delay_iv = _interval(delays, delay_profile, threshold, delay, h, s.min_delay,
+                         s.max_delay)
     tau_iv = _interval(taus, tau_profile, threshold, tau, 0.0, 0.0, s.max_time_constant)
     # Widen to the neighbouring grid taus: the grid is coarse there.
     lo_index = int(np.searchsorted(taus, tau_iv[0], side='left'))
     hi_index = int(np.searchsorted(taus, tau_iv[1], side='right'))
     tau_iv = (min(tau, float(taus[max(lo_index - 1, 0)])),
               max(tau, float(taus[min(hi_index, taus.size - 1)])))
-    fit = dict(delay=delay, delay_interval=delay_iv, time_constant=tau,
-               time_constant_interval=tau_iv, rms_residual=math.sqrt(variance),
-               nrms=math.sqrt(variance / y_var) if y_var > 0.0 else math.nan,
-               r_squared=r_squared, residual_autocorrelation=rho, **base)
+    fit = {'delay': delay, 'delay_interval': delay_iv, 'time_constant': tau,
+           'time_constant_interval': tau_iv, 'rms_residual': math.sqrt(variance),
+           'nrms': math.sqrt(variance / y_var) if y_var > 0.0 else math.nan,
+           'r_squared': r_squared, 'residual_autocorrelation': rho, **base}
     reason = ''
     if not r_squared >= s.min_r_squared:
         reason = (f'the model explains too little of the measured {axis} twist '
@@ -375,9 +384,9 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
                   f'{s.max_residual_autocorrelation:g}): the drive is not a dead time and a '
                   'first-order lag (e.g. an acceleration limit acts, or the twist is '
                   'filtered), so the fit is not trusted')
-    elif delay_iv[1] >= s.max_delay - 1e-9:
-        reason = (f'the delay is not bounded within the search range (interval reaches '
-                  f'--max-delay {s.max_delay:g} s)')
+    elif delay_iv[1] >= s.max_delay - 1e-9 or delay_iv[0] <= s.min_delay + 1e-9:
+        reason = (f'the delay is not bounded within the search range {s.min_delay:g} .. '
+                  f'{s.max_delay:g} s')
     elif tau_iv[1] >= s.max_time_constant - 1e-9:
         reason = (f'the time constant is not bounded within the search range (interval '
                   f'reaches {s.max_time_constant:g} s)')
@@ -463,7 +472,7 @@ def identify(cmd_t: ArrayLike, cmd: ArrayLike, odom_t: ArrayLike, twist: ArrayLi
         weights = [1.0 / max((f.delay_interval[1] - f.delay_interval[0]) ** 2, 1e-12)
                    for f in identified]
         delay = float(np.average([f.delay for f in identified], weights=weights))
-        delay_iv = _interval(delays, total, threshold, delay, h, 0.0, s.max_delay)
+        delay_iv = _interval(delays, total, threshold, delay, h, s.min_delay, s.max_delay)
     return Identification(fits[0], fits[1], delay=delay, delay_interval=delay_iv,
                           duration=duration, grid_step=h, warnings=tuple(warnings))
 

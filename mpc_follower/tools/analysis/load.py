@@ -30,7 +30,7 @@ used is reported as ``commands.clock``); unstamped diagnostics are interpolated 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
@@ -138,6 +138,10 @@ class BagData:
     truncated: bool
     warnings: tuple[str, ...]
     cmd_clock: str = 'bag times'   # which clock the command times come from
+    twists: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))  # (K, 2) odometry
+    #                                 twist [v m/s, w rad/s]
+    twist_cov: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))  # (K, 2) its
+    #                                 covariance diagonal for v, w
 
 
 def _clock_offset(stamps: FloatArray, sent_ns: NDArray[np.int64]) -> Optional[float]:
@@ -181,23 +185,25 @@ def _stamp_seconds(msg: Any) -> float:
 
 def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[str] = None,
              cmd_topic: Optional[str] = None,
-             diagnostics_topic: Optional[str] = None) -> BagData:
+             diagnostics_topic: Optional[str] = None,
+             require: Sequence[str] = ('odom', 'path')) -> BagData:
     """
     Read and decode a bag's odometry, paths, commands and diagnostics.
 
     ``bag`` is a bag directory or a ``.mcap`` file; a topic left None is found by type
     (``choose_topics``). Every time is put on the odometry stamps' clock (s; see the module
-    docstring). Raises BagError when the bag has no odometry or no path.
+    docstring). Raises BagError when the bag has no messages of a role in ``require``
+    (default odometry and a path).
     """
     from mpc_follower.conversions import (diagnostic_status_values, odometry_to_pose,
-                                          path_to_array, twist_to_cmd)
+                                          odometry_to_twist, path_to_array, twist_to_cmd)
     raw = read_raw(bag)
     warnings = list(raw.warnings)
     if not raw.topics:
         raise BagError(f'no messages could be read from {bag}')
     roles = choose_topics(raw.topics, odom_topic, path_topic, cmd_topic, diagnostics_topic,
                           warnings)
-    for role in ('odom', 'path'):
+    for role in require:
         if roles[role] is None or not raw.messages.get(roles[role]):
             raise BagError(f'no {role} messages in {bag} (topics: '
                            f'{", ".join(f"{n} [{t}]" for n, t in sorted(raw.topics.items()))})')
@@ -212,6 +218,9 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
     odom_sent = timing_ns(odom) * 1e-9
     poses = np.array([odometry_to_pose(r.data) for r in odom], dtype=float).reshape(-1, 3)
     stamps = np.array([_stamp_seconds(r.data) for r in odom], dtype=float)
+    twists = np.array([odometry_to_twist(r.data) for r in odom], dtype=float).reshape(-1, 2)
+    twist_cov = np.array([(r.data.twist.covariance[0], r.data.twist.covariance[35])
+                          for r in odom], dtype=float).reshape(-1, 2)
     use_stamps = stamps.size >= 2 and np.all(stamps > 0.0) and np.all(np.diff(stamps) >= 0.0)
     if use_stamps:
         odom_t, time_base = stamps, 'header stamps'
@@ -255,4 +264,5 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
                    odom_order=np.array([r.order for r in odom], dtype=np.int64),
                    poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd, diag_t=diag_t,
                    diag_values=diag_values, time_base=time_base, truncated=raw.truncated,
-                   warnings=tuple(warnings), cmd_clock=cmd_clock)
+                   warnings=tuple(warnings), cmd_clock=cmd_clock, twists=twists,
+                   twist_cov=twist_cov)

@@ -1,0 +1,266 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Drive a short excitation run for ``identify`` (node ``excite``, console script ``excite``).
+
+It drives the plan of ``core.identification.excitation_plan``: forward steps 0 -> v/2 -> v
+-> 0, the same backwards (the robot comes back), then turns in place +w/2, +w, 0, -w, -w/2,
+with rests between, ``step_duration`` s a step. The top speed is lowered so that one pass
+stays within half of ``area_radius``.
+
+Topics: publishes ``cmd_vel`` (geometry_msgs/Twist; TwistStamped with
+``enable_stamped_cmd_vel``) at ``rate`` Hz; subscribes ``odom`` (nav_msgs/Odometry) and,
+when a scanner publishes it, ``scan`` (sensor_msgs/LaserScan, best effort).
+
+Safety: it does not move before odometry came. It stops (zero command, exit 0) on SIGINT /
+SIGTERM, when odometry is older than ``odom_timeout`` s (the run is aborted, logged as an
+error), and at the end of the plan. Every tick it predicts the pose one stopping distance
+ahead with the new command (``stop_latency`` s of travel, plus braking at
+``max_linear_accel`` when set); if that pose leaves the circle of ``area_radius`` around the
+start pose, the segment is skipped: a zero command for the rest of it, and the plan goes on
+with the next segment, which is checked the same way (the backward steps come back towards
+the start). A scan point within ``min_clearance`` plus the stopping distance ahead (within
++-``scan_half_angle`` of the direction of driving, scanner assumed aligned with the base)
+skips the segment the same way. This is a simple check: a later issue adds a full collision
+check in core.
+
+Timing is on the steady clock (a stalled /clock cannot hide stale odometry). When it ends,
+it prints how to record and identify: run ``recorder`` alongside, then ``identify BAG``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Optional
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
+
+from mpc_follower.conversions import cmd_to_twist, cmd_to_twist_stamped, odometry_to_pose
+from mpc_follower.core.identification import (blocked_by_scan, excitation_plan,
+                                              leaves_area, plan_command, plan_duration,
+                                              plan_segment, stopping_distance)
+from mpc_follower.nodes.runner import float_overrides, run_node
+
+STOP_TICKS = 5          # zero commands sent before the node ends on its own
+
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ('rate', 20.0, 'command rate (Hz)'),
+    ('enable_stamped_cmd_vel', False, 'publish cmd_vel as TwistStamped instead of Twist'),
+    ('cmd_frame_id', 'base_link', 'header.frame_id of a stamped cmd_vel'),
+    ('max_linear_vel', 0.3, 'top linear speed of the steps (m/s, > 0)'),
+    ('max_angular_vel', 1.0, 'top turn rate of the turns (rad/s, > 0)'),
+    ('max_linear_accel', 0.0, 'ramp linear steps at this (m/s^2); 0 = steps'),
+    ('max_angular_accel', 0.0, 'ramp turns at this (rad/s^2); 0 = steps'),
+    ('step_duration', 2.0, 'duration of each step (s)'),
+    ('rest_duration', 1.5, 'duration of each rest (s)'),
+    ('area_radius', 1.0, 'stay within this distance of the start pose (m)'),
+    ('odom_timeout', 0.5, 'stop when odometry is older than this (s)'),
+    ('min_clearance', 0.3, 'stop for a scan point this close plus the stopping distance (m)'),
+    ('scan_half_angle', math.pi / 4.0, 'half-width of the scan sector checked ahead (rad)'),
+    ('stop_latency', 0.5, 'assumed time the base drives on after a zero command (s): dead '
+     'time and lag before they are known'),
+)
+
+HINT = ('to identify the drive train, record this run with the recorder, e.g.\n'
+        '  recorder --ros-args -p topics:="[cmd_vel, odom]" -p bag_name:=excite\n'
+        'started before excite, stop it (Ctrl-C) after, then\n'
+        '  identify bags/excite')
+
+
+def help_text() -> str:
+    """Return the --help text: what the node does, its topics and parameters."""
+    lines = ['usage: excite [--help] [--ros-args -p name:=value ...]', '', __doc__.strip(),
+             '', 'parameters:']
+    lines += [f'  {name} (default {default!r}): {text}' for name, default, text in PARAMETERS]
+    lines += ['', HINT]
+    return '\n'.join(lines)
+
+
+class ExciteNode(Node):
+    """ROS adapter of the excitation plan: odom (and scan) in, cmd_vel out."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('excite', **kwargs)
+        float_overrides(self, {name: default for name, default, _ in PARAMETERS})
+        for name, default, text in PARAMETERS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+        for name in ('rate', 'odom_timeout'):
+            if not math.isfinite(p[name]) or p[name] <= 0.0:
+                raise ValueError(f'{name}: must be finite and > 0, got {p[name]!r}')
+        for name in ('max_linear_accel', 'max_angular_accel', 'min_clearance',
+                     'stop_latency', 'scan_half_angle'):
+            if not math.isfinite(p[name]) or p[name] < 0.0:
+                raise ValueError(f'{name}: must be finite and >= 0, got {p[name]!r}')
+        self._linear_accel: Optional[float] = p['max_linear_accel'] or None
+        self._angular_accel: Optional[float] = p['max_angular_accel'] or None
+        self._plan = excitation_plan(p['max_linear_vel'], p['max_angular_vel'],
+                                     p['step_duration'], p['rest_duration'],
+                                     p['area_radius'], self._linear_accel)
+        self._p = p
+        self._dt = 1.0 / p['rate']
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._stamped = bool(p['enable_stamped_cmd_vel'])
+        self._cmd_pub = self.create_publisher(
+            TwistStamped if self._stamped else Twist, 'cmd_vel', 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
+        self._pose = None
+        self._odom_time: Optional[float] = None   # steady s
+        self._scan: Optional[LaserScan] = None
+        self._start_pose = None
+        self._start_time: Optional[float] = None
+        self._segment: Optional[int] = None
+        self._skipped: set[int] = set()
+        self._cmd = (0.0, 0.0)
+        self._stop_ticks: Optional[int] = None
+        self.outcome: Optional[str] = None
+        self.create_timer(self._dt, self._on_timer, clock=self._steady)
+        self.get_logger().info(
+            f'excitation plan: {len(self._plan)} segments, {plan_duration(self._plan):.1f} s, '
+            f'area radius {p["area_radius"]:g} m; waiting for odometry on '
+            f'{self.resolve_topic_name("odom")}\n{HINT}')
+
+    def _now(self) -> float:
+        return time.monotonic()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        pose = odometry_to_pose(msg)
+        if all(math.isfinite(c) for c in pose):
+            self._pose = pose
+            self._odom_time = self._now()
+        else:
+            self.get_logger().warning('ignoring odometry with a non-finite pose',
+                                      throttle_duration_sec=1.0)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        self._scan = msg
+
+    def publish(self, v: float, w: float) -> None:
+        """Publish one command."""
+        self._cmd = (v, w)
+        if self._stamped:
+            self._cmd_pub.publish(cmd_to_twist_stamped(
+                v, w, self.get_clock().now(), self._p['cmd_frame_id']))
+        else:
+            self._cmd_pub.publish(cmd_to_twist(v, w))
+
+    def stop(self, outcome: str) -> None:
+        """Send zero commands for a few ticks, then end (``outcome`` is what happened)."""
+        if self.outcome is None:
+            self.outcome = outcome
+        self._stop_ticks = STOP_TICKS
+        self.publish(0.0, 0.0)
+
+    def _blocked(self, v: float) -> bool:
+        scan = self._scan
+        if scan is None:
+            return False
+        clearance = self._p['min_clearance'] + stopping_distance(
+            v, self._p['stop_latency'], self._linear_accel)
+        return blocked_by_scan(scan.ranges, scan.angle_min, scan.angle_increment,
+                               scan.range_min, scan.range_max, v, clearance,
+                               self._p['scan_half_angle'])
+
+    def _on_timer(self) -> None:
+        if self._stop_ticks is not None:
+            self.publish(0.0, 0.0)
+            self._stop_ticks -= 1
+            if self._stop_ticks <= 0:
+                self.get_logger().info(f'excite ended ({self.outcome}): zero command sent\n'
+                                       f'{HINT}')
+                self.context.try_shutdown()
+            return
+        now = self._now()
+        if self._start_time is None:
+            if self._odom_time is None or now - self._odom_time > self._p['odom_timeout']:
+                self.get_logger().info('waiting for odometry before moving',
+                                       throttle_duration_sec=2.0)
+                return
+            self._start_time, self._start_pose = now, self._pose
+            self.get_logger().info(f'odometry came: starting at pose ({self._pose[0]:.3f}, '
+                                   f'{self._pose[1]:.3f}, {self._pose[2]:.3f})')
+        if now - self._odom_time > self._p['odom_timeout']:
+            self.get_logger().error(
+                f'no odometry for {now - self._odom_time:.2f} s (> odom_timeout '
+                f'{self._p["odom_timeout"]:g} s): stopping, the run is aborted')
+            self.stop('stale odometry')
+            return
+        t = now - self._start_time
+        index = plan_segment(self._plan, t)
+        if index is None:
+            self.get_logger().info('plan done')
+            self.stop('plan done')
+            return
+        if index != self._segment:
+            self._segment = index
+            seg = self._plan[index]
+            self.get_logger().info(f'segment {index + 1}/{len(self._plan)}: {seg.label} for '
+                                   f'{seg.duration:g} s')
+        if index in self._skipped:
+            v, w = plan_command([], t, self._cmd, self._dt, self._linear_accel,
+                                self._angular_accel)
+        else:
+            v, w = plan_command(self._plan, t, self._cmd, self._dt, self._linear_accel,
+                                self._angular_accel)
+            why = None
+            if leaves_area(self._pose, self._start_pose, v, w, self._p['area_radius'],
+                           self._p['stop_latency'], self._linear_accel):
+                why = f'would leave the area of radius {self._p["area_radius"]:g} m'
+            elif self._blocked(v):
+                why = 'a scan point is within the clearance ahead'
+            if why is not None:
+                self.get_logger().warning(
+                    f'segment {index + 1} ({self._plan[index].label}) {why}: stopping, '
+                    'skipping the rest of the segment')
+                self._skipped.add(index)
+                v, w = 0.0, 0.0
+        self.publish(v, w)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Run the excitation (exit 0 when it stopped; bad parameters 1); --help prints help."""
+    argv = sys.argv[1:] if args is None else list(args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '--help' in own or '-h' in own:
+        print(help_text())
+        return 0
+
+    def fail(exc: BaseException) -> None:
+        rclpy.logging.get_logger('excite').error(f'invalid parameter: {exc}')
+
+    def on_stop(node: ExciteNode, signum: Optional[int]) -> None:
+        if signum is not None and node.context.ok():
+            node.outcome = node.outcome or 'interrupted'
+            for _ in range(3):
+                node.publish(0.0, 0.0)
+            node.get_logger().info(f'stopped by signal {signum}: zero command sent\n{HINT}')
+
+    return run_node(ExciteNode, args, errors=(ValueError, ParameterException),
+                    on_error=fail, on_stop=on_stop)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
