@@ -27,7 +27,8 @@ from the measured twist at the first sample of the fit window.
 Fit (``identify``): output error, i.e. the model is simulated and compared to the measured
 twist at the odometry times. The model is simulated on a uniform grid of step ``h`` (at most
 ``max_grid_step``, at most half the odometry spacing) with ``scipy.signal.lfilter``, the
-delayed command sampled exactly at ``t - delay``. The sum of squared errors ``J(delay, tau)``
+delayed command held over each step at its value mid-step (``tau = 0``: the delayed command
+itself at the odometry times). The sum of squared errors ``J(delay, tau)``
 is evaluated on a grid (delays ``min_delay..max_delay`` at ``h``; a small negative delay
 is allowed: odometry stamped at the end of the base's cycle that applied a command received
 during it, or clocks apart), taus ``0`` and geometric up to
@@ -208,11 +209,21 @@ class _AxisProblem:
         self.grid = t[0] + h * np.arange(int(math.ceil((t[-1] - t[0]) / h)) + 2)
         self.y0 = float(y[0])
 
+    def _held(self, t: FloatArray, delay: float) -> FloatArray:
+        return held_command(self.cmd_t, self.cmd, t - delay, self.cmd_timeout)
+
+    def _response(self, u_mid: FloatArray, tau: float) -> FloatArray:
+        """Return the lag of the command held over each grid step (sampled mid-step)."""
+        return np.interp(self.t, self.grid, lag_response(u_mid, self.h, tau, self.y0))
+
     def predict(self, delay: float, tau: float) -> FloatArray:
-        u = held_command(self.cmd_t, self.cmd, self.grid - delay, self.cmd_timeout)
-        return np.interp(self.t, self.grid, lag_response(u, self.h, tau, self.y0))
+        """Return the model's twist at the odometry times (s, s)."""
+        if tau <= 0.0:
+            return self._held(self.t, delay)
+        return self._response(self._held(self.grid + self.h / 2.0, delay), tau)
 
     def cost(self, delay: float, tau: float) -> float:
+        """Return the sum of squared errors of the model (s, s)."""
         r = self.predict(delay, tau) - self.y
         return float(r @ r)
 
@@ -220,9 +231,10 @@ class _AxisProblem:
         """Return the cost on the grid ``delays`` x ``taus`` (the delayed command once each)."""
         out = np.empty((delays.size, taus.size))
         for k, d in enumerate(delays):
-            u = held_command(self.cmd_t, self.cmd, self.grid - d, self.cmd_timeout)
+            u_mid = self._held(self.grid + self.h / 2.0, d)
             for j, tau in enumerate(taus):
-                r = np.interp(self.t, self.grid, lag_response(u, self.h, tau, self.y0)) - self.y
+                r = (self._response(u_mid, tau) if tau > 0.0 else self._held(self.t, d)) \
+                    - self.y
                 out[k, j] = r @ r
         return out
 
