@@ -1,0 +1,141 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The ``excite`` node: its help, and over DDS with the ``sim`` console script.
+
+Each DDS test has its own domain; events are waited for, never slept for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import signal
+import subprocess
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import find_executable, TestNode
+import yaml
+
+WAIT = 60.0
+SHORT_PLAN = {'step_duration': 1.0, 'rest_duration': 0.5}
+
+
+def is_zero(msg: Twist) -> bool:
+    return msg.linear.x == 0.0 and msg.angular.z == 0.0
+
+
+def test_help_prints_topics_and_parameters_without_ros() -> None:
+    done = subprocess.run([find_executable('excite'), '--help'], capture_output=True,
+                          text=True, timeout=60, env={'PATH': '/usr/bin:/bin'})
+    assert done.returncode == 0, done.stderr
+    for word in ('cmd_vel', 'odom', 'scan', 'area_radius', 'odom_timeout', 'min_clearance',
+                 'max_linear_vel', 'recorder', 'identify'):
+        assert word in done.stdout
+
+
+def start_driving(node_processes, probe, params=None, sim_params=None):
+    """Start sim and excite; return (sim, excite, odom, cmd) once excite drives."""
+    sim = node_processes.start('sim', params={'rate': 50.0, **(sim_params or {})})
+    odom = probe.subscribe(Odometry, 'odom')
+    cmd = probe.subscribe(Twist, 'cmd_vel')
+    assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT), sim.describe()
+    excite = node_processes.start('excite', params={**SHORT_PLAN, **(params or {})})
+    assert probe.wait_for(lambda: any(not is_zero(m) for m in cmd.messages), timeout=WAIT), \
+        excite.describe()
+    return sim, excite, odom, cmd
+
+
+def test_stale_odometry_stops_with_zero(domain_id: int, node_processes) -> None:
+    with TestNode(domain_id) as probe:
+        sim, excite, odom, cmd = start_driving(node_processes, probe)
+        assert probe.wait_for(lambda: abs(odom.last.twist.twist.linear.x) > 0.01,
+                              timeout=WAIT)
+        assert sim.stop() == 0
+        last_odom = odom.times[-1]
+        assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
+            excite.describe()
+        probe.spin_for(0.2)
+    assert excite.poll() == 0, excite.describe()
+    assert 'no odometry' in excite.output()
+    after = [m for m, t in zip(cmd.messages, cmd.times) if t > last_odom]
+    assert after, 'no command after the last odometry'
+    assert is_zero(after[-1]) and all(is_zero(m) for m in after[-3:])
+    # Before the odometry stopped it was driving (a non-zero command came before it).
+    assert any(not is_zero(m) for m, t in zip(cmd.messages, cmd.times) if t <= last_odom)
+
+
+def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None:
+    radius = 0.3
+    with TestNode(domain_id) as probe:
+        sim, excite, odom, cmd = start_driving(
+            node_processes, probe,
+            params={'area_radius': radius, 'stop_latency': 4.0, 'max_linear_vel': 0.5})
+        assert excite.wait_for_output('would leave the area', timeout=WAIT), \
+            excite.describe()
+        assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
+            excite.describe()
+    assert excite.poll() == 0, excite.describe()
+    xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom.messages])
+    distance = np.hypot(*(xy - xy[0]).T)
+    assert distance.max() <= radius, distance.max()
+    assert 'plan done' in excite.output()
+    assert is_zero(cmd.last)
+
+
+def test_sigint_sends_zero_and_exits_0(domain_id: int, node_processes) -> None:
+    with TestNode(domain_id) as probe:
+        sim, excite, odom, cmd = start_driving(node_processes, probe)
+        assert excite.stop(sig=signal.SIGINT) == 0, excite.describe()
+        assert probe.wait_for(lambda: is_zero(cmd.last), timeout=WAIT)
+    assert 'zero command sent' in excite.output()
+
+
+def test_full_chain_identifies_the_sim(domain_id: int, node_processes,
+                                      tmp_path: Path) -> None:
+    tau = 0.2
+    with TestNode(domain_id) as probe:
+        odom = probe.subscribe(Odometry, 'odom')
+        node_processes.start('sim', params={'rate': 50.0, 'actuator_time_constant': tau,
+                                            'odom_twist_noise_std': [0.01, 0.02],
+                                            'noise_seed': 3})
+        recorder = node_processes.start('recorder', params={
+            'topics': ['cmd_vel', 'odom'], 'output_dir': str(tmp_path), 'bag_name': 'ex'})
+        assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT)
+        # The sim and the recorder both take cmd_vel before excite starts sending it.
+        listener = probe.create_publisher(Twist, 'cmd_vel')
+        assert probe.wait_for_subscribers(listener, count=2, timeout=WAIT), \
+            recorder.describe()
+        excite = node_processes.start('excite', params={
+            'step_duration': 1.5, 'rest_duration': 1.0, 'area_radius': 2.0})
+        assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
+            excite.describe()
+        assert excite.poll() == 0, excite.describe()
+        assert recorder.stop() == 0, recorder.describe()
+    done = subprocess.run([find_executable('identify'), str(tmp_path / 'ex')],
+                          capture_output=True, text=True, timeout=300)
+    print(done.stdout)
+    assert done.returncode == 0, done.stdout + done.stderr
+    text = done.stdout[done.stdout.index('mpc_follower:'):]
+    params = yaml.safe_load(text)['mpc_follower']['ros__parameters']
+    assert params['linear_time_constant'] == pytest.approx(tau, rel=0.2)
+    assert params['angular_time_constant'] == pytest.approx(tau, rel=0.2)
+    # The sim applies a command from the start of its 20 ms step on and has no dead time:
+    # the fit finds a small negative one (clipped to 0 for the controller).
+    assert 0.0 <= params['input_delay'] <= 0.03
