@@ -108,7 +108,7 @@ def test_sigint_sends_zero_and_exits_0(domain_id: int, node_processes) -> None:
 
 
 def test_full_chain_identifies_the_sim(domain_id: int, node_processes,
-                                      tmp_path: Path) -> None:
+                                       tmp_path: Path) -> None:
     tau = 0.2
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom')

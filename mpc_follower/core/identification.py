@@ -340,8 +340,8 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
             f'no measured {axis} twist (all zero) although it was commanded'), **base), None
 
     problem = _AxisProblem(cmd_t, cmd, t, y, h, s.cmd_timeout)
-    delays = s.min_delay + h * np.arange(int(math.floor((s.max_delay - s.min_delay) / h
-                                                         + 1e-9)) + 1)
+    count = int(math.floor((s.max_delay - s.min_delay) / h + 1e-9)) + 1
+    delays = s.min_delay + h * np.arange(count)
     taus = _tau_grid(s.max_time_constant, h)
     costs = problem.costs(delays, taus)
     k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
