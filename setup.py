@@ -54,7 +54,7 @@ setup(
             'demo = mpc_follower.tools.demo:main',
             'benchmark = mpc_follower.tools.benchmark:main',
             'identify = mpc_follower.tools.identify:main',
-            'excite = mpc_follower.nodes.excite:main',
+            'excite = mpc_follower.nodes:excite_script',
         ],
     },
 )

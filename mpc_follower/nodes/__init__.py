@@ -19,8 +19,8 @@ A node process ends on SIGINT (Ctrl-C) or SIGTERM with exit code 0 and no traceb
 any moment of its life:
 
 * The console scripts (setup.py) enter here, at ``controller_script()``, ``sim_script()``,
-  ``path_publisher_script()`` and ``recorder_script()`` (not named as the modules, which
-  they would hide): this package imports no ROS module, so the first
+  ``path_publisher_script()``, ``recorder_script()`` and ``excite_script()`` (not named as
+  the modules, which they would hide): this package imports no ROS module, so the first
   thing that runs installs handlers that only record the signal (``StartupSignals``; raising
   there would break the import of a C extension half-way), then the node module is imported
   (rclpy, numpy, scipy, osqp: about 0.3 s) and its ``main`` runs. A signal recorded so far
@@ -148,3 +148,8 @@ def path_publisher_script() -> int:
 def recorder_script() -> int:
     """Console script ``recorder``."""
     return console_script('recorder')
+
+
+def excite_script() -> int:
+    """Console script ``excite``."""
+    return console_script('excite')

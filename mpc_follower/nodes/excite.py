@@ -50,8 +50,8 @@ from typing import Any, Optional
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -61,9 +61,11 @@ from mpc_follower.conversions import cmd_to_twist, cmd_to_twist_stamped, odometr
 from mpc_follower.core.identification import (blocked_by_scan, excitation_plan,
                                               leaves_area, plan_command, plan_duration,
                                               plan_segment, stopping_distance)
-from mpc_follower.nodes.runner import float_overrides, run_node
+from mpc_follower.nodes.parameters import float_overrides
+from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 STOP_TICKS = 5          # zero commands sent before the node ends on its own
+STOP_ACK_TIMEOUT = 0.5  # s to wait for subscribers to acknowledge the final zero command
 
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('rate', 20.0, 'command rate (Hz)'),
@@ -89,13 +91,23 @@ HINT = ('to identify the drive train, record this run with the recorder, e.g.\n'
         '  identify bags/excite')
 
 
+INFO = NodeInfo(
+    prog='excite',
+    summary=('Drives a short excitation run (speed steps and turns in place within the given '
+             'limits and area) to record for `identify`. It stops with a zero command on '
+             'Ctrl-C, on stale odometry, at the edge of the area and for near scan points. '
+             'Record it with `recorder --ros-args -p topics:="[cmd_vel, odom]" -p '
+             'bag_name:=excite`, then run `identify bags/excite`.'),
+    topics=(Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
+                  'or TwistStamped with enable_stamped_cmd_vel'),
+            Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'stops when stale'),
+            Topic('in', 'scan', 'sensor_msgs/msg/LaserScan', 'optional: stops for near points')),
+    parameters=PARAMETERS)
+
+
 def help_text() -> str:
     """Return the --help text: what the node does, its topics and parameters."""
-    lines = ['usage: excite [--help] [--ros-args -p name:=value ...]', '', __doc__.strip(),
-             '', 'parameters:']
-    lines += [f'  {name} (default {default!r}): {text}' for name, default, text in PARAMETERS]
-    lines += ['', HINT]
-    return '\n'.join(lines)
+    return INFO.help_text()
 
 
 class ExciteNode(Node):
@@ -157,6 +169,10 @@ class ExciteNode(Node):
 
     def _on_scan(self, msg: LaserScan) -> None:
         self._scan = msg
+
+    def wait_for_acked(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s until every subscriber acknowledged what was published."""
+        return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def publish(self, v: float, w: float) -> None:
         """Publish one command."""
@@ -242,24 +258,16 @@ class ExciteNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the excitation (exit 0 when it stopped; bad parameters 1); --help prints help."""
-    argv = sys.argv[1:] if args is None else list(args)
-    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    if '--help' in own or '-h' in own:
-        print(help_text())
-        return 0
-
-    def fail(exc: BaseException) -> None:
-        rclpy.logging.get_logger('excite').error(f'invalid parameter: {exc}')
-
     def on_stop(node: ExciteNode, signum: Optional[int]) -> None:
         if signum is not None and node.context.ok():
             node.outcome = node.outcome or 'interrupted'
-            for _ in range(3):
-                node.publish(0.0, 0.0)
+            node.publish(0.0, 0.0)
+            # Wait (briefly) until every subscriber has the zero command: the process ends next.
+            node.wait_for_acked(STOP_ACK_TIMEOUT)
             node.get_logger().info(f'stopped by signal {signum}: zero command sent\n{HINT}')
 
-    return run_node(ExciteNode, args, errors=(ValueError, ParameterException),
-                    on_error=fail, on_stop=on_stop)
+    return run_node(ExciteNode, args, info=INFO, errors=(ValueError, ParameterException),
+                    on_stop=on_stop)
 
 
 if __name__ == '__main__':
