@@ -16,15 +16,19 @@
 Closed loop over DDS: ``controller`` + ``sim`` + ``path_publisher``, three processes.
 
 Each scenario (``core.scenarios``: the seed's sine and the figure-eight) runs on simulated
-time: the sim publishes ``/clock`` at ``REAL_TIME_FACTOR`` times real time (4x for the
-seed, 2x for the figure-eight) and every node uses ``use_sim_time:=true``, so the seed's
-~195 s run takes under a minute of wall time and
-the controller still ticks at 20 Hz of simulated time. The probe records ``odom`` (stamped
-with simulated time) and the controller's ``/diagnostics`` (to cut the run at the goal).
+time in lockstep: the sim publishes ``/clock`` and holds it at every controller tick until
+the command stamped for that tick has come (``lockstep``, stamped ``cmd_vel`` both ways),
+and every node uses ``use_sim_time:=true``. The run is then the same however loaded the
+machine is (a hold that outlasts ``lockstep_timeout`` would be logged and counted), and as
+fast as the round trip allows. The sim steps at 20 Hz, one step a tick, as the in-process
+loop does: both runs then see the same poses at the same ticks. The probe records ``odom`` (stamped
+with simulated time), ``cmd_vel`` and the controller's ``/diagnostics`` (to cut the run at
+the goal).
 
 The converged cross-track RMS (``core.metrics``: after the error stays under 5 cm for 2 s)
-must be within 20 % of the in-process closed loop (``core.closed_loop``) on the same
-scenario, run on the very path the controller received (after the message round trip).
+must match the in-process closed loop (``core.closed_loop``) on the same scenario, run on
+the very path the controller received (after the message round trip), within
+``RMS_TOLERANCE``: in lockstep both see the same odometry at the same ticks.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
@@ -45,12 +49,10 @@ from mpc_follower.core.closed_loop import run_closed_loop
 from mpc_follower.core.metrics import tracking_metrics
 from mpc_follower.core.scenarios import make_scenario
 
-# Simulated time runs this many times faster than the wall clock. The figure-eight's ticks
-# are the tightest (0.5 m/s, N = 20): at 2x a tick has 25 ms of wall time, enough on a
-# loaded 2-core machine running the other tests beside it.
-REAL_TIME_FACTOR = {'seed': 4.0, 'figure_eight': 2.0}
-SIM_RATE = 50.0        # Hz of simulated time
-RMS_TOLERANCE = 0.2    # relative
+SIM_RATE = 20.0        # Hz of simulated time: one step per tick, as in process
+LOCKSTEP_TIMEOUT = 10.0   # s of wall time: only a stuck process waits that long
+RMS_TOLERANCE = 0.01   # relative
+MAX_DEVIATION = 1e-4   # m between the two trajectories at the same tick
 
 
 def config_params(cfg) -> dict:
@@ -62,27 +64,31 @@ def config_params(cfg) -> dict:
 def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes):
     """Track the scenario through three processes as well as the in-process core does."""
     scenario = make_scenario(name)
-    rtf = REAL_TIME_FACTOR[name]
+    tick_ns = int(round(scenario.config.dt * 1e9))
     x0, y0, yaw0 = scenario.start
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom', 100)
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 50)
         path = probe.subscribe(Path, 'path', LATCHED)
-        cmds = probe.subscribe(Twist, 'cmd_vel', 100)
+        cmds = probe.subscribe(TwistStamped, 'cmd_vel', 100)
+        wall_start = time.monotonic()   # printed only
         # The sim first, and the probe hearing it, so that the record starts at the start.
-        procs = [node_processes.start('sim', params={
+        sim = node_processes.start('sim', params={
             'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': SIM_RATE,
-            'publish_clock': True, 'real_time_factor': rtf})]
+            'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
+            'lockstep_period': scenario.config.dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT})
+        procs = [sim]
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         procs += [
             node_processes.start('path_publisher', params={'shape': scenario.path_shape}),
             node_processes.start('controller', params={
-                **config_params(scenario.config), 'use_sim_time': True}),
+                **config_params(scenario.config), 'use_sim_time': True,
+                'enable_stamped_cmd_vel': True}),
         ]
         assert probe.wait_for(lambda: path.last is not None, WAIT), node_processes.describe()
         received_path, _ = conversions.path_to_array(path.last)
-        wall_start = time.monotonic()
-        budget = scenario.duration / rtf + 2 * WAIT
+        # A deadline only: each tick is a round trip of a few milliseconds.
+        budget = scenario.duration + 2 * WAIT
 
         def goal() -> bool:
             return diag.last is not None and \
@@ -90,36 +96,55 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
 
         reached = probe.wait_for(lambda: goal() or not all(p.running() for p in procs),
                                  budget) and goal()
-        wall = time.monotonic() - wall_start
-        assert reached, f'goal not reached in {wall:.0f} s\n{node_processes.describe()}'
+        assert reached, f'goal not reached\n{node_processes.describe()}'
         t_goal = conversions.time_msg_to_seconds(diag.last.header.stamp)
+    wall = time.monotonic() - wall_start
+    assert sim.stop() == 0, sim.describe()
+    summary = next((line.split('lockstep: ')[-1] for line in sim.output().splitlines()
+                    if ' holds, ' in line), None)
+    assert summary is not None, sim.describe()
 
-    # Commands per second of simulated time, between two diagnostics (stamped on sim time).
-    first, last = len(diag) // 10, len(diag) - 1
-    sim_span = conversions.time_msg_to_seconds(diag.messages[last].header.stamp) - \
-        conversions.time_msg_to_seconds(diag.messages[first].header.stamp)
-    n_cmds = sum(diag.times[first] < t <= diag.times[last] for t in cmds.times)
-    rate = n_cmds / sim_span
-    report(f'{name}: command rate on sim time x{rtf:g} (controller_frequency '
-           f'{scenario.config.controller_frequency:g} Hz)', rate, 'Hz')
-    assert abs(rate - scenario.config.controller_frequency) < \
-        0.1 * scenario.config.controller_frequency, f'{rate:.2f} Hz'
+    # One command per tick of simulated time, each stamped with its tick: from the
+    # controller's first tick (its timer may fire twice on its first clock) to the goal.
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                       for m in cmds.messages])
+    stamps = stamps[stamps >= stamps[0] + 2 * tick_ns]
+    assert stamps.size > 100, stamps.size
+    np.testing.assert_array_equal(stamps % tick_ns, 0)
+    np.testing.assert_array_equal(np.diff(stamps), tick_ns)
 
-    t = np.array([conversions.time_msg_to_seconds(m.header.stamp) for m in odom.messages])
-    poses = np.array([conversions.odometry_to_pose(m) for m in odom.messages])
-    # From the last sample at the start pose (the sim runs before the controller starts)
-    # to the goal (the in-process run stops there too).
-    moved = np.nonzero(np.any(np.abs(poses - scenario.start) > 1e-6, axis=1))[0]
-    assert moved.size, 'the robot never moved'
-    keep = (np.arange(t.size) >= max(moved[0] - 1, 0)) & (t <= t_goal)
-    dds = tracking_metrics(t[keep], poses[keep], received_path,
-                           goal_tolerance=scenario.config.xy_goal_tolerance)
+    # Odometry at the ticks (the in-process loop's samples; under load the probe may miss
+    # some, so both runs are measured on the ticks it has).
+    odom_ns = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                        for m in odom.messages])
+    at_tick = odom_ns % tick_ns == 0
+    odom_ns = odom_ns[at_tick]
+    poses = np.array([conversions.odometry_to_pose(m)
+                      for m, tick in zip(odom.messages, at_tick) if tick])
+    twists = np.array([conversions.odometry_to_twist(m)
+                       for m, tick in zip(odom.messages, at_tick) if tick])
     ref = run_closed_loop(scenario.config, received_path, scenario.start, scenario.duration)
     core = ref.metrics
+    # The tick the run started at: the twist of the first moving sample is the command of
+    # the tick before it, one of the in-process run's first commands.
+    moving = np.nonzero(np.any(twists != 0.0, axis=1))[0]
+    assert moving.size, 'the robot never moved'
+    first = moving[0]
+    lag = int(np.argmin(np.abs(ref.commands[:20] - twists[first]).sum(axis=1)))
+    np.testing.assert_allclose(twists[first], ref.commands[lag], atol=1e-9)
+    k = (odom_ns - odom_ns[first]) // tick_ns + lag + 1
+    sel = (k >= 0) & (k < len(ref.states)) & (odom_ns * 1e-9 <= t_goal)
+    assert np.count_nonzero(sel) > 0.5 * len(ref.states), (np.count_nonzero(sel), len(ref.t))
+    dds = tracking_metrics(odom_ns[sel] * 1e-9, poses[sel], received_path,
+                           goal_tolerance=scenario.config.xy_goal_tolerance)
+    same_ticks = tracking_metrics(ref.t[k[sel]], ref.states[k[sel]], received_path,
+                                  goal_tolerance=scenario.config.xy_goal_tolerance)
+    # The same trajectory, tick by tick (odometry is a pose after a round trip in doubles).
+    deviation = float(np.max(np.hypot(*(poses[sel, :2] - ref.states[k[sel], :2]).T)))
 
-    print(f'\n[controller] closed loop {name} over DDS (sim time x{rtf:g}, '
-          f'{wall:.1f} s wall, {dds.duration:.1f} s sim):')
-    for label, m in (('DDS', dds), ('in-process', core)):
+    print(f'\n[controller] closed loop {name} over DDS (lockstep, {wall:.1f} s wall from the start, '
+          f'{dds.duration:.1f} s sim; {summary}):')
+    for label, m in (('DDS', dds), ('in-process', same_ticks), ('all ticks', core)):
         print(f'[controller]   {label:10s} cross-track RMS converged '
               f'{m.cross_track_rms_converged * 1e3:.3f} mm, max converged '
               f'{m.cross_track_max_converged * 1e3:.2f} mm, RMS overall '
@@ -127,12 +152,15 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
               f'duration {m.duration:.1f} s, goal {m.goal_reached}')
     report(f'{name} RMS ratio DDS / in-process',
            dds.cross_track_rms_converged / core.cross_track_rms_converged, '')
+    print(f'[controller] {name} largest distance between the DDS and in-process '
+          f'trajectories over {np.count_nonzero(sel)} ticks: {deviation:.1e} m')
 
     assert ref.goal_reached and core.goal_reached
     assert dds.goal_reached, dds
     assert dds.cross_track_rms_converged is not None
-    assert abs(dds.cross_track_rms_converged - core.cross_track_rms_converged) <= \
-        RMS_TOLERANCE * core.cross_track_rms_converged, (dds, core)
+    assert abs(dds.cross_track_rms_converged - same_ticks.cross_track_rms_converged) <= \
+        RMS_TOLERANCE * same_ticks.cross_track_rms_converged, (dds, same_ticks)
+    assert deviation < MAX_DEVIATION, deviation
     # Both runs drive the whole path in about the same time.
     assert abs(dds.time_to_goal - core.time_to_goal) < 0.05 * core.time_to_goal + 1.0, \
         (dds.time_to_goal, core.time_to_goal)

@@ -33,6 +33,22 @@ by ``1 / rate``); other nodes then use ``use_sim_time:=true``. The step schedule
 a steady clock and late ticks catch up (a few steps at most; a longer stall is skipped), so
 the achieved rate does not drift with timer jitter. The command timeout is measured in
 simulated time. This node is its own clock source: it never follows ``use_sim_time``.
+Each step publishes odometry (and TF) first, then ``/clock``, so that a node on simulated
+time has the odometry of a step when its clock reaches it.
+
+Lockstep (``lockstep``, needs ``publish_clock``; for tests and reproducible runs): the sim
+holds ``/clock`` at every boundary ``k * lockstep_period`` of simulated time (``k >= 1``; the
+first step at or after it when the period is not a whole number of steps) until the command
+for that tick has come, applies it and runs on to the next boundary at once; so a controller
+on ``use_sim_time`` whose period is ``lockstep_period`` ticks once per hold and the run is the
+same however loaded the machine is. The command for a tick is a TwistStamped stamped at or
+after the boundary (the controller's ``enable_stamped_cmd_vel`` stamps with its clock, i.e.
+the held time; a zero stamp counts as unstamped), or with Twist the first command that
+comes while the clock is held. An older command is applied but does not end the hold. A
+hold ends anyway after ``lockstep_timeout`` s of wall time: logged (throttled) and counted;
+the count is logged at exit. Until the first command ever came (the controller is not up
+yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is not
+counted. Between holds the sim does not wait.
 """
 
 from __future__ import annotations
@@ -88,6 +104,13 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('publish_clock', False, 'publish /clock from simulated time and stamp odom with it'),
     ('real_time_factor', 1.0, 'simulated seconds per wall second (with publish_clock)'),
     ('publish_tf', True, 'publish odom -> base_link on /tf (needs tf2_msgs)'),
+    ('lockstep', False, 'hold /clock at every lockstep_period until the command for that tick '
+     'came (stamped at or after it, or with Twist: received during the hold); needs '
+     'publish_clock; real_time_factor only applies before the first command'),
+    ('lockstep_period', 0.05, 'period of the lockstep holds (s, simulated time): the '
+     "controller's period, 1 / controller_frequency; > 0"),
+    ('lockstep_timeout', 1.0, 'longest lockstep hold (s, wall clock), then step on (logged '
+     'and counted); > 0'),
 )
 
 
@@ -108,6 +131,17 @@ class UnicycleSimNode(Node):
         rtf = float(p['real_time_factor'])
         if not math.isfinite(rtf) or rtf <= 0.0:
             raise ValueError(f'real_time_factor: must be > 0, got {rtf!r}')
+        self._lockstep = bool(p['lockstep'])
+        if self._lockstep and not p['publish_clock']:
+            raise ValueError('lockstep: needs publish_clock:=true')
+        period = float(p['lockstep_period'])
+        if not math.isfinite(period) or period <= 0.0:
+            raise ValueError(f'lockstep_period: must be > 0 s, got {period!r}')
+        self._lockstep_timeout = float(p['lockstep_timeout'])
+        if not math.isfinite(self._lockstep_timeout) or self._lockstep_timeout <= 0.0:
+            raise ValueError(f'lockstep_timeout: must be > 0 s, got '
+                             f'{self._lockstep_timeout!r}')
+        self._period_ns = int(round(period * 1e9))
         if not p['publish_clock'] and rtf != 1.0:
             self.get_logger().warning(
                 'real_time_factor only applies with publish_clock:=true; running at 1.0')
@@ -140,6 +174,14 @@ class UnicycleSimNode(Node):
         self._steps = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._resync()
+        # Lockstep: the boundary held at (ns of sim time; None while not holding), when the
+        # hold began (monotonic), the last boundary index held, holds and timeouts so far.
+        self._hold_ns: int | None = None
+        self._hold_since = 0.0
+        self._held_k = 0
+        self._commanded = False
+        self.lockstep_holds = 0
+        self.lockstep_timeouts = 0
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
@@ -152,14 +194,23 @@ class UnicycleSimNode(Node):
                 self.get_logger().info('tf2_msgs is not installed: not publishing /tf')
         cmd_type = TwistStamped if p['cmd_vel_stamped'] else Twist
         self._cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self._on_cmd, 10)
-        self._timer = self.create_timer(self._dt / self._rtf, self._on_timer,
-                                        clock=self._steady)
+        self._cmd_stamped = cmd_type is TwistStamped
+        # In lockstep the timer only starts the first period and ends holds that time out.
+        timer_period = min(0.01, self._lockstep_timeout / 10.0) if self._lockstep \
+            else self._dt / self._rtf
+        self._timer = self.create_timer(timer_period, self._on_timer, clock=self._steady)
+        if self._lockstep:
+            timing = (f'publishing /clock in lockstep: held every {period:g} s of sim time '
+                      f'until the command for it comes (at most {self._lockstep_timeout:g} s)')
+        elif self._publish_clock:
+            timing = f'publishing /clock at {rtf:g}x real time'
+        else:
+            timing = 'wall-clock time'
         self.get_logger().info(
             f'unicycle sim at {rate:g} Hz, start pose '
             f'({p["initial_x"]:g}, {p["initial_y"]:g}, {p["initial_yaw"]:g}), '
             f'cmd_vel as {cmd_type.__name__}, cmd_timeout {self._cmd_timeout:g} s, '
-            + (f'publishing /clock at {rtf:g}x real time' if self._publish_clock
-               else 'wall-clock time'))
+            + timing)
 
     @property
     def sim_time(self) -> float:
@@ -172,10 +223,14 @@ class UnicycleSimNode(Node):
         self._base_steps = self._steps
         self._base_ros_ns = self.get_clock().now().nanoseconds
 
+    def _step_ns(self) -> int:
+        """Return the simulated time of the current step (ns)."""
+        return int(round(self._steps * 1e9 / self._rate))
+
     def _stamp(self) -> Any:
         """Return the stamp of the current step: simulated or ROS time."""
         if self._publish_clock:
-            ns = int(round(self._steps * 1e9 / self._rate))
+            ns = self._step_ns()
         else:
             ns = self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9
                                                / self._rate))
@@ -191,6 +246,61 @@ class UnicycleSimNode(Node):
         self._target = cmd
         self._last_cmd_step = self._steps
         self._timed_out = False
+        if self._hold_ns is not None and self._ends_hold(msg):
+            if not self._commanded:
+                self.get_logger().info(
+                    f'lockstep: first command at {self._hold_ns * 1e-9:.3f} s of sim time')
+            self._commanded = True
+            self._hold_ns = None
+            self._advance()
+
+    def _ends_hold(self, msg: Twist | TwistStamped) -> bool:
+        """Return whether ``msg`` is the command for the tick held at."""
+        if not self._cmd_stamped:
+            return True
+        stamp = msg.header.stamp
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        return ns == 0 or ns >= self._hold_ns
+
+    def _advance(self) -> None:
+        """Lockstep: run steps up to the next boundary of ``lockstep_period``, then hold."""
+        while self._hold_ns is None:
+            self._run_step()
+            k = self._step_ns() // self._period_ns
+            if k > self._held_k:
+                self._held_k = k
+                self._hold_ns = k * self._period_ns
+                self._hold_since = time.monotonic()
+                self.lockstep_holds += 1
+
+    def _check_hold(self) -> None:
+        """Lockstep: end a hold that lasted ``lockstep_timeout`` (counted once commanded)."""
+        if self._hold_ns is None:
+            self._advance()     # the first period
+            return
+        # Until the first command, at real_time_factor (no controller to wait for yet).
+        timeout = self._lockstep_timeout if self._commanded else \
+            self._period_ns * 1e-9 / self._rtf
+        if time.monotonic() - self._hold_since < timeout:
+            return
+        if self._commanded:
+            self.lockstep_timeouts += 1
+            self.get_logger().warning(
+                f'lockstep: no cmd_vel for the tick at {self._hold_ns * 1e-9:.3f} s of sim '
+                f'time within {self._lockstep_timeout:g} s: stepping on '
+                f'({self.lockstep_timeouts} so far)', throttle_duration_sec=1.0)
+        self._hold_ns = None
+        self._advance()
+
+    @property
+    def lockstep(self) -> bool:
+        """Return whether the sim runs in lockstep."""
+        return self._lockstep
+
+    def lockstep_summary(self) -> str:
+        """Return the lockstep counts (for the log at exit)."""
+        return (f'lockstep: {self.lockstep_holds} holds, {self.lockstep_timeouts} timeouts, '
+                f'sim time {self.sim_time:.3f} s')
 
     def _command(self) -> np.ndarray:
         """Return the command to apply this step (zero after the command timeout)."""
@@ -206,6 +316,9 @@ class UnicycleSimNode(Node):
         return self._target
 
     def _on_timer(self) -> None:
+        if self._lockstep:
+            self._check_hold()
+            return
         elapsed = time.monotonic() - self._base_wall
         due = self._base_steps + int(elapsed * self._rate * self._rtf)
         if due - self._steps > MAX_CATCH_UP_STEPS:
@@ -220,8 +333,6 @@ class UnicycleSimNode(Node):
         self._sim.step(self._command(), self._dt)
         self._steps += 1
         stamp = self._stamp()
-        if self._clock_pub is not None:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
         measured = self._sim.measure()
         self._odom_pub.publish(pose_twist_to_odometry(
             measured.pose, measured.twist, stamp, self._odom_frame, self._base_frame,
@@ -229,6 +340,8 @@ class UnicycleSimNode(Node):
         if self._tf_pub is not None:
             self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
                 measured.pose, stamp, self._odom_frame, self._base_frame)]))
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
 
 
 def main(args: list[str] | None = None) -> int:
@@ -236,8 +349,12 @@ def main(args: list[str] | None = None) -> int:
     def fail(exc: BaseException) -> None:
         rclpy.logging.get_logger('unicycle_sim').error(f'invalid parameter: {exc}')
 
+    def stopped(node: UnicycleSimNode, signum: int | None) -> None:
+        if node.lockstep:
+            node.get_logger().info(node.lockstep_summary())
+
     return run_node(UnicycleSimNode, args, errors=(ValueError, ParameterException),
-                    on_error=fail)
+                    on_error=fail, on_stop=stopped)
 
 
 if __name__ == '__main__':
