@@ -142,7 +142,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
     # The same trajectory, tick by tick (odometry is a pose after a round trip in doubles).
     deviation = float(np.max(np.hypot(*(poses[sel, :2] - ref.states[k[sel], :2]).T)))
 
-    print(f'\n[controller] closed loop {name} over DDS (lockstep, {wall:.1f} s wall from the start, '
+    print(f'\n[controller] closed loop {name} over DDS (lockstep, {wall:.1f} s wall in all, '
           f'{dds.duration:.1f} s sim; {summary}):')
     for label, m in (('DDS', dds), ('in-process', same_ticks), ('all ticks', core)):
         print(f'[controller]   {label:10s} cross-track RMS converged '
