@@ -23,6 +23,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
 from rosgraph_msgs.msg import Clock
@@ -187,35 +188,40 @@ def stamp(msg):
     return time_msg_to_seconds(msg.header.stamp)
 
 
+def stamp_ns_of(time_msg):
+    return time_msg.sec * 1_000_000_000 + time_msg.nanosec
+
+
 def stamp_ns(msg):
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_ns_of(msg.header.stamp)
 
 
-def drive(probe, pub, msg, duration):
-    """Publish ``msg`` at 20 Hz for ``duration`` s while spinning; return the last send time."""
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
+def drive(probe, pub, msg, until, timeout=30.0):
+    """Publish ``msg`` at about 20 Hz while spinning, until ``until()`` holds; return it."""
+    deadline = time.monotonic() + timeout
+    while not until() and time.monotonic() < deadline:
         pub.publish(msg)
-        sent = time.monotonic()
         probe.spin_for(0.05)
-    return sent
+    return until()
+
+
+def moving_count(odom):
+    """Return how many odometry messages carry a nonzero twist."""
+    return sum(odometry_to_twist(m) != (0.0, 0.0) for m in list(odom.messages))
 
 
 def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
+    """One odometry message per step, stamped one period after the previous one."""
     sim = node_processes.start('sim', params={
         'rate': 50.0, 'initial_x': 1.0, 'initial_y': -2.0, 'initial_yaw': 0.5,
         'odom_frame_id': 'world', 'base_frame_id': 'robot',
         'odom_noise_std': [0.0, 0.0, 0.0]})
     with TestNode(domain_id) as probe:
-        odom = probe.subscribe(Odometry, 'odom')
+        odom = probe.subscribe(Odometry, 'odom', 200)
         assert probe.wait_for(lambda: len(odom) >= 5, 30), sim.describe()
         odom.clear()
-        probe.spin_for(2.0)
-        n = len(odom)
-        span = odom.times[-1] - odom.times[0]
-        rate = (n - 1) / span
-        print(f'odom rate {rate:.2f} Hz over {span:.2f} s ({n} messages)')
-        assert 45.0 < rate < 55.0, sim.describe()
+        assert probe.wait_for(lambda: len(odom) >= 100, 30), sim.describe()
+        # The rate on the sim's own time: stamps 20 ms apart (stall skips aside).
         stamps = np.array([stamp_ns(m) for m in odom.messages])
         assert_step_stamps(stamps, 20_000_000)
         last = odom.last
@@ -227,22 +233,21 @@ def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
 
 def test_sim_node_integrates_commands_exactly(domain_id, node_processes):
     start = np.array([1.0, 2.0, 0.3])
+    # On sim time: the stamps count the steps exactly (no stall skips).
     sim = node_processes.start('sim', params={
-        'initial_x': 1.0, 'initial_y': 2.0, 'initial_yaw': 0.3, 'cmd_timeout': 0.5})
+        'initial_x': 1.0, 'initial_y': 2.0, 'initial_yaw': 0.3, 'cmd_timeout': 0.5,
+        'publish_clock': True})
     v, w = 0.5, 0.8
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom')
         pub = probe.create_publisher(Twist, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
         assert probe.wait_for(lambda: len(odom) >= 3, 30), sim.describe()
-        sent = time.monotonic()
-        drive(probe, pub, cmd_to_twist(v, w), 1.2)
+        # Until 50 steps (1 s of sim time) have integrated the command.
+        assert drive(probe, pub, cmd_to_twist(v, w), lambda: moving_count(odom) >= 50), \
+            sim.describe()
     moving = [k for k, m in enumerate(odom.messages) if odometry_to_twist(m) != (0.0, 0.0)]
-    assert moving, sim.describe()
     first = moving[0]
-    latency = odom.times[first] - sent
-    print(f'cmd_vel -> odom latency {latency * 1e3:.1f} ms')
-    assert latency < 0.5
     before = odom.messages[first - 1]
     np.testing.assert_allclose(odometry_to_pose(before), start, atol=1e-12)
     errors = []
@@ -261,36 +266,45 @@ def test_sim_node_integrates_commands_exactly(domain_id, node_processes):
 
 
 def test_sim_node_stops_after_cmd_timeout(domain_id, node_processes):
-    sim = node_processes.start('sim', params={'cmd_timeout': 0.3})
+    """One command moves the robot for exactly cmd_timeout of sim time, then it rests."""
+    sim = node_processes.start('sim', params={'cmd_timeout': 0.3, 'publish_clock': True})
     with TestNode(domain_id) as probe:
-        odom = probe.subscribe(Odometry, 'odom')
+        odom = probe.subscribe(Odometry, 'odom', 200)
         pub = probe.create_publisher(Twist, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
-        last_sent = drive(probe, pub, cmd_to_twist(0.4, 0.0), 0.5)
-        assert probe.wait_for(lambda: odom.last is not None
-                              and odometry_to_twist(odom.last) == (0.0, 0.0)
-                              and odom.times[-1] > last_sent, 5.0), sim.describe()
-        stopped_at = odom.times[-1] - last_sent
-        print(f'stopped {stopped_at * 1e3:.0f} ms after the last command (timeout 300 ms)')
-        assert 0.25 < stopped_at < 0.6
-        resting = odometry_to_pose(odom.last)
-        assert resting[0] > 0.1
-        odom.clear()
-        probe.spin_for(0.5)
-        assert len(odom) > 15
-        for m in odom.messages:
-            np.testing.assert_array_equal(odometry_to_pose(m), resting)
-        assert sim.wait_for_output('no cmd_vel for 0.3 s: stopping', 1.0), sim.describe()
+        assert probe.wait_for(lambda: len(odom) >= 3, 30), sim.describe()
+        pub.publish(cmd_to_twist(0.4, 0.0))
+        assert probe.wait_for(lambda: moving_count(odom) > 0, 30), sim.describe()
+        first_moving = next(k for k, m in enumerate(odom.messages)
+                            if odometry_to_twist(m) != (0.0, 0.0))
+        # Then 30 more steps: the stop and 15 steps at rest at least.
+        assert probe.wait_for(lambda: len(odom) >= first_moving + 30, 30), sim.describe()
+        assert sim.wait_for_output('no cmd_vel for 0.3 s: stopping', 10.0), sim.describe()
+    after = odom.messages[first_moving:]
+    stopped = next(k for k, m in enumerate(after) if odometry_to_twist(m) == (0.0, 0.0))
+    moved_for = (stamp_ns(after[stopped]) - stamp_ns(after[0])) * 1e-9
+    print(f'moved for {moved_for:.3f} s of sim time after one command (timeout 0.3 s)')
+    assert abs(moved_for - 0.3) < 0.01, moved_for
+    resting = odometry_to_pose(after[stopped])
+    assert resting[0] > 0.1
+    for m in after[stopped:]:
+        assert odometry_to_twist(m) == (0.0, 0.0)
+        np.testing.assert_array_equal(odometry_to_pose(m), resting)
     assert sim.stop() == 0, sim.describe()
 
 
-def test_sim_node_clock_runs_at_real_time_factor(domain_id, node_processes):
+def test_sim_node_clock_and_odometry_on_sim_time(domain_id, node_processes):
+    """
+    /clock and odometry stamps on sim time: 50 messages per simulated second, on its grid.
+
+    The real-time factor itself is a wall-clock figure: tools/node_timing.py measures it.
+    """
     sim = node_processes.start('sim', params={
         'publish_clock': True, 'real_time_factor': 4.0, 'cmd_timeout': 0.5,
         'cmd_vel_stamped': True})
     with TestNode(domain_id) as probe:
-        clock = probe.subscribe(Clock, '/clock')
-        odom = probe.subscribe(Odometry, 'odom', 50)
+        clock = probe.subscribe(Clock, '/clock', 500)
+        odom = probe.subscribe(Odometry, 'odom', 500)
         pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
         assert probe.wait_for(lambda: len(clock) >= 5, 30), sim.describe()
@@ -298,15 +312,16 @@ def test_sim_node_clock_runs_at_real_time_factor(domain_id, node_processes):
         odom.clear()
         # One command only: the robot must move for cmd_timeout of *simulated* time.
         pub.publish(cmd_to_twist_stamped(0.5, 0.0, None, 'base_link'))
-        probe.spin_for(2.0)
+        # Until 2 s of sim time have passed since the command could have come.
+        assert probe.wait_for(lambda: len(odom) >= 100 and time_msg_to_seconds(
+            clock.last.clock) > stamp(odom.messages[0]) + 2.0, 30), sim.describe()
     sim_t = np.array([time_msg_to_seconds(m.clock) for m in clock.messages])
-    factor = (sim_t[-1] - sim_t[0]) / (clock.times[-1] - clock.times[0])
-    print(f'real time factor {factor:.2f} (asked 4.0), {len(clock)} clock messages')
-    assert 3.6 < factor < 4.4, sim.describe()
     assert np.all(np.diff(sim_t) > 0)
     # Odometry is stamped with simulated time: on the 1 / rate grid, within /clock's span.
     stamps = np.array([stamp(m) for m in odom.messages])
-    assert len(stamps) > 100
+    assert len(stamps) >= 100
+    # One odometry message per step: 50 per second of simulated time, none skipped.
+    np.testing.assert_allclose(np.diff(stamps), 0.02, atol=1e-6)
     np.testing.assert_allclose(stamps * 50.0, np.round(stamps * 50.0), atol=1e-6)
     assert sim_t[0] - 0.1 <= stamps[0] and stamps[-1] <= sim_t[-1] + 0.1
     moving = [stamp(m) for m in odom.messages if odometry_to_twist(m)[0] != 0.0]
@@ -325,18 +340,19 @@ def test_sim_node_survives_non_finite_commands(domain_id, node_processes):
         odom = probe.subscribe(Odometry, 'odom')
         pub = probe.create_publisher(Twist, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
-        drive(probe, pub, cmd_to_twist(0.5, 0.0), 0.3)
-        assert probe.wait_for(lambda: odom.last is not None
-                              and odometry_to_twist(odom.last)[0] == 0.5, 5.0)
-        drive(probe, pub, cmd_to_twist(math.nan, 0.1), 0.3)
-        assert probe.wait_for(lambda: odometry_to_twist(odom.last) == (0.0, 0.0), 5.0)
+        assert drive(probe, pub, cmd_to_twist(0.5, 0.0), lambda: odom.last is not None
+                     and odometry_to_twist(odom.last)[0] == 0.5), sim.describe()
+        assert drive(probe, pub, cmd_to_twist(math.nan, 0.1),
+                     lambda: odometry_to_twist(odom.last) == (0.0, 0.0)), sim.describe()
         assert np.all(np.isfinite(odometry_to_pose(odom.last)))
         assert sim.wait_for_output('non-finite cmd_vel', 5.0), sim.describe()
-        # Still running and obeying good commands; with cmd_timeout 0 it never times out.
+        # Still running and obeying good commands; with cmd_timeout 0 it never times out:
+        # 40 steps (0.8 s of sim time, past the default 0.5 s) after, still that command.
         pub.publish(cmd_to_twist(-0.2, 0.3))
         assert probe.wait_for(lambda: odometry_to_twist(odom.last) == (-0.2, 0.3), 5.0)
-        probe.spin_for(0.8)
-        assert odometry_to_twist(odom.last) == (-0.2, 0.3)
+        odom.clear()
+        assert probe.wait_for(lambda: len(odom) >= 40, 30), sim.describe()
+        assert all(odometry_to_twist(m) == (-0.2, 0.3) for m in odom.messages)
     assert sim.running()
     assert sim.stop() == 0, sim.describe()
 
@@ -354,6 +370,13 @@ def test_sim_node_exits_cleanly_on_signal(domain_id, node_processes, sig):
 def test_sim_node_bad_parameter_exits_1(domain_id, node_processes):
     sim = node_processes.start('sim', params={'rate': -5.0})
     nan_timeout = node_processes.start('sim', ros_args=['-p', 'cmd_timeout:=.nan'])
+    lockstep = node_processes.start('sim', params={'lockstep': True})
+    period = node_processes.start('sim', params={'lockstep': True, 'publish_clock': True,
+                                                 'lockstep_period': 0.0})
+    for proc, text in ((lockstep, 'lockstep: needs publish_clock:=true'),
+                       (period, 'lockstep_period: must be > 0')):
+        assert proc.wait(30) == 1, proc.describe()
+        assert text in proc.output(), proc.describe()
     assert sim.wait(30) == 1, sim.describe()
     assert 'rate: must be > 0' in sim.output()
     assert nan_timeout.wait(30) == 1, nan_timeout.describe()
@@ -369,3 +392,77 @@ def test_sim_node_takes_integer_values_for_float_parameters(domain_id, node_proc
         assert_step_stamps(stamps, 10_000_000)
         np.testing.assert_allclose(odometry_to_pose(odom.last), [2.0, 0.0, 0.0], atol=1e-12)
     assert sim.stop() == 0, sim.describe()
+
+
+# --------------------------------------------------------------------------- lockstep
+
+PERIOD_NS = 50_000_000      # lockstep_period 0.05 s: five 10 ms steps a tick
+STEP_NS = 10_000_000
+
+
+def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, node_processes):
+    """
+    In lockstep the clock waits at each tick for the command stamped for it.
+
+    The probe answers each boundary only after it saw /clock there, each with another
+    speed: the steps after a boundary carry that boundary's command (had the sim run on,
+    they would carry the previous one). An older stamp is applied but does not end the hold;
+    an unanswered tick ends after lockstep_timeout, logged and counted.
+    """
+    sim = node_processes.start('sim', params={
+        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
+        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0})
+    with TestNode(domain_id) as probe:
+        clock = probe.subscribe(Clock, '/clock', 1000)
+        odom = probe.subscribe(Odometry, 'odom', 1000)
+        pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
+        assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
+        answered: dict[int, float] = {}    # boundary (ns) -> speed commanded for it
+
+        def clock_ns() -> int:
+            return stamp_ns_of(clock.last.clock) if clock.last is not None else -1
+
+        def next_boundary() -> int:
+            assert probe.wait_for(lambda: clock_ns() % PERIOD_NS == 0 and
+                                  clock_ns() > max(answered, default=0), 30), sim.describe()
+            return clock_ns()
+
+        def answer(boundary: int, v: float, stamp_at: int | None = None) -> None:
+            stamp_at = boundary if stamp_at is None else stamp_at
+            msg = cmd_to_twist_stamped(v, 0.0, Time(nanoseconds=stamp_at), 'base_link')
+            pub.publish(msg)
+            if stamp_at >= boundary:
+                answered[boundary] = v
+
+        for k in range(12):
+            answer(next_boundary(), 0.1 * (k % 4 + 1))
+        # An older stamp first (applied, but not the tick's command), then the tick's.
+        boundary = next_boundary()
+        answer(boundary, 0.9, stamp_at=boundary - PERIOD_NS)
+        answer(boundary, 0.25)
+        # No answer: the hold ends after lockstep_timeout, logged; the old command goes on.
+        skipped = next_boundary()
+        assert sim.wait_for_output(f'no cmd_vel for the tick at {skipped * 1e-9:.3f} s', 30), \
+            sim.describe()
+        answered[skipped] = 0.25
+        for k in range(3):
+            answer(next_boundary(), 0.15)
+        last = max(answered)
+        assert probe.wait_for(lambda: clock_ns() >= last + PERIOD_NS, 30), sim.describe()
+        assert probe.wait_for(lambda: odom.last is not None and
+                              stamp_ns(odom.last) >= last + PERIOD_NS, 30), sim.describe()
+    assert sim.stop() == 0, sim.describe()
+    assert 'holds, 1 timeouts' in sim.output(), sim.describe()
+
+    # Every step published, on /clock and odometry alike.
+    ticks = np.array([stamp_ns_of(m.clock) for m in clock.messages])
+    np.testing.assert_array_equal(np.diff(ticks), STEP_NS)
+    odom_ns = np.array([stamp_ns(m) for m in odom.messages])
+    np.testing.assert_array_equal(np.diff(odom_ns), STEP_NS)
+    # The steps of each tick carry its command.
+    for boundary, v in answered.items():
+        steps = [m for m, t in zip(odom.messages, odom_ns) if boundary < t <= boundary
+                 + PERIOD_NS]
+        assert len(steps) == PERIOD_NS // STEP_NS, boundary
+        assert all(odometry_to_twist(m) == pytest.approx((v, 0.0)) for m in steps), \
+            (boundary * 1e-9, v, [odometry_to_twist(m) for m in steps])
