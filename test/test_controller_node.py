@@ -16,8 +16,14 @@
 The controller node as its own process, observed from outside on ``cmd_vel``.
 
 An in-process probe node plays the robot (``ProbeSim``: the exact unicycle driven by
-``cmd_vel``, publishing ``odom``) and the path source. Every safety behaviour is checked on
-what reaches ``cmd_vel``, with its reaction time measured and printed (``-s`` shows them).
+``cmd_vel``, publishing ``odom``) and the path source, and owns the clock: the controller
+runs on ``use_sim_time`` with stamped ``cmd_vel``, and the probe publishes ``/clock`` in
+lockstep with it (one tick, then it waits for the command stamped for that tick). So every
+figure here is in simulated time and ticks, the same on an idle and a loaded machine: rates
+are commands per simulated second, reaction times the sim time from an event to the first
+command that shows it. An event on a reliable topic (a path) is published while the clock
+is held and acknowledged before it moves on, so the very next tick must react to it.
+Wall-clock figures are measured by ``mpc_follower/tools/node_timing.py``, not here.
 The helpers here are shared with test_params.py and test_controller_closed_loop.py.
 """
 
@@ -26,7 +32,7 @@ from __future__ import annotations
 import math
 import signal
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from builtin_interfaces.msg import Time as BuiltinTime
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,12 +40,14 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike
+import pytest
 from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import NodeProcess, Received, TestNode
+from rosgraph_msgs.msg import Clock
 
 from mpc_follower import bagio, conversions
 from mpc_follower.core import MpcConfig, PathFollower
@@ -51,9 +59,10 @@ from mpc_follower.tools import analyze
 WAIT = 15.0            # s, deadline of discovery / start-up waits
 FREQ = 20.0            # Hz, controller_frequency used by these tests
 TICK = 1.0 / FREQ
+TICK_NS = 50_000_000
 ODOM_TIMEOUT = 0.5     # s
-# Allowance for DDS delivery and the probe's own executor on a loaded 2-core machine.
-SLACK = 0.15           # s
+HOLD_TIMEOUT = 2.0     # s of wall time a lockstep hold lasts at most (counted)
+EPS = 1e-9             # s, rounding of sim-time differences
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -68,56 +77,133 @@ RELIABLE_ODOM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 # --------------------------------------------------------------------------- helpers
 
 
+def stamp_ns(msg: Any) -> int:
+    """Return header.stamp of a message in nanoseconds."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
 class ProbeSim:
     """
-    An in-process unicycle: integrates the latest ``cmd_vel`` exactly, publishes ``odom``.
+    An in-process unicycle in lockstep with the controller, owning ``/clock``.
+
+    Each step advances simulated time by ``period`` (the controller's), integrates the
+    latest ``cmd_vel`` exactly over it, publishes ``odom`` (then) ``/clock``, and holds
+    until the command of that tick has come: stamped at or after the held time (TwistStamped)
+    or, for Twist, any command during the hold. Until the first command (the controller is
+    not up yet) it steps every ``period`` of wall time; a hold that outlasts
+    ``HOLD_TIMEOUT`` ends anyway and is counted in ``timeouts``. ``paused`` holds the clock
+    even when the command came (``publish_between_ticks``). It runs in the probe's
+    callbacks, so it steps whenever the test spins the probe (``wait_for``).
 
     ``mode``: 'ok' publishes the pose, 'silent' publishes nothing (odometry stops), 'nan'
-    publishes a NaN pose. It runs on a timer of the probe node, so it steps whenever the test
-    spins the probe (``wait_for`` / ``spin_for``).
+    publishes a NaN pose.
     """
 
-    def __init__(self, probe: TestNode, pose: ArrayLike = (0.0, 0.0, 0.0), rate: float = 50.0,
-                 stamped: bool = False, odom_qos: Any = qos_profile_sensor_data,
-                 frame_id: str = 'odom', mode: str = 'ok') -> None:
+    def __init__(self, probe: TestNode, pose: ArrayLike = (0.0, 0.0, 0.0),
+                 period: float = TICK, stamped: bool = True,
+                 odom_qos: Any = qos_profile_sensor_data, frame_id: str = 'odom',
+                 mode: str = 'ok') -> None:
         self.probe = probe
         self.pose = np.asarray(pose, dtype=float).copy()
         self.mode = mode
         self.frame_id = frame_id
-        self.cmds = probe.subscribe(TwistStamped if stamped else Twist, 'cmd_vel', 50)
-        self.odom_pub = probe.create_publisher(Odometry, 'odom', odom_qos)
-        self.last_valid_odom: float | None = None   # time.monotonic() of the last 'ok' odom
-        # Replaces the odometry stamp (probe clock now -> header.stamp) when set.
-        self.stamp: Callable[[Time], Any] | None = None
+        self.period_ns = int(round(period * 1e9))
+        self.stamped = stamped
+        self.t_ns = 0
+        self.paused = False
+        self.timeouts = 0
+        self.last_valid_odom: int | None = None   # sim time (ns) of the last 'ok' odometry
+        # Replaces the odometry stamp (sim time in ns -> header.stamp) when set.
+        self.stamp: Callable[[int], Any] | None = None
         self.poses: list[np.ndarray] = []
-        self.pose_times: list[float] = []
-        self._last = time.monotonic()
-        self._timer = probe.node.create_timer(1.0 / rate, self._step)
+        self._commanded = False
+        self._answered = False
+        self._since = time.monotonic()
+        self.cmds = Received()
+        self.cmds.subscription = probe.node.create_subscription(
+            TwistStamped if stamped else Twist, 'cmd_vel', self._on_cmd, 100)
+        self.odom_pub = probe.create_publisher(Odometry, 'odom', odom_qos)
+        self.clock_pub = probe.create_publisher(Clock, '/clock', 10)
+        self._timer = probe.node.create_timer(0.005, self._on_timer)
+
+    @property
+    def now(self) -> float:
+        """Return the simulated time (s)."""
+        return self.t_ns * 1e-9
+
+    def _on_cmd(self, msg: Any) -> None:
+        self.cmds(msg)
+        self._commanded = True
+        if not self.stamped or stamp_ns(msg) >= self.t_ns:
+            self._answered = True
+            self._maybe_step()
+
+    def _on_timer(self) -> None:
+        waited = time.monotonic() - self._since
+        if not self._commanded:
+            if waited >= self.period_ns * 1e-9:
+                self._answered = True
+        elif not self._answered and waited >= HOLD_TIMEOUT:
+            self.timeouts += 1
+            self._answered = True
+        self._maybe_step()
+
+    def _maybe_step(self) -> None:
+        if self._answered and not self.paused:
+            self._step()
 
     def _step(self) -> None:
-        now = time.monotonic()
-        dt, self._last = min(now - self._last, 0.1), now
+        dt = self.period_ns * 1e-9
         if self.cmds.last is not None:
             u = np.array(conversions.twist_to_cmd(self.cmds.last))
             if np.all(np.isfinite(u)):
                 self.pose = exact_step(self.pose, u, dt)
+        self.t_ns += self.period_ns
         self.poses.append(self.pose.copy())
-        self.pose_times.append(now)
-        if self.mode == 'silent':
-            return
-        pose = self.pose if self.mode == 'ok' else np.full(3, math.nan)
-        clock = self.probe.node.get_clock().now()
-        msg = conversions.pose_twist_to_odometry(pose, (0.0, 0.0), clock, frame_id=self.frame_id)
-        if self.stamp is not None:
-            msg.header.stamp = self.stamp(clock)
-        self.odom_pub.publish(msg)
-        if self.mode == 'ok':
-            self.last_valid_odom = now
+        stamp = Time(nanoseconds=self.t_ns).to_msg()
+        if self.mode != 'silent':
+            pose = self.pose if self.mode == 'ok' else np.full(3, math.nan)
+            msg = conversions.pose_twist_to_odometry(pose, (0.0, 0.0), stamp,
+                                                     frame_id=self.frame_id)
+            if self.stamp is not None:
+                msg.header.stamp = self.stamp(self.t_ns)
+            self.odom_pub.publish(msg)
+            if self.mode == 'ok':
+                self.last_valid_odom = self.t_ns
+        self.clock_pub.publish(Clock(clock=stamp))
+        self._answered = False
+        self._since = time.monotonic()
 
-    def set_mode(self, mode: str) -> float:
-        """Switch the odometry mode; return the monotonic time of the switch."""
+    def set_mode(self, mode: str) -> int:
+        """Switch the odometry mode from the next step on; return the sim time (ns)."""
         self.mode = mode
-        return time.monotonic()
+        return self.t_ns
+
+    def publish_between_ticks(self, publisher: Any, msg: Any) -> int:
+        """
+        Publish ``msg`` while the clock is held, acknowledged before it moves on.
+
+        For a reliable publisher the controller has the message before the next tick (its
+        executor takes /clock and the other subscriptions before the timer). Return the
+        sim time (ns) of the hold: the first command stamped after it must show the event.
+        """
+        self.paused = True
+        try:
+            publisher.publish(msg)
+            assert publisher.wait_for_all_acked(Duration(seconds=WAIT)), 'not acknowledged'
+            return self.t_ns
+        finally:
+            self.paused = False
+
+    def wait_sim(self, seconds: float, timeout: float = WAIT) -> bool:
+        """Spin the probe until ``seconds`` of simulated time have passed."""
+        end = self.t_ns + int(round(seconds * 1e9))
+        return self.probe.wait_for(lambda: self.t_ns >= end, timeout)
+
+    def wait_ticks(self, ticks: int, timeout: float = WAIT) -> bool:
+        """Spin until ``ticks`` more commands (one per tick) have come."""
+        n = len(self.cmds) + ticks
+        return self.probe.wait_for(lambda: len(self.cmds) >= n, timeout)
 
 
 def cmd(msg: Any) -> tuple[float, float]:
@@ -136,21 +222,33 @@ def is_moving(msg: Any) -> bool:
     return cmd(msg)[0] > 1e-3
 
 
-def first_time(received: Received, after: float, predicate: Callable[[Any], bool]
-               ) -> float | None:
-    """Return the receive time of the first message after ``after`` with ``predicate``."""
-    for msg, t in zip(list(received.messages), list(received.times)):
-        if t > after and predicate(msg):
-            return t
-    return None
+def commands_after(received: Received, after_ns: int) -> list[Any]:
+    """Return the commands stamped after ``after_ns``, in order."""
+    return [m for m in list(received.messages) if stamp_ns(m) > after_ns]
 
 
-def wait_reaction(probe: TestNode, received: Received, after: float,
-                  predicate: Callable[[Any], bool], timeout: float) -> float | None:
-    """Spin until a message after ``after`` satisfies ``predicate``; return the delay (s)."""
-    probe.wait_for(lambda: first_time(received, after, predicate) is not None, timeout)
-    t = first_time(received, after, predicate)
-    return None if t is None else t - after
+def reaction(received: Received, after_ns: int, predicate: Callable[[Any], bool]
+             ) -> float | None:
+    """Return the sim time (s) from ``after_ns`` to the first later command with it."""
+    first = next((m for m in commands_after(received, after_ns) if predicate(m)), None)
+    return None if first is None else (stamp_ns(first) - after_ns) * 1e-9
+
+
+def wait_reaction(probe: TestNode, received: Received, after_ns: int,
+                  predicate: Callable[[Any], bool], timeout: float = WAIT) -> float | None:
+    """Spin until a command stamped after ``after_ns`` has ``predicate``; return the delay."""
+    probe.wait_for(lambda: reaction(received, after_ns, predicate) is not None, timeout)
+    return reaction(received, after_ns, predicate)
+
+
+def assert_next_tick(probe: TestNode, received: Received, after_ns: int,
+                     predicate: Callable[[Any], bool], what: str) -> None:
+    """Assert the first command after ``after_ns`` (the next tick) has ``predicate``."""
+    assert probe.wait_for(lambda: commands_after(received, after_ns), WAIT), what
+    first = commands_after(received, after_ns)[0]
+    report(f'{what} (ticks)', (stamp_ns(first) - after_ns) / TICK_NS, '')
+    assert stamp_ns(first) - after_ns == TICK_NS, (what, stamp_ns(first), after_ns)
+    assert predicate(first), (what, cmd(first))
 
 
 def wait_steady(probe: TestNode, received: Received, predicate: Callable[[Any], bool],
@@ -162,12 +260,10 @@ def wait_steady(probe: TestNode, received: Received, predicate: Callable[[Any], 
     return probe.wait_for(ok, timeout)
 
 
-def command_rate(received: Received, since: float) -> float:
-    """Return the message rate (Hz) of messages received after ``since``."""
-    times = [t for t in received.times if t > since]
-    if len(times) < 2:
-        return 0.0
-    return (len(times) - 1) / (times[-1] - times[0])
+def command_rate(received: Received, since_ns: int, until_ns: int) -> float:
+    """Return the messages per simulated second stamped in (``since_ns``, ``until_ns``]."""
+    n = sum(since_ns < stamp_ns(m) <= until_ns for m in list(received.messages))
+    return n / ((until_ns - since_ns) * 1e-9)
 
 
 def path_msg(points: ArrayLike, frame_id: str = 'odom', stamp: Any = None) -> Path:
@@ -189,9 +285,10 @@ def assert_all_finite(received: Received) -> None:
 
 
 def controller_params(**overrides: Any) -> dict[str, Any]:
-    """Return the controller parameters of these tests (with ``overrides``)."""
+    """Return the controller parameters of these tests (with ``overrides``): sim time."""
     params = {'controller_frequency': FREQ, 'odom_timeout': ODOM_TIMEOUT,
-              'desired_linear_vel': 0.3, 'max_linear_vel': 0.5}
+              'desired_linear_vel': 0.3, 'max_linear_vel': 0.5, 'use_sim_time': True,
+              'enable_stamped_cmd_vel': True}
     params.update(overrides)
     return params
 
@@ -233,243 +330,305 @@ def diagnostics_of(msg: DiagnosticArray) -> tuple[int, str, dict[str, str]]:
     return status.level[0], status.message, conversions.diagnostic_status_values(status)
 
 
-# --------------------------------------------------------------------------- tests
+# --------------------------------------------------------------------------- the rig
+
+
+LINE = straight_line(length=40.0, points=400)
+FOREIGN = "path frame_id 'map' is not the odometry frame 'odom'"
+
+
+class Rig:
+    """The controller process, the probe, its lockstep sim and the path publisher."""
+
+    def __init__(self, proc: NodeProcess, probe: TestNode, mode: str) -> None:
+        self.proc = proc
+        self.probe = probe
+        self.sim = ProbeSim(probe, mode=mode)
+        self.path_pub = probe.create_publisher(Path, 'path', LATCHED)
+        self.diag = probe.subscribe(DiagnosticArray, '/diagnostics', 100)
+        self.predicted = probe.subscribe(Path, '/mpc_follower/predicted_path')
+        self.reference = probe.subscribe(Path, '/mpc_follower/reference_path')
+        wait_matched(probe, proc, [self.sim.odom_pub, self.path_pub, self.sim.clock_pub],
+                     [self.sim.cmds, self.diag])
+
+    @property
+    def cmds(self) -> Received:
+        """Return the commands received."""
+        return self.sim.cmds
+
+    def publish_path(self, points: ArrayLike, frame_id: str = 'odom') -> int:
+        """Publish a path between two ticks; return the sim time (ns) of the hold."""
+        return self.sim.publish_between_ticks(self.path_pub, path_msg(points, frame_id))
+
+    def follow(self, points: ArrayLike = LINE) -> None:
+        """Have fresh odometry and follow ``points`` steadily."""
+        self.sim.set_mode('ok')
+        assert self.sim.wait_ticks(3), self.proc.output()
+        self.publish_path(points)
+        assert wait_steady(self.probe, self.cmds, is_moving), self.proc.output()
+
+    def wait_diagnostics(self, predicate: Callable[[dict[str, str]], bool]) -> bool:
+        """Wait for diagnostics stamped after now whose key/values satisfy ``predicate``."""
+        now = self.sim.t_ns
+        return self.probe.wait_for(lambda: self.diag.last is not None and stamp_ns(
+            self.diag.last) > now and predicate(diagnostics_of(self.diag.last)[2]), WAIT)
+
+    def assert_alive(self) -> None:
+        """Assert the node still runs and never commanded a non-finite number."""
+        assert_all_finite(self.cmds)
+        assert self.proc.running(), self.proc.describe()
+        report('lockstep holds that timed out', self.sim.timeouts, '')
+
+
+@pytest.fixture(name='rig')
+def rig_fixture(domain_id, node_processes) -> Iterator[Rig]:
+    """Yield the controller with a probe sim in lockstep; odometry 'silent' at first."""
+    proc = node_processes.start('controller', params=controller_params())
+    with TestNode(domain_id) as probe:
+        yield Rig(proc, probe, 'silent')
+
+
+# --------------------------------------------------------------------------- behaviours
+
+
+def test_idle_zero_commands_every_tick_and_diagnostics_every_other(rig):
+    """Before any odometry or path: zero at the controller rate, diagnostics at 10 Hz."""
+    assert rig.sim.wait_ticks(50), rig.proc.output()
+    assert all(is_zero(m) for m in rig.cmds.messages)
+    stamps = np.array([stamp_ns(m) for m in rig.cmds.messages])[2:]
+    # One command per tick of simulated time (the first clock may give two).
+    np.testing.assert_array_equal(np.diff(stamps), TICK_NS)
+    since, until = int(stamps[0]), int(stamps[-1])
+    rate = command_rate(rig.cmds, since, until)
+    report('idle command rate per simulated second', rate, 'Hz')
+    assert rate == pytest.approx(FREQ)
+    assert rig.wait_diagnostics(lambda v: v['status'] == 'no_odometry')
+    assert 'waiting for odometry' in diagnostics_of(rig.diag.last)[1]
+    diag_stamps = np.array([stamp_ns(m) for m in rig.diag.messages])
+    assert diag_stamps.size >= 10, diag_stamps
+    np.testing.assert_array_equal(np.diff(diag_stamps[1:]), 2 * TICK_NS)
+    report('diagnostics per simulated second', 1.0 / (2 * TICK), 'Hz')
+    rig.assert_alive()
+
+
+def test_foreign_path_is_refused_once_odometry_says_its_frame(rig):
+    """A path in 'map' before odometry: refused when odometry (in 'odom') comes; zero."""
+    t_path = rig.publish_path(LINE, frame_id='map')
+    # Ten ticks after the path was taken in, still no verdict: odometry's frame is unknown.
+    assert rig.sim.wait_ticks(10), rig.proc.output()
+    assert FOREIGN not in rig.proc.output()
+    assert all(is_zero(m) for m in commands_after(rig.cmds, t_path))
+    t_odom = rig.sim.set_mode('ok')
+    assert wait_output(rig.probe, rig.proc, FOREIGN, WAIT), rig.proc.output()
+    # Odometry but no valid path: still zero.
+    assert rig.sim.wait_ticks(10), rig.proc.output()
+    assert all(is_zero(m) for m in commands_after(rig.cmds, t_odom))
+    rig.assert_alive()
+
+
+def test_path_drives_at_the_rate_with_predictions_and_diagnostics(rig):
+    """A path: the next tick drives; 20 commands per simulated second; plan and status."""
+    rig.sim.set_mode('ok')
+    assert rig.sim.wait_ticks(3), rig.proc.output()
+    t_path = rig.publish_path(LINE)
+    assert_next_tick(rig.probe, rig.cmds, t_path, is_moving, 'path -> first forward command')
+    assert rig.sim.wait_sim(2.0), rig.proc.output()
+    start, end = t_path + 10 * TICK_NS, rig.sim.t_ns - 2 * TICK_NS
+    assert rig.probe.wait_for(lambda: rig.cmds.last is not None and
+                              stamp_ns(rig.cmds.last) >= end, WAIT)
+    rate = command_rate(rig.cmds, start, end)
+    report(f'command rate following, per simulated second ({FREQ:g} Hz)', rate, 'Hz')
+    assert rate == pytest.approx(FREQ)
+    assert wait_steady(rig.probe, rig.cmds, is_moving)
+
+    assert rig.probe.wait_for(lambda: rig.predicted.last is not None and
+                              rig.reference.last is not None and
+                              len(rig.predicted.last.poses) > 0, WAIT)
+    plan = conversions.poses_to_array(rig.predicted.last.poses)
+    assert rig.predicted.last.header.frame_id == 'odom'
+    assert plan.shape == (21, 3) and np.all(np.isfinite(plan))
+    assert len(rig.reference.last.poses) == 21
+    assert rig.wait_diagnostics(lambda v: v.get('status') == 'ok')
+    level, message, values = diagnostics_of(rig.diag.last)
+    assert level == 0, message
+    for key in ('status', 'solve_time', 'cross_track_error', 'progress', 'path_length',
+                'odom_age'):
+        assert key in values, values
+    report('solve_time in the diagnostics (wall clock, not asserted)',
+           float(values['solve_time']) * 1e3, 'ms')
+    assert float(values['solve_time']) > 0.0
+    assert abs(float(values['path_length']) - 40.0) < 0.5
+    # Odometry of this tick or the one before (lockstep: sim time).
+    assert 0.0 <= float(values['odom_age']) <= TICK + EPS, values['odom_age']
+    assert abs(float(values['cross_track_error'])) < 0.05
+    rig.assert_alive()
+
+
+@pytest.mark.parametrize('bad', ['silent', 'nan'])
+def test_stale_odometry_stops_after_odom_timeout_and_resumes(rig, bad):
+    """No odometry, or NaN odometry (ignored): zero once the last valid one is too old."""
+    rig.follow()
+    rig.sim.set_mode(bad)
+    last_odom = rig.sim.last_valid_odom
+    stale = wait_reaction(rig.probe, rig.cmds, last_odom, is_zero)
+    report(f'{bad} odometry -> zero (odom_timeout {ODOM_TIMEOUT} s), sim time', stale)
+    # Stale when older than odom_timeout on the node clock: the odometry was taken in at
+    # its own tick or the one before.
+    assert stale is not None and ODOM_TIMEOUT - EPS <= stale <= ODOM_TIMEOUT + TICK + EPS, \
+        stale
+    assert all(is_moving(m) for m in commands_after(rig.cmds, last_odom)
+               if stamp_ns(m) < last_odom + stale * 1e9 - TICK_NS / 2)
+    assert wait_steady(rig.probe, rig.cmds, is_zero)
+    assert rig.wait_diagnostics(lambda v: v['status'] == 'stale_odometry')
+    assert 'odometry is' in diagnostics_of(rig.diag.last)[1]
+    t_resume = rig.sim.set_mode('ok')
+    resume = wait_reaction(rig.probe, rig.cmds, t_resume, is_moving)
+    report(f'odometry back after {bad} -> forward command, sim time', resume)
+    # The first valid odometry comes with the next step: that tick or the next one.
+    assert resume is not None and resume <= 2 * TICK + EPS, resume
+    first = next(m for m in commands_after(rig.cmds, t_resume) if is_moving(m))
+    report('first speed after the odometry stall (robot was stopped)', cmd(first)[0], 'm/s')
+    # It starts again from standstill within the acceleration bound (default 1 m/s^2).
+    assert cmd(first)[0] <= MpcConfig().max_linear_accel / FREQ + 1e-6, cmd(first)
+    rig.assert_alive()
+
+
+def test_empty_path_stops_and_a_new_path_resumes(rig):
+    """An empty path: zero at the next tick, the path forgotten; a new path drives again."""
+    rig.follow()
+    t_event = rig.publish_path(np.zeros((0, 2)))
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero, 'empty path -> zero')
+    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
+    t_event = rig.publish_path(LINE)
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving,
+                     'new path after empty -> forward command')
+    rig.assert_alive()
+
+
+NAN_LINE = np.column_stack([LINE[:, 0], np.where(LINE[:, 0] > 5.0, np.nan, 0.0)])
+
+
+@pytest.mark.parametrize('bad, what', [(NAN_LINE, 'NaN'),
+                                       (np.array([[1.0, 1.0], [1.0, 1.0]]),
+                                        'one distinct point')])
+def test_invalid_path_is_refused_with_the_reason(rig, bad, what):
+    """An invalid path: zero at the next tick, the follower's reason logged, old path gone."""
+    rig.follow()
+    t_event = rig.publish_path(bad)
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero, f'invalid path ({what}) -> zero')
+    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
+    reason = follower_refusal(bad)
+    assert wait_output(rig.probe, rig.proc, f'path refused, stopping: {reason}'), reason
+    assert rig.wait_diagnostics(lambda v: True)
+    level, message, _ = diagnostics_of(rig.diag.last)
+    assert level == 2 and 'path refused' in message, message
+    t_event = rig.publish_path(LINE)
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving, 'valid path -> forward command')
+    rig.assert_alive()
+
+
+def test_path_in_another_frame_is_refused_naming_both(rig):
+    """A path in 'map' while odometry is in 'odom': zero at the next tick, both named."""
+    rig.follow()
+    t_event = rig.publish_path(LINE, frame_id='map')
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero,
+                     "path in 'map' (odometry in 'odom') -> zero")
+    assert wait_output(rig.probe, rig.proc, FOREIGN), rig.proc.output()
+    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
+    rig.assert_alive()
+
+
+def test_empty_frame_id_is_taken_as_odometry_frame(rig):
+    """A path with frame_id '': followed in odometry's frame, with a warning."""
+    rig.sim.set_mode('ok')
+    assert rig.sim.wait_ticks(3), rig.proc.output()
+    t_event = rig.publish_path(LINE, frame_id='')
+    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving,
+                     "path with frame_id '' -> forward command")
+    assert wait_output(rig.probe, rig.proc, 'empty frame_id'), rig.proc.output()
+    rig.assert_alive()
+
+
+def test_goal_reached_stops_once_and_a_republished_path_does_not_restart(rig):
+    """Goal: zero, logged once; the same path again is not a new run."""
+    rig.follow()
+    short = line_ahead(rig.sim.pose, 0.6)
+    t_event = rig.publish_path(short)
+    goal = wait_reaction(rig.probe, rig.cmds, t_event, is_zero)
+    report('short path (0.6 m) -> goal reached (zero), sim time', goal)
+    assert goal is not None, rig.proc.output()
+    assert wait_steady(rig.probe, rig.cmds, is_zero, count=20)
+    assert np.hypot(*(rig.sim.pose[:2] - short[-1])) < 0.1, (rig.sim.pose, short[-1])
+    assert rig.proc.output().count('goal reached') == 1, rig.proc.output()
+    assert rig.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
+    # The same path again (republished): taken in before the next tick, then 20 ticks.
+    t_event = rig.publish_path(short)
+    assert rig.sim.wait_ticks(20), rig.proc.output()
+    assert not any(is_moving(m) for m in commands_after(rig.cmds, t_event))
+    assert rig.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
+    assert rig.proc.output().count('goal reached') == 1, rig.proc.output()
+    rig.assert_alive()
+
+
+def test_garbage_neither_ends_the_node_nor_reaches_cmd_vel(rig):
+    """Inf/huge/NaN odometry, zero quaternions, bad paths: never a non-finite command."""
+    rig.follow()
+    for pose in ((math.inf, 0.0, 0.0), (0.0, -math.inf, 0.0), (1e308, 1e308, 0.0),
+                 (0.0, 0.0, math.nan)):
+        rig.sim.odom_pub.publish(conversions.pose_twist_to_odometry(pose, (math.nan, 0.0)))
+    zero_quaternion = conversions.pose_twist_to_odometry((0.0, 0.0, 0.0), (0.0, 0.0))
+    zero_quaternion.pose.pose.orientation.w = 0.0
+    rig.sim.odom_pub.publish(zero_quaternion)
+    nan_yaw = path_msg(LINE)
+    nan_yaw.poses[3].pose.orientation.w = math.nan
+    garbage = [path_msg(p) for p in (np.array([[1.0, 2.0]]),
+                                     np.array([[0.0, 0.0], [math.inf, 1.0]]),
+                                     1e12 * LINE, np.vstack([LINE[:10]] * 3))] + [nan_yaw]
+    for msg in garbage:
+        t_event = rig.sim.publish_between_ticks(rig.path_pub, msg)
+        assert rig.probe.wait_for(lambda: commands_after(rig.cmds, t_event), WAIT)
+    rig.publish_path(line_ahead(rig.sim.pose, 5.0))
+    assert wait_steady(rig.probe, rig.cmds, is_moving), rig.proc.output()
+    rig.assert_alive()
+    assert rig.proc.stop() == 0, rig.proc.describe()
+
+
+# --------------------------------------------------------------------------- signals, QoS
 
 
 def assert_signal_stops_with_zero(probe, proc, sim, sig) -> None:
     """Signal the moving controller: it exits 0 and its last command is zero."""
-    t_signal = time.monotonic()
+    before = len(sim.cmds)
     proc.send_signal(sig)
-    assert probe.wait_for(lambda: proc.poll() is not None, 10.0), 'did not exit'
+    assert probe.wait_for(lambda: proc.poll() is not None, WAIT), 'did not exit'
     assert proc.returncode == 0, proc.describe()
-    zero = wait_reaction(probe, sim.cmds, t_signal, is_zero, 2.0)
-    report(f'{signal.Signals(sig).name} -> zero command', zero)
-    probe.spin_for(0.2)
-    assert zero is not None and is_zero(sim.cmds.last), proc.describe()
+    # The node waits for the final zero to be acknowledged before it exits: it is in the
+    # probe's reader; take everything there is.
+    assert probe.wait_for(lambda: any(is_zero(m) for m in sim.cmds.messages[before:]), WAIT)
+    for _ in range(200):
+        probe.spin_once(0.0)
+    assert is_zero(sim.cmds.last), proc.describe()
     assert is_moving(sim.cmds.messages[-2])
-
-
-def test_safety_behaviours_on_cmd_vel(domain_id, node_processes):
-    """Zero commands at the rate when idle; stale/NaN odom, empty/bad/foreign paths stop."""
-    proc = node_processes.start('controller', params=controller_params())
-    with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, mode='silent')
-        path_pub = probe.create_publisher(Path, 'path', LATCHED)
-        diag = probe.subscribe(DiagnosticArray, '/diagnostics')
-        predicted = probe.subscribe(Path, '/mpc_follower/predicted_path')
-        reference = probe.subscribe(Path, '/mpc_follower/reference_path')
-        wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds])
-        cmds = sim.cmds
-
-        # Before any odometry or path: zero commands at the controller rate.
-        t0 = time.monotonic()
-        assert probe.wait_for(lambda: len([t for t in cmds.times if t > t0]) >= 20, WAIT)
-        idle_rate = command_rate(cmds, t0)
-        report('idle command rate (no odom, no path)', idle_rate, 'Hz')
-        assert all(is_zero(m) for m in cmds.messages)
-        assert abs(idle_rate - FREQ) < 0.2 * FREQ
-        assert probe.wait_for(lambda: diag.last is not None and
-                              'waiting for odometry' in diagnostics_of(diag.last)[1], WAIT)
-        assert diagnostics_of(diag.last)[2]['status'] == 'no_odometry'
-
-        t0 = time.monotonic()
-        probe.spin_for(1.0)
-        diag_rate = command_rate(diag, t0)
-        report('diagnostics rate', diag_rate, 'Hz')
-        assert 8.0 < diag_rate < 11.0
-
-        # A path in 'map' before any odometry: refused once odometry (in 'odom') arrives.
-        line = straight_line(length=40.0, points=400)
-        path_pub.publish(path_msg(line, frame_id='map'))
-        probe.spin_for(0.3)
-        foreign = "path frame_id 'map' is not the odometry frame 'odom'"
-        assert foreign not in proc.output()
-        sim.set_mode('ok')
-        assert wait_output(probe, proc, foreign, 5.0), proc.output()
-        # Odometry but no (valid) path: still zero.
-        t0 = time.monotonic()
-        assert probe.wait_for(lambda: len([t for t in cmds.times if t > t0 + 0.3]) >= 5, WAIT)
-        assert all(is_zero(m) for m in cmds.messages)
-
-        # A path: the robot drives.
-        t_path = time.monotonic()
-        path_pub.publish(path_msg(line))
-        start_delay = wait_reaction(probe, cmds, t_path, is_moving, WAIT)
-        report('path -> first forward command', start_delay)
-        assert start_delay is not None, proc.output()
-        t0 = time.monotonic()
-        probe.spin_for(2.0)
-        rate = command_rate(cmds, t0)
-        report(f'command rate while following (controller_frequency {FREQ:g} Hz)', rate, 'Hz')
-        assert abs(rate - FREQ) < 0.15 * FREQ
-        assert wait_steady(probe, cmds, is_moving)
-
-        # Predictions and diagnostics while following.
-        assert probe.wait_for(lambda: predicted.last is not None and reference.last is not None
-                              and len(predicted.last.poses) > 0, WAIT)
-        plan = conversions.poses_to_array(predicted.last.poses)
-        assert predicted.last.header.frame_id == 'odom'
-        assert plan.shape == (21, 3) and np.all(np.isfinite(plan))
-        assert len(reference.last.poses) == 21
-        t0 = time.monotonic()
-        assert probe.wait_for(lambda: diag.times and diag.times[-1] > t0 and
-                              diagnostics_of(diag.last)[2].get('status') == 'ok', WAIT)
-        level, message, values = diagnostics_of(diag.last)
-        assert level == 0, message
-        for key in ('status', 'solve_time', 'cross_track_error', 'progress', 'path_length',
-                    'odom_age'):
-            assert key in values, values
-        assert 0.0 < float(values['solve_time']) < 0.05
-        assert abs(float(values['path_length']) - 40.0) < 0.5
-        assert 0.0 <= float(values['odom_age']) <= ODOM_TIMEOUT
-        assert abs(float(values['cross_track_error'])) < 0.05
-
-        # Odometry stops: zero once it is older than odom_timeout; resumes when it returns.
-        sim.set_mode('silent')
-        last_odom = sim.last_valid_odom
-        stale = wait_reaction(probe, cmds, last_odom, is_zero, WAIT)
-        report(f'odometry stops -> zero (odom_timeout {ODOM_TIMEOUT} s)', stale)
-        assert stale is not None and ODOM_TIMEOUT - TICK < stale < ODOM_TIMEOUT + 2 * TICK + \
-            SLACK, stale
-        assert wait_steady(probe, cmds, is_zero)
-        t0 = time.monotonic()
-        assert probe.wait_for(lambda: diag.times and diag.times[-1] > t0, WAIT)
-        assert 'odometry is' in diagnostics_of(diag.last)[1]
-        assert diagnostics_of(diag.last)[2]['status'] == 'stale_odometry'
-        t_resume = sim.set_mode('ok')
-        resume = wait_reaction(probe, cmds, t_resume, is_moving, WAIT)
-        report('odometry back -> forward command', resume)
-        assert resume is not None and resume < 2 * TICK + SLACK
-        first = next(m for m, t in zip(cmds.messages, cmds.times) if t > t_resume and
-                     is_moving(m))
-        report('first speed after the odometry stall (robot was stopped)', cmd(first)[0],
-               'm/s')
-        # It starts again from standstill within the acceleration bound (default 1 m/s^2).
-        assert cmd(first)[0] <= MpcConfig().max_linear_accel / FREQ + 1e-6, cmd(first)
-
-        # Non-finite odometry is ignored: the last valid one ages out the same way.
-        assert wait_steady(probe, cmds, is_moving)
-        sim.set_mode('nan')
-        last_odom = sim.last_valid_odom
-        nan_stop = wait_reaction(probe, cmds, last_odom, is_zero, WAIT)
-        report('NaN odometry -> zero (after odom_timeout)', nan_stop)
-        assert nan_stop is not None and ODOM_TIMEOUT - TICK < nan_stop < ODOM_TIMEOUT + \
-            2 * TICK + SLACK, nan_stop
-        assert wait_steady(probe, cmds, is_zero)
-        t_resume = sim.set_mode('ok')
-        resume = wait_reaction(probe, cmds, t_resume, is_moving, WAIT)
-        report('valid odometry after NaN -> forward command', resume)
-        assert resume is not None and resume < 2 * TICK + SLACK
-
-        # An empty path stops and forgets; a new path resumes.
-        assert wait_steady(probe, cmds, is_moving)
-        t_event = time.monotonic()
-        path_pub.publish(path_msg(np.zeros((0, 2))))
-        empty_stop = wait_reaction(probe, cmds, t_event, is_zero, WAIT)
-        report('empty path -> zero', empty_stop)
-        assert empty_stop is not None and empty_stop < 2 * TICK + SLACK
-        assert wait_steady(probe, cmds, is_zero, count=10)
-        t_event = time.monotonic()
-        path_pub.publish(path_msg(line))
-        resume = wait_reaction(probe, cmds, t_event, is_moving, WAIT)
-        report('new path after empty -> forward command', resume)
-        assert resume is not None and resume < 2 * TICK + SLACK
-
-        # Invalid paths are refused with the follower's reason; the old path is forgotten.
-        nan_line = np.column_stack([line[:, 0], np.where(line[:, 0] > 5.0, np.nan, 0.0)])
-        for bad, what in ((nan_line, 'NaN'),
-                          (np.array([[1.0, 1.0], [1.0, 1.0]]), 'one distinct point')):
-            assert wait_steady(probe, cmds, is_moving)
-            t_event = time.monotonic()
-            path_pub.publish(path_msg(bad))
-            bad_stop = wait_reaction(probe, cmds, t_event, is_zero, WAIT)
-            report(f'invalid path ({what}) -> zero', bad_stop)
-            assert bad_stop is not None and bad_stop < 2 * TICK + SLACK
-            assert wait_steady(probe, cmds, is_zero, count=10)
-            reason = follower_refusal(bad)
-            assert wait_output(probe, proc, f'path refused, stopping: {reason}', 5.0), reason
-            level, message, _ = diagnostics_of(diag.last)
-            assert level == 2 and 'path refused' in message, message
-            path_pub.publish(path_msg(line))
-        assert wait_reaction(probe, cmds, time.monotonic(), is_moving, WAIT) is not None
-
-        # A path in another frame is refused naming both frames.
-        assert wait_steady(probe, cmds, is_moving)
-        t_event = time.monotonic()
-        path_pub.publish(path_msg(line, frame_id='map'))
-        frame_stop = wait_reaction(probe, cmds, t_event, is_zero, WAIT)
-        report("path in 'map' (odometry in 'odom') -> zero", frame_stop)
-        assert frame_stop is not None and frame_stop < 2 * TICK + SLACK
-        assert probe.wait_for(lambda: proc.output().count(foreign) == 2, 5.0), proc.output()
-        assert wait_steady(probe, cmds, is_zero, count=10)
-
-        # A path with an empty frame_id is taken to be in odometry's frame (warning).
-        t_event = time.monotonic()
-        path_pub.publish(path_msg(line, frame_id=''))
-        resume = wait_reaction(probe, cmds, t_event, is_moving, WAIT)
-        report("path with frame_id '' -> forward command", resume)
-        assert resume is not None and resume < 2 * TICK + SLACK
-        assert wait_output(probe, proc, 'empty frame_id', 5.0)
-
-        # Goal reached: zero velocity, logged once.
-        assert wait_steady(probe, cmds, is_moving)
-        t_event = time.monotonic()
-        short = line_ahead(sim.pose, 0.6)
-        path_pub.publish(path_msg(short))
-        goal = wait_reaction(probe, cmds, t_event, is_zero, WAIT)
-        report('short path (0.6 m) -> goal reached (zero)', goal)
-        assert goal is not None
-        assert wait_steady(probe, cmds, is_zero, count=20)
-        assert np.hypot(*(sim.pose[:2] - short[-1])) < 0.1, (sim.pose, short[-1])
-        assert proc.output().count('goal reached') == 1, proc.output()
-        assert diagnostics_of(diag.last)[2]['status'] == 'goal_reached'
-        # The same path again (republished) is not a new run: no motion, no second log.
-        t_event = time.monotonic()
-        path_pub.publish(path_msg(short))
-        probe.spin_for(1.0)
-        assert first_time(cmds, t_event, is_moving) is None
-        assert diagnostics_of(diag.last)[2]['status'] == 'goal_reached'
-        assert proc.output().count('goal reached') == 1, proc.output()
-
-        # Garbage in: the node keeps running and never commands a non-finite number.
-        for pose in ((math.inf, 0.0, 0.0), (0.0, -math.inf, 0.0), (1e308, 1e308, 0.0),
-                     (0.0, 0.0, math.nan)):
-            sim.odom_pub.publish(conversions.pose_twist_to_odometry(pose, (math.nan, 0.0)))
-        zero_quaternion = conversions.pose_twist_to_odometry((0.0, 0.0, 0.0), (0.0, 0.0))
-        zero_quaternion.pose.pose.orientation.w = 0.0
-        sim.odom_pub.publish(zero_quaternion)
-        garbage = [np.array([[1.0, 2.0]]), np.array([[0.0, 0.0], [math.inf, 1.0]]),
-                   1e12 * line, np.vstack([line[:10]] * 3)]
-        for points in garbage:
-            path_pub.publish(path_msg(points))
-            probe.spin_for(0.1)
-        nan_yaw = path_msg(line)
-        nan_yaw.poses[3].pose.orientation.w = math.nan
-        path_pub.publish(nan_yaw)
-        probe.spin_for(0.5)
-        path_pub.publish(path_msg(line_ahead(sim.pose, 5.0)))
-        assert wait_steady(probe, cmds, is_moving), proc.output()
-
-        assert_all_finite(cmds)
-        assert proc.running(), proc.describe()
-        assert proc.stop() == 0, proc.describe()
 
 
 def test_sigint_publishes_zero_last_and_exits_0_volatile_path(domain_id, node_processes):
     """
     SIGINT while driving: a zero command reaches cmd_vel last, exit code 0.
 
-    Also: path_durability 'volatile' follows a volatile path publisher, and a reliable odom
-    publisher matches the best-effort odom subscription.
+    Also: path_durability 'volatile' follows a volatile path publisher, a reliable odom
+    publisher matches the best-effort odom subscription, and plain Twist is published
+    without enable_stamped_cmd_vel (the lockstep then goes by arrival).
     """
-    proc = node_processes.start('controller',
-                                params=controller_params(path_durability='volatile'))
+    proc = node_processes.start('controller', params=controller_params(
+        path_durability='volatile', enable_stamped_cmd_vel=False))
     with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, odom_qos=RELIABLE_ODOM)
+        sim = ProbeSim(probe, odom_qos=RELIABLE_ODOM, stamped=False)
         path_pub = probe.create_publisher(Path, 'path', VOLATILE)
         wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds])
-        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
-        assert wait_reaction(probe, sim.cmds, 0.0, is_moving, WAIT) is not None, proc.output()
+        path_pub.publish(path_msg(LINE))
+        assert probe.wait_for(lambda: any(is_moving(m) for m in sim.cmds.messages), WAIT), \
+            proc.output()
+        assert isinstance(sim.cmds.last, Twist)
         assert wait_steady(probe, sim.cmds, is_moving, count=10)
         assert_signal_stops_with_zero(probe, proc, sim, signal.SIGINT)
         assert_all_finite(sim.cmds)
@@ -484,29 +643,31 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
     """
     with TestNode(domain_id) as probe:
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
-        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
+        path_pub.publish(path_msg(LINE))
         volatile_pub = probe.create_publisher(Path, 'path', VOLATILE)
-        sim = ProbeSim(probe, stamped=True)
+        sim = ProbeSim(probe)
         proc = node_processes.start('controller', params=controller_params(
-            enable_stamped_cmd_vel=True, robot_base_frame='base_footprint'))
+            robot_base_frame='base_footprint'))
         wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds])
-        assert wait_reaction(probe, sim.cmds, 0.0, is_moving, WAIT) is not None, proc.output()
+        assert probe.wait_for(lambda: any(is_moving(m) for m in sim.cmds.messages), WAIT), \
+            proc.output()
         assert wait_steady(probe, sim.cmds, is_moving, count=10)
         last = sim.cmds.last
         assert isinstance(last, TwistStamped)
         assert last.header.frame_id == 'base_footprint'
-        age = (probe.node.get_clock().now() - Time.from_msg(last.header.stamp)).nanoseconds
-        assert 0.0 <= age * 1e-9 < 1.0, age
-        stamps = [Time.from_msg(m.header.stamp).nanoseconds for m in sim.cmds.messages[-10:]]
-        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        # Stamped with the node clock: the ticks of simulated time, one per tick.
+        stamps = np.array([stamp_ns(m) for m in sim.cmds.messages[-10:]])
+        np.testing.assert_array_equal(stamps % TICK_NS, 0)
+        np.testing.assert_array_equal(np.diff(stamps), TICK_NS)
+        assert stamps[-1] <= sim.t_ns
         assert volatile_pub.get_subscription_count() == 0
-        assert wait_output(probe, proc, 'incompatible QoS (policy DURABILITY)', 5.0), \
+        assert wait_output(probe, proc, 'incompatible QoS (policy DURABILITY)', WAIT), \
             proc.output()
         assert 'publish the path transient_local' in proc.output()
         best_effort_pub = probe.create_publisher(Path, 'path', QoSProfile(
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        assert wait_output(probe, proc, 'incompatible QoS (policy RELIABILITY)', 5.0), \
+        assert wait_output(probe, proc, 'incompatible QoS (policy RELIABILITY)', WAIT), \
             proc.output()
         assert 'publish the path reliable' in proc.output()
         assert best_effort_pub.get_subscription_count() == 0
@@ -529,7 +690,7 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
         sim = ProbeSim(probe)
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
         diag = probe.subscribe(DiagnosticArray, '/diagnostics')
-        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
+        path_pub.publish(path_msg(LINE))
         recorder = node_processes.start('recorder', params={
             'topics': ['/odom', '/path', '/cmd_vel', '/diagnostics'],
             'output_dir': str(tmp_path), 'bag_name': bag.name})
@@ -567,19 +728,19 @@ def test_bad_odometry_stamps_neither_end_the_node_nor_move_the_pose(domain_id, n
     proc = node_processes.start('controller', params=controller_params())
     with TestNode(domain_id) as probe:
         sim = ProbeSim(probe)
-        sim.stamp = lambda now: BuiltinTime(sec=-5, nanosec=0)
+        sim.stamp = lambda now_ns: BuiltinTime(sec=-5, nanosec=0)
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
-        path_pub.publish(path_msg(straight_line(length=40.0, points=400)))
+        path_pub.publish(path_msg(LINE))
         wait_matched(probe, proc, [sim.odom_pub, path_pub], [sim.cmds])
-        assert wait_reaction(probe, sim.cmds, 0.0, is_moving, WAIT) is not None, proc.output()
+        assert wait_reaction(probe, sim.cmds, 0, is_moving, WAIT) is not None, proc.output()
         assert wait_steady(probe, sim.cmds, is_moving, count=20), proc.output()
-        probe.spin_for(0.5)
+        assert sim.wait_ticks(10), proc.output()
         assert proc.running(), proc.describe()
         assert 'Traceback' not in proc.output() and 'ignoring the message' not in \
             proc.output(), proc.output()
 
-        sim.stamp = lambda now: (now - Duration(seconds=0.3)).to_msg()
-        assert wait_output(probe, proc, 'off the node clock', 5.0), proc.output()
+        sim.stamp = lambda now_ns: Time(nanoseconds=now_ns - 300_000_000).to_msg()
+        assert wait_output(probe, proc, 'off the node clock', WAIT), proc.output()
         assert wait_steady(probe, sim.cmds, is_moving, count=20), proc.output()
         assert proc.running(), proc.describe()
         assert_all_finite(sim.cmds)
