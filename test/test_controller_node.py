@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import signal
+import sys
 import time
 from typing import Any, Callable, Iterator, Sequence
 
@@ -45,8 +46,8 @@ from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.time import Time
+from ros_helpers import allocate_domain_id, HARD_TIMEOUT, NodeProcess, Received, TestNode
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
-from ros_helpers import NodeProcess, Received, TestNode
 from rosgraph_msgs.msg import Clock
 
 from mpc_follower import bagio, conversions
@@ -350,6 +351,25 @@ class Rig:
         self.reference = probe.subscribe(Path, '/mpc_follower/reference_path')
         wait_matched(probe, proc, [self.sim.odom_pub, self.path_pub, self.sim.clock_pub],
                      [self.sim.cmds, self.diag])
+        self.log_from = 0
+
+    def begin(self) -> None:
+        """Start a test on this rig: ``log()`` shows what the node logs from now on."""
+        self.log_from = len(self.proc.output())
+
+    def log(self) -> str:
+        """Return what the node logged since ``begin()``."""
+        return self.proc.output()[self.log_from:]
+
+    def wait_log(self, text: str) -> bool:
+        """Spin (the sim runs on) until the node logs ``text``."""
+        return self.probe.wait_for(lambda: text in self.log(), WAIT)
+
+    def stop_following(self) -> None:
+        """Publish an empty path (stop, forget) and wait for steady zero."""
+        self.sim.set_mode('ok')
+        self.publish_path(np.zeros((0, 2)))
+        assert wait_steady(self.probe, self.cmds, is_zero), self.proc.output()
 
     @property
     def cmds(self) -> Received:
@@ -360,11 +380,11 @@ class Rig:
         """Publish a path between two ticks; return the sim time (ns) of the hold."""
         return self.sim.publish_between_ticks(self.path_pub, path_msg(points, frame_id))
 
-    def follow(self, points: ArrayLike = LINE) -> None:
-        """Have fresh odometry and follow ``points`` steadily."""
+    def follow(self) -> None:
+        """Have fresh odometry and follow a new 40 m line ahead steadily."""
         self.sim.set_mode('ok')
         assert self.sim.wait_ticks(3), self.proc.output()
-        self.publish_path(points)
+        self.publish_path(line_ahead(self.sim.pose, 40.0, 400))
         assert wait_steady(self.probe, self.cmds, is_moving), self.proc.output()
 
     def wait_diagnostics(self, predicate: Callable[[dict[str, str]], bool]) -> bool:
@@ -382,10 +402,45 @@ class Rig:
 
 @pytest.fixture(name='rig')
 def rig_fixture(domain_id, node_processes) -> Iterator[Rig]:
-    """Yield the controller with a probe sim in lockstep; odometry 'silent' at first."""
+    """Yield a new controller with a probe sim in lockstep; odometry 'silent' at first."""
     proc = node_processes.start('controller', params=controller_params())
     with TestNode(domain_id) as probe:
         yield Rig(proc, probe, 'silent')
+
+
+@pytest.fixture(name='shared', scope='module')
+def shared_fixture(tmp_path_factory) -> Iterator[Rig]:
+    """
+    Yield one controller and probe for the behaviour tests of this module (start-up once).
+
+    Each test takes it through ``stopped`` or ``driving`` and asserts only on what comes
+    after its own start: commands stamped later, ``log()``.
+    """
+    with allocate_domain_id(timeout=HARD_TIMEOUT) as domain:
+        proc = NodeProcess('controller', domain, params=controller_params(),
+                           log_dir=tmp_path_factory.mktemp('controller')).start()
+        try:
+            with TestNode(domain) as probe:
+                yield Rig(proc, probe, 'ok')
+        finally:
+            proc.stop()
+            sys.stdout.write(f'\n--- shared controller ---\n{proc.describe()}\n')
+
+
+@pytest.fixture(name='stopped')
+def stopped_fixture(shared: Rig) -> Rig:
+    """Yield the shared rig with fresh odometry and no path (zero commands)."""
+    shared.begin()
+    shared.stop_following()
+    return shared
+
+
+@pytest.fixture(name='driving')
+def driving_fixture(shared: Rig) -> Rig:
+    """Yield the shared rig following a new line steadily."""
+    shared.begin()
+    shared.follow()
+    return shared
 
 
 # --------------------------------------------------------------------------- behaviours
@@ -426,30 +481,29 @@ def test_foreign_path_is_refused_once_odometry_says_its_frame(rig):
     rig.assert_alive()
 
 
-def test_path_drives_at_the_rate_with_predictions_and_diagnostics(rig):
+def test_path_drives_at_the_rate_with_predictions_and_diagnostics(stopped):
     """A path: the next tick drives; 20 commands per simulated second; plan and status."""
-    rig.sim.set_mode('ok')
-    assert rig.sim.wait_ticks(3), rig.proc.output()
-    t_path = rig.publish_path(LINE)
-    assert_next_tick(rig.probe, rig.cmds, t_path, is_moving, 'path -> first forward command')
-    assert rig.sim.wait_sim(2.0), rig.proc.output()
-    start, end = t_path + 10 * TICK_NS, rig.sim.t_ns - 2 * TICK_NS
-    assert rig.probe.wait_for(lambda: rig.cmds.last is not None and
-                              stamp_ns(rig.cmds.last) >= end, WAIT)
-    rate = command_rate(rig.cmds, start, end)
+    t_path = stopped.publish_path(line_ahead(stopped.sim.pose, 40.0, 400))
+    assert_next_tick(stopped.probe, stopped.cmds, t_path, is_moving,
+                     'path -> first forward command')
+    assert stopped.sim.wait_sim(2.0), stopped.proc.output()
+    start, end = t_path + 10 * TICK_NS, stopped.sim.t_ns - 2 * TICK_NS
+    assert stopped.probe.wait_for(lambda: stopped.cmds.last is not None and
+                                  stamp_ns(stopped.cmds.last) >= end, WAIT)
+    rate = command_rate(stopped.cmds, start, end)
     report(f'command rate following, per simulated second ({FREQ:g} Hz)', rate, 'Hz')
     assert rate == pytest.approx(FREQ)
-    assert wait_steady(rig.probe, rig.cmds, is_moving)
+    assert wait_steady(stopped.probe, stopped.cmds, is_moving)
 
-    assert rig.probe.wait_for(lambda: rig.predicted.last is not None and
-                              rig.reference.last is not None and
-                              len(rig.predicted.last.poses) > 0, WAIT)
-    plan = conversions.poses_to_array(rig.predicted.last.poses)
-    assert rig.predicted.last.header.frame_id == 'odom'
+    assert stopped.probe.wait_for(lambda: stopped.predicted.last is not None and
+                                  stopped.reference.last is not None and
+                                  len(stopped.predicted.last.poses) > 0, WAIT)
+    plan = conversions.poses_to_array(stopped.predicted.last.poses)
+    assert stopped.predicted.last.header.frame_id == 'odom'
     assert plan.shape == (21, 3) and np.all(np.isfinite(plan))
-    assert len(rig.reference.last.poses) == 21
-    assert rig.wait_diagnostics(lambda v: v.get('status') == 'ok')
-    level, message, values = diagnostics_of(rig.diag.last)
+    assert len(stopped.reference.last.poses) == 21
+    assert stopped.wait_diagnostics(lambda v: v.get('status') == 'ok')
+    level, message, values = diagnostics_of(stopped.diag.last)
     assert level == 0, message
     for key in ('status', 'solve_time', 'cross_track_error', 'progress', 'path_length',
                 'odom_age'):
@@ -461,48 +515,46 @@ def test_path_drives_at_the_rate_with_predictions_and_diagnostics(rig):
     # Odometry of this tick or the one before (lockstep: sim time).
     assert 0.0 <= float(values['odom_age']) <= TICK + EPS, values['odom_age']
     assert abs(float(values['cross_track_error'])) < 0.05
-    rig.assert_alive()
+    stopped.assert_alive()
 
 
 @pytest.mark.parametrize('bad', ['silent', 'nan'])
-def test_stale_odometry_stops_after_odom_timeout_and_resumes(rig, bad):
+def test_stale_odometry_stops_after_odom_timeout_and_resumes(driving, bad):
     """No odometry, or NaN odometry (ignored): zero once the last valid one is too old."""
-    rig.follow()
-    rig.sim.set_mode(bad)
-    last_odom = rig.sim.last_valid_odom
-    stale = wait_reaction(rig.probe, rig.cmds, last_odom, is_zero)
+    driving.sim.set_mode(bad)
+    last_odom = driving.sim.last_valid_odom
+    stale = wait_reaction(driving.probe, driving.cmds, last_odom, is_zero)
     report(f'{bad} odometry -> zero (odom_timeout {ODOM_TIMEOUT} s), sim time', stale)
     # Stale when older than odom_timeout on the node clock: the odometry was taken in at
     # its own tick or the one before.
     assert stale is not None and ODOM_TIMEOUT - EPS <= stale <= ODOM_TIMEOUT + TICK + EPS, \
         stale
-    assert all(is_moving(m) for m in commands_after(rig.cmds, last_odom)
+    assert all(is_moving(m) for m in commands_after(driving.cmds, last_odom)
                if stamp_ns(m) < last_odom + stale * 1e9 - TICK_NS / 2)
-    assert wait_steady(rig.probe, rig.cmds, is_zero)
-    assert rig.wait_diagnostics(lambda v: v['status'] == 'stale_odometry')
-    assert 'odometry is' in diagnostics_of(rig.diag.last)[1]
-    t_resume = rig.sim.set_mode('ok')
-    resume = wait_reaction(rig.probe, rig.cmds, t_resume, is_moving)
+    assert wait_steady(driving.probe, driving.cmds, is_zero)
+    assert driving.wait_diagnostics(lambda v: v['status'] == 'stale_odometry')
+    assert 'odometry is' in diagnostics_of(driving.diag.last)[1]
+    t_resume = driving.sim.set_mode('ok')
+    resume = wait_reaction(driving.probe, driving.cmds, t_resume, is_moving)
     report(f'odometry back after {bad} -> forward command, sim time', resume)
     # The first valid odometry comes with the next step: that tick or the next one.
     assert resume is not None and resume <= 2 * TICK + EPS, resume
-    first = next(m for m in commands_after(rig.cmds, t_resume) if is_moving(m))
+    first = next(m for m in commands_after(driving.cmds, t_resume) if is_moving(m))
     report('first speed after the odometry stall (robot was stopped)', cmd(first)[0], 'm/s')
     # It starts again from standstill within the acceleration bound (default 1 m/s^2).
     assert cmd(first)[0] <= MpcConfig().max_linear_accel / FREQ + 1e-6, cmd(first)
-    rig.assert_alive()
+    driving.assert_alive()
 
 
-def test_empty_path_stops_and_a_new_path_resumes(rig):
+def test_empty_path_stops_and_a_new_path_resumes(driving):
     """An empty path: zero at the next tick, the path forgotten; a new path drives again."""
-    rig.follow()
-    t_event = rig.publish_path(np.zeros((0, 2)))
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero, 'empty path -> zero')
-    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
-    t_event = rig.publish_path(LINE)
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving,
+    t_event = driving.publish_path(np.zeros((0, 2)))
+    assert_next_tick(driving.probe, driving.cmds, t_event, is_zero, 'empty path -> zero')
+    assert wait_steady(driving.probe, driving.cmds, is_zero, count=10)
+    t_event = driving.publish_path(line_ahead(driving.sim.pose, 40.0, 400))
+    assert_next_tick(driving.probe, driving.cmds, t_event, is_moving,
                      'new path after empty -> forward command')
-    rig.assert_alive()
+    driving.assert_alive()
 
 
 NAN_LINE = np.column_stack([LINE[:, 0], np.where(LINE[:, 0] > 5.0, np.nan, 0.0)])
@@ -511,86 +563,81 @@ NAN_LINE = np.column_stack([LINE[:, 0], np.where(LINE[:, 0] > 5.0, np.nan, 0.0)]
 @pytest.mark.parametrize('bad, what', [(NAN_LINE, 'NaN'),
                                        (np.array([[1.0, 1.0], [1.0, 1.0]]),
                                         'one distinct point')])
-def test_invalid_path_is_refused_with_the_reason(rig, bad, what):
+def test_invalid_path_is_refused_with_the_reason(driving, bad, what):
     """An invalid path: zero at the next tick, the follower's reason logged, old path gone."""
-    rig.follow()
-    t_event = rig.publish_path(bad)
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero, f'invalid path ({what}) -> zero')
-    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
+    t_event = driving.publish_path(bad)
+    assert_next_tick(driving.probe, driving.cmds, t_event, is_zero,
+                     f'invalid path ({what}) -> zero')
+    assert wait_steady(driving.probe, driving.cmds, is_zero, count=10)
     reason = follower_refusal(bad)
-    assert wait_output(rig.probe, rig.proc, f'path refused, stopping: {reason}'), reason
-    assert rig.wait_diagnostics(lambda v: True)
-    level, message, _ = diagnostics_of(rig.diag.last)
+    assert driving.wait_log(f'path refused, stopping: {reason}'), reason
+    assert driving.wait_diagnostics(lambda v: True)
+    level, message, _ = diagnostics_of(driving.diag.last)
     assert level == 2 and 'path refused' in message, message
-    t_event = rig.publish_path(LINE)
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving, 'valid path -> forward command')
-    rig.assert_alive()
+    t_event = driving.publish_path(line_ahead(driving.sim.pose, 40.0, 400))
+    assert_next_tick(driving.probe, driving.cmds, t_event, is_moving,
+                     'valid path -> forward command')
+    driving.assert_alive()
 
 
-def test_path_in_another_frame_is_refused_naming_both(rig):
+def test_path_in_another_frame_is_refused_naming_both(driving):
     """A path in 'map' while odometry is in 'odom': zero at the next tick, both named."""
-    rig.follow()
-    t_event = rig.publish_path(LINE, frame_id='map')
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_zero,
+    t_event = driving.publish_path(line_ahead(driving.sim.pose, 40.0, 400), frame_id='map')
+    assert_next_tick(driving.probe, driving.cmds, t_event, is_zero,
                      "path in 'map' (odometry in 'odom') -> zero")
-    assert wait_output(rig.probe, rig.proc, FOREIGN), rig.proc.output()
-    assert wait_steady(rig.probe, rig.cmds, is_zero, count=10)
-    rig.assert_alive()
+    assert driving.wait_log(FOREIGN), driving.proc.output()
+    assert wait_steady(driving.probe, driving.cmds, is_zero, count=10)
+    driving.assert_alive()
 
 
-def test_empty_frame_id_is_taken_as_odometry_frame(rig):
+def test_empty_frame_id_is_taken_as_odometry_frame(stopped):
     """A path with frame_id '': followed in odometry's frame, with a warning."""
-    rig.sim.set_mode('ok')
-    assert rig.sim.wait_ticks(3), rig.proc.output()
-    t_event = rig.publish_path(LINE, frame_id='')
-    assert_next_tick(rig.probe, rig.cmds, t_event, is_moving,
+    t_event = stopped.publish_path(line_ahead(stopped.sim.pose, 40.0, 400), frame_id='')
+    assert_next_tick(stopped.probe, stopped.cmds, t_event, is_moving,
                      "path with frame_id '' -> forward command")
-    assert wait_output(rig.probe, rig.proc, 'empty frame_id'), rig.proc.output()
-    rig.assert_alive()
+    assert stopped.wait_log('empty frame_id'), stopped.proc.output()
+    stopped.assert_alive()
 
 
-def test_goal_reached_stops_once_and_a_republished_path_does_not_restart(rig):
+def test_goal_reached_stops_once_and_a_republished_path_does_not_restart(driving):
     """Goal: zero, logged once; the same path again is not a new run."""
-    rig.follow()
-    short = line_ahead(rig.sim.pose, 0.6)
-    t_event = rig.publish_path(short)
-    goal = wait_reaction(rig.probe, rig.cmds, t_event, is_zero)
+    short = line_ahead(driving.sim.pose, 0.6)
+    t_event = driving.publish_path(short)
+    goal = wait_reaction(driving.probe, driving.cmds, t_event, is_zero)
     report('short path (0.6 m) -> goal reached (zero), sim time', goal)
-    assert goal is not None, rig.proc.output()
-    assert wait_steady(rig.probe, rig.cmds, is_zero, count=20)
-    assert np.hypot(*(rig.sim.pose[:2] - short[-1])) < 0.1, (rig.sim.pose, short[-1])
-    assert rig.proc.output().count('goal reached') == 1, rig.proc.output()
-    assert rig.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
+    assert goal is not None, driving.proc.output()
+    assert wait_steady(driving.probe, driving.cmds, is_zero, count=20)
+    assert np.hypot(*(driving.sim.pose[:2] - short[-1])) < 0.1, (driving.sim.pose, short[-1])
+    assert driving.log().count('goal reached') == 1, driving.proc.output()
+    assert driving.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
     # The same path again (republished): taken in before the next tick, then 20 ticks.
-    t_event = rig.publish_path(short)
-    assert rig.sim.wait_ticks(20), rig.proc.output()
-    assert not any(is_moving(m) for m in commands_after(rig.cmds, t_event))
-    assert rig.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
-    assert rig.proc.output().count('goal reached') == 1, rig.proc.output()
-    rig.assert_alive()
+    t_event = driving.publish_path(short)
+    assert driving.sim.wait_ticks(20), driving.proc.output()
+    assert not any(is_moving(m) for m in commands_after(driving.cmds, t_event))
+    assert driving.wait_diagnostics(lambda v: v['status'] == 'goal_reached')
+    assert driving.log().count('goal reached') == 1, driving.proc.output()
+    driving.assert_alive()
 
 
-def test_garbage_neither_ends_the_node_nor_reaches_cmd_vel(rig):
+def test_garbage_neither_ends_the_node_nor_reaches_cmd_vel(driving):
     """Inf/huge/NaN odometry, zero quaternions, bad paths: never a non-finite command."""
-    rig.follow()
     for pose in ((math.inf, 0.0, 0.0), (0.0, -math.inf, 0.0), (1e308, 1e308, 0.0),
                  (0.0, 0.0, math.nan)):
-        rig.sim.odom_pub.publish(conversions.pose_twist_to_odometry(pose, (math.nan, 0.0)))
+        driving.sim.odom_pub.publish(conversions.pose_twist_to_odometry(pose, (math.nan, 0.0)))
     zero_quaternion = conversions.pose_twist_to_odometry((0.0, 0.0, 0.0), (0.0, 0.0))
     zero_quaternion.pose.pose.orientation.w = 0.0
-    rig.sim.odom_pub.publish(zero_quaternion)
+    driving.sim.odom_pub.publish(zero_quaternion)
     nan_yaw = path_msg(LINE)
     nan_yaw.poses[3].pose.orientation.w = math.nan
     garbage = [path_msg(p) for p in (np.array([[1.0, 2.0]]),
                                      np.array([[0.0, 0.0], [math.inf, 1.0]]),
                                      1e12 * LINE, np.vstack([LINE[:10]] * 3))] + [nan_yaw]
     for msg in garbage:
-        t_event = rig.sim.publish_between_ticks(rig.path_pub, msg)
-        assert rig.probe.wait_for(lambda: commands_after(rig.cmds, t_event), WAIT)
-    rig.publish_path(line_ahead(rig.sim.pose, 5.0))
-    assert wait_steady(rig.probe, rig.cmds, is_moving), rig.proc.output()
-    rig.assert_alive()
-    assert rig.proc.stop() == 0, rig.proc.describe()
+        t_event = driving.sim.publish_between_ticks(driving.path_pub, msg)
+        assert driving.probe.wait_for(lambda: commands_after(driving.cmds, t_event), WAIT)
+    driving.publish_path(line_ahead(driving.sim.pose, 5.0))
+    assert wait_steady(driving.probe, driving.cmds, is_moving), driving.proc.output()
+    driving.assert_alive()
 
 
 # --------------------------------------------------------------------------- signals, QoS
