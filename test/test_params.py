@@ -25,20 +25,20 @@ from __future__ import annotations
 import math
 import os
 import re
-import time
 from typing import Any
 
 from nav_msgs.msg import Path
 import numpy as np
+import pytest
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import (DescribeParameters, GetParameters, SetParameters,
                                 SetParametersAtomically)
 from rclpy.parameter import Parameter, parameter_value_to_python
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
-from test_controller_node import (command_rate, controller_params, is_zero, LATCHED,
-                                  line_ahead, path_msg, ProbeSim, report, WAIT, wait_matched,
-                                  wait_steady)
+from test_controller_node import (cmd, command_rate, commands_after, controller_params,
+                                  is_zero, LATCHED, line_ahead, path_msg, ProbeSim, report,
+                                  stamp_ns, WAIT, wait_matched, wait_steady)
 import yaml
 
 from mpc_follower.core import MpcConfig
@@ -189,7 +189,7 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         path_pub.publish(path_msg(straight_line(length=60.0, points=600)))
 
         def cruising(speed: float) -> bool:
-            return wait_steady(probe, sim.cmds, lambda m: abs(m.linear.x - speed) < 0.01,
+            return wait_steady(probe, sim.cmds, lambda m: abs(cmd(m)[0] - speed) < 0.01,
                                count=10, timeout=10.0)
 
         assert cruising(0.3), proc.output()
@@ -218,12 +218,12 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         assert cruising(0.3)
 
         # A good update takes effect on cmd_vel.
-        t_set = time.monotonic()
+        t_set = sim.t_ns
         result, = set_parameters(probe, node, {'desired_linear_vel': 0.15})
         assert result.successful, result.reason
         assert cruising(0.15), proc.output()
-        report('desired_linear_vel 0.3 -> 0.15: cruising at the new speed after',
-               time.monotonic() - t_set)
+        report('desired_linear_vel 0.3 -> 0.15: cruising at the new speed after (sim time)',
+               (sim.t_ns - t_set) * 1e-9)
 
         # An integer for a double parameter is accepted as that double.
         result, = set_parameters(probe, node, {'max_linear_vel': 1})
@@ -238,15 +238,20 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         assert result.successful, result.reason
         assert cruising(0.4)
 
-        # The rate follows controller_frequency.
+        # The rate follows controller_frequency: commands per simulated second. The probe
+        # steps by the new period from now on (its lockstep holds at the controller's ticks).
         result, = set_parameters(probe, node, {'controller_frequency': 10.0})
         assert result.successful, result.reason
-        probe.spin_for(0.5)
-        t0 = time.monotonic()
-        probe.spin_for(2.0)
-        rate = command_rate(sim.cmds, t0)
-        report('command rate after controller_frequency 20 -> 10 Hz', rate, 'Hz')
-        assert abs(rate - 10.0) < 1.5
+        sim.period_ns = 100_000_000
+        assert sim.wait_sim(1.0), proc.output()
+        since = sim.t_ns
+        assert sim.wait_sim(2.0), proc.output()
+        until = sim.t_ns - sim.period_ns
+        assert probe.wait_for(lambda: stamp_ns(sim.cmds.last) >= until, WAIT)
+        rate = command_rate(sim.cmds, since, until)
+        report('command rate after controller_frequency 20 -> 10 Hz, per simulated second',
+               rate, 'Hz')
+        assert rate == pytest.approx(10.0)
         assert cruising(0.4)
 
         # odom_frame_id set at run time: odometry and the path in 'odom' are now foreign.
@@ -257,13 +262,15 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
                               "path frame_id 'odom' is not the odometry frame 'base_odom'"
                               in proc.output(), 5.0), proc.output()
         # Back to odometry's own frame: the refused path stays forgotten until a new one.
+        t_set = sim.t_ns
         result, = set_parameters(probe, node, {'odom_frame_id': ''})
         assert result.successful, result.reason
-        probe.spin_for(1.0)
-        assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=5.0)
+        # Applied at the next tick; ten ticks after, still zero.
+        assert probe.wait_for(lambda: len(commands_after(sim.cmds, t_set)) >= 10, WAIT)
+        assert all(is_zero(m) for m in commands_after(sim.cmds, t_set))
         path_pub.publish(path_msg(line_ahead(sim.pose, 20.0)))
         assert cruising(0.4), proc.output()
-        assert np.all(np.isfinite([m.linear.x for m in sim.cmds.messages]))
+        assert np.all(np.isfinite([cmd(m) for m in sim.cmds.messages]))
         assert proc.running(), proc.describe()
 
 
