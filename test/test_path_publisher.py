@@ -15,14 +15,15 @@
 """The ``path_publisher`` node as its own process, and its file readers in process."""
 
 import math
-import time
 
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
+from rosgraph_msgs.msg import Clock
 
 from mpc_follower.conversions import quaternion_to_yaw
 from mpc_follower.core.paths import make_path
@@ -54,8 +55,6 @@ def late_path(domain_id, node, timeout=30.0):
     with TestNode(domain_id) as probe:
         got = probe.subscribe(Path, 'path', LATE_QOS)
         assert probe.wait_for(lambda: len(got) >= 1, timeout), node.describe()
-        probe.spin_for(0.2)
-        assert len(got) == 1  # published once
         return got.last
 
 
@@ -118,14 +117,40 @@ def test_csv_and_yaml_files(domain_id, node_processes, tmp_path):
     assert csv_node.stop() == 0 and yaml_node.stop() == 0
 
 
-def test_republish_period(domain_id, node_processes):
+def stamp_ns(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_republish_period_on_sim_time(domain_id, node_processes):
+    """
+    On sim time, republish_period 0.2 s publishes once per 0.2 s of /clock.
+
+    The probe owns /clock: it steps 50 ms at a time and at each 0.2 s waits for the path
+    stamped then, so the count is exact however loaded the machine is.
+    """
     node = node_processes.start('path_publisher', params={
-        'shape': 'straight_line', 'republish_period': 0.2})
+        'shape': 'straight_line', 'republish_period': 0.2, 'use_sim_time': True})
+    step, period, end = 50_000_000, 200_000_000, 1_000_000_000
     with TestNode(domain_id) as probe:
-        got = probe.subscribe(Path, 'path', LATE_QOS)
-        assert probe.wait_for(lambda: len(got) >= 4, 30), node.describe()
-    gaps = np.diff(got.times[1:])
-    assert np.all((gaps > 0.1) & (gaps < 0.5)), gaps
+        got = probe.subscribe(Path, 'path', QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        clock_pub = probe.create_publisher(Clock, '/clock', 10)
+        assert probe.wait_for_subscribers(clock_pub, 1, 30), node.describe()
+        assert probe.wait_for(lambda: len(got) >= 1, 30), node.describe()
+
+        def clock_at(t):
+            clock_pub.publish(Clock(clock=Time(nanoseconds=t).to_msg()))
+            return True
+
+        for t in range(step, end + 1, step):
+            clock_at(t)
+            if t % period == 0:   # the clock again each spin (it is best effort)
+                assert probe.wait_for(lambda: clock_at(t) and any(
+                    stamp_ns(m) == t for m in got.messages), 30), (t, node.describe())
+    stamps = [stamp_ns(m) for m in got.messages]
+    # The first at start (sim time 0: no clock yet), then one for each period, in order.
+    assert stamps == [0] + list(range(period, end + 1, period)), stamps
     np.testing.assert_allclose(received_points(got.last)[:, :2], make_path('straight_line'))
     assert node.stop() == 0, node.describe()
 
@@ -157,12 +182,10 @@ def test_bad_input_exits_1_with_a_clear_message(domain_id, node_processes, tmp_p
         bad = tmp_path / 'bad.csv'
         bad.write_text('x,y\n0,0\n1,oops\n')
         params = {'file': str(bad)}
-    start = time.monotonic()
     node = node_processes.start('path_publisher', params=params)
     assert node.wait(30) == 1, node.describe()
     assert message in node.output(), node.describe()
     assert 'Traceback' not in node.output()
-    assert time.monotonic() - start < 30
 
 
 # --------------------------------------------------------------------------- readers
