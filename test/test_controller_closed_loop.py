@@ -33,8 +33,6 @@ the very path the controller received (after the message round trip), within
 
 from __future__ import annotations
 
-import time
-
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
@@ -71,7 +69,6 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 50)
         path = probe.subscribe(Path, 'path', LATCHED)
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 100)
-        wall_start = time.monotonic()   # printed only
         # The sim first, and the probe hearing it, so that the record starts at the start.
         sim = node_processes.start('sim', params={
             'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': SIM_RATE,
@@ -98,7 +95,6 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
                                  budget) and goal()
         assert reached, f'goal not reached\n{node_processes.describe()}'
         t_goal = conversions.time_msg_to_seconds(diag.last.header.stamp)
-    wall = time.monotonic() - wall_start
     assert sim.stop() == 0, sim.describe()
     summary = next((line.split('lockstep: ')[-1] for line in sim.output().splitlines()
                     if ' holds, ' in line), None)
@@ -142,7 +138,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
     # The same trajectory, tick by tick (odometry is a pose after a round trip in doubles).
     deviation = float(np.max(np.hypot(*(poses[sel, :2] - ref.states[k[sel], :2]).T)))
 
-    print(f'\n[controller] closed loop {name} over DDS (lockstep, {wall:.1f} s wall in all, '
+    print(f'\n[controller] closed loop {name} over DDS (lockstep, '
           f'{dds.duration:.1f} s sim; {summary}):')
     for label, m in (('DDS', dds), ('in-process', same_ticks), ('all ticks', core)):
         print(f'[controller]   {label:10s} cross-track RMS converged '
