@@ -40,15 +40,16 @@ Lockstep (``lockstep``, needs ``publish_clock``; for tests and reproducible runs
 holds ``/clock`` at every boundary ``k * lockstep_period`` of simulated time (``k >= 1``; the
 first step at or after it when the period is not a whole number of steps) until the command
 for that tick has come, applies it and runs on to the next boundary at once; so a controller
-on ``use_sim_time`` whose period is ``lockstep_period`` ticks once per hold and the run is the
-same however loaded the machine is. The command for a tick is a TwistStamped stamped at or
-after the boundary (the controller's ``enable_stamped_cmd_vel`` stamps with its clock, i.e.
-the held time; a zero stamp counts as unstamped), or with Twist the first command that
-comes while the clock is held. An older command is applied but does not end the hold. A
-hold ends anyway after ``lockstep_timeout`` s of wall time: logged (throttled) and counted;
-the count is logged at exit. Until the first command ever came (the controller is not up
-yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is not
-counted. Between holds the sim does not wait.
+on ``use_sim_time`` whose period is ``lockstep_period`` ticks once per hold, and every tick's
+command is applied over its tick however loaded the machine is (odometry still goes best
+effort to a controller that subscribes it so). The command for a tick is a TwistStamped
+stamped at or after the boundary (the controller's ``enable_stamped_cmd_vel`` stamps with
+its clock, i.e. the held time; a zero stamp counts as unstamped), or with Twist the first
+command that comes while the clock is held. An older command is applied but does not end
+the hold. A hold ends anyway after ``lockstep_timeout`` s of wall time: logged (throttled)
+and counted; the count is logged at exit. Until the first command ever came (the controller
+is not up yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is
+not counted. Between holds the sim does not wait.
 """
 
 from __future__ import annotations
