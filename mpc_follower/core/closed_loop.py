@@ -36,6 +36,8 @@ from mpc_follower.core.scenarios import Scenario
 
 FloatArray = NDArray[np.float64]
 Plant = Callable[[FloatArray, FloatArray, float], FloatArray]
+# A tick's speed limit (m/s, None: none) from the time (s) and the robot's state.
+SpeedLimit = Callable[[float, FloatArray], 'float | None']
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,8 @@ class ClosedLoopResult:
 
 def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration: float,
                     solver: MpcSolver | None = None, plant: Plant = exact_step,
-                    stop_at_goal: bool = True) -> ClosedLoopResult:
+                    stop_at_goal: bool = True, *, goal_yaw: float | None = None,
+                    speed_limit: SpeedLimit | None = None) -> ClosedLoopResult:
     """
     Drive ``plant`` from ``start`` along ``path`` with a ``PathFollower``, tick by tick.
 
@@ -80,6 +83,10 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
         ``plant(x, u, dt)``: the next state (default: the exact zero-order-hold unicycle).
     stop_at_goal : bool
         End the run at the tick that reports the goal.
+    goal_yaw : float, optional
+        The goal heading (rad; ``PathFollower.set_path``); None: none.
+    speed_limit : callable, optional
+        ``speed_limit(t, x)``: each tick's speed limit (m/s, or None) for ``compute``.
 
     Returns
     -------
@@ -88,12 +95,15 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
 
     """
     follower = PathFollower(cfg, solver=solver)
-    follower.set_path(path)
+    follower.set_path(path, goal_yaw=goal_yaw)
     x = np.asarray(start, dtype=float).copy()
     steps = int(round(duration / cfg.dt))
     states, cmds, statuses, cte, ticks, iters = [x], [], [], [], [], []
-    for _ in range(steps):
-        cmd = follower.compute(x)
+    for k in range(steps):
+        if speed_limit is None:
+            cmd = follower.compute(x)
+        else:
+            cmd = follower.compute(x, speed_limit=speed_limit(k * cfg.dt, x))
         x = np.asarray(plant(x, cmd.u, cfg.dt), dtype=float)
         states.append(x)
         cmds.append(cmd.u)

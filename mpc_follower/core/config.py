@@ -82,6 +82,12 @@ class MpcConfig:
     solver_eps: float = field(default=1e-4, metadata=_desc(
         'OSQP absolute and relative tolerance', '', 1e-9, 1e-1))
 
+    # --- The goal heading (issue 9) ---
+    yaw_goal_tolerance: float = field(default=0.25, metadata=_desc(
+        'with a goal heading (set_path(goal_yaw=...)), the goal is reached once the robot, '
+        'at the goal position, has turned in place to within this of it', 'rad', 1e-3,
+        3.14159))
+
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
         object.__setattr__(self, 'state_weights', _tuple(self, 'state_weights', 3))

@@ -24,8 +24,9 @@ import time
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpc_follower.core.collision import BLOCKED_SPEED
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.model import wrap_angle
+from mpc_follower.core.model import exact_step, wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem, MpcSolver
 from mpc_follower.core.reference import MAX_COORDINATE, PathReference, Projection
 
@@ -37,6 +38,12 @@ _STOPPED = 1e-3
 _STILL_TURN = 0.05
 # The window start leads a standing robot by at most this much (m).
 _MAX_LEAD = 0.1
+# Turning to the goal heading plans with this share of max_angular_accel: at half of it the
+# profile w = sqrt(2 a |e|) sampled at dt never asks for more than the bound's step.
+_TURN_ACCEL = 0.5
+# Within this of pi from the goal heading, the robot keeps turning the way it turns (either
+# way is as short; a heading error that wraps round must not reverse the turn).
+_KEEP_TURNING = math.pi - 0.05
 
 
 def _empty() -> FloatArray:
@@ -57,6 +64,8 @@ class Status(str, enum.Enum):
     GOAL_REACHED = 'goal_reached'
     FALLBACK = 'fallback'
     SOLVER_FAILED = 'solver_failed'
+    ROTATING_TO_GOAL = 'rotating_to_goal'    # at the goal position, turning to its heading
+    BLOCKED = 'blocked'                      # the speed limit is ~0: stopped
 
     @staticmethod
     def is_stop(status: 'Status') -> bool:
@@ -68,7 +77,7 @@ class Status(str, enum.Enum):
 
 
 _STOPS = frozenset({Status.NO_PATH, Status.INVALID_POSE, Status.GOAL_REACHED,
-                    Status.SOLVER_FAILED})
+                    Status.SOLVER_FAILED, Status.BLOCKED})
 
 
 @dataclass(frozen=True)
@@ -106,6 +115,7 @@ class PathFollower:
         self._derive()
         self._solver = solver if solver is not None else LinearMpc(self._cfg)
         self._ref: PathReference | None = None
+        self._goal_yaw: float | None = None
         self._u_prev = np.zeros(2)
         self._reset_progress()
 
@@ -123,6 +133,10 @@ class PathFollower:
         self._creep = cfg.min_approach_linear_velocity * cfg.dt
         self._lead = min(cfg.horizon * self._creep, _MAX_LEAD)
         self._still_w = _STILL_TURN * cfg.max_angular_vel
+        self._turn_top = cfg.max_angular_vel
+        if cfg.max_wheel_speed > 0.0:
+            self._turn_top = min(self._turn_top,
+                                 cfg.max_wheel_speed / (0.5 * cfg.wheel_separation))
 
     @property
     def config(self) -> MpcConfig:
@@ -139,6 +153,16 @@ class PathFollower:
         """Whether the current path's goal has been reached."""
         return self._goal
 
+    @property
+    def goal_yaw(self) -> float | None:
+        """Return the current path's goal heading (rad, wrapped), or None: none."""
+        return self._goal_yaw
+
+    @property
+    def predicted(self) -> FloatArray:
+        """Return the last tick's predicted poses (N+1, 3), the first the robot's; empty: stop."""
+        return self._predicted
+
     def _reset_progress(self) -> None:
         self._s: float | None = None
         self._section = 0
@@ -153,22 +177,43 @@ class PathFollower:
         self._s_ref: float | None = None
         self._s_robot = 0.0
         self._answer = (0.0, 0.0)     # the follower's own last command (v, w)
+        # With a goal heading: the goal position is reached (latched), and the ticks within
+        # yaw_goal_tolerance of the heading since.
+        self._at_goal = False
+        self._near_heading = 0
+        self._predicted = _empty()
 
-    def set_path(self, path: ArrayLike) -> None:
+    def set_path(self, path: ArrayLike, goal_yaw: float | None = None) -> None:
         """
         Follow a new path, (M, 2) [x, y] or (M, 3) [x, y, yaw]; progress starts over.
 
-        Raises ``ValueError`` for a non-finite path, a wrong shape, or fewer than two distinct
-        points; the previous path is then kept.
+        ``goal_yaw`` (rad): the goal heading. When given, the robot turns in place to it at the
+        goal position (status ``rotating_to_goal``) before the goal counts as reached; None
+        (the default): no goal heading, the goal is the position alone. The caller decides:
+        an (M, 3) path's last yaw may be a tangent (a node takes a message's last orientation
+        unless every pose has the identity orientation).
+
+        Raises ``ValueError`` for a non-finite path or goal_yaw, a wrong shape, or fewer than
+        two distinct points; the previous path is then kept.
         """
+        if goal_yaw is not None:
+            try:
+                goal_yaw = float(goal_yaw)
+            except (TypeError, ValueError):
+                raise ValueError(f'goal_yaw: must be a number, got {goal_yaw!r}') from None
+            if not math.isfinite(goal_yaw):
+                raise ValueError(f'goal_yaw: must be finite, got {goal_yaw!r}')
+            goal_yaw = float(wrap_angle(goal_yaw))
         ref = PathReference(path, self._cfg)
         self._ref = ref
+        self._goal_yaw = goal_yaw
         self._reset_progress()
         self._solver.reset()
 
     def clear_path(self) -> None:
         """Forget the path: ``compute`` stops until a new one is set."""
         self._ref = None
+        self._goal_yaw = None
         self._reset_progress()
         self._solver.reset()
 
@@ -193,7 +238,8 @@ class PathFollower:
             # allow_reversing changes where the cusps, and so the sections, are.
             self._section = ref.section_of(self._s)
 
-    def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None) -> Command:
+    def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None, *,
+                speed_limit: float | None = None) -> Command:
         """
         Return the command for the robot at ``pose``; never raises on a pose.
 
@@ -206,6 +252,13 @@ class PathFollower:
             follower's previous answer (a node that published zero while odometry was stale):
             the acceleration bounds start from it. By default they start from the previous
             answer.
+        speed_limit : float, optional
+            A bound on |v| for this tick (m/s; the obstacle check's allowed speed; inf or
+            None: none). It bounds v at every step of the horizon and caps the window's
+            reference speed; the acceleration bound still applies, except that a limit below
+            what braking at max_linear_accel can reach from the last command wins (emergency
+            braking: the obstacle check's limit normally leaves room to brake). Below 1e-3
+            m/s (or NaN): a stop, status ``blocked``.
 
         Returns
         -------
@@ -244,6 +297,16 @@ class PathFollower:
         proj = self._advance(ref, px, py)
         if self._goal:
             return self._stop(Status.GOAL_REACHED, start, proj, ref)
+        limit = self._speed_bound(speed_limit)
+        if limit is not None and limit < BLOCKED_SPEED:
+            self._plan = None
+            return self._stop(Status.BLOCKED, start, proj, ref)
+        if self._at_goal:
+            return self._turn_to_goal(x0, start, proj, ref)
+        if limit is not None and abs(float(self._u_prev[0])) > limit + self._limits[0]:
+            # Emergency braking: the limit wins over the acceleration bound (the QP and the
+            # guard start from the last command brought within one step of the limit).
+            self._u_prev[0] = math.copysign(limit + self._limits[0], float(self._u_prev[0]))
 
         # The window speeds up from the reference's own speed, not the robot's: a robot that
         # lags (turning in place at a corner) must not hold its reference back, or the two
@@ -251,10 +314,10 @@ class PathFollower:
         speed = abs(float(self._u_prev[0])) if self._ref_speed is None else self._ref_speed
         s_ref = self._window_start(ref, proj.s)
         win = ref.window(s_ref, cfg.horizon, cfg.dt, yaw, speed=speed,
-                         segment=proj.segment if s_ref == proj.s else None)
+                         segment=proj.segment if s_ref == proj.s else None, limit=limit)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
-                                            u_prev=self._u_prev.copy()))
+                                            u_prev=self._u_prev.copy(), v_limit=limit))
         # One sum is finite exactly when every entry is (NaN and inf propagate).
         if sol.ok and math.isfinite(float(sol.u.sum())):
             self._plan, self._fallbacks = sol.u, 0
@@ -267,12 +330,111 @@ class PathFollower:
             self._plan = None
             return self._stop(Status.SOLVER_FAILED, start, proj, ref)
         v, w = self._guard(u)
+        if limit is not None:
+            v = min(max(v, -limit), limit)
         self._u_prev = np.array([v, w])
         self._answer = (v, w)
+        self._predicted = predicted
         return Command(v=v, w=w, status=status, predicted=predicted, reference=win.x_ref,
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations)
+
+    def _speed_bound(self, speed_limit: float | None) -> float | None:
+        """Return this tick's bound on |v| (m/s), or None when ``speed_limit`` binds nothing."""
+        if speed_limit is None:
+            return None
+        limit = float(speed_limit)
+        if math.isnan(limit):
+            return 0.0                                  # unknown: the safe side
+        cfg = self._cfg
+        if limit >= max(cfg.max_linear_vel, abs(cfg.v_lower)):
+            return None
+        return max(limit, 0.0)
+
+    def reference_ahead(self, distance: float) -> FloatArray:
+        """
+        Return the path's poses (K, 3) from the robot's progress to ``distance`` m further on.
+
+        The first pose is at the progress, the last at ``distance`` m of arc length further
+        (or the path's end), the resampled points between them; yaw is the heading the robot
+        drives with (wrapped). For the obstacle check beyond the horizon; (0, 3) with no path.
+        """
+        ref = self._ref
+        distance = float(distance)
+        if ref is None or not distance >= 0.0:
+            return _empty()
+        s0 = min(self._s if self._s is not None else 0.0, ref.length)
+        s1 = min(s0 + distance, ref.length)
+        i0 = max(int(np.searchsorted(ref.s, s0, 'right')) - 1, 0)
+        i1 = min(int(np.searchsorted(ref.s, s1, 'left')) + 1, len(ref.s))
+        s_local = ref.s[i0:i1]
+        s = np.concatenate(([s0], s_local[(s_local > s0) & (s_local < s1)], [s1]))
+        poses = np.column_stack([np.interp(s, s_local, ref.points[i0:i1, 0]),
+                                 np.interp(s, s_local, ref.points[i0:i1, 1]),
+                                 np.interp(s, s_local, ref.heading[i0:i1])])
+        wrap_angle(poses[:, 2], out=poses[:, 2])
+        return poses
+
+    def _turn_to_goal(self, x0: FloatArray, start: float, proj: Projection,
+                      ref: PathReference) -> Command:
+        """
+        At the goal position: turn in place to the goal heading, then report the goal.
+
+        v brakes to zero within the acceleration bound; w follows the profile
+        sign(e) * min(w_max, sqrt(2 a |e|), |e| / dt) of the heading error e (the shortest
+        way; a = half of max_angular_accel, so that it stops at the heading), limited by
+        max_angular_accel against the last command. The goal is reached once |e| is within
+        yaw_goal_tolerance and a zero command is within the acceleration bounds, and either
+        |e| is within a quarter of it or two seconds have passed within it.
+        """
+        cfg = self._cfg
+        dv, dw = self._limits[:2]
+        pv, pw = (float(c) for c in self._u_prev.tolist())
+        yaw = float(x0[2])
+        e = self._heading_error(yaw, pw)
+        tol = cfg.yaw_goal_tolerance
+        if abs(e) <= tol and abs(pv) <= dv + 1e-9 and abs(pw) <= dw + 1e-9:
+            self._near_heading += 1
+            if abs(e) <= 0.25 * tol or self._near_heading >= 2.0 * cfg.controller_frequency:
+                self._goal = True
+                return self._stop(Status.GOAL_REACHED, start, proj, ref)
+        v, w = self._turn_step(e, pv, pw)
+        predicted = np.empty((cfg.horizon + 1, 3))
+        predicted[0] = x0
+        vk, wk = v, w
+        for k in range(cfg.horizon):
+            predicted[k + 1] = exact_step(predicted[k], (vk, wk), cfg.dt)
+            vk, wk = self._turn_step(e - (float(predicted[k + 1, 2]) - yaw), vk, wk)
+        goal = ref.points[-1]
+        reference = np.tile([float(goal[0]), float(goal[1]), yaw + e], (cfg.horizon + 1, 1))
+        self._u_prev = np.array([v, w])
+        self._answer = (v, w)
+        self._predicted = predicted
+        return Command(v=v, w=w, status=Status.ROTATING_TO_GOAL, predicted=predicted,
+                       reference=reference, solve_time=time.perf_counter() - start,
+                       cross_track_error=proj.cross_track, progress=proj.s,
+                       path_length=ref.length)
+
+    def _heading_error(self, yaw: float, pw: float) -> float:
+        """Return the goal heading less ``yaw`` (rad), the shortest way unless turning past pi."""
+        e = float(wrap_angle(self._goal_yaw - yaw))
+        if abs(e) > _KEEP_TURNING and e * pw < 0.0:
+            e += math.copysign(2.0 * math.pi, pw)
+        return e
+
+    def _turn_step(self, e: float, pv: float, pw: float) -> tuple[float, float]:
+        """Return the next (v, w) turning in place by ``e`` (rad) from the command (pv, pw)."""
+        cfg = self._cfg
+        dv, dw, _, _, w_max, half_b, wheel_max = self._limits
+        v = min(max(0.0, pv - dv), pv + dv)
+        mag = min(self._turn_top, math.sqrt(2.0 * _TURN_ACCEL * cfg.max_angular_accel * abs(e)),
+                  abs(e) / cfg.dt)
+        w = min(max(math.copysign(mag, e), pw - dw), pw + dw)
+        w = min(max(w, -w_max), w_max)
+        if wheel_max > 0.0 and abs(v) + abs(w) * half_b > wheel_max:
+            w = math.copysign(max(wheel_max - abs(v), 0.0) / half_b, w)
+        return v, w
 
     def _window_start(self, ref: PathReference, s_robot: float) -> float:
         """
@@ -333,7 +495,12 @@ class PathFollower:
                 step = np.array(cfg.input_steps)
                 if np.all(np.abs(self._u_prev) <= step + 1e-9) or \
                         self._near_goal >= 2.0 * cfg.controller_frequency:
-                    self._goal = True
+                    # With a goal heading, the position is reached: it stays so (latched)
+                    # while the robot turns to the heading.
+                    if self._goal_yaw is None:
+                        self._goal = True
+                    else:
+                        self._at_goal = True
         return proj
 
     def _guard(self, u: FloatArray) -> tuple[float, float]:
@@ -359,6 +526,7 @@ class PathFollower:
         self._u_prev = np.zeros(2)
         self._answer = (0.0, 0.0)
         self._ref_speed = 0.0
+        self._predicted = _empty()
         if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
             self._solver.reset()
         return Command(

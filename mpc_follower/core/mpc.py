@@ -63,6 +63,10 @@ class MpcProblem:
     x_ref: FloatArray        # (N+1, 3) reference states, yaw unwrapped and aligned to x0
     u_ref: FloatArray        # (N, 2) reference inputs (m/s, rad/s)
     u_prev: FloatArray       # (2,) last applied command (m/s, rad/s)
+    # This tick's bound on |v| at every step (m/s; issue 10's speed limit), or None: the
+    # configured box alone. The caller keeps u_prev's v within one acceleration step of it
+    # (PathFollower does), or the QP is infeasible.
+    v_limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -204,6 +208,7 @@ class LinearMpc:
         lay = QpLayout(n, wheel=self._wheel)
         self._layout = lay
         self._nz, self._nc = lay.z.size, lay.rows.size
+        self._box_v = lay.rows['box'].index()[:, 0]     # the box rows of v (speed limit)
         self._z_dx, self._z_du = lay.z['dx'].span, lay.z['du'].span
         dx, du = lay.z['dx'].index(), lay.z['du'].index()        # columns: (N, 3), (N, 2)
         dyn = lay.rows['dynamics'].index()
@@ -386,6 +391,9 @@ class LinearMpc:
         u_prev = self._clamped_prev(problem)
         np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
         np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
+        if problem.v_limit is not None:
+            v_lo, v_hi = self._v_box(problem.v_limit)
+            np.minimum(np.maximum(u[:, 0], v_lo, out=u[:, 0]), v_hi, out=u[:, 0])
         x_nom = np.empty((self._n + 1, 3))
         rollout_exact_pairs(np.asarray(problem.x0, dtype=float), u, self._dt,
                             self.cfg.min_approach_linear_velocity, x_nom, self._w_pairs,
@@ -428,7 +436,22 @@ class LinearMpc:
         terms = self._terms
         np.take(self._w, self._map_cols, out=terms)
         terms *= self._coef if scaled else self._unscaled
-        return np.bincount(self._map_rows, weights=terms, minlength=self._out_len)
+        out = np.bincount(self._map_rows, weights=terms, minlength=self._out_len)
+        if problem.v_limit is not None:
+            # The speed limit narrows v's box rows: bound - v_nom (times the row scaling).
+            rows = self._box_v
+            v_nom = self._w_u[:, 0]
+            e = self._solver.e[rows] if scaled else 1.0
+            v_lo, v_hi = self._v_box(problem.v_limit)
+            out[self._out_lo.start + rows] = (v_lo - v_nom) * e
+            out[self._out_hi.start + rows] = (v_hi - v_nom) * e
+        return out
+
+    def _v_box(self, v_limit: float) -> tuple[float, float]:
+        """Return the bounds on v under a speed limit (m/s): the box narrowed to +-v_limit."""
+        lo, hi = float(self._u_lo[0]), float(self._u_hi[0])
+        limit = max(float(v_limit), 0.0)
+        return min(max(lo, -limit), hi), max(min(hi, limit), lo)
 
     def solve(self, problem: MpcProblem) -> MpcSolution:
         """
@@ -459,6 +482,9 @@ class LinearMpc:
             z = res.x
             u = u_nom + z[self._z_du].reshape(u_nom.shape)
             np.minimum(np.maximum(u, self._u_lo, out=u), self._u_hi, out=u)
+            if problem.v_limit is not None:
+                v_lo, v_hi = self._v_box(problem.v_limit)
+                np.minimum(np.maximum(u[:, 0], v_lo, out=u[:, 0]), v_hi, out=u[:, 0])
             # The QP's own prediction: nominal plus the state deviations it solved for.
             x = x_nom
             x[0] = problem.x0

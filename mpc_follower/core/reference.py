@@ -300,7 +300,8 @@ class PathReference:
                           point=np.array([ax + tk * dx, ay + tk * dy]), segment=j)
 
     def window(self, s0: float, horizon: int, dt: float, yaw: float,
-               speed: float | None = None, segment: int | None = None) -> ReferenceWindow:
+               speed: float | None = None, segment: int | None = None,
+               limit: float | None = None) -> ReferenceWindow:
         """
         Sample the reference for k = 0..N from arc length ``s0`` at the planned speed.
 
@@ -313,6 +314,8 @@ class PathReference:
         cruise speed (which it could only chase, and which takes the QP hundreds of
         iterations to settle). Where the cap does not bind this is the planned window.
         ``segment``: the index of the segment holding ``s0``, when known (``Projection``).
+        ``limit``: a speed limit (m/s) for this window: its speed is capped at it too, and it
+        advances at the capped speed (0: the reference stands at ``s0``).
         """
         s0 = min(max(s0, 0.0), self.length)
         i = self._index(s0) if segment is None else segment
@@ -332,6 +335,12 @@ class PathReference:
             capped = planned.max() > cap[0] and (planned > cap).any()
         else:
             cap, capped = None, False
+        if limit is not None and horizon > 0:
+            cap = np.full(horizon, max(float(limit), 0.0)) if cap is None else \
+                np.minimum(cap, max(float(limit), 0.0))
+            # (The travel-time map advances at least at the floor: capped below it, too.)
+            capped = bool((np.maximum(planned, self._cfg.min_approach_linear_velocity)
+                           > cap).any())
         if not capped:
             if use_grid:
                 return self._finish(rows, rows[:, 4], rows[:-1, 5:7], yaw)
