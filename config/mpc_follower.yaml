@@ -61,6 +61,10 @@
     solver_max_iter: 4000
     # OSQP absolute and relative tolerance, 1e-9..0.1.
     solver_eps: 0.0001
+    # With a goal heading (the path's last orientation, unless every pose has the identity
+    # orientation), the robot turns in place to within this of it at the goal [rad],
+    # 0.001..pi.
+    yaw_goal_tolerance: 0.25
 
     # ---------------------------------------------------------------- node
     # Odometry received longer ago than this (by the node clock) is stale: zero velocity until

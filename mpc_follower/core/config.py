@@ -84,9 +84,9 @@ class MpcConfig:
 
     # --- The goal heading (issue 9) ---
     yaw_goal_tolerance: float = field(default=0.25, metadata=_desc(
-        'with a goal heading (set_path(goal_yaw=...)), the goal is reached once the robot, '
-        'at the goal position, has turned in place to within this of it', 'rad', 1e-3,
-        3.14159))
+        'at the goal position the robot turns in place to within this of the goal heading '
+        "(the path's last orientation; none when every pose has the identity orientation)",
+        'rad', 1e-3, math.pi))
 
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
