@@ -32,6 +32,18 @@ def _steps(commands):
     return np.diff(np.vstack([[0.0, 0.0], commands]), axis=0)
 
 
+def _cruise(cfg, ticks):
+    """Drive a straight 10 m line from the origin for ``ticks``; return follower, pose, cmd."""
+    f = PathFollower(cfg)
+    f.set_path(paths.straight_line(length=10.0))
+    x = np.array([0.0, 0.0, 0.0])
+    cmd = f.compute(x)
+    for _ in range(ticks):
+        x = exact_step(x, cmd.u, cfg.dt)
+        cmd = f.compute(x)
+    return f, x, cmd
+
+
 def test_a_constant_limit_bounds_v_and_the_figure_eight_still_converges():
     cfg = MpcConfig()
     r = run_closed_loop(cfg, paths.figure_eight(), (0.0, 0.0, math.pi / 4.0), 120.0,
@@ -90,13 +102,7 @@ def test_a_limit_falling_within_the_accel_bound_is_followed_then_lifted():
 def test_a_limit_below_what_braking_can_reach_wins_at_once(limit):
     """Emergency braking: the limit wins over the acceleration bound."""
     cfg = MpcConfig()
-    f = PathFollower(cfg)
-    f.set_path(paths.straight_line(length=10.0))
-    x = np.array([0.0, 0.0, 0.0])
-    cmd = f.compute(x)
-    for _ in range(60):                                   # 3 s: at 0.5 m/s
-        x = exact_step(x, cmd.u, cfg.dt)
-        cmd = f.compute(x)
+    f, x, cmd = _cruise(cfg, 60)                          # 3 s: at 0.5 m/s
     assert cmd.v > 0.49
     cmd = f.compute(exact_step(x, cmd.u, cfg.dt), speed_limit=limit)
     assert cmd.v == pytest.approx(limit, abs=1e-12)
@@ -203,12 +209,8 @@ def test_the_obstacle_checks_limit_stops_short_of_a_point_then_the_path_is_finis
 def test_the_qp_bounds_v_at_every_step_of_the_horizon():
     """The limit is a constraint of the QP, not a clamp of its answer (u_prev within a step)."""
     cfg = MpcConfig()
-    f = PathFollower(cfg)
-    f.set_path(paths.straight_line(length=10.0))
-    x = np.array([0.0, 0.0, 0.0])
-    for _ in range(40):
-        cmd = f.compute(x)
-        x = exact_step(x, cmd.u, cfg.dt)
+    f, x, cmd = _cruise(cfg, 40)
+    x = exact_step(x, cmd.u, cfg.dt)
     mpc = LinearMpc(cfg)
     window = f.reference_path.window(cmd.progress, cfg.horizon, cfg.dt, float(x[2]))
     problem = MpcProblem(x0=x, x_ref=window.x_ref, u_ref=window.u_ref, u_prev=cmd.u,
