@@ -264,7 +264,9 @@ class PathFollower:
         -------
         Command
             The command (m/s, rad/s) and what the controller saw and planned; a zero command
-            with a stop status for an invalid pose, no path, the goal or a failed solver.
+            with a stop status for an invalid pose, no path, the goal, a failed solver or a
+            blocked way (``speed_limit`` ~0); ``rotating_to_goal`` while turning in place to
+            the goal heading (``set_path(goal_yaw=...)``).
 
         """
         start = time.perf_counter()
