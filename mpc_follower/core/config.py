@@ -82,6 +82,12 @@ class MpcConfig:
     solver_eps: float = field(default=1e-4, metadata=_desc(
         'OSQP absolute and relative tolerance', '', 1e-9, 1e-1))
 
+    # --- The goal heading (issue 9) ---
+    yaw_goal_tolerance: float = field(default=0.25, metadata=_desc(
+        'at the goal position the robot turns in place to within this of the goal heading '
+        "(the path's last orientation; none when every pose has the identity orientation)",
+        'rad', 1e-3, math.pi))
+
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
         object.__setattr__(self, 'state_weights', _tuple(self, 'state_weights', 3))
