@@ -82,6 +82,17 @@ class MpcConfig:
     solver_eps: float = field(default=1e-4, metadata=_desc(
         'OSQP absolute and relative tolerance', '', 1e-9, 1e-1))
 
+    # The drive train's dynamics (all 0: the controller as without them, bit for bit).
+    input_delay: float = field(default=0.0, metadata=_desc(
+        'dead time between a command and its effect on the robot: the controller predicts '
+        'the state at the time its command takes effect and plans from there', 's', 0.0, 2.0))
+    linear_time_constant: float = field(default=0.0, metadata=_desc(
+        'first-order lag from the commanded to the actual v (0: none); when set, the '
+        'prediction model carries the actual v as a state', 's', 0.0, 10.0))
+    angular_time_constant: float = field(default=0.0, metadata=_desc(
+        'first-order lag from the commanded to the actual w (0: none); when set, the '
+        'prediction model carries the actual w as a state', 's', 0.0, 10.0))
+
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
         object.__setattr__(self, 'state_weights', _tuple(self, 'state_weights', 3))
@@ -150,6 +161,16 @@ class MpcConfig:
     def input_steps(self) -> tuple[float, float]:
         """Return the largest change of (v, w) in one step: the accelerations times dt."""
         return (self.max_linear_accel * self.dt, self.max_angular_accel * self.dt)
+
+    @property
+    def time_constants(self) -> tuple[float, float]:
+        """Return the first-order lags (s) of the actual v and w behind the commanded."""
+        return (self.linear_time_constant, self.angular_time_constant)
+
+    @property
+    def lag_states(self) -> bool:
+        """Whether the prediction model carries the actual (v, w) as states (a lag is set)."""
+        return self.linear_time_constant > 0.0 or self.angular_time_constant > 0.0
 
     @property
     def v_lower(self) -> float:

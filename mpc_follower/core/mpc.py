@@ -29,6 +29,13 @@ cost is docs/method.md's:
 sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} (u_k - u_ref_k)' R (u_k - u_ref_k),
 e_k = x_k - x_ref_k with the heading error wrapped, Q_N = terminal_weight * Q.
 
+With a drive-train lag (``cfg.lag_states``: ``linear_time_constant`` or
+``angular_time_constant`` set) the state carries the actual (v, w) too, x = (x, y, yaw, v_a,
+w_a), and u stays the commanded (v, w): v_a, w_a follow u with the exact first-order lag and
+the unicycle moves with their mean over each step (``drivetrain``); the cost is on the pose
+errors and the inputs, the bounds on the commands, as without a lag. An axis with tau = 0
+keeps its state, equal to the last command and steering nothing.
+
 Where every entry of the QP lives (variables, constraint rows, the tick's workspace) is one
 table, ``QpLayout``; the QP itself is written out in ``LinearMpc.__init__``.
 """
@@ -44,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.drivetrain import lag_factors
 from mpc_follower.core.layout import Layout
 from mpc_follower.core.model import exact_jacobian_pairs, rollout_exact_pairs, wrap_angle
 from mpc_follower.core.osqp_qp import OsqpQp
@@ -51,15 +59,17 @@ from mpc_follower.core.osqp_qp import OsqpQp
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-NX = 3          # states per step: x, y, yaw
+NX = 3          # pose states per step: x, y, yaw
 NU = 2          # inputs per step: v, w
+NX_LAG = 5      # states per step with the drive train's lag: x, y, yaw, v_actual, w_actual
 
 
 @dataclass(frozen=True)
 class MpcProblem:
     """One tick's problem: where the robot is, where it should be, what it did last."""
 
-    x0: FloatArray           # (3,) current state (m, m, rad), yaw in [-pi, pi)
+    x0: FloatArray           # (3,) current state (m, m, rad), yaw in [-pi, pi); with lag
+    #                          states (cfg.lag_states) (5,): and the actual (v, w) (m/s, rad/s)
     x_ref: FloatArray        # (N+1, 3) reference states, yaw unwrapped and aligned to x0
     u_ref: FloatArray        # (N, 2) reference inputs (m/s, rad/s)
     u_prev: FloatArray       # (2,) last applied command (m/s, rad/s)
@@ -72,7 +82,7 @@ class MpcSolution:
     ok: bool                 # converged to an acceptable solution
     status: str              # the solver's own status text
     u: FloatArray            # (N, 2) planned inputs (m/s, rad/s)
-    x: FloatArray            # (N+1, 3) predicted states, x[0] == x0
+    x: FloatArray            # (N+1, nx) predicted states, x[0] == x0 (nx: 3, or 5 with lag)
     solve_time: float        # seconds in the solver
     iterations: int
 
@@ -173,6 +183,22 @@ class _Coo:
                                  shape=shape)
 
 
+def _lag_maps(a: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
+    """
+    Return the first-order lag's rollout over n steps as matrices, per axis j.
+
+    ``powers`` (n+1, 2): a_j^k; ``gains`` (2, n+1, n): a_j^(k-1-i) (1 - a_j) for i < k, else
+    0; so the actual twist is ``powers * actual_0 + einsum('jki,ij->kj', gains, u)``.
+    """
+    k = np.arange(n + 1)[:, None]
+    i = np.arange(n)[None, :]
+    powers = a[None, :] ** k
+    gains = np.zeros((len(a), n + 1, n))
+    for j, aj in enumerate(a.tolist()):
+        gains[j] = np.where(i < k, (1.0 - aj) * aj ** np.maximum(k - 1 - i, 0), 0.0)
+    return powers, gains
+
+
 def _csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArray:
     """Return where entries (rows, cols) (broadcast, flattened) are stored in ``a.data``."""
     rows, cols = (x.ravel() for x in np.broadcast_arrays(np.asarray(rows), np.asarray(cols)))
@@ -201,11 +227,18 @@ class LinearMpc:
         self._forward = cfg.v_lower >= 0.0            # no v < 0 in any nominal
         self._shift = np.minimum(np.arange(1, n + 1), n - 1)   # plan rows shifted by one
         self._half_b = 0.5 * cfg.wheel_separation
-        lay = QpLayout(n, wheel=self._wheel)
+        self._lag = cfg.lag_states
+        nx = NX_LAG if self._lag else NX
+        self._nx = nx
+        lag_a, lag_c = lag_factors(cfg.time_constants, cfg.dt)
+        self._lag_a, self._lag_c = lag_a, lag_c
+        if self._lag:
+            self._lag_maps = _lag_maps(lag_a, n)
+        lay = QpLayout(n, nx=nx, wheel=self._wheel)
         self._layout = lay
         self._nz, self._nc = lay.z.size, lay.rows.size
         self._z_dx, self._z_du = lay.z['dx'].span, lay.z['du'].span
-        dx, du = lay.z['dx'].index(), lay.z['du'].index()        # columns: (N, 3), (N, 2)
+        dx, du = lay.z['dx'].index(), lay.z['du'].index()        # columns: (N, nx), (N, 2)
         dyn = lay.rows['dynamics'].index()
         pairs = lay.workspace['pairs'].index()                    # (3, N, 2)
 
@@ -220,14 +253,26 @@ class LinearMpc:
         # Only the values of A_k, B_k, q and the bounds change between ticks.
         a = _Coo()
         a.add(dyn, dx, 1.0)                                     # dx_{k+1}
-        a.add(dyn[1:], dx[:-1], -1.0)                           # -I of A_k, k >= 1
-        a.add(dyn[:, 2], du[:, 1], -cfg.dt)                     # -B_k[2,1], constant
+        a.add(dyn[1:, :NX], dx[:-1, :NX], -1.0)                 # -I of A_k, k >= 1
+        cv, cw = lag_c.tolist()                     # the commands' shares of the mean twist
+        a.add(dyn[:, 2], du[:, 1], -cfg.dt * cw)                # -B_k[2,1], constant
         # -A_k[0:2, 2] (k >= 1) and -B_k[0:2, :]: placeholders, their values each tick from
-        # the pairs A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1] (real: row 0).
-        changing = [(dyn[1:, :2], dx[:-1, 2:3], pairs[0, 1:]),
-                    (dyn[:, :2], du[:, 0:1], pairs[1]),
-                    (dyn[:, :2], du[:, 1:2], pairs[2])]
-        for r, c, _ in changing:
+        # the pairs A[0,2] + i A[1,2], B[0,0] + i B[1,0], B[0,1] + i B[1,1] (real: row 0),
+        # times a constant (the lag's shares of the mean twist: -1 without a lag).
+        changing = [(dyn[1:, :2], dx[:-1, 2:3], pairs[0, 1:], -1.0),
+                    (dyn[:, :2], du[:, 0:1], pairs[1], -cv),
+                    (dyn[:, :2], du[:, 1:2], pairs[2], -cw)]
+        if self._lag:
+            # The actual twist: dva_{k+1} = a dva_k + (1 - a) du_k (per axis), and the mean
+            # twist's (1 - c) share of it moves the pose like the command's share does.
+            for j in range(NU):
+                a.add(dyn[1:, NX + j], dx[:-1, NX + j], -lag_a[j])
+                a.add(dyn[:, NX + j], du[:, j], -(1.0 - lag_a[j]))
+            if cw < 1.0:
+                a.add(dyn[1:, 2], dx[:-1, NX + 1], -cfg.dt * (1.0 - cw))
+            changing += [(dyn[1:, :2], dx[:-1, NX + j:NX + j + 1], pairs[1 + j, 1:],
+                          -(1.0 - lag_c[j])) for j in range(NU) if lag_c[j] < 1.0]
+        for r, c, _, _ in changing:
             a.add(r, c, 0.0)
         box = lay.rows['box'].index()
         a.add(box, du, 1.0)                                     # du_k
@@ -241,14 +286,17 @@ class LinearMpc:
             a.add(wheel[:, 1], du[:, 1], -self._half_b)
         self._a_template = a.csc((self._nc, self._nz))
         self._slots = np.concatenate([_csc_slots(self._a_template, r, c)
-                                      for r, c, _ in changing])
+                                      for r, c, _, _ in changing])
         self._slot_source = np.concatenate([np.broadcast_arrays(src, r)[0].ravel()
-                                            for r, _, src in changing])
+                                            for r, _, src, _ in changing])
+        self._slot_coef = np.concatenate([np.broadcast_arrays(np.float64(f), r)[0].ravel()
+                                          for r, _, _, f in changing])
 
-        q = np.asarray(cfg.state_weights)
+        q = np.zeros(nx)                            # no cost on the actual twist itself
+        q[:NX] = cfg.state_weights
         q_diag = np.tile(q, (n, 1))
         q_diag[-1] *= cfg.terminal_weight
-        self._q_diag = q_diag                                   # (N, 3)
+        self._q_diag = q_diag                                   # (N, nx)
         self._r_diag = np.tile(np.asarray(cfg.input_weights), (n, 1))
         p = sparse.diags(np.concatenate([q_diag.ravel(), self._r_diag.ravel()]), format='csc')
 
@@ -264,7 +312,7 @@ class LinearMpc:
             np.tile([max(cfg.desired_linear_vel, cfg.min_approach_linear_velocity),
                      0.5 * cfg.max_angular_vel], (n, 1)),
             cfg.dt, cfg.min_approach_linear_velocity).view(float).ravel()
-        typical.data[self._slots] = -w_typical[self._slot_source]
+        typical.data[self._slots] = self._slot_coef * w_typical[self._slot_source]
         self._solver = OsqpQp(
             P=sparse.triu(p, format='csc'), q=np.zeros(self._nz), A=typical,
             lower=np.zeros(self._nc), upper=np.zeros(self._nc), eps=cfg.solver_eps,
@@ -315,8 +363,9 @@ class LinearMpc:
 
         iq_x, iq_u = lay.z['dx'].index(), lay.z['du'].index()
         u_nom, u_prev = ws['u_nom'].index(), ws['u_prev'].index()
-        # Linear cost: Q (x_nom - x_ref), R (u_nom - u_ref).
-        add(out['q'].start + iq_x, ws['e_x'].index(), self._q_diag, d[iq_x])
+        # Linear cost: Q (x_nom - x_ref), R (u_nom - u_ref); the pose errors only.
+        iq_x = iq_x[:, :NX]
+        add(out['q'].start + iq_x, ws['e_x'].index()[:, :NX], self._q_diag[:, :NX], d[iq_x])
         add(out['q'].start + iq_u, ws['e_u'].index(), self._r_diag, d[iq_u])
         u_before = np.vstack([u_prev[None, :], u_nom[:-1]])      # u_nom[k-1] or u_prev
         # (The terms of each bound are added in this order: the sums are bit for bit.)
@@ -345,7 +394,7 @@ class LinearMpc:
         fixed[self._slots] = False
         slots = np.flatnonzero(fixed & (self._a_template.data != 0.0))
         add(ax0 + slots, one, self._a_template.data[slots], a_factor[slots])
-        add(ax0 + self._slots, self._slot_source, -1.0, a_factor[self._slots])
+        add(ax0 + self._slots, self._slot_source, self._slot_coef, a_factor[self._slots])
         self._map_rows = np.concatenate(rows)
         self._map_cols = np.concatenate(cols)
         self._unscaled = np.concatenate(coef)
@@ -386,10 +435,33 @@ class LinearMpc:
         u_prev = self._clamped_prev(problem)
         np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
         np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
+        x0 = np.asarray(problem.x0, dtype=float)
+        if self._lag:
+            return self._lagged_nominal(x0, u, u_prev)
         x_nom = np.empty((self._n + 1, 3))
-        rollout_exact_pairs(np.asarray(problem.x0, dtype=float), u, self._dt,
-                            self.cfg.min_approach_linear_velocity, x_nom, self._w_pairs,
-                            self._forward)
+        rollout_exact_pairs(x0, u, self._dt, self.cfg.min_approach_linear_velocity, x_nom,
+                            self._w_pairs, self._forward)
+        return x_nom
+
+    def _lagged_nominal(self, x0: FloatArray, u: FloatArray, u_prev: FloatArray
+                        ) -> FloatArray:
+        """
+        Return x_nom (N+1, 5) under the lag: the actual twist, then the pose driven by its mean.
+
+        ``x0`` (5,): the pose and the actual twist (a (3,) pose: the actual twist taken to be
+        the clamped last command). The Jacobian pairs, at the mean twists, go in ``w``.
+        """
+        n = self._n
+        x_nom = np.empty((n + 1, NX_LAG))
+        actual = x0[NX:] if x0.shape[0] == NX_LAG else u_prev
+        powers, gains = self._lag_maps
+        # actual_k = a^k actual_0 + sum_{j<k} a^(k-1-j) (1 - a) u_j, per axis.
+        x_nom[:, NX:] = powers * actual + np.einsum('jki,ij->kj', gains, u)
+        mean = u + (1.0 - self._lag_c) * (x_nom[:-1, NX:] - u)
+        pose = np.empty((n + 1, NX))
+        rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
+                            pose, self._w_pairs, self._forward and bool(mean[:, 0].min() >= 0.0))
+        x_nom[:, :NX] = pose
         return x_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
@@ -420,8 +492,8 @@ class LinearMpc:
         ``scaled=False``: the problem as stated, without the solver's scaling (for ``qp``).
         """
         # State errors with the heading wrapped, input errors.
-        e_x = self._w_ex
-        np.subtract(x_nom[1:], problem.x_ref[1:], out=e_x)
+        e_x = self._w_ex[:, :NX]                    # the pose errors (no cost on the rest)
+        np.subtract(x_nom[1:, :NX], problem.x_ref[1:], out=e_x)
         heading = e_x[:, 2]
         wrap_angle(heading, out=heading)
         np.subtract(self._w_u, problem.u_ref, out=self._w_eu)
@@ -461,7 +533,7 @@ class LinearMpc:
             np.minimum(np.maximum(u, self._u_lo, out=u), self._u_hi, out=u)
             # The QP's own prediction: nominal plus the state deviations it solved for.
             x = x_nom
-            x[0] = problem.x0
+            x[0] = problem.x0 if len(problem.x0) == self._nx else x_nom[0]
             x[1:] += z[self._z_dx].reshape(x[1:].shape)
             self._plan = u
             self._y = res.y
