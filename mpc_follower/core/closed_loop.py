@@ -16,7 +16,9 @@
 The closed loop in one process: a PathFollower driving a simulated unicycle.
 
 Used by the tests, the benchmark and plain-Python users to see what the controller does
-without ROS. The plant defaults to the exact zero-order-hold unicycle.
+without ROS. The plant defaults to the exact zero-order-hold unicycle; a ``sim.SimParams``
+gives a drive train instead (a dead time, lags, limits, noise: ``sim.UnicycleSim``), and the
+follower is then told the tick's time, the odometry's twist, and so the commands in flight.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from mpc_follower.core.metrics import tracking_metrics, TrackingMetrics
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.mpc import MpcSolver
 from mpc_follower.core.scenarios import Scenario
+from mpc_follower.core.sim import SimParams, UnicycleSim
 
 FloatArray = NDArray[np.float64]
 Plant = Callable[[FloatArray, FloatArray, float], FloatArray]
@@ -60,7 +63,8 @@ class ClosedLoopResult:
 
 def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration: float,
                     solver: MpcSolver | None = None, plant: Plant = exact_step,
-                    stop_at_goal: bool = True) -> ClosedLoopResult:
+                    stop_at_goal: bool = True, sim: SimParams | None = None,
+                    substeps: int = 1) -> ClosedLoopResult:
     """
     Drive ``plant`` from ``start`` along ``path`` with a ``PathFollower``, tick by tick.
 
@@ -80,6 +84,12 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
         ``plant(x, u, dt)``: the next state (default: the exact zero-order-hold unicycle).
     stop_at_goal : bool
         End the run at the tick that reports the goal.
+    sim : SimParams, optional
+        Drive a ``UnicycleSim`` with these parameters instead of ``plant``: each tick the
+        follower gets its measured pose and twist, stamped with the tick's time (``now``),
+        and the command is sent at that time (it takes effect after the sim's dead time).
+    substeps : int
+        With ``sim``: sim steps per tick (a plant closer to continuous time).
 
     Returns
     -------
@@ -92,9 +102,18 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
     x = np.asarray(start, dtype=float).copy()
     steps = int(round(duration / cfg.dt))
     states, cmds, statuses, cte, ticks, iters = [x], [], [], [], [], []
-    for _ in range(steps):
-        cmd = follower.compute(x)
-        x = np.asarray(plant(x, cmd.u, cfg.dt), dtype=float)
+    robot = UnicycleSim(sim, x) if sim is not None else None
+    for k in range(steps):
+        if robot is None:
+            cmd = follower.compute(x)
+            x = np.asarray(plant(x, cmd.u, cfg.dt), dtype=float)
+        else:
+            odom = robot.measure()
+            t = k * cfg.dt
+            cmd = follower.compute(odom.pose, twist=odom.twist, stamp=t, now=t)
+            for _ in range(substeps):
+                robot.step(cmd.u, cfg.dt / substeps)
+            x = np.array(robot.state.pose)
         states.append(x)
         cmds.append(cmd.u)
         statuses.append(cmd.status)
@@ -113,12 +132,14 @@ def run_closed_loop(cfg: MpcConfig, path: ArrayLike, start: ArrayLike, duration:
 
 
 def run_scenario(scenario: Scenario, solver: MpcSolver | None = None, plant: Plant = exact_step,
-                 config: MpcConfig | None = None) -> ClosedLoopResult:
+                 config: MpcConfig | None = None, sim: SimParams | None = None,
+                 substeps: int = 1) -> ClosedLoopResult:
     """
     Run a scenario (``scenarios.make_scenario``) with ``run_closed_loop``.
 
-    ``solver``, ``plant`` and ``config`` replace the defaults and the scenario's own
-    configuration; returns the ``ClosedLoopResult``.
+    ``solver``, ``plant``, ``config``, ``sim`` and ``substeps`` replace the defaults and the
+    scenario's own configuration; returns the ``ClosedLoopResult``.
     """
     return run_closed_loop(config or scenario.config, scenario.path, scenario.start,
-                           scenario.duration, solver=solver, plant=plant)
+                           scenario.duration, solver=solver, plant=plant, sim=sim,
+                           substeps=substeps)

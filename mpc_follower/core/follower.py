@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.drivetrain import InFlight, predict
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem, MpcSolver
 from mpc_follower.core.reference import MAX_COORDINATE, PathReference, Projection
@@ -41,6 +42,19 @@ _MAX_LEAD = 0.1
 
 def _empty() -> FloatArray:
     return np.zeros((0, 3))
+
+
+def _no_twist() -> FloatArray:
+    return np.zeros((0, 2))
+
+
+def _time(value: float | None) -> float | None:
+    """Return ``value`` as a finite float, or None (None, not a number, not finite)."""
+    try:
+        t = float(value)                                  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return t if math.isfinite(t) else None
 
 
 def _distance(px: float, py: float, point: FloatArray) -> float:
@@ -85,6 +99,13 @@ class Command:
     progress: float = 0.0                   # arc length of the nearest point (m)
     path_length: float = 0.0                # m
     iterations: int = 0
+    # With a drive-train lag (cfg.lag_states): the actual (v, w) predicted beside
+    # ``predicted``, (N+1, 2); empty otherwise. With a dead time or an odometry stamp before
+    # the tick, ``predicted[0]`` is the pose when this command takes effect, and
+    # ``in_flight`` (K, 3) the poses the robot is predicted to pass on its way there (the
+    # commands in flight), the last one ``predicted[0]``; empty otherwise.
+    predicted_twist: FloatArray = field(default_factory=_no_twist)
+    in_flight: FloatArray = field(default_factory=_empty)
 
     @property
     def u(self) -> FloatArray:
@@ -108,6 +129,14 @@ class PathFollower:
         self._ref: PathReference | None = None
         self._u_prev = np.zeros(2)
         self._reset_progress()
+        self._reset_drive_train()
+
+    def _reset_drive_train(self) -> None:
+        """Forget the commands in flight, the actual twist's estimate and the own clock."""
+        self._in_flight = InFlight()
+        self._clock = 0.0               # the tick's time when ``compute`` is given no ``now``
+        self._now = 0.0                 # this tick's time (s)
+        self._twist_estimate: tuple[float, FloatArray] | None = None   # (time, actual twist)
 
     def _derive(self) -> None:
         """Precompute what each tick needs from the configuration."""
@@ -173,10 +202,26 @@ class PathFollower:
         self._solver.reset()
 
     def reset(self) -> None:
-        """Forget progress, the last command and the warm start; keep the path."""
+        """Forget progress, the last command, the commands in flight and the warm start."""
         self._reset_progress()
         self._u_prev = np.zeros(2)
+        self._reset_drive_train()
         self._solver.reset()
+
+    def commanded(self, t: float, v: float, w: float) -> None:
+        """
+        Record that (v, w) was sent to the robot at ``t`` (s, the clock of ``compute``'s ``now``).
+
+        Every command sent is in flight for ``input_delay`` s, and the prediction of the
+        robot's state runs through them. ``compute`` records its own answer at its ``now``;
+        a caller that sends something else (a zero for stale odometry, a blocked way) says
+        so here; a command at the same ``t`` replaces the one recorded. Raises
+        ``ValueError`` for a non-finite time or command.
+        """
+        t, v, w = float(t), float(v), float(w)
+        if not (math.isfinite(t) and math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f'commanded: time and command must be finite, got {(t, v, w)}')
+        self._in_flight.add(t, v, w)
 
     def update_config(self, cfg: MpcConfig) -> None:
         """Apply a new configuration; the path and the progress along it are kept."""
@@ -193,7 +238,9 @@ class PathFollower:
             # allow_reversing changes where the cusps, and so the sections, are.
             self._section = ref.section_of(self._s)
 
-    def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None) -> Command:
+    def compute(self, pose: ArrayLike, last_command: ArrayLike | None = None, *,
+                twist: ArrayLike | None = None, stamp: float | None = None,
+                now: float | None = None) -> Command:
         """
         Return the command for the robot at ``pose``; never raises on a pose.
 
@@ -206,6 +253,18 @@ class PathFollower:
             follower's previous answer (a node that published zero while odometry was stale):
             the acceleration bounds start from it. By default they start from the previous
             answer.
+        twist : array_like, shape (2,), optional
+            The measured actual (v, w) at ``stamp`` (m/s, rad/s; odometry's twist): the
+            start of the lag states where an entry is finite; elsewhere (and without it) the
+            follower predicts it from the commands sent. Unused without a lag.
+        stamp : float, optional
+            When ``pose`` (and ``twist``) was true (s); default ``now``.
+        now : float, optional
+            This tick's time (s), when the answer is sent; by default the follower's own
+            clock, which starts at 0 and advances ``dt`` a call. With a dead time, or a
+            ``stamp`` before ``now``, the robot's state is predicted from ``stamp`` to
+            ``now + input_delay`` through the commands in flight (``commanded``), and the
+            plan starts there.
 
         Returns
         -------
@@ -215,6 +274,9 @@ class PathFollower:
 
         """
         start = time.perf_counter()
+        t_now = self._clock if now is None else _time(now)
+        self._now = t_now = self._clock if t_now is None else t_now
+        self._clock = t_now + self._cfg.dt
         if last_command is not None:
             lc = np.asarray(last_command, dtype=float).reshape(-1)
             if lc.shape == (2,) and np.all(np.isfinite(lc)):
@@ -239,8 +301,16 @@ class PathFollower:
         if ref is None:
             return self._stop(Status.NO_PATH, start)
         yaw = wrap_angle(pyaw)
-        x0 = np.array([px, py, yaw])
         cfg = self._cfg
+        t_pose = t_now if stamp is None else _time(stamp)
+        t_pose = t_now if t_pose is None else t_pose
+        in_flight = _empty()
+        if cfg.input_delay > 0.0 or cfg.lag_states or t_pose != t_now:
+            x0, in_flight = self._predict(np.array([px, py, yaw]), twist, t_pose, t_now)
+            px, py = float(x0[0]), float(x0[1])
+            x0[2] = yaw = wrap_angle(float(x0[2]))
+        else:
+            x0 = np.array([px, py, yaw])
         proj = self._advance(ref, px, py)
         if self._goal:
             return self._stop(Status.GOAL_REACHED, start, proj, ref)
@@ -269,10 +339,66 @@ class PathFollower:
         v, w = self._guard(u)
         self._u_prev = np.array([v, w])
         self._answer = (v, w)
+        self._in_flight.add(t_now, v, w)
+        twist_plan = _no_twist()
+        if cfg.lag_states:
+            predicted, twist_plan = predicted[:, :3], predicted[:, 3:]
         return Command(v=v, w=w, status=status, predicted=predicted, reference=win.x_ref,
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
-                       path_length=ref.length, iterations=sol.iterations)
+                       path_length=ref.length, iterations=sol.iterations,
+                       predicted_twist=twist_plan, in_flight=in_flight)
+
+    def _predict(self, pose: FloatArray, twist: ArrayLike | None, t_pose: float,
+                 t_now: float) -> tuple[FloatArray, FloatArray]:
+        """
+        Return the state when this tick's command takes effect, and the poses on the way.
+
+        The robot's pose (and, with a lag, its actual twist) at ``t_pose`` is driven through
+        the commands in flight to ``t_now + input_delay``: a (3,) pose, or with lag states
+        (5,) [pose, actual v, w]; the poses at the end of each integration step (K, 3).
+        """
+        cfg = self._cfg
+        delay, taus = cfg.input_delay, cfg.time_constants
+        flight = self._in_flight
+        estimate = self._twist_estimate
+        flight.prune(t_pose if estimate is None else min(t_pose, estimate[0]), delay)
+        actual = self._actual_twist(twist, t_pose) if cfg.lag_states else np.zeros(2)
+        x, actual_end, poses = predict(pose, actual, flight.segments(t_pose, t_now + delay,
+                                                                     delay), taus, cfg.dt)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(actual_end))):
+            x, actual_end, poses = pose, actual, _empty()
+        if not cfg.lag_states:
+            return x, poses
+        return np.concatenate([x, actual_end]), poses
+
+    def _actual_twist(self, twist: ArrayLike | None, t_pose: float) -> FloatArray:
+        """
+        Return the actual (v, w) at ``t_pose``: measured where finite, else predicted.
+
+        The prediction runs the lag from the last estimate through the commands sent (no
+        estimate yet: the command in effect then, zero if none); the result is the next
+        estimate.
+        """
+        cfg = self._cfg
+        delay, taus = cfg.input_delay, cfg.time_constants
+        estimate = self._twist_estimate
+        if estimate is None:
+            guess = np.array(self._in_flight.effective(t_pose, delay), dtype=float)
+        elif estimate[0] < t_pose:
+            segments = self._in_flight.segments(estimate[0], t_pose, delay)
+            guess = predict(np.zeros(3), estimate[1], segments, taus, cfg.dt)[1]
+        else:
+            guess = estimate[1]
+        measured = np.full(2, np.nan)
+        if twist is not None:
+            try:
+                measured = np.asarray(twist, dtype=float).reshape(2)
+            except (TypeError, ValueError):
+                pass
+        actual = np.where(np.isfinite(measured), measured, guess)
+        self._twist_estimate = (t_pose, actual)
+        return actual
 
     def _window_start(self, ref: PathReference, s_robot: float) -> float:
         """
@@ -359,6 +485,7 @@ class PathFollower:
         self._u_prev = np.zeros(2)
         self._answer = (0.0, 0.0)
         self._ref_speed = 0.0
+        self._in_flight.add(self._now, 0.0, 0.0)
         if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
             self._solver.reset()
         return Command(

@@ -299,6 +299,9 @@ class LinearMpc:
         self._q_diag = q_diag                                   # (N, nx)
         self._r_diag = np.tile(np.asarray(cfg.input_weights), (n, 1))
         p = sparse.diags(np.concatenate([q_diag.ravel(), self._r_diag.ravel()]), format='csc')
+        if self._lag:
+            p = self._lagged_cost(p)
+        self._p = p
 
         self._y_shift = lay.shifted_rows()          # dual warm start shifted by one step
 
@@ -318,8 +321,30 @@ class LinearMpc:
             lower=np.zeros(self._nc), upper=np.zeros(self._nc), eps=cfg.solver_eps,
             max_iter=cfg.solver_max_iter)
         self._build_map()
+        self._mean_nom = self._w_u        # the nominal's mean actual twist (lag: its own)
         self._plan: FloatArray | None = None        # last accepted inputs (N, 2)
         self._y: FloatArray | None = None
+
+    def _lagged_cost(self, p: sparse.csc_matrix) -> sparse.csc_matrix:
+        """
+        Return P with the input cost on the mean actual twist instead of the command.
+
+        Under a lag the robot moves with the mean actual twist, c u_k + (1 - c) ua_k, and the
+        reference's inputs are that twist: weighing the commands against them would charge
+        the lead the commands need (millimetres on curves). So the input cost is
+        (mean_k - u_ref_k)' R (mean_k - u_ref_k): R c^2 on du_k, R (1 - c)^2 on dua_k and
+        R c (1 - c) between them (ua_0 is given: no term); c = 1 is the cost without a lag.
+        """
+        dx, du = self._layout.z['dx'].index(), self._layout.z['du'].index()
+        c = self._lag_c
+        cost = _Coo()
+        cost.add(du, du, self._r_diag * (c * c - 1.0))            # R c^2 in all, with p's R
+        dua = dx[:-1, NX:]                                       # ua_k, k = 1..N-1
+        r = self._r_diag[1:]
+        cost.add(dua, dua, r * (1.0 - c) ** 2)
+        cost.add(du[1:], dua, r * c * (1.0 - c))
+        cost.add(dua, du[1:], r * c * (1.0 - c))
+        return sparse.csc_matrix(p + cost.csc(p.shape))
 
     def _build_map(self) -> None:
         """
@@ -366,7 +391,15 @@ class LinearMpc:
         # Linear cost: Q (x_nom - x_ref), R (u_nom - u_ref); the pose errors only.
         iq_x = iq_x[:, :NX]
         add(out['q'].start + iq_x, ws['e_x'].index()[:, :NX], self._q_diag[:, :NX], d[iq_x])
-        add(out['q'].start + iq_u, ws['e_u'].index(), self._r_diag, d[iq_u])
+        if self._lag:
+            # The input cost on the mean actual twist (``_lagged_cost``), e_u its errors.
+            c = self._lag_c
+            add(out['q'].start + iq_u, ws['e_u'].index(), self._r_diag * c, d[iq_u])
+            dua = lay.z['dx'].index()[:-1, NX:]
+            add(out['q'].start + dua, ws['e_u'].index()[1:], self._r_diag[1:] * (1.0 - c),
+                d[dua])
+        else:
+            add(out['q'].start + iq_u, ws['e_u'].index(), self._r_diag, d[iq_u])
         u_before = np.vstack([u_prev[None, :], u_nom[:-1]])      # u_nom[k-1] or u_prev
         # (The terms of each bound are added in this order: the sums are bit for bit.)
         for bound_rows, sign in ((out['lower'], -1.0), (out['upper'], 1.0)):
@@ -458,6 +491,7 @@ class LinearMpc:
         # actual_k = a^k actual_0 + sum_{j<k} a^(k-1-j) (1 - a) u_j, per axis.
         x_nom[:, NX:] = powers * actual + np.einsum('jki,ij->kj', gains, u)
         mean = u + (1.0 - self._lag_c) * (x_nom[:-1, NX:] - u)
+        self._mean_nom = mean
         pose = np.empty((n + 1, NX))
         rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
                             pose, self._w_pairs, self._forward and bool(mean[:, 0].min() >= 0.0))
@@ -475,8 +509,7 @@ class LinearMpc:
         """
         x_nom = self._nominal_into(problem)
         out = self._fill(problem, x_nom, scaled=False)
-        p = sparse.diags(np.concatenate([self._q_diag.ravel(), self._r_diag.ravel()]),
-                         format='csc')
+        p = self._p.copy()
         a = sparse.csc_matrix((out[self._out_ax].copy(), self._a_template.indices,
                                self._a_template.indptr), shape=self._a_template.shape)
         return (p, out[self._out_q].copy(), a, out[self._out_lo].copy(),
@@ -496,7 +529,7 @@ class LinearMpc:
         np.subtract(x_nom[1:, :NX], problem.x_ref[1:], out=e_x)
         heading = e_x[:, 2]
         wrap_angle(heading, out=heading)
-        np.subtract(self._w_u, problem.u_ref, out=self._w_eu)
+        np.subtract(self._mean_nom, problem.u_ref, out=self._w_eu)
         terms = self._terms
         np.take(self._w, self._map_cols, out=terms)
         terms *= self._coef if scaled else self._unscaled

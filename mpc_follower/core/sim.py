@@ -15,13 +15,20 @@
 """
 Simulated differential-drive robot: unicycle kinematics with actuator effects and noise.
 
-One ``UnicycleSim.step(cmd, dt)`` does, in this order:
+One ``UnicycleSim.step(cmd, dt)`` sends ``cmd`` at the present time; it takes effect
+``input_delay`` s later (a dead time: until then the commands sent before it act, zero before
+the first). The step is split where the command in effect changes, and each piece of h s
+does, in this order:
 
-1. saturate the commanded ``(v, w)`` to ``max_linear_vel`` / ``max_angular_vel``;
+1. saturate the command in effect to ``max_linear_vel`` / ``max_angular_vel``;
 2. first-order actuator lag towards it, ``u += alpha (u_cmd - u)`` with the exact
-   discretization ``alpha = 1 - exp(-dt / tau)`` (``tau = 0``: no lag, ``alpha = 1``);
-3. limit the change of the applied twist to ``max_*_accel * dt``;
-4. hold that twist over ``dt`` and integrate the unicycle exactly (``core.model.exact_step``).
+   discretization ``alpha = 1 - exp(-h / tau)`` per axis (``tau = 0``: no lag, ``alpha = 1``;
+   tau of v and w: ``linear_time_constant``, ``angular_time_constant``, each by default
+   ``actuator_time_constant``);
+3. limit the change of the applied twist to ``max_*_accel * h``;
+4. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``).
+
+(A plant closer to continuous time: several short steps a control period.)
 
 Limits of 0 (or infinity) mean no limit. The true state is never noisy: ``measure()`` returns
 a noisy copy (gaussian, ``pose_noise_std`` on x, y, yaw and ``twist_noise_std`` on v, w)
@@ -38,6 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpc_follower.core.drivetrain import InFlight
 from mpc_follower.core.model import exact_step, wrap_angle
 
 FloatArray = NDArray[np.float64]
@@ -80,17 +88,23 @@ class SimParams:
     pose_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
     twist_noise_std: tuple[float, float] = (0.0, 0.0)
     seed: int | None = None
+    input_delay: float = 0.0                       # s from a command to its effect
+    linear_time_constant: float | None = None      # s; None: actuator_time_constant
+    angular_time_constant: float | None = None     # s; None: actuator_time_constant
 
     def __post_init__(self) -> None:
         for name in ('max_linear_vel', 'max_angular_vel', 'max_linear_accel',
-                     'max_angular_accel', 'actuator_time_constant'):
+                     'max_angular_accel', 'actuator_time_constant', 'input_delay',
+                     'linear_time_constant', 'angular_time_constant'):
             value = getattr(self, name)
+            if value is None and name.endswith('_time_constant'):
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f'{name}: must be a number, got {value!r}')
             value = float(value)
             if math.isnan(value) or value < 0.0:
                 raise ValueError(f'{name}: must be >= 0, got {value!r}')
-            if name == 'actuator_time_constant' and math.isinf(value):
+            if name not in _LIMITS and math.isinf(value):
                 raise ValueError(f'{name}: must be finite, got {value!r}')
             object.__setattr__(self, name, value)
         object.__setattr__(self, 'pose_noise_std', _stds(self.pose_noise_std,
@@ -102,6 +116,13 @@ class SimParams:
                     or self.seed < 0:
                 raise ValueError(f'seed: must be an integer >= 0 or None, got {self.seed!r}')
             object.__setattr__(self, 'seed', int(self.seed))
+
+    @property
+    def time_constants(self) -> FloatArray:
+        """``(tau of v, tau of w)`` of the first-order lag (s; 0: none)."""
+        common = self.actuator_time_constant
+        return np.array([common if tau is None else tau
+                         for tau in (self.linear_time_constant, self.angular_time_constant)])
 
     @property
     def velocity_limits(self) -> FloatArray:
@@ -128,6 +149,9 @@ class SimParams:
     def replace(self, **changes: Any) -> 'SimParams':
         """Return a validated copy with ``changes`` applied."""
         return dataclasses.replace(self, **changes)
+
+
+_LIMITS = ('max_linear_vel', 'max_angular_vel', 'max_linear_accel', 'max_angular_accel')
 
 
 def _limit(value: float) -> float:
@@ -170,6 +194,15 @@ class UnicycleSim:
             raise ValueError(f'pose: must be finite, got {p}')
         p[2] = wrap_angle(p[2])
         self._state = SimState(t=float(t), pose=p, twist=np.zeros(2))
+        self._sent = InFlight()                   # the commands sent, for the dead time
+        return self._state
+
+    def disturb(self, twist: ArrayLike) -> SimState:
+        """Set the actual twist ``(v, w)`` now (a bump, a slip); return the state."""
+        u = np.array(twist, dtype=float).reshape(2)
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f'twist: must be finite, got {u}')
+        self._state = SimState(t=self._state.t, pose=self._state.pose, twist=u)
         return self._state
 
     def step(self, cmd: ArrayLike, dt: float) -> SimState:
@@ -185,15 +218,33 @@ class UnicycleSim:
             raise ValueError(f'cmd: must be finite, got {u_cmd}')
         if not math.isfinite(dt) or dt <= 0.0:
             raise ValueError(f'dt: must be finite and > 0, got {dt!r}')
+        delay = self._params.input_delay
+        if delay == 0.0:
+            return self._hold(u_cmd, dt)
+        t = self._state.t
+        self._sent.add(t, float(u_cmd[0]), float(u_cmd[1]))
+        self._sent.prune(t, delay)
+        for h, u in self._sent.segments(t, t + dt, delay):
+            self._hold(np.array(u), h)
+        # The pieces' times add up to dt up to rounding: the clock moves by dt exactly.
+        self._state = SimState(t=t + dt, pose=self._state.pose, twist=self._state.twist)
+        return self._state
+
+    def _hold(self, u_cmd: FloatArray, dt: float) -> SimState:
+        """Apply the command in effect ``u_cmd`` for ``dt`` s (limits, lag, exact step)."""
         p = self._params
         vel_lim = p.velocity_limits
         target = np.clip(u_cmd, -vel_lim, vel_lim)
         u_prev = self._state.twist
-        tau = p.actuator_time_constant
-        if tau == 0.0:
+        tau = p.time_constants
+        if not np.any(tau):
             u = target  # exactly the command, no rounding through the lag update
         else:
-            u = u_prev + -math.expm1(-dt / tau) * (target - u_prev)
+            alpha = np.ones(2)
+            lag = tau > 0.0
+            alpha[lag] = -np.expm1(-dt / tau[lag])
+            u = u_prev + alpha * (target - u_prev)
+            u[~lag] = target[~lag]
         max_change = p.accel_limits * dt
         u = np.clip(u, u_prev - max_change, u_prev + max_change)
         u = np.clip(u, -vel_lim, vel_lim)
