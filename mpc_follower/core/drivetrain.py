@@ -35,7 +35,6 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_follower.core.model import exact_step
 
 FloatArray = NDArray[np.float64]
 
@@ -193,19 +192,37 @@ def predict(pose: ArrayLike, actual: ArrayLike, segments: list[tuple[float, tupl
         The pose at the end of each step, the last one included.
 
     """
-    x = np.array(pose, dtype=float).reshape(3)
-    ua = np.array(actual, dtype=float).reshape(2)
-    lagged = time_constants[0] > 0.0 or time_constants[1] > 0.0
+    x, y, yaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
+    va, wa = (float(c) for c in np.asarray(actual, dtype=float).reshape(2))
+    tv, tw = (float(t) for t in time_constants)
+    lagged = tv > 0.0 or tw > 0.0
     poses = []
-    for duration, u in segments:
-        command = np.array(u, dtype=float)
+    # Scalar arithmetic: a few steps a tick, where numpy's per-call cost would dominate.
+    for duration, (v, w) in segments:
         pieces = max(1, math.ceil(duration / max_step - 1e-9)) if lagged else 1
         h = duration / pieces
+        av, cv = _factors(tv, h)
+        aw, cw = _factors(tw, h)
         for _ in range(pieces):
             if lagged:
-                ua, mean = lag_step(ua, command, h, time_constants)
+                mv, mw = v + (1.0 - cv) * (va - v), w + (1.0 - cw) * (wa - w)
+                va, wa = av * va + (1.0 - av) * v, aw * wa + (1.0 - aw) * w
             else:
-                ua = mean = command
-            x = exact_step(x, mean, h)
-            poses.append(x)
-    return x, ua, np.array(poses).reshape(-1, 3)
+                mv, mw = va, wa = v, w
+            # model.exact_step for one pose: a chord of the arc along the mean heading.
+            half = 0.5 * mw * h
+            chord = mv * h * (math.sin(half) / half if half != 0.0 else 1.0)
+            mid = yaw + half
+            x += chord * math.cos(mid)
+            y += chord * math.sin(mid)
+            yaw += mw * h
+            poses.append((x, y, yaw))
+    return np.array([x, y, yaw]), np.array([va, wa]), np.array(poses).reshape(-1, 3)
+
+
+def _factors(tau: float, dt: float) -> tuple[float, float]:
+    """Return ``lag_factors`` of one axis as floats: (a, c)."""
+    if tau <= 0.0:
+        return 0.0, 1.0
+    decay = -math.expm1(-dt / tau)
+    return 1.0 - decay, 1.0 - tau * decay / dt

@@ -59,6 +59,7 @@ from mpc_follower.core.metrics import tracking_errors
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution
 from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.core.sim import SimParams, UnicycleSim
 
 FloatArray = NDArray[np.float64]
 
@@ -73,6 +74,9 @@ LINEAR_SLACK = 1.25              # p50(N_max) / p50(N_min) <= (N_max / N_min) * 
 PATH_RATIO = 1.2                 # p50(100,000 points) / p50(1,000 points) <= 1.2
 RMS_RESOLUTION_REL = 0.01       # tracking "no worse": within 1 % of the NMPC RMS ...
 RMS_RESOLUTION_ABS = 1e-6       # ... or 1 um (m), whichever is larger
+LAG_RATIO = 1.3                  # p50 with the lag states on / off at N = 20 <= 1.3
+# The drive train of the lag rows (s): the controller is told it, the plant has it.
+LAG_DELAY, LAG_TAU = 0.15, 0.25
 
 
 @dataclass(frozen=True)
@@ -163,21 +167,25 @@ def nmpc_factory() -> Callable[[MpcConfig], Any]:
 
 
 def drive(follower: PathFollower, start: FloatArray, dt: float, max_ticks: int,
-          record: list[tuple[int, int, Command]] | None = None) -> float:
+          record: list[tuple[int, int, Command]] | None = None,
+          sim: SimParams | None = None) -> float:
     """
     Drive the exact unicycle from ``start`` until the goal; return the progress reached.
 
     With ``record``, the wall time of each ``compute`` (ns, perf_counter_ns), the CPU time
     of this thread in it (ns, thread_time_ns: leaves out preemption by other processes) and
-    its Command are appended (the goal tick is not recorded).
+    its Command are appended (the goal tick is not recorded). With ``sim``, the plant is a
+    ``UnicycleSim`` (a drive train) and the follower gets its twist too.
     """
     x = start.copy()
+    robot = UnicycleSim(sim, start) if sim is not None else None
+    twist = None
     progress = 0.0
     stopped = 0
     for _ in range(max_ticks):
         c0 = time.thread_time_ns()
         t0 = time.perf_counter_ns()
-        cmd = follower.compute(x)
+        cmd = follower.compute(x) if robot is None else follower.compute(x, twist=twist)
         elapsed = time.perf_counter_ns() - t0
         cpu = time.thread_time_ns() - c0
         if cmd.status is Status.GOAL_REACHED:
@@ -188,19 +196,24 @@ def drive(follower: PathFollower, start: FloatArray, dt: float, max_ticks: int,
         stopped = stopped + 1 if Status.is_stop(cmd.status) else 0
         if stopped > 20:
             break
-        x = exact_step(x, cmd.u, dt)
+        if robot is None:
+            x = exact_step(x, cmd.u, dt)
+        else:
+            state = robot.step(cmd.u, dt)
+            x, twist = np.array(state.pose), np.array(state.twist)
     return progress
 
 
 def time_config(solver_name: str, make_solver: Callable[[MpcConfig], Any], cfg: MpcConfig,
-                path: FloatArray, start: FloatArray, repeats: int) -> TimingRow:
-    """Warm up, then time ``repeats`` closed-loop laps of one configuration."""
+                path: FloatArray, start: FloatArray, repeats: int,
+                sim: SimParams | None = None) -> TimingRow:
+    """Warm up, then time ``repeats`` closed-loop laps of one configuration (plant ``sim``)."""
     timed = TimedSolver(make_solver(cfg))
     follower = PathFollower(cfg, solver=timed)
     follower.set_path(path)
     length = path_length(path)
     max_ticks = int(3.0 * length / (cfg.desired_linear_vel * cfg.dt)) + 200
-    drive(follower, start, cfg.dt, WARMUP_TICKS)
+    drive(follower, start, cfg.dt, WARMUP_TICKS, sim=sim)
     record: list[tuple[int, int, Command]] = []
     steady: list[int] = []
     completed = 1.0
@@ -210,7 +223,7 @@ def time_config(solver_name: str, make_solver: Callable[[MpcConfig], Any], cfg: 
         follower.reset()
         gc.collect()
         first = len(record)
-        progress = drive(follower, start, cfg.dt, max_ticks, record)
+        progress = drive(follower, start, cfg.dt, max_ticks, record, sim=sim)
         completed = min(completed, progress / length)
         steady.extend(r[0] for r in record[first + skip:])
     ms = np.array([r[0] for r in record], dtype=float) / 1e6
@@ -298,6 +311,13 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
                 ratio = b.p50_ms / a.p50_ms
                 add(f'N={n}: p50({many} pts) / p50({few} pts) <= {PATH_RATIO:g}', ratio,
                     PATH_RATIO, f'{b.p50_ms:.3f} / {a.p50_ms:.3f} = {ratio:.2f}')
+    plain = find(rows, 'linear', 20, few)
+    for name in ('linear+lag', 'linear+delay+lag'):
+        row = find(rows, name, 20, few)
+        if plain is not None and row is not None:
+            ratio = row.p50_ms / plain.p50_ms
+            add(f'N=20, {few} pts: {name} tick p50 / linear tick p50 <= {LAG_RATIO:g}', ratio,
+                LAG_RATIO, f'{row.p50_ms:.3f} / {plain.p50_ms:.3f} = {ratio:.2f}')
     by = {(t.scenario, t.solver): t for t in track}
     for scenario in sorted({t.scenario for t in track}):
         lin, nl = by.get((scenario, 'linear')), by.get((scenario, 'nmpc'))
@@ -392,6 +412,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='skip an NMPC horizon whose timed laps would take longer (s)')
     parser.add_argument('--no-tracking', action='store_true',
                         help='skip the tracking comparison')
+    parser.add_argument('--no-lag', action='store_true',
+                        help='skip the N = 20 rows with the drive-train lag states on '
+                        f'(time constants {LAG_TAU:g} s; with and without a {LAG_DELAY:g} s '
+                        'dead time; the plant has them too)')
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--strict', action='store_true',
                         help='exit with status 1 when a check fails')
@@ -518,6 +542,8 @@ def main(args: Sequence[str] | None = None) -> int:
         for n in opts.horizons:
             cfg = scenario.config.replace(horizon=n, path_resolution=max(spacing, 1e-4))
             rows.append(time_config('linear', LinearMpc, cfg, path, start, repeats))
+            if n == 20 and m == min(opts.points) and not opts.no_lag:
+                rows.extend(lag_rows(cfg, path, start, repeats))
     few = min(opts.points)
     path = resample(geometry, few)
     for n in nmpc_horizons:
@@ -559,6 +585,18 @@ def main(args: Sequence[str] | None = None) -> int:
                        'checks': [asdict(c) for c in checks], 'notes': notes,
                        'elapsed_s': elapsed}, f, indent=2)
     return 1 if opts.strict and failed else 0
+
+
+def lag_rows(cfg: MpcConfig, path: FloatArray, start: FloatArray, repeats: int
+             ) -> list[TimingRow]:
+    """Time ``cfg`` with the lag states on, without and with the dead time, plant alike."""
+    rows = []
+    for name, delay in (('linear+lag', 0.0), ('linear+delay+lag', LAG_DELAY)):
+        lagged = cfg.replace(input_delay=delay, linear_time_constant=LAG_TAU,
+                             angular_time_constant=LAG_TAU)
+        sim = SimParams(input_delay=delay, actuator_time_constant=LAG_TAU)
+        rows.append(time_config(name, LinearMpc, lagged, path, start, repeats, sim=sim))
+    return rows
 
 
 def estimate_lap_time(make_solver: Callable[[MpcConfig], Any], cfg: MpcConfig,
