@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_follower.core import MpcConfig, paths, PathFollower, Status
+from mpc_follower.core import MpcConfig, PathFollower, paths, Status
 from mpc_follower.core.closed_loop import run_scenario
 from mpc_follower.core.drivetrain import InFlight
 from mpc_follower.core.metrics import tracking_errors

@@ -18,11 +18,10 @@ import math
 
 import numpy as np
 
-from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem, paths, PathFollower
+from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem, PathFollower, paths
 from mpc_follower.core.closed_loop import run_scenario
 from mpc_follower.core.drivetrain import lag_factors, lag_step, predict
 from mpc_follower.core.metrics import tracking_errors
-from mpc_follower.core.model import exact_step
 from mpc_follower.core.scenarios import make_scenario
 from mpc_follower.core.sim import SimParams, UnicycleSim
 

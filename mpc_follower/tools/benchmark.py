@@ -284,7 +284,8 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
         limit = nl20.p99_ms / TARGET_N20_RATIO
         add(f'N=20, {few} pts: linear tick p99 <= NMPC tick p99',
             lin20.p99_ms, limit,
-            f'{lin20.p99_ms:.3f} ms vs {nl20.p99_ms:.3f} ms (NMPC / linear = {nl20.p99_ms / lin20.p99_ms:.1f}x; on CPU time '
+            f'{lin20.p99_ms:.3f} ms vs {nl20.p99_ms:.3f} ms (NMPC / linear = '
+            f'{nl20.p99_ms / lin20.p99_ms:.1f}x; on CPU time '
             f'{lin20.cpu_p99_ms:.3f} vs {nl20.cpu_p99_ms:.3f} ms = '
             f'{nl20.cpu_p99_ms / lin20.cpu_p99_ms:.1f}x)')
     for n, target in ((20, TARGET_N20_MS), (50, TARGET_N50_MS)):
