@@ -65,6 +65,13 @@
     # orientation), the robot turns in place to within this of it at the goal [rad],
     # 0.001..pi.
     yaw_goal_tolerance: 0.25
+    # ---------------------------------------------------------------- drive train
+    # Dead time between a command and its effect [s], 0..2: the controller predicts the state
+    # when its command takes effect and plans from there (measure it with `identify`).
+    input_delay: 0.0
+    # First-order lag from the commanded to the actual v and w [s], 0..10; 0 = none.
+    linear_time_constant: 0.0
+    angular_time_constant: 0.0
 
     # ---------------------------------------------------------------- node
     # Odometry received longer ago than this (by the node clock) is stale: zero velocity until

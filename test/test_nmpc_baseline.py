@@ -309,7 +309,7 @@ def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     out = tmp_path / 'bench.json'
     script = os.path.join(os.path.dirname(sys.executable), 'benchmark')
     args = ['--quick', '--horizons', '10', '20', '--nmpc-horizons', '20', '--points', '500',
-            '2000', '--no-tracking', '--json', str(out)]
+            '2000', '--no-tracking', '--no-lag', '--json', str(out)]
     proc = subprocess.run([script if os.path.exists(script) else 'benchmark', *args],
                           capture_output=True, text=True, timeout=55, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr
