@@ -69,8 +69,9 @@
     # Dead time between a command and its effect [s], 0..2: the controller predicts the state
     # when its command takes effect and plans from there (measure it with `identify`).
     input_delay: 0.0
-    # First-order lag from the commanded to the actual v and w [s], 0..10; 0 = none.
+    # First-order lag from the commanded to the actual v [s], 0..10; 0 = none.
     linear_time_constant: 0.0
+    # First-order lag from the commanded to the actual w [s], 0..10; 0 = none.
     angular_time_constant: 0.0
 
     # ---------------------------------------------------------------- node
