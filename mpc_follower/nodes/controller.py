@@ -17,9 +17,11 @@ The ``mpc_follower`` controller node: odometry + path in, velocity commands out.
 
 A thin rclpy adapter around ``mpc_follower.core.PathFollower`` (all the math): its
 parameters are in ``nodes/parameters.py``, its inputs become the core's in
-``nodes/controller_inputs.py`` (messages via ``mpc_follower.conversions``). Topics, parameters
-and what the node does in each failure case (status, zero velocity, log): ``docs/controller.md``
-and ``controller --help``.
+``nodes/controller_inputs.py`` (messages via ``mpc_follower.conversions``), paths are taken in
+off the executor's thread by ``nodes/path_intake.py`` and TF comes in through
+``nodes/tf_listener.py``. The MPC runs in the path's frame: odometry's pose is brought into it
+through TF at every tick. Topics, parameters and what the node does in each failure case
+(status, zero velocity, log): ``docs/controller.md`` and ``controller --help``.
 """
 
 from __future__ import annotations
@@ -46,11 +48,14 @@ from rclpy.time import Time
 
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
-from mpc_follower.nodes.controller_inputs import (ControllerInputs, predict_pose,
+from mpc_follower.core.transforms import TransformBuffer
+from mpc_follower.nodes.controller_inputs import (ControllerInputs, PathPose, predict_pose,
                                                   stamp_nanoseconds)
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
+from mpc_follower.nodes.path_intake import PathIntake
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
 
 __all__ = ['ControllerNode', 'INFO', 'main', 'predict_pose', 'stamp_nanoseconds']
 
@@ -72,7 +77,11 @@ INFO = NodeInfo(
     topics=(
         Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'best effort (matches any publisher)'),
         Topic('in', 'path', 'nav_msgs/msg/Path',
-              'reliable, depth 1, durability from path_durability'),
+              'reliable, depth 1, durability from path_durability; in any frame TF links '
+              "to odometry's"),
+        Topic('in', '/tf', 'tf2_msgs/msg/TFMessage', 'reliable, depth 100 (as tf2_ros)'),
+        Topic('in', '/tf_static', 'tf2_msgs/msg/TFMessage',
+              'reliable, transient local, depth 100 (as tf2_ros)'),
         Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
               'or TwistStamped with enable_stamped_cmd_vel'),
         Topic('out', '~/predicted_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
@@ -88,11 +97,14 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = ControllerParameters(self)
-        self._follower = PathFollower(self._cfg)
-        self._inputs = ControllerInputs(self._follower, self._settings, self.get_logger())
+        tf = None if TF_MISSING else TransformBuffer(self._settings.transform_timeout)
+        self._inputs = ControllerInputs(PathFollower(self._cfg), self._settings,
+                                        self.get_logger(), tf, TF_MISSING)
+        self._tf_listener = TfListener(self, tf) if tf is not None else None
 
         self._odom_fresh = False        # for logging transitions only
         self._goal_logged = False
+        self._tf_failing = False        # for logging the recovery once
         self._predictions_cleared = True
         self._ticks = 0
         self._last_command: tuple[float, float] = (0.0, 0.0)
@@ -116,8 +128,10 @@ class ControllerNode(Node):
                       else DurabilityPolicy.VOLATILE)
         path_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+        # Serialized (raw): the intake's worker reads it with numpy, off this thread.
+        self._intake = PathIntake(lambda: PathFollower(self._cfg), self._inputs.current_path)
         self.create_subscription(
-            Path, 'path', self._guarded(self._on_path), path_qos,
+            Path, 'path', self._guarded(self._on_path), path_qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(
                 incompatible_qos=self._guarded(self._on_path_qos)))
 
@@ -128,8 +142,14 @@ class ControllerNode(Node):
             f'ready: {self._cfg.controller_frequency:g} Hz, horizon {self._cfg.horizon}, '
             f'desired_linear_vel {self._cfg.desired_linear_vel:g} m/s, path durability '
             f'{self._settings.path_durability}, cmd_vel as '
-            f'{"TwistStamped" if stamped else "Twist"}; publishing zero until a path and '
-            'odometry arrive')
+            f'{"TwistStamped" if stamped else "Twist"}; '
+            + (f'{TF_MISSING}; ' if TF_MISSING else 'paths in any frame through TF; ')
+            + 'publishing zero until a path and odometry arrive')
+
+    def destroy_node(self) -> None:
+        """Stop the path intake's worker, then destroy the node."""
+        self._intake.close()
+        super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
 
@@ -137,6 +157,11 @@ class ControllerNode(Node):
     def _cfg(self) -> MpcConfig:
         """Return the MpcConfig in use."""
         return self._params.cfg
+
+    @property
+    def _follower(self) -> PathFollower:
+        """Return the follower in use (a new one with each new path)."""
+        return self._inputs.follower
 
     @property
     def _settings(self) -> NodeSettings:
@@ -156,6 +181,8 @@ class ControllerNode(Node):
         cfg, settings = self._params.take_pending()
         if settings is not None:
             self._params.settings = self._inputs.settings = settings
+            if self._inputs.tf is not None:
+                self._inputs.tf.transform_timeout = settings.transform_timeout
             self.get_logger().info(f'applied node parameters: {self._settings}')
         if cfg is None:
             return
@@ -193,8 +220,13 @@ class ControllerNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         self._inputs.on_odom(msg, self.get_clock().now())
 
-    def _on_path(self, msg: Path) -> None:
-        if self._inputs.on_path(msg):
+    def _on_path(self, data: bytes) -> None:
+        self._intake.submit(data)
+
+    def _take_path(self) -> None:
+        """Swap in the path the intake prepared since the last tick, if any."""
+        prepared = self._intake.take()
+        if prepared is not None and self._inputs.take_path(prepared, self._cfg):
             self._goal_logged = False
 
     def _on_path_qos(self, event: Any) -> None:
@@ -226,33 +258,37 @@ class ControllerNode(Node):
 
     def _on_tick(self) -> None:
         self._apply_pending()
+        self._take_path()
         now = self.get_clock().now()
         odom_age = self._inputs.odom_age(now)
         fresh = self._inputs.fresh(odom_age)
         self._inputs.check_path_frame()
 
         cmd: Command | None = None
+        where = PathPose(None)
         # The diagnostics 'status' when there is no Command.
         idle = 'no_odometry' if odom_age is None else 'stale_odometry'
-        if not fresh:
+        if self._inputs.odom_invalid:
+            level, message, idle = ERROR, self._inputs.odom_invalid, 'invalid_odometry'
+        elif not fresh:
             level, message = self._odom_problem(odom_age)
         else:
             if not self._odom_fresh and odom_age is not None:
                 self.get_logger().info('odometry is fresh: controlling',
                                        throttle_duration_sec=1.0)
-            try:
-                # The acceleration bounds start from what was published last (zero after a
-                # stale-odometry stop, for instance), not from the follower's last answer.
-                cmd = self._follower.compute(self._inputs.control_pose(now, self._last_command),
-                                             last_command=self._last_command)
-            except Exception as exc:  # a bug must stop the robot, not end the node
-                self.get_logger().error(
-                    f'controller error, publishing zero: {type(exc).__name__}: {exc}',
-                    throttle_duration_sec=1.0)
-                level, message = ERROR, f'controller error: {type(exc).__name__}: {exc}'
-                idle = 'controller_error'
+            # The acceleration bounds start from what was published last (zero after a
+            # stale-odometry stop, for instance), not from the follower's last answer.
+            pose = self._inputs.control_pose(now, self._last_command)
+            where = self._inputs.path_pose(pose, now.nanoseconds * 1e-9)
+            if where.tf_error:
+                level, message, idle = ERROR, f'TF error: {where.tf_error}', 'tf_error'
+                self.get_logger().error(f'{message}: stopping', throttle_duration_sec=1.0)
+                self._tf_failing = True
             else:
-                level, message = self._report(cmd)
+                if self._tf_failing:
+                    self.get_logger().info('TF lookup succeeds again: controlling')
+                    self._tf_failing = False
+                cmd, level, message, idle = self._compute(where.pose)
         self._odom_fresh = fresh
 
         v, w = (cmd.v, cmd.w) if cmd is not None and not Status.is_stop(cmd.status) \
@@ -264,7 +300,20 @@ class ControllerNode(Node):
             level, message = ERROR, 'non-finite command replaced by zero'
         self.publish_command(v, w, now)
         self._publish_predictions(cmd, now)
-        self._publish_diagnostics(level, message, cmd, odom_age, now, idle)
+        self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)
+
+    def _compute(self, pose: Any) -> tuple[Command | None, int, str, str]:
+        """Return the follower's command (None on an error), level, message, idle status."""
+        try:
+            cmd = self._follower.compute(pose, last_command=self._last_command)
+        except Exception as exc:  # a bug must stop the robot, not end the node
+            self.get_logger().error(
+                f'controller error, publishing zero: {type(exc).__name__}: {exc}',
+                throttle_duration_sec=1.0)
+            return None, ERROR, f'controller error: {type(exc).__name__}: {exc}', \
+                'controller_error'
+        level, message = self._report(cmd)
+        return cmd, level, message, ''
 
     def _odom_problem(self, odom_age: float | None) -> tuple[int, str]:
         """Log and describe why there is no usable odometry."""
@@ -345,7 +394,8 @@ class ControllerNode(Node):
             self._predictions_cleared = True
 
     def _publish_diagnostics(self, level: int, message: str, cmd: Command | None,
-                             odom_age: float | None, now: Time, idle: str) -> None:
+                             odom_age: float | None, now: Time, idle: str,
+                             where: PathPose) -> None:
         # Every k-th tick (a tick count, not clock differences, so timer jitter cannot skip).
         every = max(1, round(self._cfg.controller_frequency * DIAGNOSTICS_PERIOD))
         self._ticks += 1
@@ -366,6 +416,8 @@ class ControllerNode(Node):
             'path_frame': self._inputs.path_frame if self._inputs.path_frame is not None
             else '',
             'path_error': self._inputs.path_error,
+            'tf_error': where.tf_error,
+            'tf_age': where.tf_age if where.tf_age is not None else nan,
             'controller_frequency': self._cfg.controller_frequency,
             # The bounds the QP applies now (tools/analyze.py reads them, BOUND_KEYS):
             # min_linear_vel is the lower bound used, -max_linear_vel when reversing.

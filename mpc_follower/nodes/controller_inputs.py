@@ -13,14 +13,15 @@
 # limitations under the License.
 
 """
-Where the controller node's inputs become the core's: odometry and path messages in.
+Where the controller node's inputs become the core's: odometry, paths and TF in.
 
 ``ControllerInputs`` holds the latest valid odometry and the followed path as arrays
-(``mpc_follower.conversions``), decides what is invalid (a non-finite pose, a frame other
-than odometry's, a path the follower refuses) or stale (``odom_age``), hands accepted paths
-to the ``PathFollower`` and gives the tick the pose to control from (``control_pose``, with
-latency compensation). It logs through the node's logger; the rules are in
-``docs/controller.md``.
+(``mpc_follower.conversions``), decides what is invalid (a non-finite pose, a path the
+follower refuses, a path in another frame than odometry's when there is no TF) or stale
+(``odom_age``), swaps in the follower prepared on a new path (``take_path``, from
+``nodes/path_intake.py``) and gives the tick the pose to control from (``control_pose``, with
+latency compensation; ``path_pose`` brings it into the path's frame through TF). It logs
+through the node's logger; the rules are in ``docs/controller.md``.
 """
 
 from __future__ import annotations
@@ -30,15 +31,17 @@ import math
 import time
 from typing import Any
 
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.typing import NDArray
 from rclpy.time import Time
 
 from mpc_follower import conversions
-from mpc_follower.core import PathFollower
+from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
+from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.parameters import NodeSettings
+from mpc_follower.nodes.path_intake import PreparedPath
 
 REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
 
@@ -53,14 +56,27 @@ class Odom:
     stamp_ns: int | None    # header.stamp in ns; None when unset (zero), negative or invalid
 
 
+@dataclass(frozen=True)
+class PathPose:
+    """The robot's pose in the path's frame, or why there is none (a TF error)."""
+
+    pose: NDArray[np.float64] | None
+    tf_error: str = ''
+    tf_age: float | None = None   # s since the oldest dynamic edge used was stamped
+
+
 class ControllerInputs:
     """The latest odometry and path of the controller node, checked, as the core takes them."""
 
-    def __init__(self, follower: PathFollower, settings: NodeSettings, logger: Any) -> None:
-        self.follower = follower
+    def __init__(self, follower: PathFollower, settings: NodeSettings, logger: Any,
+                 tf: TransformBuffer | None = None, tf_missing: str = '') -> None:
+        self.follower = follower        # replaced by the one prepared on each new path
         self.settings = settings        # replaced by the node when parameters change
         self._log = logger
+        self.tf = tf                    # None: no TF (tf2_msgs missing, ``tf_missing`` says)
+        self.tf_missing = tf_missing
         self.odom: Odom | None = None
+        self.odom_invalid = ''          # why the latest odometry is unusable ('' = usable)
         self.path_frame: str | None = None   # frame of the followed path ('' = odometry's)
         self.path_points: NDArray[np.float64] | None = None   # as given to set_path
         self.path_error = ''            # why the last path was refused ('' = not refused)
@@ -72,13 +88,25 @@ class ControllerInputs:
             return self.settings.odom_frame_id
         return self.odom.frame_id if self.odom is not None else ''
 
+    def current_path(self) -> tuple[str | None, NDArray[np.float64] | None]:
+        """Return (frame, points) of the followed path (None, None: none)."""
+        return self.path_frame, self.path_points
+
     # ------------------------------------------------------------------ messages
 
     def on_odom(self, msg: Odometry, now: Time) -> None:
-        """Keep ``msg`` as the latest odometry (received ``now``) unless it is invalid."""
+        """
+        Keep ``msg`` as the latest odometry (received ``now``) unless it is invalid.
+
+        A non-finite pose means the estimate is broken: the odometry is invalid (the tick
+        stops) until a finite one arrives. Odometry in another frame than ``odom_frame_id``
+        is ignored.
+        """
         pose = conversions.odometry_to_pose(msg)
-        if not np.all(np.isfinite(pose)):
-            self._log.warning(f'ignoring odometry with a non-finite pose {pose.tolist()}',
+        x, y, yaw = pose.tolist()
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
+            self.odom_invalid = f'odometry with a non-finite pose {pose.tolist()}'
+            self._log.warning(f'{self.odom_invalid}: stopping until finite odometry arrives',
                               throttle_duration_sec=2.0)
             return
         frame = msg.header.frame_id
@@ -88,13 +116,20 @@ class ControllerInputs:
                 f"ignoring odometry in frame '{frame}': odom_frame_id is '{expected}'",
                 throttle_duration_sec=2.0)
             return
+        if self.odom_invalid:
+            self._log.info('finite odometry again', throttle_duration_sec=1.0)
+            self.odom_invalid = ''
         self.odom = Odom(pose=pose, frame_id=frame or expected, received=now,
                          stamp_ns=stamp_nanoseconds(msg.header.stamp))
 
-    def on_path(self, msg: Path) -> bool:
-        """Follow ``msg``, or stop (empty, refused); return whether a new path is followed."""
-        points, frame = conversions.path_to_array(msg)
-        if points.shape[0] == 0:
+    def take_path(self, prepared: PreparedPath, cfg: MpcConfig) -> bool:
+        """Follow a path taken in, or stop (empty, refused); return whether it is new."""
+        if prepared.malformed:
+            self._log.error(f'ignoring a malformed path message: {prepared.malformed}',
+                            throttle_duration_sec=REPEAT_LOG_PERIOD)
+            return False
+        points, frame = prepared.points, prepared.frame_id
+        if prepared.empty:
             self.forget_path()
             self.path_error = ''
             self._log.info('received an empty path: stopping', throttle_duration_sec=1.0)
@@ -105,15 +140,25 @@ class ControllerInputs:
         if not frame:
             self._log.warning("path has an empty frame_id: taking it to be in odometry's frame",
                               throttle_duration_sec=5.0)
-        expected = self.odom_frame()
-        if frame and expected and frame != expected:
-            self.refuse_path(frame_mismatch(frame, expected))
+        reason = self.frame_refusal(frame)
+        if reason:
+            self.refuse_path(reason)
             return False
-        try:
-            self.follower.set_path(points)
-        except ValueError as exc:
-            self.refuse_path(str(exc))
+        follower = prepared.follower
+        error = prepared.error
+        if follower is None and not error:
+            # Taken for the path followed, which the tick has forgotten meanwhile.
+            follower = PathFollower(cfg)
+            try:
+                follower.set_path(points)
+            except ValueError as exc:
+                error = str(exc)
+        if error:
+            self.refuse_path(error)
             return False
+        if follower.config != cfg:   # parameters changed while it was prepared
+            follower.update_config(cfg)
+        self.follower = follower
         self.path_frame = frame
         self.path_points = points
         self.path_error = ''
@@ -137,6 +182,14 @@ class ControllerInputs:
             self._last_refusal = (reason, now)
             self._log.error(f'path refused, stopping: {reason}')
 
+    def frame_refusal(self, path_frame: str | None) -> str:
+        """Return why a path in ``path_frame`` cannot be followed ('' = it can)."""
+        expected = self.odom_frame()
+        if self.tf is None and path_frame and expected and \
+                path_frame.lstrip('/') != expected.lstrip('/'):
+            return frame_mismatch(path_frame, expected, self.tf_missing)
+        return ''
+
     # ------------------------------------------------------------------ tick
 
     def odom_age(self, now: Time) -> float | None:
@@ -150,10 +203,31 @@ class ControllerInputs:
         return odom_age is not None and 0.0 <= odom_age <= self.settings.odom_timeout
 
     def check_path_frame(self) -> None:
-        """Refuse the followed path if it is not (or no longer) in odometry's frame."""
-        expected = self.odom_frame()
-        if self.path_frame and expected and self.path_frame != expected:
-            self.refuse_path(frame_mismatch(self.path_frame, expected))
+        """Without TF: refuse the followed path if it is not (or no longer) in odometry's frame."""
+        reason = self.frame_refusal(self.path_frame)
+        if reason:
+            self.refuse_path(reason)
+
+    def path_pose(self, pose: NDArray[np.float64], now_s: float) -> PathPose:
+        """
+        Return odometry's ``pose`` in the path's frame, through TF when the frames differ.
+
+        The latest transform path <- odometry is used; a dynamic edge on the chain older
+        than ``transform_timeout`` on the node clock (``now_s``), an unknown frame or a
+        broken chain is a TF error. A path in odometry's own frame needs no TF.
+        """
+        path_frame = (self.path_frame or '').lstrip('/')
+        odom_frame = self.odom_frame().lstrip('/')
+        if not path_frame or path_frame == odom_frame or self.tf is None:
+            return PathPose(pose)
+        if not odom_frame:
+            return PathPose(None, f"odometry has no frame_id: no TF lookup into '{path_frame}' "
+                                  'possible (set odom_frame_id)')
+        result = self.tf.lookup(path_frame, odom_frame, now=now_s)
+        if not result.ok:
+            return PathPose(None, result.error)
+        age = None if result.stamp is None else now_s - result.stamp
+        return PathPose(result.transform.pose_2d(pose), '', age)
 
     def control_pose(self, now: Time, last_command: tuple[float, float]) -> NDArray[np.float64]:
         """
@@ -206,7 +280,7 @@ def stamp_nanoseconds(stamp: Any) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
-def frame_mismatch(path_frame: str, odom_frame: str) -> str:
-    """Return the refusal reason for a path not in odometry's frame."""
+def frame_mismatch(path_frame: str, odom_frame: str, why: str = '') -> str:
+    """Return the refusal reason for a path not in odometry's frame when there is no TF."""
     return (f"path frame_id '{path_frame}' is not the odometry frame '{odom_frame}' "
-            '(no tf here: publish the path in the odometry frame)')
+            f"({why or 'no TF here'}: publish the path in the odometry frame)")

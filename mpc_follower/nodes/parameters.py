@@ -65,9 +65,10 @@ class NodeSettings:
     publish_predictions: bool = True
     latency_compensation: bool = True
     max_odom_latency: float = 0.1
+    transform_timeout: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ('odom_timeout', 'max_odom_latency'):
+        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)
                     and math.isfinite(value) and value > 0.0):
@@ -90,8 +91,9 @@ class NodeSettings:
                             'a latched path but does not match volatile publishers; '
                             "'volatile' matches every publisher but misses latched paths"},
             {'name': 'odom_frame_id', 'default': '', 'read_only': False,
-             'description': 'if set, odometry in another frame is ignored and paths must be '
-                            "in this frame; if empty, the frame is odometry's header.frame_id"},
+             'description': 'if set, odometry in another frame is ignored; if empty, the '
+                            "frame is odometry's header.frame_id. A path in another frame is "
+                            'followed through TF (/tf, /tf_static)'},
             {'name': 'robot_base_frame', 'default': 'base_link', 'read_only': False,
              'description': 'header.frame_id of stamped cmd_vel (enable_stamped_cmd_vel)'},
             {'name': 'publish_predictions', 'default': True, 'read_only': False,
@@ -104,6 +106,12 @@ class NodeSettings:
              'description': 'latency compensation only for odometry stamps at most this old '
                             '(node clock); an older or future stamp is not extrapolated and '
                             'is reported as clock skew [s], > 0'},
+            {'name': 'transform_timeout', 'default': 1.0, 'read_only': False,
+             'description': "for a path in another frame than odometry's: a dynamic TF edge "
+                            'between the two not updated for this long (node clock) is a TF '
+                            'error, zero velocity until it is updated; static transforms '
+                            'never go stale, future stamps are fine (Nav2 calls it '
+                            'transform_tolerance) [s], > 0'},
         ]
 
 

@@ -1,0 +1,162 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Path intake off the executor's thread: serialized paths in, prepared followers out.
+
+The controller subscribes ``path`` with ``raw=True``: rclpy then hands over the CDR bytes
+instead of turning every pose into Python objects (about 16 us a pose on the executor's
+thread, 1.6 s for 100,000 poses). ``PathIntake.submit`` (executor thread) leaves the bytes to
+a worker thread, which reads them with numpy (``conversions.path_cdr_to_array``), compares
+them with the path followed (the same path republished is not a new one) and prepares a new
+``PathFollower`` on the path (``set_path``: the resampling and speed profile, tens of ms for
+100,000 poses). The tick takes the latest result (``take``) and swaps the follower in
+between two ticks, so the follower is only ever used from the tick, and commands keep
+coming while a big path is taken in.
+
+A fresh follower with the path set is what ``set_path`` on the old one gives: progress,
+goal state, fallback plan and warm start all start over, and the node passes the last
+command to every ``compute`` (the acceleration bounds start from it).
+
+Only the latest path waiting counts: one sent while another is being prepared replaces it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import threading
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpc_follower import conversions
+from mpc_follower.core import PathFollower
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PreparedPath:
+    """
+    A path taken in: its points, frame, and a follower on it (or why not).
+
+    ``follower`` is None for an empty path, a malformed message (``malformed``), a path the
+    follower refuses (``error``) or the same path as ``same_as`` (nothing to prepare).
+    """
+
+    points: FloatArray
+    frame_id: str
+    follower: PathFollower | None = None
+    error: str = ''
+    malformed: str = ''
+    same: bool = False
+
+    @property
+    def empty(self) -> bool:
+        """Return whether the path has no poses."""
+        return not self.malformed and self.points.shape[0] == 0
+
+
+Current = Callable[[], tuple[str | None, FloatArray | None]]
+
+
+class PathIntake:
+    """
+    A worker thread preparing followers from serialized paths; ``take`` from the tick.
+
+    ``make_follower()`` returns a follower with the configuration in use (called on the
+    worker); ``current()`` returns (frame, points) of the path followed now (None, None:
+    none), to recognize the same path republished.
+    """
+
+    def __init__(self, make_follower: Callable[[], PathFollower], current: Current) -> None:
+        self._make_follower = make_follower
+        self._current = current
+        self._lock = threading.Condition()
+        self._waiting: bytes | None = None
+        self._ready: PreparedPath | None = None
+        self._busy = False
+        self._closed = False
+        self.taken_in = 0             # paths prepared (for diagnostics and tests)
+        self._thread = threading.Thread(target=self._run, name='path_intake', daemon=True)
+        self._thread.start()
+
+    def submit(self, data: bytes) -> None:
+        """Queue a serialized Path (replacing one still waiting)."""
+        with self._lock:
+            self._waiting = bytes(data)
+            self._lock.notify()
+
+    def take(self) -> PreparedPath | None:
+        """Return the latest prepared path since the last call (None: none)."""
+        with self._lock:
+            ready, self._ready = self._ready, None
+        return ready
+
+    def idle(self) -> bool:
+        """Return whether nothing is waiting, being prepared or ready."""
+        with self._lock:
+            return self._waiting is None and not self._busy and self._ready is None
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Stop the worker (a path being prepared is finished first, up to ``timeout``)."""
+        with self._lock:
+            self._closed = True
+            self._lock.notify()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                while self._waiting is None and not self._closed:
+                    self._lock.wait()
+                if self._closed:
+                    return
+                data, self._waiting = self._waiting, None
+                self._busy = True
+                pending = self._ready
+            try:
+                result = self._prepare(data, pending)
+            finally:
+                with self._lock:
+                    self._busy = False
+            if result is None:
+                continue
+            with self._lock:
+                self._ready = result
+                self.taken_in += 1
+
+    def _prepare(self, data: bytes, pending: PreparedPath | None) -> PreparedPath | None:
+        """Read and prepare one path; None when it is the path already waiting for the tick."""
+        try:
+            points, frame = conversions.path_cdr_to_array(data)
+        except ValueError as exc:
+            return PreparedPath(np.zeros((0, 2)), '', malformed=str(exc))
+        if points.shape[0] == 0:
+            return PreparedPath(points, frame)
+        if pending is not None:
+            if pending.frame_id == frame and np.array_equal(pending.points, points):
+                return None      # the tick has not taken it yet: it stands
+        else:
+            current_frame, current_points = self._current()
+            if current_points is not None and current_frame == frame and \
+                    np.array_equal(current_points, points):
+                return PreparedPath(points, frame, same=True)
+        follower = self._make_follower()
+        try:
+            follower.set_path(points)
+        except ValueError as exc:
+            return PreparedPath(points, frame, error=str(exc))
+        return PreparedPath(points, frame, follower=follower)

@@ -1,0 +1,80 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The controller's TF listener: ``/tf`` and ``/tf_static`` into a ``core.TransformBuffer``.
+
+Two subscriptions with tf2_ros' QoS (``/tf``: reliable, volatile, depth 100;
+``/tf_static``: reliable, transient local, depth 100, so static transforms published before
+the node started arrive too) feed every transform to the buffer (``conversions.add_tf_message``);
+the buffer does the rest (history, interpolation, chaining, staleness). No tf2 copy: the
+buffer is ``mpc_follower.core.transforms``.
+
+``tf2_msgs`` comes with a ROS install (and is built into this project's venv by
+``scripts/setup.sh``), not with the PyPI wheels: ``TF_MISSING`` is '' when it imports, else the
+sentence saying what is missing, and ``TfListener`` cannot be made.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mpc_follower.conversions import add_tf_message
+from mpc_follower.core.transforms import TransformBuffer
+
+try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
+    from tf2_msgs.msg import TFMessage
+    TF_MISSING = ''
+except ImportError as exc:   # pragma: no cover - depends on the install
+    TFMessage = None
+    TF_MISSING = f'no TF: the tf2_msgs package is not installed ({exc})'
+
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REFUSAL_LOG_PERIOD = 5.0   # s: refused transforms are logged at most this often
+
+
+class TfListener:
+    """Subscribe ``/tf`` and ``/tf_static`` on ``node``; every transform goes to ``buffer``."""
+
+    def __init__(self, node: Node, buffer: TransformBuffer) -> None:
+        if TFMessage is None:
+            raise RuntimeError(TF_MISSING)
+        self.buffer = buffer
+        self.messages = 0          # TFMessages taken in (both topics)
+        self._log = node.get_logger()
+        self._subscriptions = [
+            node.create_subscription(TFMessage, '/tf', self._on_tf, TF_QOS),
+            node.create_subscription(TFMessage, '/tf_static', self._on_tf_static,
+                                     TF_STATIC_QOS)]
+
+    def _take(self, msg: Any, static: bool) -> None:
+        self.messages += 1
+        errors = add_tf_message(self.buffer, msg, static)
+        if errors:
+            self._log.warning(f"ignoring transforms on {'/tf_static' if static else '/tf'}: "
+                              + '; '.join(errors), throttle_duration_sec=REFUSAL_LOG_PERIOD)
+
+    def _on_tf(self, msg: Any) -> None:
+        self._take(msg, False)
+
+    def _on_tf_static(self, msg: Any) -> None:
+        self._take(msg, True)
