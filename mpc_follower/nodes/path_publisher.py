@@ -41,6 +41,13 @@ path, files with a yaw column) keep theirs. ``offset_x``, ``offset_y``, ``offset
 the whole path rigidly: rotate by ``offset_yaw`` about the origin, then translate (yaws
 rotate too). The path is in ``frame_id`` (default 'odom').
 
+A localization stand-in: with ``publish_map_to_odom`` the node also publishes the transform
+``frame_id -> odom_frame_id`` (e.g. ``map -> odom``) on ``/tf`` at ``tf_rate`` Hz, stamped
+now (a dynamic edge, as AMCL's), with the planar pose ``map_to_odom`` ``[x, y, yaw]``. Setting
+``map_to_odom`` at run time moves it (a localization correction); so does ``correction``
+``[dx, dy, dyaw]``, added once when the node's clock has run ``correction_time`` s since the
+start (``correction_time`` <= 0: never).
+
 A bad file, shape or ``shape_params``, or a path the follower would refuse
 (``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
 logged as an error naming the problem and the node exits with code 1.
@@ -57,17 +64,20 @@ from typing import Any, Mapping
 from nav_msgs.msg import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
-from mpc_follower.conversions import array_to_path
+from mpc_follower.conversions import array_to_path, pose_to_transform
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
 from mpc_follower.core.reference import validate_path
 from mpc_follower.nodes.parameters import declare_parameters
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.tf_listener import TF_MISSING, TF_QOS, TFMessage
 
 FloatArray = NDArray[np.float64]
 
@@ -84,7 +94,24 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('offset_y', 0.0, 'translate the path by this y (m), after the rotation'),
     ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
     ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
+    ('publish_map_to_odom', False, 'publish frame_id -> odom_frame_id on /tf (a localization '
+                                   'stand-in; needs tf2_msgs)'),
+    ('odom_frame_id', 'odom', 'child frame of the published transform'),
+    ('map_to_odom', [0.0, 0.0, 0.0], 'the transform frame_id -> odom_frame_id as [x, y, yaw] '
+                                     '(m, m, rad); settable at run time'),
+    ('tf_rate', 20.0, 'transforms a second on /tf with publish_map_to_odom (Hz), > 0'),
+    ('correction_time', 0.0, 'add correction to map_to_odom once this many seconds (node '
+                             'clock) after the start; <= 0: never'),
+    ('correction', [0.0, 0.0, 0.0], 'the correction [dx, dy, dyaw] (m, m, rad)'),
 )
+
+
+def planar_pose(value: Any, name: str) -> FloatArray:
+    """Return ``value`` as a finite ``[x, y, yaw]``; a ValueError names the parameter."""
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f'{name}: must be 3 finite numbers [x, y, yaw], got {list(value)!r}')
+    return a
 
 
 class PathFileError(ValueError):
@@ -250,6 +277,55 @@ class PathPublisherNode(Node):
             f'frame {self._frame_id}' + (' with yaw' if self.points.shape[1] == 3 else ''))
         period = float(p['republish_period'])
         self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
+        self._tf_pub = None
+        if p['publish_map_to_odom']:
+            self._start_transform(p)
+
+    def _start_transform(self, p: Mapping[str, Any]) -> None:
+        """Publish frame_id -> odom_frame_id at tf_rate (and the timed correction)."""
+        if TFMessage is None:
+            raise ValueError(f'publish_map_to_odom: {TF_MISSING}')
+        self._odom_frame = str(p['odom_frame_id'])
+        if not self._odom_frame or self._odom_frame == self._frame_id:
+            raise ValueError(f'odom_frame_id: must be a frame other than frame_id '
+                             f'{self._frame_id!r}, got {self._odom_frame!r}')
+        self.map_to_odom = planar_pose(p['map_to_odom'], 'map_to_odom')
+        self._correction = planar_pose(p['correction'], 'correction')
+        rate = float(p['tf_rate'])
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError(f'tf_rate: must be > 0 Hz, got {rate!r}')
+        correction_time = float(p['correction_time'])
+        if not math.isfinite(correction_time):
+            raise ValueError(f'correction_time: must be finite, got {correction_time!r}')
+        self._correct_at = (self.get_clock().now().nanoseconds + int(correction_time * 1e9)
+                            if correction_time > 0.0 else None)
+        self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._tf_timer = self.create_timer(1.0 / rate, self.publish_transform)
+        self.get_logger().info(
+            f'publishing {self._frame_id} -> {self._odom_frame} on /tf at {rate:g} Hz: '
+            f'{self.map_to_odom.tolist()}')
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'map_to_odom':
+                try:
+                    self.map_to_odom = planar_pose(parameter.value, 'map_to_odom')
+                except (TypeError, ValueError) as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.get_logger().info(f'map_to_odom moved to {self.map_to_odom.tolist()}')
+        return SetParametersResult(successful=True)
+
+    def publish_transform(self) -> None:
+        """Publish frame_id -> odom_frame_id stamped now (after the correction when due)."""
+        now = self.get_clock().now()
+        if self._correct_at is not None and now.nanoseconds >= self._correct_at:
+            self._correct_at = None
+            self.map_to_odom = self.map_to_odom + self._correction
+            self.get_logger().info(f'correction {self._correction.tolist()}: map_to_odom '
+                                   f'is now {self.map_to_odom.tolist()}')
+        self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
+            self.map_to_odom, now, self._frame_id, self._odom_frame)]))
 
     def publish(self) -> None:
         """Publish the path (stamped now)."""
@@ -262,7 +338,9 @@ INFO = NodeInfo(
     summary='Publishes one reference path (a built-in shape or a CSV/YAML file), latched '
             '(reliable, transient local, depth 1), and keeps serving it; exits 1 on a bad '
             'file, shape or path.',
-    topics=(Topic('out', 'path', 'nav_msgs/msg/Path', 'reliable, transient local, depth 1'),),
+    topics=(Topic('out', 'path', 'nav_msgs/msg/Path', 'reliable, transient local, depth 1'),
+            Topic('out', '/tf', 'tf2_msgs/msg/TFMessage',
+                  'frame_id -> odom_frame_id with publish_map_to_odom')),
     parameters=PARAMETERS)
 
 
