@@ -126,3 +126,44 @@ def first_index(messages: Sequence[Any], start: int, predicate: Any) -> int | No
         if predicate(messages[i]):
             return i
     return None
+
+
+class ProbeRobot:
+    """
+    An in-process robot: integrates the latest stamped command, publishes ``odom`` at 50 Hz.
+
+    ``nan`` publishes a NaN pose instead of the pose; ``silent`` publishes nothing. It runs
+    on a timer of the probe (wall clock), so it steps whenever the test spins the probe.
+    """
+
+    def __init__(self, probe: Any, rate: float = 50.0) -> None:
+        import time
+
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import qos_profile_sensor_data
+
+        from mpc_follower.core.model import exact_step
+
+        self._time = time.monotonic
+        self._step_pose = exact_step
+        self.probe = probe
+        self.pose = np.zeros(3)
+        self.mode = 'ok'
+        self.sent = 0                      # odometry messages published
+        self.cmds = probe.subscribe(TwistStamped, 'cmd_vel', COMMANDS_QOS)
+        self.odom_pub = probe.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
+        self._last = self._time()
+        probe.node.create_timer(1.0 / rate, self._step)
+
+    def _step(self) -> None:
+        now = self._time()
+        dt, self._last = min(now - self._last, 0.1), now
+        if self.cmds.last is not None:
+            self.pose = self._step_pose(self.pose, np.array(
+                conversions.twist_to_cmd(self.cmds.last)), dt)
+        if self.mode == 'silent':
+            return
+        pose = self.pose if self.mode == 'ok' else np.full(3, np.nan)
+        self.odom_pub.publish(conversions.pose_twist_to_odometry(
+            pose, (0.0, 0.0), self.probe.node.get_clock().now()))
+        self.sent += 1

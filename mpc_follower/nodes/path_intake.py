@@ -30,11 +30,15 @@ goal state, fallback plan and warm start all start over, and the node passes the
 command to every ``compute`` (the acceleration bounds start from it).
 
 Only the latest path waiting counts: one sent while another is being prepared replaces it.
+The interpreter's switch interval is set to 1 ms (``GIL_SWITCH_INTERVAL``; Python's default
+is 5 ms): the tick then waits at most about a millisecond for the GIL while the worker runs
+(measured: a 2 ms ticker's largest gap 15 ms at 5 ms, 3 ms at 1 ms, for a 100,000-pose path).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import sys
 import threading
 from typing import Callable
 
@@ -45,6 +49,7 @@ from mpc_follower import conversions
 from mpc_follower.core import PathFollower
 
 FloatArray = NDArray[np.float64]
+GIL_SWITCH_INTERVAL = 0.001   # s
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,7 @@ class PathIntake:
         self._busy = False
         self._closed = False
         self.taken_in = 0             # paths prepared (for diagnostics and tests)
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
         self._thread = threading.Thread(target=self._run, name='path_intake', daemon=True)
         self._thread.start()
 

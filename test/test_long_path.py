@@ -1,0 +1,147 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Paths as a planner sends them, over DDS: a 100,000-pose path, and replans at 5 Hz.
+
+The sim publishes ``/clock``; the controller and the probe run on it, commands are stamped:
+gaps and delays are in simulated time (which runs with the wall clock, so a controller that
+stalls shows as a gap between two stamps), or in the order of events.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rclpy.parameter import Parameter
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import TestNode
+from stream_helpers import (acceleration_violations, commands, COMMANDS_QOS,
+                            controller_params, diagnostics_of, first_index, is_moving, LATCHED,
+                            sim_params, stamp_s, TICK, WAIT)
+
+from mpc_follower import conversions
+from mpc_follower.core.paths import straight_line
+from mpc_follower.pathcdr import path_array_to_cdr
+
+POSES = 100_000
+
+
+def sim_probe(domain_id: int) -> TestNode:
+    """Return a probe on simulated time."""
+    return TestNode(domain_id, parameter_overrides=[
+        Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+
+
+def cdr_path(points: np.ndarray, frame_id: str, now) -> bytes:
+    """Return the serialized Path of (M, 2) points (what a planner's rclcpp sends)."""
+    poses = np.zeros((points.shape[0], 7))
+    poses[:, :2] = points[:, :2]
+    poses[:, 6] = 1.0
+    sec, nanosec = divmod(now.nanoseconds, 1_000_000_000)
+    return path_array_to_cdr(poses, frame_id, sec, nanosec)
+
+
+def test_a_100000_pose_path_never_interrupts_the_commands(domain_id, node_processes):
+    """While 100,000 poses arrive and are taken in, commands keep their period; moving < 1 s."""
+    # /clock at 200 Hz: the timer's stamps are 5 ms apart at most off their period.
+    node_processes.start('sim', params=sim_params(publish_tf=False, rate=200.0))
+    ctl = node_processes.start('controller', params=controller_params())
+    with sim_probe(domain_id) as probe:
+        cmds = probe.subscribe(TwistStamped, 'cmd_vel', COMMANDS_QOS)
+        diag = probe.subscribe(DiagnosticArray, '/diagnostics', 50)
+        path_pub = probe.create_publisher(Path, 'path', LATCHED)
+        assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
+        assert probe.wait_for(lambda: len(cmds) > 20, WAIT), ctl.describe()
+        line = straight_line(length=0.02 * (POSES - 1), points=POSES)
+        data = cdr_path(line, 'odom', probe.node.get_clock().now())
+        n_pub = len(cmds)
+        path_pub.publish(data)
+        assert probe.wait_for(lambda: first_index(cmds.messages, n_pub, is_moving) is not None,
+                              WAIT), ctl.describe()
+        i_move = first_index(cmds.messages, n_pub, is_moving)
+        # A little further, to see the stream after the swap too.
+        assert probe.wait_for(lambda: len(cmds) > i_move + 20, WAIT)
+        rows = commands(cmds)
+        window = rows[max(0, n_pub - 1):i_move + 20]
+        gaps = np.diff(window[:, 0])
+        # From the last command before the publication: the sim time then, or earlier.
+        delay = rows[i_move, 0] - rows[n_pub - 1, 0]
+        print(f'[long path] {POSES} poses: {i_move - n_pub} commands between the publication '
+              f'and the first moving one, largest gap {gaps.max():.3f} s (period {TICK:g} s), '
+              f'first moving command {delay:.3f} s after the publication (sim time)')
+        before = np.diff(rows[:n_pub, 0])
+        print(f'[long path] gaps before: max {before.max():.3f} over {before.size}; window '
+              f'{np.round(gaps, 3).tolist()}')
+        assert gaps.max() < 2 * TICK, gaps.max()
+        assert delay < 1.0, delay
+        assert probe.wait_for(lambda: diag.last is not None and
+                              diagnostics_of(diag.last)[2].get('status') == 'ok', WAIT)
+        assert abs(float(diagnostics_of(diag.last)[2]['path_length'])
+                   - line[-1, 0]) < 1.0
+
+        # The same path again (a new stamp): not a new run, no interruption either.
+        n_again = len(cmds)
+        path_pub.publish(cdr_path(line, 'odom', probe.node.get_clock().now()))
+        assert probe.wait_for(lambda: len(cmds) > n_again + 40, WAIT)
+        again = commands(cmds)[n_again - 1:]
+        assert np.all(again[:, 1] > 0.0), 'the same path again stopped the robot'
+        assert np.diff(again[:, 0]).max() < 2 * TICK
+        assert not acceleration_violations(commands(cmds)[n_pub:])
+        assert ctl.output().count('following a new path of 100000 poses') == 1
+
+
+def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
+    """The remaining path and a shifted replan re-sent at 5 Hz: no zero, bounded, onwards."""
+    node_processes.start('sim', params=sim_params(publish_tf=False))
+    ctl = node_processes.start('controller', params=controller_params())
+    with sim_probe(domain_id) as probe:
+        cmds = probe.subscribe(TwistStamped, 'cmd_vel', COMMANDS_QOS)
+        odom = probe.subscribe(Odometry, 'odom', COMMANDS_QOS)
+        path_pub = probe.create_publisher(Path, 'path', LATCHED)
+        assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
+        line = straight_line(length=12.0, points=1201)
+        path_pub.publish(conversions.array_to_path(line, 'odom'))
+        assert probe.wait_for(lambda: any(is_moving(m) for m in cmds.messages), WAIT)
+        i_move = first_index(cmds.messages, 0, is_moving)
+        replans = [0]
+
+        def replan() -> None:
+            if odom.last is None:
+                return
+            x = conversions.odometry_to_pose(odom.last)[0]
+            ahead = line[line[:, 0] >= x]
+            if ahead.shape[0] < 10:
+                return
+            shifted = ahead.copy()
+            if replans[0] % 2:   # every other one a planner's slightly different answer
+                shifted[:, 1] += 0.02
+            path_pub.publish(conversions.array_to_path(shifted, 'odom'))
+            replans[0] += 1
+
+        probe.node.create_timer(0.2, replan)
+        t0 = stamp_s(cmds.messages[i_move])
+        assert probe.wait_for(lambda: stamp_s(cmds.last) > t0 + 8.0, WAIT), ctl.describe()
+        n_replans = replans[0]
+    rows = commands(cmds)[i_move:]
+    print(f'[replan] {n_replans} replans in 8 s; speed {rows[-40:, 1].mean():.3f} m/s')
+    assert n_replans >= 20
+    assert np.all(rows[:, 1] > 0.0), 'a stop between replans'
+    bad = acceleration_violations(rows)
+    assert not bad, bad[:5]
+    xs = np.array([conversions.odometry_to_pose(m)[0] for m in odom.messages])
+    assert np.all(np.diff(xs) > -1e-3), 'the robot went back'
+    assert xs[-1] - xs[0] > 2.0
