@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.transforms import Transform, TransformBuffer
-from mpc_follower.pathcdr import path_array_from_cdr
+from mpc_follower.pathcdr import path_array_from_cdr, path_array_to_cdr
 
 FloatArray = NDArray[np.float64]
 
@@ -369,6 +369,25 @@ def path_cdr_to_array(data: bytes | bytearray | memoryview) -> tuple[FloatArray,
     """
     path = path_array_from_cdr(data)
     return path_points(path.poses[:, :2], path.poses[:, 3:]), path.frame_id
+
+
+def array_to_path_cdr(points: ArrayLike, frame_id: str = 'odom',
+                      stamp_ns: int = 0) -> bytes:
+    """
+    Return the serialized Path of ``(M, 3)`` ``[x, y, yaw]`` points, as ``array_to_path``.
+
+    What ``deserialize_message`` reads from it is ``array_to_path(points, frame_id, stamp)``
+    (every pose gets the path's header; padding bytes are zero), built with numpy: a
+    publisher sends it as it is (``publish(bytes)``), with no Python object per pose.
+    """
+    a = np.asarray(points, dtype=float).reshape(-1, 3)
+    poses = np.zeros((a.shape[0], 7))
+    poses[:, :2] = a[:, :2]
+    half = 0.5 * a[:, 2]
+    poses[:, 5] = np.sin(half)
+    poses[:, 6] = np.cos(half)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return path_array_to_cdr(poses, frame_id, sec, nanosec)
 
 
 # --------------------------------------------------------------------------- TF

@@ -379,16 +379,20 @@ class ControllerNode(Node):
         return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def _publish_predictions(self, cmd: Command | None, now: Time) -> None:
+        # Serialized with numpy (conversions.array_to_path_cdr): no Python object per pose.
         if not self._settings.publish_predictions:
             return
         frame = self._inputs.path_frame or self._inputs.odom_frame() or 'odom'
+        stamp = now.nanoseconds
         if cmd is not None and cmd.predicted.size and cmd.status != Status.NO_PATH:
-            self._predicted_pub.publish(conversions.array_to_path(cmd.predicted, frame, now))
-            self._reference_pub.publish(conversions.array_to_path(cmd.reference, frame, now))
+            self._predicted_pub.publish(conversions.array_to_path_cdr(cmd.predicted, frame,
+                                                                      stamp))
+            self._reference_pub.publish(conversions.array_to_path_cdr(cmd.reference, frame,
+                                                                      stamp))
             self._predictions_cleared = False
         elif not self._predictions_cleared:
             # Clear RViz/Foxglove displays once when the node stops following.
-            empty = conversions.array_to_path(np.zeros((0, 3)), frame, now)
+            empty = conversions.array_to_path_cdr(np.zeros((0, 3)), frame, stamp)
             self._predicted_pub.publish(empty)
             self._reference_pub.publish(empty)
             self._predictions_cleared = True

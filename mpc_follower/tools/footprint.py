@@ -62,6 +62,7 @@ CONFIGURATIONS = (
     Configuration('50 Hz', {'controller_frequency': 50.0}),
     Configuration('N = 50', {'horizon': 50}),
     Configuration('same 4,000-pose path every 1 s', path_poses=4000, republish_period=1.0),
+    Configuration('/tf 200 transforms/s, path in map', tf_rate=200.0),
 )
 
 
@@ -96,6 +97,7 @@ def run_floor_node(argv: Sequence[str]) -> int:
     frequency = float(node.declare_parameter('controller_frequency', 20.0).value)
     horizon = int(node.declare_parameter('horizon', 20).value)
     predictions = bool(node.declare_parameter('publish_predictions', True).value)
+    tf = bool(node.declare_parameter('subscribe_tf', False).value)
     # The controller's interface, QoS for QoS (nodes/controller.py).
     cmd = node.create_publisher(Twist, 'cmd_vel', 10)
     latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -108,6 +110,10 @@ def run_floor_node(argv: Sequence[str]) -> int:
     node.create_subscription(Path, 'path', lambda msg: None, QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    if tf:   # the controller's TF subscriptions (nodes/tf_listener.py)
+        from mpc_follower.nodes.tf_listener import TF_QOS, TF_STATIC_QOS, TFMessage
+        node.create_subscription(TFMessage, '/tf', lambda msg: None, TF_QOS)
+        node.create_subscription(TFMessage, '/tf_static', lambda msg: None, TF_STATIC_QOS)
     plan = np.zeros((horizon + 1, 3))
     every = max(1, round(frequency * 0.1))   # /diagnostics at 10 Hz, as the controller
     ticks = [0]
@@ -204,14 +210,18 @@ def _graph(domain_id: int, log_dir: str, config: Configuration,
                                      f'points: {config.path_poses}}}'}
         else:
             shape = {'shape': 'figure_eight', 'shape_params': '{laps: 3.0, points: 2400}'}
+        tf = {'frame_id': 'map', 'publish_map_to_odom': True, 'tf_rate': config.tf_rate,
+              'map_to_odom': [0.5, -0.2, 0.1]} if config.tf_rate > 0.0 else {}
         procs.append(NodeProcess('path_publisher', domain_id, params={
-            **shape, 'republish_period': config.republish_period}, log_dir=log_dir).start())
+            **shape, **tf, 'republish_period': config.republish_period},
+            log_dir=log_dir).start())
         if floor:
             keys = ('controller_frequency', 'horizon', 'publish_predictions')
             subject = NodeProcess(sys.executable, domain_id,
                                   args=['-m', 'mpc_follower.tools.footprint', '--floor-node'],
-                                  params={k: v for k, v in config.controller.items()
-                                          if k in keys},
+                                  params={**{k: v for k, v in config.controller.items()
+                                             if k in keys},
+                                          'subscribe_tf': config.tf_rate > 0.0},
                                   log_dir=log_dir, name='floor').start()
             name = 'footprint_floor'
         else:
