@@ -86,9 +86,9 @@
     #                    connection; a volatile publisher does NOT match (a warning is logged).
     #   volatile:        matches every reliable publisher, but misses latched paths.
     path_durability: transient_local
-    # If set, odometry in another frame is ignored, and paths must be in this frame. If empty,
-    # the frame is the odometry's header.frame_id. Paths in another frame are refused (there
-    # is no tf here); a path with an empty frame_id is taken to be in the odometry frame.
+    # If set, odometry in another frame is ignored. If empty, the frame is the odometry's
+    # header.frame_id. A path in another frame (e.g. map) is followed through TF (/tf,
+    # /tf_static); a path with an empty frame_id is taken to be in the odometry frame.
     odom_frame_id: ''
     # header.frame_id of the stamped cmd_vel (only with enable_stamped_cmd_vel).
     robot_base_frame: base_link
@@ -101,3 +101,8 @@
     # > 0. An older (or future) stamp is not extrapolated and is logged as clock skew (clocks
     # of other machines, use_sim_time set on one side only).
     max_odom_latency: 0.1
+    # For a path in another frame than odometry's: a dynamic TF edge between the two that has
+    # not been updated for this long (node clock) is a TF error, zero velocity until it is
+    # [s], > 0. Static transforms never go stale; future-dated stamps are fine. (Nav2 calls
+    # it transform_tolerance.)
+    transform_timeout: 1.0

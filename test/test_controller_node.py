@@ -335,7 +335,8 @@ def diagnostics_of(msg: DiagnosticArray) -> tuple[int, str, dict[str, str]]:
 
 
 LINE = straight_line(length=40.0, points=400)
-FOREIGN = "path frame_id 'map' is not the odometry frame 'odom'"
+# A path in a frame TF does not connect to odometry's (no transform is published here).
+FOREIGN = "TF error: target frame 'map' is unknown to TF"
 
 
 class Rig:
@@ -467,7 +468,7 @@ def test_idle_zero_commands_every_tick_and_diagnostics_every_other(rig):
 
 
 def test_foreign_path_is_refused_once_odometry_says_its_frame(rig):
-    """A path in 'map' before odometry: refused when odometry (in 'odom') comes; zero."""
+    """A path in 'map' before odometry: a TF error when odometry (in 'odom') comes; zero."""
     t_path = rig.publish_path(LINE, frame_id='map')
     # Ten ticks after the path was taken in, still no verdict: odometry's frame is unknown.
     assert rig.sim.wait_ticks(10), rig.proc.output()
@@ -518,9 +519,22 @@ def test_path_drives_at_the_rate_with_predictions_and_diagnostics(stopped):
     stopped.assert_alive()
 
 
-@pytest.mark.parametrize('bad', ['silent', 'nan'])
+def test_non_finite_odometry_stops_at_the_next_tick_and_resumes(driving):
+    """NaN odometry: the estimate is broken; zero at the next tick, resume when finite."""
+    t_nan = driving.sim.set_mode('nan')
+    assert_next_tick(driving.probe, driving.cmds, t_nan, is_zero, 'NaN odometry -> zero')
+    assert driving.wait_diagnostics(lambda v: v['status'] == 'invalid_odometry')
+    assert wait_steady(driving.probe, driving.cmds, is_zero)
+    t_resume = driving.sim.set_mode('ok')
+    resume = wait_reaction(driving.probe, driving.cmds, t_resume, is_moving)
+    report('finite odometry again -> forward command, sim time', resume)
+    assert resume is not None and resume <= 2 * TICK + EPS, resume
+    driving.assert_alive()
+
+
+@pytest.mark.parametrize('bad', ['silent'])
 def test_stale_odometry_stops_after_odom_timeout_and_resumes(driving, bad):
-    """No odometry, or NaN odometry (ignored): zero once the last valid one is too old."""
+    """No odometry: zero once the last valid one is older than odom_timeout."""
     driving.sim.set_mode(bad)
     last_odom = driving.sim.last_valid_odom
     stale = wait_reaction(driving.probe, driving.cmds, last_odom, is_zero)
@@ -580,12 +594,14 @@ def test_invalid_path_is_refused_with_the_reason(driving, bad, what):
     driving.assert_alive()
 
 
-def test_path_in_another_frame_is_refused_naming_both(driving):
-    """A path in 'map' while odometry is in 'odom': zero at the next tick, both named."""
+def test_path_in_a_frame_without_transform_stops_with_a_tf_error(driving):
+    """A path in 'map' and no map -> odom transform: zero at the next tick, a TF error."""
     t_event = driving.publish_path(line_ahead(driving.sim.pose, 40.0, 400), frame_id='map')
     assert_next_tick(driving.probe, driving.cmds, t_event, is_zero,
-                     "path in 'map' (odometry in 'odom') -> zero")
+                     "path in 'map' (odometry in 'odom', no TF) -> zero")
     assert driving.wait_log(FOREIGN), driving.proc.output()
+    assert driving.wait_diagnostics(lambda v: v.get('status') == 'tf_error')
+    assert 'map' in diagnostics_of(driving.diag.last)[1]
     assert wait_steady(driving.probe, driving.cmds, is_zero, count=10)
     driving.assert_alive()
 

@@ -254,20 +254,18 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         assert rate == pytest.approx(10.0)
         assert cruising(0.4)
 
-        # odom_frame_id set at run time: odometry and the path in 'odom' are now foreign.
+        # odom_frame_id set at run time: odometry in 'odom' is now ignored, and the path in
+        # 'odom' has no transform to 'base_odom' (a TF error): zero.
         result, = set_parameters(probe, node, {'odom_frame_id': 'base_odom'})
         assert result.successful, result.reason
         assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=5.0), proc.output()
         assert probe.wait_for(lambda: "ignoring odometry in frame 'odom'" in proc.output() and
-                              "path frame_id 'odom' is not the odometry frame 'base_odom'"
+                              "TF error: target frame 'odom' is unknown to TF"
                               in proc.output(), 5.0), proc.output()
-        # Back to odometry's own frame: the refused path stays forgotten until a new one.
-        t_set = sim.t_ns
+        # Back to odometry's own frame: the path was kept through the TF error; it drives on.
         result, = set_parameters(probe, node, {'odom_frame_id': ''})
         assert result.successful, result.reason
-        # Applied at the next tick; ten ticks after, still zero.
-        assert probe.wait_for(lambda: len(commands_after(sim.cmds, t_set)) >= 10, WAIT)
-        assert all(is_zero(m) for m in commands_after(sim.cmds, t_set))
+        assert cruising(0.4), proc.output()
         path_pub.publish(path_msg(line_ahead(sim.pose, 20.0)))
         assert cruising(0.4), proc.output()
         assert np.all(np.isfinite([cmd(m) for m in sim.cmds.messages]))

@@ -128,7 +128,7 @@ class ControllerNode(Node):
                       else DurabilityPolicy.VOLATILE)
         path_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE, durability=durability)
-        # Serialized (raw): the intake's worker reads it with numpy, off this thread.
+        # Serialized (raw), read with numpy: small paths here, large ones on the intake's worker.
         self._intake = PathIntake(lambda: PathFollower(self._cfg), self._inputs.current_path)
         self.create_subscription(
             Path, 'path', self._guarded(self._on_path), path_qos, raw=True,

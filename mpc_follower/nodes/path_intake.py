@@ -50,6 +50,10 @@ from mpc_follower.core import PathFollower
 
 FloatArray = NDArray[np.float64]
 GIL_SWITCH_INTERVAL = 0.001   # s
+# A serialized path up to this size (about 5,000 poses; parsed and prepared in about a
+# millisecond) is taken in on the caller's thread, so the next tick follows it; larger ones
+# go to the worker, and the command stream goes on meanwhile.
+SYNC_BYTES = 400_000
 
 
 @dataclass(frozen=True)
@@ -90,8 +94,10 @@ class PathIntake:
         self._make_follower = make_follower
         self._current = current
         self._lock = threading.Condition()
-        self._waiting: bytes | None = None
+        self._waiting: tuple[int, bytes] | None = None
         self._ready: PreparedPath | None = None
+        self._seq = 0                 # submissions so far
+        self._ready_seq = 0           # the submission ``_ready`` (or the last taken) came from
         self._busy = False
         self._closed = False
         self.taken_in = 0             # paths prepared (for diagnostics and tests)
@@ -100,10 +106,32 @@ class PathIntake:
         self._thread.start()
 
     def submit(self, data: bytes) -> None:
-        """Queue a serialized Path (replacing one still waiting)."""
+        """
+        Take in a serialized Path: here if it is small (``SYNC_BYTES``), else on the worker.
+
+        The latest submission wins: a large path still being prepared when a later one is
+        taken in is dropped.
+        """
         with self._lock:
-            self._waiting = bytes(data)
-            self._lock.notify()
+            self._seq += 1
+            seq = self._seq
+            if len(data) > SYNC_BYTES:
+                self._waiting = (seq, bytes(data))
+                self._lock.notify()
+                return
+            self._waiting = None
+            pending = self._ready
+        self._store(seq, self._prepare(bytes(data), pending))
+
+    def _store(self, seq: int, result: PreparedPath | None) -> None:
+        """Keep ``result`` for the tick unless a later submission was stored already."""
+        if result is None:
+            return
+        with self._lock:
+            if seq < self._ready_seq:
+                return
+            self._ready, self._ready_seq = result, seq
+            self.taken_in += 1
 
     def take(self) -> PreparedPath | None:
         """Return the latest prepared path since the last call (None: none)."""
@@ -130,7 +158,7 @@ class PathIntake:
                     self._lock.wait()
                 if self._closed:
                     return
-                data, self._waiting = self._waiting, None
+                (seq, data), self._waiting = self._waiting, None
                 self._busy = True
                 pending = self._ready
             try:
@@ -138,11 +166,7 @@ class PathIntake:
             finally:
                 with self._lock:
                     self._busy = False
-            if result is None:
-                continue
-            with self._lock:
-                self._ready = result
-                self.taken_in += 1
+            self._store(seq, result)
 
     def _prepare(self, data: bytes, pending: PreparedPath | None) -> PreparedPath | None:
         """Read and prepare one path; None when it is the path already waiting for the tick."""
