@@ -520,7 +520,7 @@ def test_path_drives_at_the_rate_with_predictions_and_diagnostics(stopped):
 
 
 def test_non_finite_odometry_stops_at_the_next_tick_and_resumes(driving):
-    """NaN odometry: the estimate is broken; zero at the next tick, resume when finite."""
+    """Odometry with a NaN pose: zero at the next tick, resume when it is finite again."""
     t_nan = driving.sim.set_mode('nan')
     assert_next_tick(driving.probe, driving.cmds, t_nan, is_zero, 'NaN odometry -> zero')
     assert driving.wait_diagnostics(lambda v: v['status'] == 'invalid_odometry')

@@ -36,7 +36,7 @@ from rcl_interfaces.srv import (DescribeParameters, GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
-from test_controller_node import (cmd, command_rate, commands_after, controller_params,
+from test_controller_node import (cmd, command_rate, controller_params,
                                   is_zero, LATCHED, line_ahead, path_msg, ProbeSim, report,
                                   stamp_ns, WAIT, wait_matched, wait_steady)
 import yaml
