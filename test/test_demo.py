@@ -182,6 +182,7 @@ def test_ctrl_c_leaves_a_valid_bag_and_no_process(tmp_path, domain_id):
     assert not list(bag.glob('*.truncated'))
     msgs = read_with_rosbags(bag)
     assert len(msgs['/odom']) > 50 and msgs['/path']
+    assert (bag / 'metrics.json').is_file(), output
     m = json.loads((bag / 'metrics.json').read_text())
     assert not m['truncated']
     assert not m['tracking']['goal_reached']
