@@ -21,6 +21,16 @@ integrates the exact unicycle (``core.sim.UnicycleSim``) at ``rate`` Hz and publ
 from the noise std) every step, plus TF ``odom -> base_link`` on ``/tf`` when tf2_msgs is
 installed (it is not on PyPI) and ``publish_tf`` is true.
 
+Actuators (``core.sim.SimParams``): a dead time ``input_delay`` (s) before a command acts,
+then a first-order lag per axis (``linear_time_constant`` / ``angular_time_constant``; < 0:
+``actuator_time_constant``, the default of both), then the acceleration and velocity limits.
+
+The world (``nodes.sim_world``): obstacles (circles and boxes, the ``obstacles`` parameter
+and ``obstacles_file``, movable at run time) published latched on ``~/obstacles``, a
+ray-cast ``scan`` from the laser's mounting pose at ``scan_rate`` Hz of sim time (part of
+the step on each scan period, so lockstep runs scan too), and a contact check of the
+footprint each step, reported in ``/diagnostics`` and the log.
+
 The robot stops when no command has come for ``cmd_timeout`` s (<= 0 disables the timeout;
 a non-finite value is refused at start-up), as ros2_control's diff_drive_controller does.
 A non-finite command is logged (throttled) and treated as a stop.
@@ -74,6 +84,7 @@ from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
 from mpc_follower.core.sim import SimParams, UnicycleSim
 from mpc_follower.nodes.parameters import float_overrides
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.sim_world import SimWorld
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -97,6 +108,12 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('max_linear_accel', 0.0, 'actuator limit on |dv/dt| (m/s^2); 0 = none'),
     ('max_angular_accel', 0.0, 'actuator limit on |dw/dt| (rad/s^2); 0 = none'),
     ('actuator_time_constant', 0.0, 'first-order lag of the applied twist (s); 0 = none'),
+    ('linear_time_constant', -1.0, 'first-order lag of v (s); 0 = none, < 0 = '
+     'actuator_time_constant'),
+    ('angular_time_constant', -1.0, 'first-order lag of w (s); 0 = none, < 0 = '
+     'actuator_time_constant'),
+    ('input_delay', 0.0, 'dead time from a command to its effect (s, simulated time; before '
+     'the lag); 0 = none'),
     ('odom_noise_std', [0.0, 0.0, 0.0], 'odometry pose noise std [x (m), y (m), yaw (rad)] '
      'or one number for all three'),
     ('odom_twist_noise_std', [0.0, 0.0], 'odometry twist noise std [v (m/s), w (rad/s)] '
@@ -112,7 +129,36 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
      "controller's period, 1 / controller_frequency; > 0"),
     ('lockstep_timeout', 1.0, 'longest lockstep hold (s, wall clock), then step on (logged '
      'and counted); > 0'),
+    ('robot_radius', 0.2, 'radius of the disc footprint for the contact check (m), when '
+     'footprint is empty'),
+    ('footprint', '', "robot polygon for the contact check, Nav2 style "
+     "'[[x, y], ...]' in the base frame (m; its convex hull); '' = the disc"),
+    ('obstacles', '', 'obstacles as a YAML/JSON list of {type: circle, x, y, radius} and '
+     "{type: box, x, y, width, height, yaw} (m, rad); '' = none; set at run time to move, "
+     'add or remove them (refused with the reason if invalid)'),
+    ('obstacles_file', '', "YAML file with such a list (or {obstacles: [...]}), added to "
+     "obstacles; '' = none; can be set at run time too"),
+    ('publish_scan', True, 'publish a simulated sensor_msgs/LaserScan (ray cast against the '
+     'obstacles from the true pose)'),
+    ('scan_topic', 'scan', 'topic of the simulated scan (sensor-data QoS: best effort)'),
+    ('scan_rate', 10.0, 'scan rate (Hz, simulated time; a scan is part of the step that '
+     'falls on a scan period); > 0'),
+    ('scan_frame_id', 'laser', 'frame of the scan, published as a static transform from '
+     'base_frame_id on /tf_static (needs tf2_msgs)'),
+    ('laser_pose', [0.1, 0.0, 0.0], 'pose of the laser in the base frame [x (m), y (m), yaw '
+     '(rad)]'),
+    ('scan_angle_min', -0.75 * math.pi, 'angle of the first beam (rad, laser frame)'),
+    ('scan_angle_max', 0.75 * math.pi, 'angle of the last beam (rad, laser frame)'),
+    ('scan_beams', 541, 'number of beams, >= 2'),
+    ('scan_range_min', 0.05, 'closer returns are -inf (m; REP 117)'),
+    ('scan_range_max', 10.0, 'no return within this range is +inf (m; REP 117)'),
+    ('scan_noise_std', 0.0, 'gaussian range noise std (m), from noise_seed'),
 )
+
+
+def _axis_tau(value: float) -> float | None:
+    """Return a per-axis time constant parameter for SimParams (< 0: the common one)."""
+    return None if float(value) < 0.0 else float(value)
 
 
 class UnicycleSimNode(Node):
@@ -153,6 +199,9 @@ class UnicycleSimNode(Node):
             max_linear_accel=p['max_linear_accel'],
             max_angular_accel=p['max_angular_accel'],
             actuator_time_constant=p['actuator_time_constant'],
+            linear_time_constant=_axis_tau(p['linear_time_constant']),
+            angular_time_constant=_axis_tau(p['angular_time_constant']),
+            input_delay=p['input_delay'],
             pose_noise_std=p['odom_noise_std'], twist_noise_std=p['odom_twist_noise_std'],
             seed=seed if seed >= 0 else None)
         self._sim = UnicycleSim(params, (p['initial_x'], p['initial_y'], p['initial_yaw']))
@@ -193,6 +242,7 @@ class UnicycleSimNode(Node):
                 self._tf_pub = self.create_publisher(TFMessage, '/tf', 10)
             else:
                 self.get_logger().info('tf2_msgs is not installed: not publishing /tf')
+        self._world = SimWorld(self, p, seed, self._stamp)
         cmd_type = TwistStamped if p['cmd_vel_stamped'] else Twist
         self._cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self._on_cmd, 10)
         self._cmd_stamped = cmd_type is TwistStamped
@@ -211,7 +261,8 @@ class UnicycleSimNode(Node):
             f'unicycle sim at {rate:g} Hz, start pose '
             f'({p["initial_x"]:g}, {p["initial_y"]:g}, {p["initial_yaw"]:g}), '
             f'cmd_vel as {cmd_type.__name__}, cmd_timeout {self._cmd_timeout:g} s, '
-            + timing)
+            + timing + f'; {self._world.summary()}')
+        self._world.start(self._stamp())
 
     @property
     def sim_time(self) -> float:
@@ -294,6 +345,11 @@ class UnicycleSimNode(Node):
         self._advance()
 
     @property
+    def world(self) -> SimWorld:
+        """Return the obstacles, scan and contact part of the sim."""
+        return self._world
+
+    @property
     def lockstep(self) -> bool:
         """Return whether the sim runs in lockstep."""
         return self._lockstep
@@ -341,6 +397,7 @@ class UnicycleSimNode(Node):
         if self._tf_pub is not None:
             self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
                 measured.pose, stamp, self._odom_frame, self._base_frame)]))
+        self._world.step(self._step_ns(), stamp, self._sim.state.pose)
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=stamp))
 
@@ -348,8 +405,10 @@ class UnicycleSimNode(Node):
 INFO = NodeInfo(
     prog='sim',
     summary='Simulated differential-drive robot (node unicycle_sim): integrates the exact '
-            'unicycle from cmd_vel at `rate` Hz and publishes odometry (optionally /clock '
-            'and /tf); stops when no command came for cmd_timeout s. With lockstep (and '
+            'unicycle from cmd_vel at `rate` Hz (with an optional dead time, lags and limits) '
+            'and publishes odometry (optionally /clock and /tf); stops when no command came '
+            'for cmd_timeout s. Obstacles (circles and boxes, movable at run time) give a '
+            'ray-cast laser scan and a contact check in /diagnostics. With lockstep (and '
             'publish_clock) it holds /clock at every lockstep_period until the command for '
             'that tick has come (for tests that no loaded machine can fail).',
     topics=(Topic('in', 'cmd_vel', 'geometry_msgs/msg/Twist',
@@ -357,7 +416,15 @@ INFO = NodeInfo(
             Topic('out', 'odom', 'nav_msgs/msg/Odometry', 'every step'),
             Topic('out', '/clock', 'rosgraph_msgs/msg/Clock', 'with publish_clock'),
             Topic('out', '/tf', 'tf2_msgs/msg/TFMessage',
-                  'with publish_tf, when tf2_msgs is installed')),
+                  'with publish_tf, when tf2_msgs is installed'),
+            Topic('out', 'scan', 'sensor_msgs/msg/LaserScan',
+                  'scan_topic, at scan_rate, best effort; with publish_scan'),
+            Topic('out', '/tf_static', 'tf2_msgs/msg/TFMessage',
+                  'base_frame_id -> scan_frame_id, latched; with publish_scan and tf2_msgs'),
+            Topic('out', '~/obstacles', 'visualization_msgs/msg/MarkerArray',
+                  'latched, on every change'),
+            Topic('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
+                  "'unicycle_sim: contact', 1 Hz and on change; once there are obstacles")),
     parameters=PARAMETERS)
 
 
@@ -366,6 +433,8 @@ def main(args: list[str] | None = None) -> int:
     def stopped(node: UnicycleSimNode, signum: int | None) -> None:
         if node.lockstep:
             node.get_logger().info(node.lockstep_summary())
+        if node.world.contacts:
+            node.get_logger().info(f'contacts: {node.world.contacts}')
 
     return run_node(UnicycleSimNode, args, info=INFO, errors=(ValueError, ParameterException),
                     error_prefix='invalid parameter: ', on_stop=stopped)
