@@ -466,3 +466,87 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
         assert len(steps) == PERIOD_NS // STEP_NS, boundary
         assert all(odometry_to_twist(m) == pytest.approx((v, 0.0)) for m in steps), \
             (boundary * 1e-9, v, [odometry_to_twist(m) for m in steps])
+
+
+# --------------------------------------------------------------------------- dead time, lags
+
+STEP_S = STEP_NS * 1e-9
+
+
+def lockstep_step_response(probe, sim, v: float, w: float, ticks_before: int = 10,
+                           ticks_after: int = 20):
+    """
+    Answer every lockstep tick: zero for ``ticks_before`` ticks, then (v, w) for the rest.
+
+    Return the sim time (s) of the tick the step command was stamped for, and the
+    odometry received as (stamps s, twists (N, 2)).
+    """
+    clock = probe.subscribe(Clock, '/clock', 1000)
+    odom = probe.subscribe(Odometry, 'odom', 1000)
+    pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
+    assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
+    last = -1
+    answered = 0
+    step_at = None
+
+    def clock_ns() -> int:
+        return stamp_ns_of(clock.last.clock) if clock.last is not None else -1
+
+    while answered < ticks_before + ticks_after:
+        assert probe.wait_for(lambda: clock_ns() % PERIOD_NS == 0 and clock_ns() > last,
+                              30), sim.describe()
+        last = clock_ns()
+        moving = answered >= ticks_before
+        if moving and step_at is None:
+            step_at = last
+        pub.publish(cmd_to_twist_stamped(v if moving else 0.0, w if moving else 0.0,
+                                         Time(nanoseconds=last), 'base_link'))
+        answered += 1
+    assert probe.wait_for(lambda: odom.last is not None and stamp_ns(odom.last) >= last,
+                          30), sim.describe()
+    stamps = np.array([stamp_ns(m) for m in odom.messages]) * 1e-9
+    twists = np.array([odometry_to_twist(m) for m in odom.messages])
+    return step_at * 1e-9, stamps, twists
+
+
+def test_sim_node_input_delay_over_dds(domain_id, node_processes):
+    """A velocity step shows in odometry's twist input_delay s of sim time later."""
+    sim = node_processes.start('sim', params={
+        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
+        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0,
+        'input_delay': 0.2})
+    with TestNode(domain_id) as probe:
+        t_cmd, stamps, twists = lockstep_step_response(probe, sim, 0.4, 0.3)
+    assert sim.stop() == 0, sim.describe()
+    after = stamps > t_cmd
+    first = stamps[after][np.nonzero(twists[after, 0] != 0.0)[0][0]]
+    delay = first - t_cmd
+    print(f'step at {t_cmd:.3f} s of sim time, first in odometry at {first:.3f} s: '
+          f'{delay:.3f} s (input_delay 0.2 s, step {STEP_S:g} s)')
+    assert abs(delay - 0.2) <= STEP_S + 1e-9, delay
+    # Nothing before, the whole step from then on (no lag).
+    assert np.all(twists[stamps < first] == 0.0)
+    np.testing.assert_allclose(twists[stamps >= first], [[0.4, 0.3]] * int(np.sum(
+        stamps >= first)), atol=1e-12)
+
+
+def test_sim_node_per_axis_lags_over_dds(domain_id, node_processes):
+    """linear / angular time constants: each axis rises to 63 % after its own tau."""
+    sim = node_processes.start('sim', params={
+        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
+        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0,
+        'actuator_time_constant': 0.5, 'linear_time_constant': 0.25,
+        'angular_time_constant': 0.1})
+    with TestNode(domain_id) as probe:
+        t_cmd, stamps, twists = lockstep_step_response(probe, sim, 1.0, 2.0)
+    assert sim.stop() == 0, sim.describe()
+    after = stamps > t_cmd + 1e-9
+    t = stamps[after] - t_cmd
+    for axis, (target, tau) in enumerate(((1.0, 0.25), (2.0, 0.1))):
+        response = twists[after, axis] / target
+        rise = t[np.nonzero(response >= 1.0 - math.exp(-1.0))[0][0]]
+        print(f'axis {axis}: 63 % after {rise:.3f} s (tau {tau} s)')
+        assert tau - 1e-9 <= rise <= tau + STEP_S + 1e-9, rise
+        # The exact first-order response at every step.
+        np.testing.assert_allclose(response, 1.0 - np.exp(-t / tau), atol=1e-9)
+    assert np.all(twists[stamps <= t_cmd + 1e-9] == 0.0)
