@@ -226,3 +226,53 @@ def test_sim_reports_a_contact(domain_id, node_processes):
                                    '(0.4', WAIT), sim.describe()
     assert sim.stop() == 0, sim.describe()
     assert 'contacts: 1' in sim.output(), sim.describe()
+
+
+def test_recorder_keeps_scan_and_obstacles_by_default(domain_id, node_processes, tmp_path):
+    """The recorder's default topics: the scan and the markers, read back by AnyReader."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    from test_recorder import metadata_counts
+
+    bag = tmp_path / 'bags' / 'world'
+    sim = node_processes.start('sim', params={
+        'publish_clock': True, 'obstacles': json.dumps([CIRCLE, BOX])})
+    recorder = node_processes.start('recorder', params={
+        'output_dir': str(bag.parent), 'bag_name': bag.name})
+    with TestNode(domain_id) as probe:
+        wanted = {'/scan': 5, '/unicycle_sim/obstacles': 1, '/odom': 5}
+        if TFMessage is not None:
+            wanted['/tf_static'] = 1
+
+        def recorded() -> bool:
+            counts = metadata_counts(bag)
+            return all(counts.get(t, 0) >= n for t, n in wanted.items())
+
+        assert probe.wait_for(recorded, WAIT), (metadata_counts(bag), node_processes.describe())
+        result, = set_parameters(probe, 'unicycle_sim',
+                                 {'obstacles': json.dumps([{**CIRCLE, 'x': 3.0}])})
+        assert result.successful, result.reason
+        assert probe.wait_for(lambda: metadata_counts(bag).get('/unicycle_sim/obstacles', 0)
+                              >= 2, WAIT), (metadata_counts(bag), recorder.describe())
+    assert recorder.stop() == 0, recorder.describe()
+    assert sim.stop() == 0, sim.describe()
+
+    scans, marker_sets = [], []
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types['/scan'] == 'sensor_msgs/msg/LaserScan'
+        assert types['/unicycle_sim/obstacles'] == 'visualization_msgs/msg/MarkerArray'
+        for connection, _, raw in reader.messages():
+            if connection.topic == '/scan':
+                scans.append(reader.deserialize(raw, connection.msgtype))
+            elif connection.topic == '/unicycle_sim/obstacles':
+                marker_sets.append(reader.deserialize(raw, connection.msgtype))
+    assert len(scans) >= 5 and all(len(s.ranges) == 541 for s in scans)
+    assert all(s.header.frame_id == 'laser' for s in scans)
+    # The robot at rest at the origin sees the circle 0.6 m ahead of the laser, every scan.
+    points = scan_to_points(scans[0])
+    assert np.min(np.hypot(points[:, 0] - 0.9, points[:, 1])) < 0.3 + 1e-5
+    first, last = marker_sets[0].markers, marker_sets[-1].markers
+    assert [m.type for m in first if m.action == Marker.ADD] == [Marker.CYLINDER, Marker.CUBE]
+    assert [(m.type, m.pose.position.x) for m in last if m.action == Marker.ADD] == \
+        [(Marker.CYLINDER, 3.0)]

@@ -60,8 +60,11 @@ from mpc_follower import bagio
 from mpc_follower.nodes.parameters import declare_parameters
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
+# The sim's scan, obstacles (its diagnostics come on /diagnostics) and the laser's mounting
+# transform are recorded too, so that ``analyze`` can report the clearance.
 DEFAULT_TOPICS = ['odom', 'path', 'cmd_vel', '/mpc_follower/predicted_path',
-                  '/mpc_follower/reference_path', '/diagnostics']
+                  '/mpc_follower/reference_path', '/diagnostics', 'scan',
+                  '/unicycle_sim/obstacles', '/tf_static']
 # Depth of the recorder's subscriptions: room for a burst between two executor turns.
 SUBSCRIPTION_DEPTH = 100
 # With use_sim_time, what is held until the clock starts (see the module docstring).
