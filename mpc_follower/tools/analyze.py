@@ -27,8 +27,10 @@ converge, goal reached and time to goal, command rate and jitter (std and p99 of
 intervals, over the commands sent while tracking), solve time p50 / p99 (the
 diagnostics' ``solve_time``), and commands beyond the controller's bounds
 (``--max-linear-vel`` etc., else the diagnostics' keys of the same names when the controller
-publishes them). Plots (PNG, ``analysis.plots``): the path with the driven trajectory and
-robot poses, the tracking errors over time, v and w against their bounds, and the
+publishes them); the minimum clearance to the obstacles (the sim's markers, else the scans),
+the time blocked and the sim's contacts (``analysis.clearance``). Plots (PNG,
+``analysis.plots``): the path with the driven trajectory, robot poses and the obstacles (or
+the scans' points), the tracking errors over time, v and w against their bounds, and the
 solve-time histogram.
 """
 
@@ -70,7 +72,9 @@ def analyze_bag(bag: Path, output: Optional[Path] = None, plots: bool = True,
                 diagnostics_topic: Optional[str] = None,
                 bounds: Mapping[str, Optional[float]] | None = None,
                 convergence_threshold: float = 0.05, convergence_hold: float = 2.0,
-                goal_tolerance: float = 0.1) -> Analysis:
+                goal_tolerance: float = 0.1, obstacles_topic: Optional[str] = None,
+                scan_topic: Optional[str] = None,
+                robot_radius: Optional[float] = None) -> Analysis:
     """
     Analyze a bag: write its metrics and plots, and return them.
 
@@ -78,14 +82,16 @@ def analyze_bag(bag: Path, output: Optional[Path] = None, plots: bool = True,
     the PNG figures into ``output`` (default: the bag's folder). ``bounds`` override the
     diagnostics' (m/s, rad/s; keys ``BOUND_KEYS``), ``convergence_threshold`` (m),
     ``convergence_hold`` (s) and ``goal_tolerance`` (m) set what counts as converged and
-    as the goal.
+    as the goal; ``obstacles_topic`` and ``scan_topic`` as the other topics, ``robot_radius``
+    (m) overrides the controller's diagnostics for the clearance.
 
     Raises BagError when the bag cannot be analyzed.
     """
     bag = Path(bag)
-    data = load_bag(bag, odom_topic, path_topic, cmd_topic, diagnostics_topic)
+    data = load_bag(bag, odom_topic, path_topic, cmd_topic, diagnostics_topic,
+                    obstacles_topic=obstacles_topic, scan_topic=scan_topic)
     document, track = compute_metrics(data, bounds, convergence_threshold, convergence_hold,
-                                      goal_tolerance)
+                                      goal_tolerance, robot_radius)
     out = Path(output) if output is not None else (bag if bag.is_dir() else bag.parent)
     out.mkdir(parents=True, exist_ok=True)
     written: tuple[Path, ...] = ()
@@ -110,6 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--path-topic', help='reference path topic (default: by type)')
     parser.add_argument('--cmd-topic', help='velocity command topic (default: by type)')
     parser.add_argument('--diagnostics-topic', help='diagnostics topic (default: by type)')
+    parser.add_argument('--obstacles-topic', help="the sim's obstacle markers (default: a "
+                        'MarkerArray topic named obstacles)')
+    parser.add_argument('--scan-topic', help='laser scan topic (default: by type)')
+    parser.add_argument('--robot-radius', type=float, help='robot radius for the clearance '
+                        "[m] (default: the controller's diagnostics, else 0.2)")
     parser.add_argument('--output', type=Path, help='folder for metrics.json and the plots '
                         '(default: the bag folder)')
     parser.add_argument('--no-plots', action='store_true', help='write no PNG figures')
@@ -139,7 +150,9 @@ def run(args: argparse.Namespace) -> Analysis:
         bounds={'max_linear_vel': args.max_linear_vel, 'min_linear_vel': args.min_linear_vel,
                 'max_angular_vel': args.max_angular_vel},
         convergence_threshold=args.convergence_threshold,
-        convergence_hold=args.convergence_hold, goal_tolerance=args.goal_tolerance)
+        convergence_hold=args.convergence_hold, goal_tolerance=args.goal_tolerance,
+        obstacles_topic=args.obstacles_topic, scan_topic=args.scan_topic,
+        robot_radius=args.robot_radius)
 
 
 def report(analysis: Analysis) -> str:

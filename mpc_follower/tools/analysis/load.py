@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpc_follower.bagio import BagError, decode, read_raw, Record
+from mpc_follower.tools.analysis.world import load_world, World
 
 FloatArray = NDArray[np.float64]
 
@@ -142,6 +143,7 @@ class BagData:
     #                                 twist [v m/s, w rad/s]
     twist_cov: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))  # (K, 2) its
     #                                 covariance diagonal for v, w
+    world: World = field(default_factory=World)   # obstacles, scans, the sim's contacts
 
 
 def _clock_offset(stamps: FloatArray, sent_ns: NDArray[np.int64]) -> Optional[float]:
@@ -186,14 +188,17 @@ def _stamp_seconds(msg: Any) -> float:
 def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[str] = None,
              cmd_topic: Optional[str] = None,
              diagnostics_topic: Optional[str] = None,
-             require: Sequence[str] = ('odom', 'path')) -> BagData:
+             require: Sequence[str] = ('odom', 'path'),
+             obstacles_topic: Optional[str] = None,
+             scan_topic: Optional[str] = None) -> BagData:
     """
     Read and decode a bag's odometry, paths, commands and diagnostics.
 
     ``bag`` is a bag directory or a ``.mcap`` file; a topic left None is found by type
     (``choose_topics``). Every time is put on the odometry stamps' clock (s; see the module
     docstring). Raises BagError when the bag has no messages of a role in ``require``
-    (default odometry and a path).
+    (default odometry and a path). The obstacles, scans and the sim's contact status are
+    in ``world`` (``analysis.world``; ``obstacles_topic`` and ``scan_topic`` as the others).
     """
     from mpc_follower.conversions import (diagnostic_status_values, odometry_to_pose,
                                           odometry_to_twist, path_to_array, twist_to_cmd)
@@ -250,7 +255,8 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
     else:
         cmd_t, cmd_clock = to_clock(cmds), 'bag times'
     diag_items, diag_stamps, diag_values = [], [], []
-    for record in decoded('diagnostics'):
+    diag_records = decoded('diagnostics')
+    for record in diag_records:
         for status in record.data.status:
             values = diagnostic_status_values(status)
             if 'solve_time' in values or 'status' in values:
@@ -260,9 +266,11 @@ def load_bag(bag: Path, odom_topic: Optional[str] = None, path_topic: Optional[s
     diag_t = np.array(diag_stamps, dtype=float)
     if not (use_stamps and np.all(diag_t > 0.0)):
         diag_t = to_clock(diag_items) if diag_items else diag_t
+    world = load_world(raw, warnings, use_stamps, to_clock, obstacles_topic, scan_topic,
+                       diag_records)
     return BagData(bag=Path(bag), topics=roles, odom_t=odom_t,
                    odom_order=np.array([r.order for r in odom], dtype=np.int64),
                    poses=poses, paths=paths, cmd_t=cmd_t, cmd=cmd, diag_t=diag_t,
                    diag_values=diag_values, time_base=time_base, truncated=raw.truncated,
                    warnings=tuple(warnings), cmd_clock=cmd_clock, twists=twists,
-                   twist_cov=twist_cov)
+                   twist_cov=twist_cov, world=world)

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpc_follower.core import metrics as core_metrics
+from mpc_follower.tools.analysis.clearance import clearance_metrics
 from mpc_follower.tools.analysis.load import BagData, BagError
 
 FloatArray = NDArray[np.float64]
@@ -44,7 +45,7 @@ FloatArray = NDArray[np.float64]
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
 IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'stale_odometry', 'controller_error',
-                           'invalid_pose', 'goal_reached'})
+                           'invalid_pose', 'goal_reached', 'blocked', 'rotating_to_goal'})
 # A robot that moves less than this (m) from a sample to the end of the bag is at rest there.
 REST_DISTANCE = 1e-3
 # A command counts as beyond a bound when it exceeds it by more than this (float noise).
@@ -264,7 +265,8 @@ def solve_times(diag_values: Sequence[Mapping[str, str]]) -> FloatArray:
     Return the diagnostics' finite ``solve_time`` values (s) of ticks that solved.
 
     Ticks whose ``status`` says the controller did not solve (``IDLE_STATUSES``: no path, no
-    odometry, a bad pose, the goal reached) are left out.
+    odometry, a bad pose, the goal reached, blocked, rotating to the goal heading) are left
+    out.
     """
     solve = np.array([_float(v.get('solve_time')) for v in diag_values
                       if v.get('status') not in IDLE_STATUSES], dtype=float)
@@ -300,13 +302,16 @@ def controller_stats(diag_t: FloatArray, diag_values: Sequence[Mapping[str, str]
 
 def compute_metrics(data: BagData, bounds: Mapping[str, Optional[float]] | None = None,
                     convergence_threshold: float = 0.05, convergence_hold: float = 2.0,
-                    goal_tolerance: float = 0.1) -> tuple[dict[str, Any], Tracking]:
+                    goal_tolerance: float = 0.1,
+                    robot_radius: Optional[float] = None) -> tuple[dict[str, Any], Tracking]:
     """
     Return the metrics document of decoded bag data and the tracking.
 
     ``bounds`` (m/s, rad/s; see ``resolve_bounds``), ``convergence_threshold`` (m),
     ``convergence_hold`` (s), ``goal_tolerance`` (m). The document holds SI units (m, s,
-    rad, Hz) and numpy scalars: ``json_ready`` makes it what ``metrics.json`` holds.
+    rad, Hz) and numpy scalars: ``json_ready`` makes it what ``metrics.json`` holds. The
+    clearance, time blocked and contacts: ``analysis.clearance`` (``robot_radius`` in m
+    overrides the diagnostics').
     Raises BagError if nothing can be tracked.
     """
     track = tracking(data, convergence_threshold, convergence_hold, goal_tolerance)
@@ -332,6 +337,7 @@ def compute_metrics(data: BagData, bounds: Mapping[str, Optional[float]] | None 
         'bounds': resolved,
         'bound_violations': bound_violations(data.cmd, resolved),
         'controller': controller,
+        **clearance_metrics(data, float(track.t[0]), robot_radius),
     }
     return document, track
 

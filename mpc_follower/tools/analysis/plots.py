@@ -15,7 +15,9 @@
 """
 The four PNG figures of an analysis (matplotlib, imported when they are drawn).
 
-The path with the driven trajectory and robot poses, the tracking errors over time, v and w
+The path with the driven trajectory, robot poses and the obstacles (every set the bag
+holds, the last one darkest; or, without obstacle markers, the scans' returns, faintly) with
+the pose of the minimum clearance, the tracking errors over time, v and w
 against their bounds, and the solve-time histogram.
 """
 
@@ -28,6 +30,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from mpc_follower.core.raycast import box_corners
+from mpc_follower.core.scan import transform_points
 from mpc_follower.tools.analysis.load import BagData
 from mpc_follower.tools.analysis.metrics import solve_times, Tracking, violation_masks
 
@@ -35,6 +39,8 @@ FloatArray = NDArray[np.float64]
 
 PLOT_FILES = ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png')
 ROBOT_COLOUR = (0.25, 0.41, 0.88)   # the seed's robot markers
+OBSTACLE_COLOUR = (0.55, 0.35, 0.2)
+MAX_SCANS_DRAWN = 60
 
 
 def _robot_triangle(x: float, y: float, yaw: float, size: float) -> FloatArray:
@@ -85,6 +91,7 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     ax.plot([], [], '>', color=ROBOT_COLOUR, mec='k', mew=0.5, ls='none',
             label=f'robot pose (every {t[-1] / max(n_marks - 1, 1):.1f} s)')
     ax.plot(*xy[0], 'o', color='tab:green', ms=7, label='start')
+    _draw_world(ax, data, document, lo - 1.0, hi + 1.0)
     ax.add_patch(Circle(tuple(path[-1, :2]), m.goal_tolerance, fill=False, color='k', lw=1.0))
     ax.plot(*path[-1, :2], 'kx', ms=8, label=f'goal (tolerance {m.goal_tolerance:g} m)')
     ax.set_aspect('equal', adjustable='datalim')
@@ -182,6 +189,51 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     fig.tight_layout()
     written.append(_save(fig, out / PLOT_FILES[3]))
     return tuple(written)
+
+
+def _pose_at(data: BagData, t: FloatArray) -> FloatArray:
+    """Return the odometry poses (N, 3) interpolated at times ``t`` (s)."""
+    yaw = np.unwrap(data.poses[:, 2])
+    return np.column_stack([np.interp(t, data.odom_t, data.poses[:, 0]),
+                            np.interp(t, data.odom_t, data.poses[:, 1]),
+                            np.interp(t, data.odom_t, yaw)])
+
+
+def _draw_world(ax: Any, data: BagData, document: Mapping[str, Any], lo: FloatArray,
+                hi: FloatArray) -> None:
+    """Draw the obstacles (or scan returns within lo..hi), and the closest approach."""
+    from matplotlib.patches import Circle, Polygon
+    from mpc_follower.tools.units import format_quantity
+    world = data.world
+    sets = world.obstacle_sets
+    for k, (_, obstacles) in enumerate(sets):
+        last = k == len(sets) - 1
+        style = dict(facecolor=OBSTACLE_COLOUR, alpha=0.6 if last else 0.15,
+                     edgecolor='k' if last else 'none', lw=0.6)
+        for x, y, r in obstacles.circles:
+            ax.add_patch(Circle((x, y), r, **style))
+        for box in obstacles.boxes:
+            ax.add_patch(Polygon(box_corners(box), closed=True, **style))
+    if any(len(o) for _, o in sets):
+        ax.plot([], [], 's', color=OBSTACLE_COLOUR, alpha=0.6, ls='none',
+                label='obstacles' + (f' ({len(sets)} sets, earlier ones faint)'
+                                     if len(sets) > 1 else ''))
+    elif world.scans and data.odom_t.size >= 2:
+        pick = np.unique(np.linspace(0, len(world.scans) - 1, MAX_SCANS_DRAWN).astype(int))
+        poses = _pose_at(data, world.scan_t[pick])
+        points = np.vstack([transform_points(world.scans[i], pose)
+                            for i, pose in zip(pick, poses)] + [np.zeros((0, 2))])
+        inside = np.all((points >= lo) & (points <= hi), axis=1)
+        ax.plot(points[inside, 0], points[inside, 1], '.', color='0.35', ms=1.5, alpha=0.25,
+                label=f'scan returns ({pick.size} of {len(world.scans)} scans)')
+    near = document.get('clearance') or {}
+    pose = near.get('min_clearance_pose')
+    if pose is not None:
+        ax.add_patch(Circle(tuple(pose[:2]), near['robot_radius'], fill=False, ls=':',
+                            color='tab:red', lw=1.2))
+        ax.plot([], [], 'o', mfc='none', mec='tab:red', ls='none',
+                label='closest approach (clearance '
+                      f'{format_quantity(document["min_clearance"], "m")})')
 
 
 def _save(fig: Any, path: Path) -> Path:

@@ -67,5 +67,17 @@ def format_table(document: Mapping[str, Any]) -> str:
         ('commands beyond bounds (v / w)',
          f'{q(viol["total"])} ({q(viol["linear"])} / {q(viol["angular"])})'),
     ]
+    if 'min_clearance' in document:
+        near = document['clearance']
+        source = document['clearance_source']
+        rows += [
+            ('minimum clearance' + (f' (from the {source})' if source else ''),
+             q(document['min_clearance'], 'm')
+             + (f' at {q(near["min_clearance_time"], "s")}'
+                if near['min_clearance_time'] is not None else '')),
+            (f'robot radius ({near["robot_radius_source"]})', q(near['robot_radius'], 'm')),
+            ('time blocked', q(document['time_blocked'], 's')),
+            ('contacts (from the sim)', q(document['contacts'])),
+        ]
     width = max(len(name) for name, _ in rows)
     return '\n'.join(f'{name:<{width}}  {value}' for name, value in rows)
