@@ -85,6 +85,13 @@ def obstacle_clearance(odom_t: FloatArray, poses: FloatArray,
     return out
 
 
+def pose_at(odom_t: FloatArray, poses: FloatArray, t: FloatArray) -> FloatArray:
+    """Return the odometry poses (N, 3) interpolated at times ``t`` (s; yaw unwrapped)."""
+    yaw = np.unwrap(poses[:, 2])
+    return np.column_stack([np.interp(t, odom_t, poses[:, 0]),
+                            np.interp(t, odom_t, poses[:, 1]), np.interp(t, odom_t, yaw)])
+
+
 def scan_clearance(scans: Sequence[FloatArray], radius: float) -> FloatArray:
     """Return the clearance (S,) seen by each scan (points in the base frame; inf: none)."""
     return np.array([max(float(np.min(np.hypot(p[:, 0], p[:, 1]))) - radius, 0.0)
@@ -113,6 +120,9 @@ def clearance_metrics(data: BagData, t0: float,
         if np.any(np.isfinite(d)):
             k = int(np.argmin(d))
             source, minimum, at_t = 'scan', float(d[k]), float(world.scan_t[k])
+            if data.odom_t.size:
+                at_pose = [float(v) for v in pose_at(data.odom_t, data.poses,
+                                                     np.array([at_t]))[0]]
     contacts = None
     for values in reversed(world.contact_values):
         try:

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from mpc_follower.core.raycast import box_corners
 from mpc_follower.core.scan import transform_points
+from mpc_follower.tools.analysis.clearance import pose_at
 from mpc_follower.tools.analysis.load import BagData
 from mpc_follower.tools.analysis.metrics import solve_times, Tracking, violation_masks
 
@@ -191,14 +192,6 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     return tuple(written)
 
 
-def _pose_at(data: BagData, t: FloatArray) -> FloatArray:
-    """Return the odometry poses (N, 3) interpolated at times ``t`` (s)."""
-    yaw = np.unwrap(data.poses[:, 2])
-    return np.column_stack([np.interp(t, data.odom_t, data.poses[:, 0]),
-                            np.interp(t, data.odom_t, data.poses[:, 1]),
-                            np.interp(t, data.odom_t, yaw)])
-
-
 def _draw_world(ax: Any, data: BagData, document: Mapping[str, Any], lo: FloatArray,
                 hi: FloatArray) -> None:
     """Draw the obstacles (or scan returns within lo..hi), and the closest approach."""
@@ -220,11 +213,12 @@ def _draw_world(ax: Any, data: BagData, document: Mapping[str, Any], lo: FloatAr
                                      if len(sets) > 1 else ''))
     elif world.scans and data.odom_t.size >= 2:
         pick = np.unique(np.linspace(0, len(world.scans) - 1, MAX_SCANS_DRAWN).astype(int))
-        poses = _pose_at(data, world.scan_t[pick])
+        poses = pose_at(data.odom_t, data.poses, world.scan_t[pick])
         points = np.vstack([transform_points(world.scans[i], pose)
                             for i, pose in zip(pick, poses)] + [np.zeros((0, 2))])
         inside = np.all((points >= lo) & (points <= hi), axis=1)
-        ax.plot(points[inside, 0], points[inside, 1], '.', color='0.35', ms=1.5, alpha=0.25,
+        ax.plot(points[inside, 0], points[inside, 1], '.', color='0.35', ms=1.5, alpha=0.25)
+        ax.plot([], [], '.', color='0.35', ms=6, ls='none',
                 label=f'scan returns ({pick.size} of {len(world.scans)} scans)')
     near = document.get('clearance') or {}
     pose = near.get('min_clearance_pose')
