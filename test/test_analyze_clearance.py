@@ -61,7 +61,7 @@ CONTACT_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 
 
 def controller_diagnostics(messages: list) -> list:
-    """The scenario's diagnostics with robot_radius, and status blocked within BLOCKED."""
+    """Return the scenario's diagnostics with robot_radius, and blocked within BLOCKED."""
     out = []
     for topic, t, msg in messages:
         if topic == '/diagnostics':

@@ -531,7 +531,7 @@ def test_sim_node_input_delay_over_dds(domain_id, node_processes):
 
 
 def test_sim_node_per_axis_lags_over_dds(domain_id, node_processes):
-    """linear / angular time constants: each axis rises to 63 % after its own tau."""
+    """Per-axis time constants: each axis rises to 63 % after its own tau."""
     sim = node_processes.start('sim', params={
         'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
         'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0,

@@ -33,17 +33,17 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from test_params import set_parameters
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mpc_follower.conversions import (cmd_to_twist, diagnostic_status_values,
                                       odometry_to_pose, time_msg_to_seconds)
-from mpc_follower.core.clearance import (disc_clearance, obstacle_clearances,
-                                         describe_obstacle)
+from mpc_follower.core.clearance import (describe_obstacle, disc_clearance,
+                                         obstacle_clearances)
 from mpc_follower.core.raycast import in_contact, parse_obstacles
 from mpc_follower.nodes.sim_world import DIAGNOSTICS_NAME, LATCHED, load_obstacles
 from mpc_follower.scan_conversions import (markers_to_obstacles, obstacles_to_markers,

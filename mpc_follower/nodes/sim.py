@@ -131,12 +131,12 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
      'and counted); > 0'),
     ('robot_radius', 0.2, 'radius of the disc footprint for the contact check (m), when '
      'footprint is empty'),
-    ('footprint', '', "robot polygon for the contact check, Nav2 style "
+    ('footprint', '', 'robot polygon for the contact check, Nav2 style '
      "'[[x, y], ...]' in the base frame (m; its convex hull); '' = the disc"),
     ('obstacles', '', 'obstacles as a YAML/JSON list of {type: circle, x, y, radius} and '
      "{type: box, x, y, width, height, yaw} (m, rad); '' = none; set at run time to move, "
      'add or remove them (refused with the reason if invalid)'),
-    ('obstacles_file', '', "YAML file with such a list (or {obstacles: [...]}), added to "
+    ('obstacles_file', '', 'YAML file with such a list (or {obstacles: [...]}), added to '
      "obstacles; '' = none; can be set at run time too"),
     ('publish_scan', True, 'publish a simulated sensor_msgs/LaserScan (ray cast against the '
      'obstacles from the true pose)'),

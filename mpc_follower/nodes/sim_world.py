@@ -128,9 +128,9 @@ class SimWorld:
         a0, a1 = float(p['scan_angle_min']), float(p['scan_angle_max'])
         if not a1 > a0:
             raise ValueError(f'scan_angle_max: must be > scan_angle_min, got {a1!r} <= {a0!r}')
-        self._scan = dict(angle_min=a0, angle_increment=(a1 - a0) / (beams - 1), count=beams,
-                          range_min=float(p['scan_range_min']),
-                          range_max=float(p['scan_range_max']))
+        self._scan = {'angle_min': a0, 'angle_increment': (a1 - a0) / (beams - 1),
+                      'count': beams, 'range_min': float(p['scan_range_min']),
+                      'range_max': float(p['scan_range_max'])}
         check_scan_geometry(beams, a0, self._scan['angle_increment'],
                             self._scan['range_min'], self._scan['range_max'], a1)
         self._noise = float(p['scan_noise_std'])

@@ -17,12 +17,13 @@ How close the robot came to obstacles, how long it was blocked, how often it tou
 
 Clearance (m): the distance from the robot's disc (radius: ``--robot-radius``, else the
 controller's ``robot_radius`` from its diagnostics, else 0.2 m, said so in the output) to
-the nearest obstacle, 0 when overlapping. From the obstacles (``clearance_source`` 'obstacles'): the true geometry
-of the sim's markers, at each odometry sample the set in force at its time (the latest set
-stamped at or before it; samples before the first set have none). From the scans when the
-bag has no obstacle markers ('scan'): at each scan, the distance from the base origin to
-its nearest return (through the laser's mounting pose) minus the radius. The minimum over
-the whole bag is ``min_clearance`` (None without either).
+the nearest obstacle, 0 when overlapping. From the obstacles (``clearance_source``
+'obstacles'): the true geometry of the sim's markers, at each odometry sample the set in
+force at its time (the latest set stamped at or before it; samples before the first set
+have none). From the scans when the bag has no obstacle markers ('scan'): at each scan, the
+distance from the base origin to its nearest return (through the laser's mounting pose)
+minus the radius. The minimum over the whole bag is ``min_clearance`` (None without
+either).
 
 Time blocked (s): the time the controller's diagnostics say ``status: blocked``, each such
 sample counting until the next diagnostics sample (the last one until the last odometry).

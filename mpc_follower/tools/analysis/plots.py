@@ -201,8 +201,8 @@ def _draw_world(ax: Any, data: BagData, document: Mapping[str, Any], lo: FloatAr
     sets = world.obstacle_sets
     for k, (_, obstacles) in enumerate(sets):
         last = k == len(sets) - 1
-        style = dict(facecolor=OBSTACLE_COLOUR, alpha=0.6 if last else 0.15,
-                     edgecolor='k' if last else 'none', lw=0.6)
+        style = {'facecolor': OBSTACLE_COLOUR, 'alpha': 0.6 if last else 0.15,
+                 'edgecolor': 'k' if last else 'none', 'lw': 0.6}
         for x, y, r in obstacles.circles:
             ax.add_patch(Circle((x, y), r, **style))
         for box in obstacles.boxes:
