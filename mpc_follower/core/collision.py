@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 import math
 from typing import Any, Mapping
 
@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.footprint import circumradius, ConvexPolygon, edge_planes
 from mpc_follower.core.footprint import parse_footprint
-from mpc_follower.core.scan import inverse_transform_points, transform_points
+from mpc_follower.core.scan import inverse_transform_points
 
 FloatArray = NDArray[np.float64]
 
@@ -247,8 +247,10 @@ class CollisionChecker:
         polygon = self.config.polygon
         self._polygon = None if polygon is None else ConvexPolygon(polygon)
         self._grid_key: tuple | None = None
+        # The unseen area's virtual points in the base frame, nearest first, and their norms.
         self._grid = np.zeros((0, 2))
         self._grid_norm = np.zeros(0)
+        self._grid_norm2 = np.zeros(0)
 
     def check(self, points: ArrayLike, predicted: ArrayLike, reference: ArrayLike | None = None,
               *, speed: float, max_linear_accel: float, scan_period: float,
@@ -274,56 +276,71 @@ class CollisionChecker:
         t_react = reaction_time(scan_period, tick_period, extra_delay)
         reach = abs(speed) + max_linear_accel * tick_period
         length = stopping_distance(reach, t_react, max_linear_accel)
-        poses, s_way, source_index, n_pred = _way(predicted, reference, length)
+        poses, s_way, n_pred, j0 = _way(predicted, reference, length)
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        clearance = self._clearance(pts, poses[0])
-        s_free, step, hit = self._contact(poses, s_way, pts)
+        # The geometry is worked out about the robot's position (small coordinates).
+        origin = poses[0, :2]
+        yaw0 = float(poses[0, 2])
+        centers = poses[:, :2] - origin
+        yaw = poses[:, 2]
+        q = pts - origin
+        p2 = q[:, 0] * q[:, 0]
+        p2 += q[:, 1] * q[:, 1]
+        clearance = self._clearance(q, p2, yaw0)
+        way = _Way(centers, yaw, s_way)
+        s_free, step, hit = self._contact(way, q, p2)
         point = pts[hit] if hit >= 0 else None
         unseen = False
         if coverage is not None and cfg.unseen_is_obstacle and not coverage.full:
-            grid = self._unseen(poses[0], coverage, s_way[-1] + cfg.radius + cfg.inflation)
-            s_u, step_u, hit_u = self._contact(poses, s_way, grid)
+            grid, g2 = self._unseen(yaw0, coverage, float(s_way[-1]) + cfg.radius +
+                                    cfg.inflation)
+            s_u, step_u, hit_u = self._contact(way, grid, g2)
             # The grid stands for the unseen area to within a cell: one cell nearer.
             s_u = max(s_u - cfg.unseen_resolution, 0.0)
             if s_u < s_free:
-                s_free, step, point, unseen = s_u, step_u, grid[hit_u], True
+                s_free, step, point, unseen = s_u, step_u, grid[hit_u] + origin, True
         stop = stopping_distance(speed, t_react, max_linear_accel)
         if point is None:
             return CollisionResult(math.inf, False, math.inf, clearance, -1, '', False, None,
                                    stop, float(s_way[-1]))
         v = allowed_speed(s_free, t_react, max_linear_accel)
         source = HORIZON if step < n_pred else REFERENCE
-        return CollisionResult(v, v < BLOCKED_SPEED, s_free, clearance,
-                               int(source_index[step]), source,
+        index = step if step < n_pred else j0 + step - n_pred
+        return CollisionResult(v, v < BLOCKED_SPEED, s_free, clearance, index, source,
                                unseen, (float(point[0]), float(point[1])),
                                stop, float(s_way[-1]))
 
-    def _contact(self, poses: FloatArray, s_way: FloatArray,
-                 pts: FloatArray) -> tuple[float, int, int]:
+    def _contact(self, way: '_Way', q: FloatArray, p2: FloatArray) -> tuple[float, int, int]:
         """Return (free distance, way pose ending that step, point index) or (inf, -1, -1)."""
-        if not len(pts):
+        if not len(q):
             return math.inf, -1, -1
         if self.config.polygon is None:
-            return _disc_contact(poses[:, :2], s_way, pts,
+            return _disc_contact(way, q, p2,
                                  self.config.robot_radius + self.config.collision_margin)
-        return self._polygon_contact(poses, s_way, pts)
+        return self._polygon_contact(way, q, p2)
 
-    def _clearance(self, points: FloatArray, pose: FloatArray) -> float:
-        if not len(points):
+    def _clearance(self, q: FloatArray, p2: FloatArray, yaw: float) -> float:
+        """Distance from the footprint to the nearest point (q about the robot, p2: |q|^2)."""
+        if not len(q):
             return math.inf
         polygon = self._polygon
         if polygon is None:
-            d = np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1]).min()
-            return max(float(d) - self.config.robot_radius, 0.0)
+            return max(math.sqrt(float(p2.min())) - self.config.robot_radius, 0.0)
         # Only points within (nearest centre distance + circumradius) can be the nearest.
-        centre = np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1])
-        local = inverse_transform_points(points[np.argmin(centre)], pose)
+        frame = (0.0, 0.0, yaw)
+        local = inverse_transform_points(q[int(np.argmin(p2))], frame)
         bound = float(polygon.distance(local)[0]) + self.config.radius
-        near = inverse_transform_points(points[centre <= bound], pose)
+        near = inverse_transform_points(q[p2 <= _grown(bound)], frame)
         return float(polygon.distance(near).min())
 
-    def _unseen(self, pose: FloatArray, coverage: ScanCoverage, radius: float) -> FloatArray:
-        """Return the virtual points of the unseen area within ``radius`` of the robot (odom)."""
+    def _unseen(self, yaw: float, coverage: ScanCoverage,
+                radius: float) -> tuple[FloatArray, FloatArray]:
+        """
+        Return the unseen area's virtual points within ``radius`` of the robot, and |q|^2.
+
+        The points are about the robot's position, in odometry axes (the base frame turned
+        by ``yaw``). The grid is built once per coverage and extent, nearest points first.
+        """
         cfg = self.config
         extent = max(1.0, math.ceil(radius))
         key = (coverage, extent)
@@ -341,28 +358,35 @@ class CollisionChecker:
             else:
                 normals, offsets = edge_planes(cfg.polygon)
                 own = np.all(grid @ normals.T <= offsets + cfg.inflation + 1e-6, axis=1)
-            self._grid = grid[~own]
-            self._grid_norm = np.hypot(self._grid[:, 0], self._grid[:, 1])
+            grid = grid[~own]
+            norm = np.hypot(grid[:, 0], grid[:, 1])
+            order = np.argsort(norm, kind='stable')
+            self._grid = grid[order]
+            self._grid_norm = norm[order]
+            self._grid_norm2 = self._grid_norm * self._grid_norm
             self._grid_key = key
-        return transform_points(self._grid[self._grid_norm <= radius], pose)
+        n = int(np.searchsorted(self._grid_norm, radius, side='right'))
+        c, s = math.cos(yaw), math.sin(yaw)
+        return self._grid[:n] @ np.array([[c, s], [-s, c]]), self._grid_norm2[:n]
 
-    def _polygon_contact(self, poses: FloatArray, s_way: FloatArray,
-                         pts: FloatArray) -> tuple[float, int, int]:
+    def _polygon_contact(self, way: '_Way', q: FloatArray,
+                         p2: FloatArray) -> tuple[float, int, int]:
         cfg = self.config
         rho, infl = cfg.radius, cfg.inflation
         # Candidates: the points the circumscribed circle touches along the way (exact).
-        q = _disc_candidates(poses[:, :2], pts, rho + cfg.collision_margin + cfg.sample_spacing)
-        if not len(q):
+        k = _disc_candidates(way, q, p2, rho + cfg.collision_margin + cfg.sample_spacing)
+        if not len(k):
             return math.inf, -1, -1
-        xy, yaw, s, step, circle = _samples(poses, s_way, rho, cfg.sample_spacing)
+        xy, yaws, s, step, circle = _samples(way.centers, way.yaw, way.s, rho,
+                                             cfg.sample_spacing)
         normals, offsets = self._polygon.normals, self._polygon.offsets
-        c, sn = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        c, sn = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
         mx = c * normals[:, 0] - sn * normals[:, 1]          # (S, E) world-frame normals
         my = sn * normals[:, 0] + c * normals[:, 1]
         h = mx * xy[:, :1] + my * xy[:, 1:] + (offsets + infl)
-        pq = pts[q]
+        pq = q[k]
         vals = np.stack([mx.ravel(), my.ravel()], axis=1) @ pq.T
-        inside = np.all((vals <= h.reshape(-1, 1)).reshape(len(yaw), -1, len(q)), axis=1)
+        inside = np.all((vals <= h.reshape(-1, 1)).reshape(len(yaws), -1, len(k)), axis=1)
         rows = np.flatnonzero(~np.isnan(circle))
         if len(rows):
             r = rho + cfg.collision_margin + circle[rows]
@@ -372,115 +396,212 @@ class CollisionChecker:
         rows_hit = inside.any(axis=1)
         if not rows_hit.any():
             return math.inf, -1, -1
-        k = int(np.argmax(rows_hit))
-        hit = int(q[int(np.argmax(inside[k]))])
-        return (float(s[k - 1]) if k > 0 else 0.0), int(step[k]), hit
+        i = int(np.argmax(rows_hit))
+        hit = int(k[int(np.argmax(inside[i]))])
+        return (float(s[i - 1]) if i > 0 else 0.0), int(step[i]), hit
+
+
+def _arc(poses: FloatArray) -> FloatArray:
+    """Return the arc length (n,) along the poses' positions from the first one."""
+    s = np.empty(len(poses))
+    s[0] = 0.0
+    if len(poses) > 1:
+        d = poses[1:, :2] - poses[:-1, :2]
+        np.hypot(d[:, 0], d[:, 1]).cumsum(out=s[1:])
+    return s
 
 
 def _way(predicted: ArrayLike, reference: ArrayLike | None,
-         length: float) -> tuple[FloatArray, FloatArray, NDArray[np.int_], int]:
+         length: float) -> tuple[FloatArray, FloatArray, int, int]:
     """
-    Return the way: poses (S+1, 3), their arc lengths, each pose's index in its source array.
+    Return the way: poses (S+1, 3), their arc lengths, how many are predicted, and j0.
 
-    The last value is how many of the poses are predicted ones (the rest are reference poses).
+    The poses after the predicted ones are the reference's from index j0 on.
     """
     pred = np.asarray(predicted, dtype=float).reshape(-1, 3)
-    if not len(pred) or not np.all(np.isfinite(pred)):
+    if not len(pred) or not np.isfinite(pred).all():
         raise ValueError('predicted: need at least the robot pose (x, y, yaw), all finite')
-    s_pred = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(pred[:, :2], axis=0).T))))
-    index = np.arange(len(pred))
-    if reference is None or s_pred[-1] >= length:
-        return pred, s_pred, index, len(pred)
+    s_pred = _arc(pred)
+    n_pred = len(pred)
+    s_end = float(s_pred[-1])
+    if reference is None or s_end >= length:
+        return pred, s_pred, n_pred, 0
     full = np.asarray(reference, dtype=float).reshape(-1, 3)
     # Only as much of the path as the way needs (a path may hold 100,000 poses).
     n = 64
     while True:
         ref = full[:n]
-        if not len(ref) or not np.all(np.isfinite(ref)):
-            return pred, s_pred, index, len(pred)
-        s_ref = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(ref[:, :2], axis=0).T))))
-        if n >= len(full) or s_ref[-1] > s_pred[-1] + length:
+        if not len(ref) or not np.isfinite(ref).all():
+            return pred, s_pred, n_pred, 0
+        s_ref = _arc(ref)
+        if n >= len(full) or s_ref[-1] > s_end + length:
             break
         n *= 4
-    j0 = int(np.searchsorted(s_ref, s_pred[-1], side='right'))
+    j0 = int(s_ref.searchsorted(s_end, side='right'))
     if j0 >= len(ref):
-        return pred, s_pred, index, len(pred)
-    gap = math.hypot(ref[j0, 0] - pred[-1, 0], ref[j0, 1] - pred[-1, 1])
-    s_tail = s_pred[-1] + gap + (s_ref[j0:] - s_ref[j0])
-    j1 = min(int(np.searchsorted(s_tail, length, side='left')) + 1, len(s_tail))
-    return (np.concatenate([pred, ref[j0:j0 + j1]]), np.concatenate([s_pred, s_tail[:j1]]),
-            np.concatenate([index, np.arange(j0, j0 + j1)]), len(pred))
+        return pred, s_pred, n_pred, 0
+    start, last = ref[j0], pred[-1]
+    gap = math.hypot(float(start[0]) - float(last[0]), float(start[1]) - float(last[1]))
+    s_tail = s_ref[j0:] + (s_end + gap - float(s_ref[j0]))
+    j1 = min(int(s_tail.searchsorted(length, side='left')) + 1, len(s_tail))
+    return (np.concatenate((pred, ref[j0:j0 + j1])), np.concatenate((s_pred, s_tail[:j1])),
+            n_pred, j0)
 
 
-def _prefilter(centers: FloatArray, pts: FloatArray, reach: float) -> NDArray[np.int_]:
-    """Return the indices of the points in the centers' bounding box grown by ``reach``."""
-    lo = centers.min(axis=0) - reach
-    hi = centers.max(axis=0) + reach
-    x, y = pts[:, 0], pts[:, 1]
-    return np.flatnonzero((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]))
+# Segments per chunk of the way in the candidate pre-pass (_near).
+_CHUNK = 4
 
 
-def _segment_terms(centers: FloatArray, q: FloatArray) -> tuple[FloatArray, ...]:
-    """Offsets (S, P) of points q from each segment start, w.d, |d|^2 and squared distances."""
-    if len(centers) == 1:
-        centers = np.concatenate([centers, centers])
-    a = centers[:-1]
-    d = centers[1:] - a
-    len2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
-    inv = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 1e-24)
-    wx = q[:, 0] - a[:, :1]                                 # (S, P)
-    wy = q[:, 1] - a[:, 1:]
-    wd = wx * d[:, :1] + wy * d[:, 1:]
-    t = np.clip(wd * inv[:, None], 0.0, 1.0)
-    ex = wx - t * d[:, :1]
-    ey = wy - t * d[:, 1:]
-    return wx, wy, wd, len2, ex * ex + ey * ey
+def _grown(r: float) -> float:
+    """Return r^2 grown by far more than the rounding of the squared distances it bounds."""
+    return r * r * (1.0 + 1e-9) + 1e-18
 
 
-def _disc_candidates(centers: FloatArray, pts: FloatArray, reach: float) -> NDArray[np.int_]:
+class _Way:
+    """The way about the robot: centers (S+1, 2) from the first, yaws, arc lengths, segments."""
+
+    def __init__(self, centers: FloatArray, yaw: FloatArray, s: FloatArray) -> None:
+        self.centers, self.yaw, self.s = centers, yaw, s
+        if len(centers) == 1:
+            centers = np.concatenate((centers, centers))
+        # Segments: starts, directions, squared lengths, 1 / squared lengths.
+        self.ax, self.ay = centers[:-1, 0], centers[:-1, 1]
+        self.dx = centers[1:, 0] - self.ax
+        self.dy = centers[1:, 1] - self.ay
+        self.len2 = self.dx * self.dx + self.dy * self.dy
+        # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
+        self.inv = (self.len2 > 1e-24) / np.maximum(self.len2, 1e-24)
+        # The box along the chord (axes: rows) and the centers' extent in it.
+        chord = centers[-1]
+        norm = math.hypot(float(chord[0]), float(chord[1]))
+        ex, ey = (float(chord[0]) / norm, float(chord[1]) / norm) if norm > 1e-6 else \
+            (1.0, 0.0)
+        self.axes = np.array([[ex, ey], [-ey, ex]])
+        uv = self.axes @ centers.T                          # (2, S + 1)
+        self.lo, self.hi = uv.min(axis=1), uv.max(axis=1)
+
+
+def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
+    """
+    Return the indices of the points that may lie within ``reach`` of the polyline.
+
+    A superset: the way's centers and the points ``q`` are relative to the first center. A
+    point within reach of the polyline is within reach of one of its segments, so (1) in the
+    polyline's box along its chord grown by reach (projections onto orthonormal axes shorten
+    distances), and (2) within (radius + reach) of the centre of any circle that holds the
+    segment (the triangle inequality): one circle about the middle vertex of each chunk of
+    ``_CHUNK`` segments, when many points are left.
+    """
+    half = (0.5 * (way.hi - way.lo) + reach) * (1.0 + 1e-9) + 1e-12
+    box = (way.axes / half[:, None]) @ q.T
+    box -= (0.5 * (way.lo + way.hi) / half)[:, None]
+    np.abs(box, out=box)
+    k = (np.maximum(box[0], box[1]) <= 1.0).nonzero()[0]
+    segments = len(way.ax)
+    if segments <= 2 * _CHUNK or len(k) * segments <= 2000:
+        return k
+    index, middle = _chunks(segments)
+    centers = way.centers
+    c = centers[middle]                                     # (C, 2)
+    dv = centers[index] - c[:, None, :]                     # (C, _CHUNK + 1, 2)
+    r = np.sqrt(np.einsum('ijk,ijk->ij', dv, dv).max(axis=1)) + reach
+    qk = q[k]
+    dx = qk[:, :1] - c[:, 0]                                # (K, C)
+    dy = qk[:, 1:] - c[:, 1]
+    return k[(dx * dx + dy * dy <= r * r * (1.0 + 1e-9) + 1e-18).any(axis=1)]
+
+
+@lru_cache(maxsize=64)
+def _chunks(segments: int) -> tuple[NDArray[np.int_], NDArray[np.int_]]:
+    """Return the vertex indices (C, _CHUNK + 1) of each chunk of the way, and its middle."""
+    first = np.arange(0, segments, _CHUNK)
+    index = np.minimum(first[:, None] + np.arange(_CHUNK + 1), segments)
+    middle = np.minimum(first + _CHUNK // 2, segments)
+    index.flags.writeable = False
+    middle.flags.writeable = False
+    return index, middle
+
+
+def _segment_hits(way: _Way, q: FloatArray, r2: float) -> tuple[FloatArray, ...]:
+    """Offsets (K, S) of points q from each segment start, w.d, and d(q, segment)^2 < r2."""
+    dx, dy = way.dx, way.dy
+    wx = q[:, :1] - way.ax                                  # (K, S)
+    wy = q[:, 1:] - way.ay
+    wd = wx * dx
+    wd += wy * dy
+    t = wd * way.inv
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
+    ex = t * dx
+    np.subtract(wx, ex, out=ex)
+    t *= dy
+    np.subtract(wy, t, out=t)
+    ex *= ex
+    t *= t
+    ex += t
+    return wx, wy, wd, ex < r2
+
+
+def _disc_candidates(way: _Way, q: FloatArray, p2: FloatArray,
+                     reach: float) -> NDArray[np.int_]:
     """Return the indices of the points within ``reach`` of the polyline of centers."""
-    q = _prefilter(centers, pts, reach)
-    if not len(q):
-        return q
-    d2 = _segment_terms(centers, pts[q])[-1]
-    return q[np.any(d2 < reach * reach, axis=0)]
+    k = _near(way, q, reach)
+    if not len(k):
+        return k
+    return k[_segment_hits(way, q[k], reach * reach)[-1].any(axis=1)]
 
 
-def _disc_contact(centers: FloatArray, s_way: FloatArray, pts: FloatArray,
+def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
                   reach: float) -> tuple[float, int, int]:
     """
-    First contact of a disc of radius ``reach`` swept along the polyline ``centers``.
+    First contact of a disc of radius ``reach`` swept along the way's centers.
 
-    Returns (arc length, index of the pose ending the step, index of the point), or
-    (inf, -1, -1). The contact is solved exactly on its segment.
+    The points ``q`` are relative to the first center, ``p2`` their squared norms. Returns
+    (arc length, index of the pose ending the step, index of the point), or (inf, -1, -1).
+    The contact is solved exactly on its segment.
     """
-    q = _prefilter(centers, pts, reach)
-    if not len(q):
+    k = _near(way, q, reach)
+    if not len(k):
         return math.inf, -1, -1
-    if len(centers) == 1:
-        s_way = np.concatenate([s_way, s_way])
-    wx, wy, wd, len2, d2 = _segment_terms(centers, pts[q])
     r2 = reach * reach
-    hit = d2 < r2
-    cols = np.flatnonzero(hit.any(axis=0))
-    if not len(cols):
+    if len(way.centers) == 1:
+        # A single pose: the disc where the robot stands.
+        inside = (p2[k] < r2).nonzero()[0]
+        return (0.0, 0, int(k[inside[0]])) if len(inside) else (math.inf, -1, -1)
+    wx, wy, wd, hit = _segment_hits(way, q[k], r2)
+    rows = hit.any(axis=1).nonzero()[0]
+    if not len(rows):
         return math.inf, -1, -1
-    seg = np.argmax(hit[:, cols], axis=0)
-    w2 = wx[seg, cols] ** 2 + wy[seg, cols] ** 2
-    wds = wd[seg, cols]
-    root = np.sqrt(np.maximum(wds * wds - len2[seg] * (w2 - r2), 0.0))
-    # Entry parameter on the segment: the smaller root of |w - t d| = reach (0 if inside).
-    denom = wds + root
-    t_in = np.divide(w2 - r2, denom, out=np.zeros_like(w2), where=denom > 0.0)
-    t_in = np.where(w2 < r2, 0.0, np.clip(t_in, 0.0, 1.0))
-    s = s_way[seg] + t_in * (s_way[seg + 1] - s_way[seg])
-    k = int(np.argmin(s))
-    step = int(seg[k]) + (0 if w2[k] < r2 else 1)
-    return float(s[k]), step, int(q[cols[k]])
+    seg = hit[rows].argmax(axis=1)
+    wxs, wys = wx[rows, seg], wy[rows, seg]
+    c = wxs * wxs
+    c += wys * wys
+    c -= r2
+    wds = wd[rows, seg]
+    # Entry parameter on the segment: the smaller root of |w - t d| = reach, written
+    # (|w|^2 - r^2) / (w.d + root) (no cancellation); 0 if the disc is in contact already
+    # (c < 0). A segment hit from outside has w.d > 0.
+    root = wds * wds
+    root -= way.len2[seg] * c
+    np.maximum(root, 0.0, out=root)
+    np.sqrt(root, out=root)
+    root += wds
+    t_in = np.maximum(c, 0.0)
+    t_in /= np.maximum(root, 1e-300, out=root)
+    np.minimum(t_in, 1.0, out=t_in)
+    s_way = way.s
+    s0 = s_way[seg]
+    s = s_way[seg + 1]
+    s -= s0
+    s *= t_in
+    s += s0
+    i = int(s.argmin())
+    step = int(seg[i]) + (0 if c[i] < 0.0 else 1)
+    return float(s[i]), step, int(k[rows[i]])
 
 
-def _samples(poses: FloatArray, s_way: FloatArray, rho: float, spacing: float
+def _samples(centers: FloatArray, yaw: FloatArray, s_way: FloatArray, rho: float,
+             spacing: float
              ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
     """
     Sample the way so that no footprint point moves more than ``spacing`` between samples.
@@ -489,16 +610,16 @@ def _samples(poses: FloatArray, s_way: FloatArray, rho: float, spacing: float
     step (S,), and per sample the circle slack (m): NaN for a polygon sample, else the end of
     a turn in place, whose check is the circumscribed circle grown by the step's translation.
     """
-    dp = np.diff(poses[:, :2], axis=0)
-    dyaw = (np.diff(poses[:, 2]) + math.pi) % (2.0 * math.pi) - math.pi
+    dp = np.diff(centers, axis=0)
+    dyaw = (np.diff(yaw) + math.pi) % (2.0 * math.pi) - math.pi
     trans = s_way[1:] - s_way[:-1]
     turn = (trans < _IN_PLACE) & (np.abs(dyaw) > _TURN)
     n = np.where(turn, 1, np.maximum(1, np.ceil((trans + rho * np.abs(dyaw)) / spacing)))
     n = n.astype(int)
     step = np.repeat(np.arange(len(dp)), n)
     f = (np.arange(len(step)) - np.repeat(np.cumsum(n) - n, n) + 1.0) / n[step]
-    xy = np.concatenate([poses[:1, :2], poses[step, :2] + f[:, None] * dp[step]])
-    yaw = np.concatenate([poses[:1, 2], poses[step, 2] + f * dyaw[step]])
+    xy = np.concatenate([centers[:1], centers[step] + f[:, None] * dp[step]])
+    yaws = np.concatenate([yaw[:1], yaw[step] + f * dyaw[step]])
     s = np.concatenate([s_way[:1], s_way[step] + f * trans[step]])
     circle = np.concatenate([[np.nan], np.where(turn[step], trans[step], np.nan)])
-    return xy, yaw, s, np.concatenate([[0], step + 1]), circle
+    return xy, yaws, s, np.concatenate([[0], step + 1]), circle
