@@ -303,3 +303,18 @@ def test_polygon_never_misses_a_point_inside_the_footprint_at_a_pose(px, py, tur
         if polygon_distance(local, hull)[0] < M:
             assert not res.clear
             break
+
+
+@pytest.mark.parametrize('config', [CollisionConfig(), CollisionConfig(footprint=RECT)])
+def test_clearance_is_the_distance_from_the_footprint_to_the_nearest_point(config):
+    rng = np.random.default_rng(3)
+    hull = config.polygon
+    for _ in range(30):
+        pose = np.array([*rng.uniform(-50.0, 50.0, 2), rng.uniform(-math.pi, math.pi)])
+        pts = pose[:2] + rng.uniform(-3.0, 3.0, (int(rng.integers(1, 400)), 2))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        local = (pts - pose[:2]) @ np.array([[c, -s], [s, c]])
+        exact = (np.hypot(local[:, 0], local[:, 1]) - R).clip(0.0).min() if hull is None \
+            else polygon_distance(local, hull).min()
+        res = check(pts, pose[None, :], config=config)
+        assert res.clearance == pytest.approx(exact, abs=1e-9)

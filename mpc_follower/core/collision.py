@@ -216,7 +216,10 @@ class CollisionResult:
 def reaction_time(scan_period: float, tick_period: float, extra_delay: float = 0.0) -> float:
     """Return the time from an obstacle appearing to the robot braking (s)."""
     values = (scan_period, tick_period, extra_delay)
-    if not all(math.isfinite(v) and v >= 0.0 for v in values):
+    ok = math.isfinite(scan_period) and math.isfinite(tick_period) and \
+        math.isfinite(extra_delay) and scan_period >= 0.0 and tick_period >= 0.0 and \
+        extra_delay >= 0.0
+    if not ok:
         raise ValueError(f'reaction time: periods and delay must be finite and >= 0, got '
                          f'{values}')
     return float(sum(values))
@@ -326,12 +329,15 @@ class CollisionChecker:
         polygon = self._polygon
         if polygon is None:
             return max(math.sqrt(float(p2.min())) - self.config.robot_radius, 0.0)
-        # Only points within (nearest centre distance + circumradius) can be the nearest.
-        frame = (0.0, 0.0, yaw)
-        local = inverse_transform_points(q[int(np.argmin(p2))], frame)
-        bound = float(polygon.distance(local)[0]) + self.config.radius
-        near = inverse_transform_points(q[p2 <= _grown(bound)], frame)
-        return float(polygon.distance(near).min())
+        # A lower bound of each point's distance: the largest of its distances beyond the
+        # edges' lines and its centre distance less the circumradius; only the points whose
+        # bound is at most the distance of the point with the least bound can be the nearest.
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = q @ np.array([[c, -s], [s, c]])             # the base frame
+        low = (local @ polygon.normals.T - polygon.offsets).max(axis=1)
+        np.maximum(low, np.sqrt(p2) - self.config.radius, out=low)
+        bound = float(polygon.distance(local[int(low.argmin())])[0])
+        return float(polygon.distance(local[low <= bound + 1e-9]).min())
 
     def _unseen(self, yaw: float, coverage: ScanCoverage,
                 radius: float) -> tuple[FloatArray, FloatArray]:
@@ -427,16 +433,18 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
     if reference is None or s_end >= length:
         return pred, s_pred, n_pred, 0
     full = np.asarray(reference, dtype=float).reshape(-1, 3)
-    # Only as much of the path as the way needs (a path may hold 100,000 poses).
-    n = 64
+    # Only as much of the path as the way needs (a path may hold 100,000 poses): a window,
+    # grown (to about the length its spacing needs) until it is long enough.
+    n = 128
     while True:
         ref = full[:n]
         if not len(ref) or not np.isfinite(ref).all():
             return pred, s_pred, n_pred, 0
         s_ref = _arc(ref)
-        if n >= len(full) or s_ref[-1] > s_end + length:
+        have = float(s_ref[-1])
+        if n >= len(full) or have > s_end + length:
             break
-        n *= 4
+        n = max(4 * n, int(1.25 * n * (s_end + length) / have) + 16) if have > 0.0 else 4 * n
     j0 = int(s_ref.searchsorted(s_end, side='right'))
     if j0 >= len(ref):
         return pred, s_pred, n_pred, 0
@@ -452,25 +460,12 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
 _CHUNK = 4
 
 
-def _grown(r: float) -> float:
-    """Return r^2 grown by far more than the rounding of the squared distances it bounds."""
-    return r * r * (1.0 + 1e-9) + 1e-18
-
-
 class _Way:
     """The way about the robot: centers (S+1, 2) from the first, yaws, arc lengths, segments."""
 
     def __init__(self, centers: FloatArray, yaw: FloatArray, s: FloatArray) -> None:
         self.centers, self.yaw, self.s = centers, yaw, s
-        if len(centers) == 1:
-            centers = np.concatenate((centers, centers))
-        # Segments: starts, directions, squared lengths, 1 / squared lengths.
-        self.ax, self.ay = centers[:-1, 0], centers[:-1, 1]
-        self.dx = centers[1:, 0] - self.ax
-        self.dy = centers[1:, 1] - self.ay
-        self.len2 = self.dx * self.dx + self.dy * self.dy
-        # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
-        self.inv = (self.len2 > 1e-24) / np.maximum(self.len2, 1e-24)
+        self._segments: tuple[FloatArray, ...] | None = None
         # The box along the chord (axes: rows) and the centers' extent in it.
         chord = centers[-1]
         norm = math.hypot(float(chord[0]), float(chord[1]))
@@ -479,6 +474,20 @@ class _Way:
         self.axes = np.array([[ex, ey], [-ey, ex]])
         uv = self.axes @ centers.T                          # (2, S + 1)
         self.lo, self.hi = uv.min(axis=1), uv.max(axis=1)
+
+    def segments(self) -> tuple[FloatArray, ...]:
+        """Return the segments' starts x, y, directions x, y, |d|^2 and 1 / |d|^2 (S,)."""
+        if self._segments is None:
+            centers = self.centers
+            if len(centers) == 1:
+                centers = np.concatenate((centers, centers))
+            ax, ay = centers[:-1, 0], centers[:-1, 1]
+            dx, dy = centers[1:, 0] - ax, centers[1:, 1] - ay
+            len2 = dx * dx + dy * dy
+            # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
+            inv = (len2 > 1e-24) / np.maximum(len2, 1e-24)
+            self._segments = (ax, ay, dx, dy, len2, inv)
+        return self._segments
 
 
 def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
@@ -497,7 +506,7 @@ def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
     box -= (0.5 * (way.lo + way.hi) / half)[:, None]
     np.abs(box, out=box)
     k = (np.maximum(box[0], box[1]) <= 1.0).nonzero()[0]
-    segments = len(way.ax)
+    segments = len(way.centers) - 1
     if segments <= 2 * _CHUNK or len(k) * segments <= 2000:
         return k
     index, middle = _chunks(segments)
@@ -524,12 +533,12 @@ def _chunks(segments: int) -> tuple[NDArray[np.int_], NDArray[np.int_]]:
 
 def _segment_hits(way: _Way, q: FloatArray, r2: float) -> tuple[FloatArray, ...]:
     """Offsets (K, S) of points q from each segment start, w.d, and d(q, segment)^2 < r2."""
-    dx, dy = way.dx, way.dy
-    wx = q[:, :1] - way.ax                                  # (K, S)
-    wy = q[:, 1:] - way.ay
+    ax, ay, dx, dy, _, inv = way.segments()
+    wx = q[:, :1] - ax                                      # (K, S)
+    wy = q[:, 1:] - ay
     wd = wx * dx
     wd += wy * dy
-    t = wd * way.inv
+    t = wd * inv
     np.maximum(t, 0.0, out=t)
     np.minimum(t, 1.0, out=t)
     ex = t * dx
@@ -582,7 +591,7 @@ def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
     # (|w|^2 - r^2) / (w.d + root) (no cancellation); 0 if the disc is in contact already
     # (c < 0). A segment hit from outside has w.d > 0.
     root = wds * wds
-    root -= way.len2[seg] * c
+    root -= way.segments()[4][seg] * c
     np.maximum(root, 0.0, out=root)
     np.sqrt(root, out=root)
     root += wds

@@ -24,6 +24,13 @@ base, in a corridor 0.8 m wide with a post 1.2 m ahead, 0.15 m beside the way: t
 the way put hundreds of points in the checked region. The clear-scan baseline is the same
 robot in a room whose walls are 6 m away. Cases: disc and polygon footprints, with and
 without the unseen-area check. ``run()`` returns the rows (for tools/benchmark.py).
+
+The target is on the tick: at N = 20 the check adds at most 0.1 ms to the tick's p50. Each
+case times, in the same loop (so under the same machine load), three things per tick: the
+check alone; the tick with the check (the check, then ``PathFollower.compute`` at N = 20 on
+the bend with the check's speed limit); and the tick without it (another, identical follower
+given the same speed limit, so that both solve the same problem and the difference is the
+check). The two ticks alternate which goes first. The addition is p50(with) - p50(without).
 """
 
 from __future__ import annotations
@@ -40,6 +47,8 @@ from numpy.typing import NDArray
 
 from mpc_follower.core.collision import CollisionChecker, CollisionConfig, CollisionResult
 from mpc_follower.core.collision import ScanCoverage
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.follower import PathFollower
 from mpc_follower.core.raycast import parse_obstacles, simulate_scan
 from mpc_follower.core.scan import compose, scan_points, transform_points
 
@@ -51,6 +60,7 @@ SENSOR = (0.1, 0.0, 0.0)               # sensor pose in the base frame
 RECT = '[[0.3, 0.2], [0.3, -0.2], [-0.3, -0.2], [-0.3, 0.2]]'
 ACCEL = 0.5                            # braking (m/s^2)
 TARGET_MS = 0.1                        # the check adds at most this to the tick's p50
+TARGET_CASE = 'disc, obstacles near the way'
 
 
 @dataclass(frozen=True)
@@ -59,9 +69,18 @@ class Row:
 
     case: str
     points: int
-    p50_ms: float
+    p50_ms: float               # the check alone
     p99_ms: float
+    tick_p50_ms: float          # the tick with the check
+    tick_p99_ms: float
+    bare_p50_ms: float          # the tick without it (same speed limit)
+    bare_p99_ms: float
     result: CollisionResult
+
+    @property
+    def added_ms(self) -> float:
+        """What the check adds to the tick's p50 (ms)."""
+        return self.tick_p50_ms - self.bare_p50_ms
 
 
 def bend(length: float = 6.0, radius: float = 5.0, spacing: float = 0.02) -> FloatArray:
@@ -105,24 +124,62 @@ def odom_points(items: list[dict], pose: FloatArray, seed: int = 0) -> FloatArra
 
 def time_check(checker: CollisionChecker, points: FloatArray, predicted: FloatArray,
                reference: FloatArray, coverage: ScanCoverage | None, speed: float,
-               ticks: int) -> tuple[FloatArray, CollisionResult]:
-    """Time ``ticks`` calls of the check (after 100 untimed ones); return ms and a result."""
-    def call() -> CollisionResult:
+               ticks: int) -> tuple[FloatArray, FloatArray, FloatArray, CollisionResult]:
+    """
+    Time ``ticks`` checks and ticks with and without the check (after 100 untimed ones).
+
+    Returns the times (ms) of the check alone, of the tick with it and of the tick without
+    it, and the check's result.
+    """
+    def check() -> CollisionResult:
         return checker.check(points, predicted, reference, speed=speed, max_linear_accel=ACCEL,
                              scan_period=0.1, tick_period=0.05, coverage=coverage)
 
+    pose = predicted[0]
+    limit = check().allowed_speed
+    with_check, without = _follower(reference), _follower(reference)
+
+    def tick() -> None:
+        with_check.compute(pose, speed_limit=check().allowed_speed)
+
+    def bare() -> None:
+        without.compute(pose, speed_limit=limit)
+
     for _ in range(100):
-        result = call()
+        result = check()
+        tick()
+        bare()
     gc.collect()
-    out = np.empty(ticks)
+    alone, ticked, untouched = np.empty(ticks), np.empty(ticks), np.empty(ticks)
+    clock = time.perf_counter_ns
     for i in range(ticks):
-        t0 = time.perf_counter_ns()
-        call()
-        out[i] = time.perf_counter_ns() - t0
-    return out / 1e6, result
+        t0 = clock()
+        check()
+        t1 = clock()
+        if i % 2:
+            tick()
+            t2 = clock()
+            bare()
+            t3 = clock()
+            ticked[i], untouched[i] = t2 - t1, t3 - t2
+        else:
+            bare()
+            t2 = clock()
+            tick()
+            t3 = clock()
+            untouched[i], ticked[i] = t2 - t1, t3 - t2
+        alone[i] = t1 - t0
+    return alone / 1e6, ticked / 1e6, untouched / 1e6, result
 
 
-def run(ticks: int = 3000, speed: float = 1.0) -> list[Row]:
+def _follower(path: FloatArray) -> PathFollower:
+    """Return a follower at N = 20, 20 Hz on the path (as the benchmark's horizon assumes)."""
+    follower = PathFollower(MpcConfig(horizon=20, controller_frequency=20.0))
+    follower.set_path(path)
+    return follower
+
+
+def run(ticks: int = 2000, speed: float = 1.0) -> list[Row]:
     """Time every case; return the rows."""
     path = bend()
     predicted = _horizon(path, speed)
@@ -131,7 +188,7 @@ def run(ticks: int = 3000, speed: float = 1.0) -> list[Row]:
     clear = odom_points(room_world(), pose)
     coverage = ScanCoverage.from_scan(-0.5 * FIELD, FIELD / (BEAMS - 1), BEAMS, SENSOR)
     cases = [('disc, clear scan (baseline)', CollisionConfig(), clear, None),
-             ('disc, obstacles near the way', CollisionConfig(), near, None),
+             (TARGET_CASE, CollisionConfig(), near, None),
              ('disc, obstacles + unseen area', CollisionConfig(), near, coverage),
              ('polygon, clear scan (baseline)', CollisionConfig(footprint=RECT), clear, None),
              ('polygon, obstacles near the way', CollisionConfig(footprint=RECT), near, None),
@@ -139,10 +196,15 @@ def run(ticks: int = 3000, speed: float = 1.0) -> list[Row]:
               coverage)]
     rows = []
     for name, cfg, pts, cov in cases:
-        ms, result = time_check(CollisionChecker(cfg), pts, predicted, path, cov, speed, ticks)
-        rows.append(Row(name, len(pts), float(np.percentile(ms, 50)),
-                        float(np.percentile(ms, 99)), result))
+        alone, ticked, bare, result = time_check(CollisionChecker(cfg), pts, predicted, path,
+                                                 cov, speed, ticks)
+        rows.append(Row(name, len(pts), *_p50_p99(alone), *_p50_p99(ticked), *_p50_p99(bare),
+                        result))
     return rows
+
+
+def _p50_p99(ms: FloatArray) -> tuple[float, float]:
+    return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
 
 def _horizon(path: FloatArray, speed: float, steps: int = 20, dt: float = 0.05) -> FloatArray:
@@ -155,30 +217,41 @@ def _horizon(path: FloatArray, speed: float, steps: int = 20, dt: float = 0.05) 
 
 def table(rows: Sequence[Row]) -> str:
     """Format the rows as a markdown table."""
-    lines = ['| case | scan points | p50 ms | p99 ms | free distance m | allowed speed m/s | '
-             'first contact |', '|---|---:|---:|---:|---:|---:|---|']
+    lines = ['| case | scan points | check p50 ms | check p99 ms | tick without p50 / p99 ms | '
+             'tick with p50 / p99 ms | added to p50 ms | free distance m | '
+             'allowed speed m/s | first contact |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---|']
     for r in rows:
         res = r.result
         where = 'none' if res.clear else \
             f'{res.source}[{res.index}]{" (unseen)" if res.unseen else ""}'
         lines.append(f'| {r.case} | {r.points} | {r.p50_ms:.4f} | {r.p99_ms:.4f} | '
+                     f'{r.bare_p50_ms:.4f} / {r.bare_p99_ms:.4f} | '
+                     f'{r.tick_p50_ms:.4f} / {r.tick_p99_ms:.4f} | {r.added_ms:.4f} | '
                      f'{res.free_distance:.3f} | {res.allowed_speed:.3f} | {where} |')
     return '\n'.join(lines)
+
+
+def verdict(rows: Sequence[Row]) -> str:
+    """Return the PASS/FAIL line of the target (the tick addition of the target case)."""
+    row = next(r for r in rows if r.case == TARGET_CASE)
+    ok = row.added_ms <= TARGET_MS
+    return (f'{"PASS" if ok else "FAIL"}: {TARGET_CASE}, N = 20, {BEAMS} beams: the check '
+            f'adds {row.added_ms:.4f} ms to the tick\'s p50 ({row.bare_p50_ms:.4f} -> '
+            f'{row.tick_p50_ms:.4f} ms; {"<=" if ok else ">"} {TARGET_MS:g} ms); the check '
+            f'alone: p50 {row.p50_ms:.4f} ms, p99 {row.p99_ms:.4f} ms')
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the benchmark and print a markdown table and the check against the target."""
     parser = argparse.ArgumentParser(prog='collision_benchmark',
                                      description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('--ticks', type=int, default=3000, help='timed checks per case')
+    parser.add_argument('--ticks', type=int, default=2000, help='timed ticks per case')
     parser.add_argument('--speed', type=float, default=1.0, help='robot speed (m/s)')
     opts = parser.parse_args(args)
     rows = run(opts.ticks, opts.speed)
     print(table(rows))
-    disc = next(r for r in rows if r.case == 'disc, obstacles near the way')
-    verdict = 'PASS' if disc.p50_ms <= TARGET_MS else 'FAIL'
-    print(f'\n{verdict}: disc, obstacles near the way, N = 20, {BEAMS} beams: p50 '
-          f'{disc.p50_ms:.4f} ms <= {TARGET_MS:g} ms')
+    print(f'\n{verdict(rows)}')
     return 0
 
 
