@@ -20,8 +20,9 @@ from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pytest
 
-from mpc_follower.core.collision import allowed_speed, CollisionChecker, CollisionConfig
-from mpc_follower.core.collision import HORIZON, REFERENCE, ScanCoverage, stopping_distance
+from mpc_follower.core.collision import _samples, allowed_speed, CollisionChecker
+from mpc_follower.core.collision import CollisionConfig, HORIZON, REFERENCE, ScanCoverage
+from mpc_follower.core.collision import stopping_distance
 from mpc_follower.core.footprint import parse_footprint, polygon_distance
 from mpc_follower.core.raycast import parse_obstacles, simulate_scan
 from mpc_follower.core.scan import scan_points, transform_points
@@ -318,3 +319,43 @@ def test_clearance_is_the_distance_from_the_footprint_to_the_nearest_point(confi
             else polygon_distance(local, hull).min()
         res = check(pts, pose[None, :], config=config)
         assert res.clearance == pytest.approx(exact, abs=1e-9)
+
+
+@settings(max_examples=150, deadline=None)
+@given(turns=st.lists(st.floats(-0.8, 0.8), min_size=1, max_size=16),
+       step=st.floats(0.0, 0.15), seed=st.integers(0, 2 ** 16), count=st.integers(1, 8))
+def test_polygon_first_contact_is_that_of_every_sample_against_every_point(turns, step, seed,
+                                                                           count):
+    # The candidate pre-passes must not change the first contact: test every point at every
+    # sample of the way (as the module's docstring describes the polygon check).
+    poses = turning_poses(turns, step)
+    rng = np.random.default_rng(seed)
+    pts = poses[rng.integers(0, len(poses), count), :2] + rng.uniform(-0.6, 0.6, (count, 2))
+    cfg = CollisionConfig(footprint=RECT)
+    res = CollisionChecker(cfg).check(pts, poses, speed=0.0, max_linear_accel=100.0,
+                                      scan_period=0.0, tick_period=0.0)
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))))
+    xy, yaw, s, _, circle, _ = _samples(poses[:, :2], poses[:, 2], arc, cfg.radius,
+                                        cfg.sample_spacing)
+    hull = parse_footprint(RECT)
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.hypot(*edges.T)[:, None]
+    offsets = (normals * hull).sum(axis=1) + cfg.inflation
+    reach = cfg.radius + M + cfg.sample_spacing
+    near = [len(poses) == 1 and np.hypot(*p) < reach or
+            len(poses) > 1 and segment_distance(p, poses) < reach for p in pts]
+    first = None
+    for i in range(len(s)):
+        c, sn = math.cos(yaw[i]), math.sin(yaw[i])
+        local = (pts - xy[i]) @ np.array([[c, -sn], [sn, c]])
+        if np.isnan(circle[i]):
+            inside = np.all(local @ normals.T <= offsets, axis=1)
+        else:
+            inside = np.hypot(*local.T) < cfg.radius + M + circle[i]
+        if np.any(inside & near):
+            first = i
+            break
+    if first is None:
+        assert res.clear
+    else:
+        assert res.free_distance == pytest.approx(s[first - 1] if first else 0.0, abs=1e-9)

@@ -249,6 +249,13 @@ class CollisionChecker:
         self.config = config or CollisionConfig()
         polygon = self.config.polygon
         self._polygon = None if polygon is None else ConvexPolygon(polygon)
+        # The checked (inflated, mitred) polygon's vertices in the base frame, their largest
+        # distance from the base origin and their bounding box (x0, x1, y0, y1).
+        if polygon is not None:
+            mitre = _mitre(self._polygon, self.config.inflation)
+            self._mitre_radius = float(np.hypot(mitre[:, 0], mitre[:, 1]).max())
+            self._mitre_box = (float(mitre[:, 0].min()), float(mitre[:, 0].max()),
+                               float(mitre[:, 1].min()), float(mitre[:, 1].max()))
         self._grid_key: tuple | None = None
         # The unseen area's virtual points in the base frame, nearest first, and their norms.
         self._grid = np.zeros((0, 2))
@@ -375,25 +382,49 @@ class CollisionChecker:
         c, s = math.cos(yaw), math.sin(yaw)
         return self._grid[:n] @ np.array([[c, s], [-s, c]]), self._grid_norm2[:n]
 
+    def _polygon_candidates(self, way: '_Way', q: FloatArray) -> NDArray[np.int_]:
+        """
+        Return the indices of the points that may be inside the checked polygon at a sample.
+
+        A superset: such a point is within the mitred polygon's radius of the sample (or in
+        a turn in place's circle), so near the way, and in the box of the sample's chunk of
+        the way; of them, those the circumscribed circle touches along the way.
+        """
+        cfg = self.config
+        circle = (cfg.radius + cfg.collision_margin + _IN_PLACE) * (1.0 + 1e-9)
+        k = _near(way, q, max(self._mitre_radius * (1.0 + 1e-9), circle), circles=False)
+        if not len(k):
+            return k
+        boxes = _chunk_boxes(way, self._mitre_box, self._mitre_radius, circle)
+        k = k[_in_boxes(q[k], boxes)]
+        if not len(k):
+            return k
+        # And, as the checked polygon's test leaves out its mitre beyond it: the points the
+        # circumscribed circle touches along the way.
+        reach = cfg.radius + cfg.collision_margin + cfg.sample_spacing
+        return k[(_segment_d2(way, q[k]) < reach * reach).any(axis=1)]
+
     def _polygon_contact(self, way: '_Way', q: FloatArray,
                          p2: FloatArray) -> tuple[float, int, int]:
         cfg = self.config
         rho, infl = cfg.radius, cfg.inflation
-        # Candidates: the points the circumscribed circle touches along the way (exact).
-        k = _disc_candidates(way, q, p2, rho + cfg.collision_margin + cfg.sample_spacing)
+        k = self._polygon_candidates(way, q)
         if not len(k):
             return math.inf, -1, -1
-        xy, yaws, s, step, circle = _samples(way.centers, way.yaw, way.s, rho,
-                                             cfg.sample_spacing)
+        xy, yaws, s, step, circle, _ = _samples(way.centers, way.yaw, way.s, rho,
+                                                cfg.sample_spacing)
         normals, offsets = self._polygon.normals, self._polygon.offsets
-        c, sn = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
-        mx = c * normals[:, 0] - sn * normals[:, 1]          # (S, E) world-frame normals
-        my = sn * normals[:, 0] + c * normals[:, 1]
-        h = mx * xy[:, :1] + my * xy[:, 1:] + (offsets + infl)
+        c, sn = np.cos(yaws), np.sin(yaws)
+        # World-frame normals (E, S, 2) and offsets (E, S) of the checked polygon per sample.
+        m = np.empty((len(normals), len(yaws), 2))
+        m[:, :, 0] = normals[:, :1] * c - normals[:, 1:] * sn
+        m[:, :, 1] = normals[:, :1] * sn + normals[:, 1:] * c
+        h = m[:, :, 0] * xy[:, 0] + m[:, :, 1] * xy[:, 1] + (offsets + infl)[:, None]
         pq = q[k]
-        vals = np.stack([mx.ravel(), my.ravel()], axis=1) @ pq.T
-        inside = np.all((vals <= h.reshape(-1, 1)).reshape(len(yaws), -1, len(k)), axis=1)
-        rows = np.flatnonzero(~np.isnan(circle))
+        vals = m.reshape(-1, 2) @ pq.T                          # (E * S, K)
+        vals -= h.reshape(-1, 1)
+        inside = np.maximum.reduce(vals.reshape(len(normals), len(yaws), -1), axis=0) <= 0.0
+        rows = (~np.isnan(circle)).nonzero()[0]
         if len(rows):
             r = rho + cfg.collision_margin + circle[rows]
             dx = pq[:, 0] - xy[rows, :1]
@@ -402,9 +433,74 @@ class CollisionChecker:
         rows_hit = inside.any(axis=1)
         if not rows_hit.any():
             return math.inf, -1, -1
-        i = int(np.argmax(rows_hit))
-        hit = int(k[int(np.argmax(inside[i]))])
+        i = int(rows_hit.argmax())
+        hit = int(k[int(inside[i].argmax())])
         return (float(s[i - 1]) if i > 0 else 0.0), int(step[i]), hit
+
+
+def _in_boxes(q: FloatArray, boxes: tuple[FloatArray, ...]) -> NDArray[np.bool_]:
+    """Return whether each point (K,) lies in any of the boxes (_chunk_boxes)."""
+    ux, uy, a_lo, a_hi, c_lo, c_hi = boxes
+    qx, qy = q[:, :1], q[:, 1:]
+    a = qx * ux                                             # (K, C)
+    a += qy * uy
+    inside = a >= a_lo
+    inside &= a <= a_hi
+    c = qy * ux
+    c -= qx * uy
+    inside &= c >= c_lo
+    inside &= c <= c_hi
+    return inside.any(axis=1)
+
+
+def _chunk_boxes(way: '_Way', box: tuple[float, float, float, float], radius: float,
+                 circle: float) -> tuple[FloatArray, ...]:
+    """
+    Per chunk of ``_CHUNK`` segments of the way, a box that holds the checked polygon there.
+
+    Returns the boxes' axes (C,) (the unit heading at the chunk's middle pose), and the
+    lower and upper bounds (C,) of a point's along and across coordinates (about the way's
+    first center). Along a chunk the centre stays in its vertices' hull and the yaw stays
+    within ``a`` of the middle heading (the yaw is linear between poses), which moves a
+    point of the polygon (``box``: its bounding box in the base frame; ``radius``: its
+    largest distance from the origin) by at most ``a * radius``. A chunk with a turn in
+    place also holds its circle (of radius at most ``circle``).
+    """
+    centers, yaw, s_way = way.centers, way.yaw, way.s
+    if len(centers) == 1:
+        centers = np.concatenate((centers, centers))
+        yaw = np.concatenate((yaw, yaw))
+        s_way = np.concatenate((s_way, s_way))
+    segments = len(centers) - 1
+    index, middle = _chunks(segments)
+    dyaw = (yaw[1:] - yaw[:-1] + math.pi) % (2.0 * math.pi) - math.pi
+    turned = np.empty(segments + 1)
+    turned[0] = 0.0
+    dyaw.cumsum(out=turned[1:])
+    mid = turned[middle]
+    alpha = np.abs(turned[index] - mid[:, None]).max(axis=1)
+    heading = float(yaw[0]) + mid
+    ux, uy = np.cos(heading), np.sin(heading)
+    v = centers[index]                                      # (C, _CHUNK + 1, 2)
+    along = v[:, :, 0] * ux[:, None] + v[:, :, 1] * uy[:, None]
+    across = v[:, :, 1] * ux[:, None] - v[:, :, 0] * uy[:, None]
+    slack = alpha * radius + 1e-9
+    turn = (s_way[1:] - s_way[:-1] < _IN_PLACE) & (np.abs(dyaw) > _TURN)
+    turn = turn[np.minimum(index[:, :-1], segments - 1)].any(axis=1)
+    x0, x1, y0, y1 = box
+    a_lo = along.min(axis=1) + np.where(turn, np.minimum(x0 - slack, -circle), x0 - slack)
+    a_hi = along.max(axis=1) + np.where(turn, np.maximum(x1 + slack, circle), x1 + slack)
+    c_lo = across.min(axis=1) + np.where(turn, np.minimum(y0 - slack, -circle), y0 - slack)
+    c_hi = across.max(axis=1) + np.where(turn, np.maximum(y1 + slack, circle), y1 + slack)
+    return ux, uy, a_lo, a_hi, c_lo, c_hi
+
+
+def _mitre(polygon: ConvexPolygon, inflation: float) -> FloatArray:
+    """Return the vertices (P, 2) of the polygon with its edges pushed out by ``inflation``."""
+    n = polygon.normals
+    prev = np.roll(n, 1, axis=0)            # vertex i joins edge i - 1 and edge i
+    return polygon.vertices + inflation * (prev + n) / \
+        (1.0 + np.einsum('ij,ij->i', prev, n))[:, None]
 
 
 def _arc(poses: FloatArray) -> FloatArray:
@@ -490,7 +586,7 @@ class _Way:
         return self._segments
 
 
-def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
+def _near(way: _Way, q: FloatArray, reach: float, circles: bool = True) -> NDArray[np.int_]:
     """
     Return the indices of the points that may lie within ``reach`` of the polyline.
 
@@ -499,7 +595,7 @@ def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
     polyline's box along its chord grown by reach (projections onto orthonormal axes shorten
     distances), and (2) within (radius + reach) of the centre of any circle that holds the
     segment (the triangle inequality): one circle about the middle vertex of each chunk of
-    ``_CHUNK`` segments, when many points are left.
+    ``_CHUNK`` segments, when many points are left (and ``circles``).
     """
     half = (0.5 * (way.hi - way.lo) + reach) * (1.0 + 1e-9) + 1e-12
     box = (way.axes / half[:, None]) @ q.T
@@ -507,7 +603,7 @@ def _near(way: _Way, q: FloatArray, reach: float) -> NDArray[np.int_]:
     np.abs(box, out=box)
     k = (np.maximum(box[0], box[1]) <= 1.0).nonzero()[0]
     segments = len(way.centers) - 1
-    if segments <= 2 * _CHUNK or len(k) * segments <= 2000:
+    if not circles or segments <= 2 * _CHUNK or len(k) * segments <= 2000:
         return k
     index, middle = _chunks(segments)
     centers = way.centers
@@ -531,8 +627,8 @@ def _chunks(segments: int) -> tuple[NDArray[np.int_], NDArray[np.int_]]:
     return index, middle
 
 
-def _segment_hits(way: _Way, q: FloatArray, r2: float) -> tuple[FloatArray, ...]:
-    """Offsets (K, S) of points q from each segment start, w.d, and d(q, segment)^2 < r2."""
+def _segment_terms(way: _Way, q: FloatArray) -> tuple[FloatArray, ...]:
+    """Offsets (K, S) of points q from each segment start, w.d, and d(q, segment)^2."""
     ax, ay, dx, dy, _, inv = way.segments()
     wx = q[:, :1] - ax                                      # (K, S)
     wy = q[:, 1:] - ay
@@ -548,16 +644,12 @@ def _segment_hits(way: _Way, q: FloatArray, r2: float) -> tuple[FloatArray, ...]
     ex *= ex
     t *= t
     ex += t
-    return wx, wy, wd, ex < r2
+    return wx, wy, wd, ex
 
 
-def _disc_candidates(way: _Way, q: FloatArray, p2: FloatArray,
-                     reach: float) -> NDArray[np.int_]:
-    """Return the indices of the points within ``reach`` of the polyline of centers."""
-    k = _near(way, q, reach)
-    if not len(k):
-        return k
-    return k[_segment_hits(way, q[k], reach * reach)[-1].any(axis=1)]
+def _segment_d2(way: _Way, q: FloatArray) -> FloatArray:
+    """Return the squared distances (K, S) from the points q to the way's segments."""
+    return _segment_terms(way, q)[-1]
 
 
 def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
@@ -577,7 +669,8 @@ def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
         # A single pose: the disc where the robot stands.
         inside = (p2[k] < r2).nonzero()[0]
         return (0.0, 0, int(k[inside[0]])) if len(inside) else (math.inf, -1, -1)
-    wx, wy, wd, hit = _segment_hits(way, q[k], r2)
+    wx, wy, wd, d2 = _segment_terms(way, q[k])
+    hit = d2 < r2
     rows = hit.any(axis=1).nonzero()[0]
     if not len(rows):
         return math.inf, -1, -1
@@ -611,13 +704,15 @@ def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
 
 def _samples(centers: FloatArray, yaw: FloatArray, s_way: FloatArray, rho: float,
              spacing: float
-             ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
+             ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int_], FloatArray,
+                        NDArray[np.int_]]:
     """
     Sample the way so that no footprint point moves more than ``spacing`` between samples.
 
     Returns positions (S, 2), yaws (S,), arc lengths (S,), the way pose ending each sample's
-    step (S,), and per sample the circle slack (m): NaN for a polygon sample, else the end of
-    a turn in place, whose check is the circumscribed circle grown by the step's translation.
+    step (S,), per sample the circle slack (m): NaN for a polygon sample, else the end of a
+    turn in place, whose check is the circumscribed circle grown by the step's translation;
+    and how many samples each of the way's steps holds.
     """
     dp = np.diff(centers, axis=0)
     dyaw = (np.diff(yaw) + math.pi) % (2.0 * math.pi) - math.pi
@@ -631,4 +726,4 @@ def _samples(centers: FloatArray, yaw: FloatArray, s_way: FloatArray, rho: float
     yaws = np.concatenate([yaw[:1], yaw[step] + f * dyaw[step]])
     s = np.concatenate([s_way[:1], s_way[step] + f * trans[step]])
     circle = np.concatenate([[np.nan], np.where(turn[step], trans[step], np.nan)])
-    return xy, yaws, s, np.concatenate([[0], step + 1]), circle
+    return xy, yaws, s, np.concatenate([[0], step + 1]), circle, n

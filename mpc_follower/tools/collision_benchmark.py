@@ -237,7 +237,7 @@ def verdict(rows: Sequence[Row]) -> str:
     row = next(r for r in rows if r.case == TARGET_CASE)
     ok = row.added_ms <= TARGET_MS
     return (f'{"PASS" if ok else "FAIL"}: {TARGET_CASE}, N = 20, {BEAMS} beams: the check '
-            f'adds {row.added_ms:.4f} ms to the tick\'s p50 ({row.bare_p50_ms:.4f} -> '
+            f'adds {row.added_ms:.4f} ms to the p50 of the tick ({row.bare_p50_ms:.4f} -> '
             f'{row.tick_p50_ms:.4f} ms; {"<=" if ok else ">"} {TARGET_MS:g} ms); the check '
             f'alone: p50 {row.p50_ms:.4f} ms, p99 {row.p99_ms:.4f} ms')
 
