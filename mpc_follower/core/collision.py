@@ -38,6 +38,12 @@ so the test is conservative (by at most half a sample spacing, plus the mitre at
 A pose pair with no translation but a rotation (turning in place) sweeps the footprint's
 circumscribed circle, whatever the angle.
 
+Cost (a tick's budget): the geometry is worked out about the robot's position. Before the
+exact tests, cheap ones that only ever keep more points pick the candidates: the way's box
+along its chord grown by the reach, then circles about chunks of the way (disc), or boxes per
+chunk of the way that hold the checked polygon there (polygon); the exact tests then run on
+the candidates alone, so the results are those of testing every point.
+
 Unseen area (``coverage`` given, ``unseen_is_obstacle`` true): the part of the plane around
 the robot that the scan's angular range does not cover counts as occupied: it is filled with
 virtual points on a grid of ``unseen_resolution`` out to the length of the checked way plus
@@ -352,7 +358,9 @@ class CollisionChecker:
         Return the unseen area's virtual points within ``radius`` of the robot, and |q|^2.
 
         The points are about the robot's position, in odometry axes (the base frame turned
-        by ``yaw``). The grid is built once per coverage and extent, nearest points first.
+        by ``yaw``). The grid is built once per coverage and extent, nearest points first
+        (of several grid points touched first at the same arc length, the first of them in
+        that order is the one named).
         """
         cfg = self.config
         extent = max(1.0, math.ceil(radius))
