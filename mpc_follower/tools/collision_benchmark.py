@@ -79,7 +79,7 @@ class Row:
 
     @property
     def added_ms(self) -> float:
-        """What the check adds to the tick's p50 (ms)."""
+        """Return what the check adds to the p50 of the tick (ms)."""
         return self.tick_p50_ms - self.bare_p50_ms
 
 
