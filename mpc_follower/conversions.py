@@ -360,6 +360,21 @@ def path_points(xy: ArrayLike, quaternions: ArrayLike) -> FloatArray:
     return np.column_stack([xy, yaw])
 
 
+def path_goal_yaw(points: ArrayLike) -> float | None:
+    """
+    Return the goal heading of a path's follower points (``path_points``), or None: none.
+
+    The goal heading is the last pose's orientation, unless every pose has the identity
+    (unset) orientation: the points are then ``(M, 2)`` and there is none. A last pose with
+    an unset orientation among set ones has the tangent heading (as ``path_to_array``).
+    """
+    a = np.asarray(points, dtype=float)
+    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] != 3:
+        return None
+    yaw = float(a[-1, 2])
+    return yaw if math.isfinite(yaw) else None
+
+
 def path_cdr_to_array(data: bytes | bytearray | memoryview) -> tuple[FloatArray, str]:
     """
     Return ``(points, frame_id)`` of a serialized Path, as ``path_to_array`` of its message.

@@ -49,8 +49,8 @@ from rclpy.time import Time
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
-from mpc_follower.nodes.controller_inputs import (ControllerInputs, PathPose, predict_pose,
-                                                  stamp_nanoseconds)
+from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
+                                                  predict_pose, stamp_nanoseconds)
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
@@ -104,6 +104,7 @@ class ControllerNode(Node):
 
         self._odom_fresh = False        # for logging transitions only
         self._goal_logged = False
+        self._turn_logged = False       # 'turning to the goal heading' logged for this path
         self._tf_failing = False        # for logging the recovery once
         self._predictions_cleared = True
         self._ticks = 0
@@ -227,7 +228,7 @@ class ControllerNode(Node):
         """Swap in the path the intake prepared since the last tick, if any."""
         prepared = self._intake.take()
         if prepared is not None and self._inputs.take_path(prepared, self._cfg):
-            self._goal_logged = False
+            self._goal_logged = self._turn_logged = False
 
     def _on_path_qos(self, event: Any) -> None:
         kind = getattr(event.last_policy_kind, 'value', event.last_policy_kind)
@@ -278,8 +279,8 @@ class ControllerNode(Node):
                                        throttle_duration_sec=1.0)
             # The acceleration bounds start from what was published last (zero after a
             # stale-odometry stop, for instance), not from the follower's last answer.
-            pose = self._inputs.control_pose(now, self._last_command)
-            where = self._inputs.path_pose(pose, now.nanoseconds * 1e-9)
+            given = self._inputs.control_input(now, self._last_command, self._cfg)
+            where = self._inputs.path_pose(given.pose, now.nanoseconds * 1e-9)
             if where.tf_error:
                 level, message, idle = ERROR, f'TF error: {where.tf_error}', 'tf_error'
                 self.get_logger().error(f'{message}: stopping', throttle_duration_sec=1.0)
@@ -288,7 +289,7 @@ class ControllerNode(Node):
                 if self._tf_failing:
                     self.get_logger().info('TF lookup succeeds again: controlling')
                     self._tf_failing = False
-                cmd, level, message, idle = self._compute(where.pose)
+                cmd, level, message, idle = self._compute(where.pose, given, now)
         self._odom_fresh = fresh
 
         v, w = (cmd.v, cmd.w) if cmd is not None and not Status.is_stop(cmd.status) \
@@ -299,13 +300,20 @@ class ControllerNode(Node):
             v, w = 0.0, 0.0
             level, message = ERROR, 'non-finite command replaced by zero'
         self.publish_command(v, w, now)
+        # The follower's prediction runs through every command sent: it is told those that
+        # are not its own answer of this tick (a stop for stale odometry, a TF error).
+        self._inputs.sent(now.nanoseconds * 1e-9, v, w,
+                          answer=cmd is not None and (v, w) == (cmd.v, cmd.w))
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)
 
-    def _compute(self, pose: Any) -> tuple[Command | None, int, str, str]:
+    def _compute(self, pose: Any, given: ControlInput, now: Time
+                 ) -> tuple[Command | None, int, str, str]:
         """Return the follower's command (None on an error), level, message, idle status."""
         try:
-            cmd = self._follower.compute(pose, last_command=self._last_command)
+            cmd = self._follower.compute(pose, last_command=self._last_command,
+                                         twist=given.twist, stamp=given.stamp,
+                                         now=now.nanoseconds * 1e-9)
         except Exception as exc:  # a bug must stop the robot, not end the node
             self.get_logger().error(
                 f'controller error, publishing zero: {type(exc).__name__}: {exc}',
@@ -344,6 +352,14 @@ class ControllerNode(Node):
                 log.info(f'goal reached (cross-track error {cmd.cross_track_error:.3f} m)')
                 self._goal_logged = True
             return OK, 'goal reached'
+        if status == Status.ROTATING_TO_GOAL:
+            if not self._turn_logged:
+                log.info('at the goal position: turning to the goal heading')
+                self._turn_logged = True
+            return OK, 'turning to the goal heading'
+        if status == Status.BLOCKED:
+            log.warning('the way is blocked: stopped', throttle_duration_sec=1.0)
+            return WARN, 'blocked: stopped'
         if status == Status.NO_PATH:
             if self._inputs.path_error:
                 return ERROR, f'path refused: {self._inputs.path_error}'
@@ -385,8 +401,10 @@ class ControllerNode(Node):
         frame = self._inputs.path_frame or self._inputs.odom_frame() or 'odom'
         stamp = now.nanoseconds
         if cmd is not None and cmd.predicted.size and cmd.status != Status.NO_PATH:
-            self._predicted_pub.publish(conversions.array_to_path_cdr(cmd.predicted, frame,
-                                                                      stamp))
+            # From odometry through the commands in flight (dead time, lag) to the plan.
+            predicted = np.concatenate([cmd.in_flight, cmd.predicted]) if cmd.in_flight.size \
+                else cmd.predicted
+            self._predicted_pub.publish(conversions.array_to_path_cdr(predicted, frame, stamp))
             self._reference_pub.publish(conversions.array_to_path_cdr(cmd.reference, frame,
                                                                       stamp))
             self._predictions_cleared = False

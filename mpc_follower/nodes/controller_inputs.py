@@ -19,13 +19,16 @@ Where the controller node's inputs become the core's: odometry, paths and TF in.
 (``mpc_follower.conversions``), decides what is invalid (a non-finite pose, a path the
 follower refuses, a path in another frame than odometry's when there is no TF) or stale
 (``odom_age``), swaps in the follower prepared on a new path (``take_path``, from
-``nodes/path_intake.py``) and gives the tick the pose to control from (``control_pose``, with
-latency compensation; ``path_pose`` brings it into the path's frame through TF). It logs
+``nodes/path_intake.py``) and gives the tick the core's inputs (``control_input``: the pose,
+twist and stamp, with latency compensation; ``path_pose`` brings the pose into the path's
+frame through TF). It keeps the commands sent (``sent``): the follower is told those that
+were not its own answer, and a new path's follower is given those still in flight. It logs
 through the node's logger; the rules are in ``docs/controller.md``.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 import time
@@ -44,6 +47,9 @@ from mpc_follower.nodes.parameters import NodeSettings
 from mpc_follower.nodes.path_intake import PreparedPath
 
 REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
+# Commands sent are kept this long beyond input_delay + max_odom_latency (s), for a new
+# path's follower: its prediction starts from the commands in flight at the odometry's stamp.
+COMMAND_HISTORY_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,16 @@ class Odom:
     frame_id: str
     received: Time
     stamp_ns: int | None    # header.stamp in ns; None when unset (zero), negative or invalid
+    twist: tuple[float, float] = (math.nan, math.nan)   # (v, w) measured; NaN: unknown
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """What ``PathFollower.compute`` gets from odometry at a tick."""
+
+    pose: NDArray[np.float64]       # odometry's pose (predicted to now without a drive train)
+    twist: tuple[float, float]      # measured (v, w) at ``stamp``, NaN where unknown
+    stamp: float | None             # s (node clock) when the pose was true; None: now
 
 
 @dataclass(frozen=True)
@@ -79,6 +95,9 @@ class ControllerInputs:
         self.odom_invalid = ''          # why the latest odometry is unusable ('' = usable)
         self.path_frame: str | None = None   # frame of the followed path ('' = odometry's)
         self.path_points: NDArray[np.float64] | None = None   # as given to set_path
+        self.path_goal_yaw: float | None = None   # the followed path's goal heading (rad)
+        # The commands sent (t in s on the node clock, v, w), the latest last.
+        self._sent: deque[tuple[float, float, float]] = deque()
         self.path_error = ''            # why the last path was refused ('' = not refused)
         self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
 
@@ -88,9 +107,9 @@ class ControllerInputs:
             return self.settings.odom_frame_id
         return self.odom.frame_id if self.odom is not None else ''
 
-    def current_path(self) -> tuple[str | None, NDArray[np.float64] | None]:
-        """Return (frame, points) of the followed path (None, None: none)."""
-        return self.path_frame, self.path_points
+    def current_path(self) -> tuple[str | None, NDArray[np.float64] | None, float | None]:
+        """Return (frame, points, goal heading) of the followed path (None, None, None: none)."""
+        return self.path_frame, self.path_points, self.path_goal_yaw
 
     # ------------------------------------------------------------------ messages
 
@@ -120,7 +139,8 @@ class ControllerInputs:
             self._log.info('finite odometry again', throttle_duration_sec=1.0)
             self.odom_invalid = ''
         self.odom = Odom(pose=pose, frame_id=frame or expected, received=now,
-                         stamp_ns=stamp_nanoseconds(msg.header.stamp))
+                         stamp_ns=stamp_nanoseconds(msg.header.stamp),
+                         twist=conversions.odometry_to_twist(msg))
 
     def take_path(self, prepared: PreparedPath, cfg: MpcConfig) -> bool:
         """Follow a path taken in, or stop (empty, refused); return whether it is new."""
@@ -134,8 +154,7 @@ class ControllerInputs:
             self.path_error = ''
             self._log.info('received an empty path: stopping', throttle_duration_sec=1.0)
             return False
-        if self.path_points is not None and frame == self.path_frame and \
-                np.array_equal(points, self.path_points):
+        if prepared.same_as(*self.current_path()):
             return False   # the same path again (republished): keep progress and goal state
         if not frame:
             self._log.warning("path has an empty frame_id: taking it to be in odometry's frame",
@@ -150,7 +169,7 @@ class ControllerInputs:
             # Taken for the path followed, which the tick has forgotten meanwhile.
             follower = PathFollower(cfg)
             try:
-                follower.set_path(points)
+                follower.set_path(points, goal_yaw=prepared.goal_yaw)
             except ValueError as exc:
                 error = str(exc)
         if error:
@@ -158,9 +177,12 @@ class ControllerInputs:
             return False
         if follower.config != cfg:   # parameters changed while it was prepared
             follower.update_config(cfg)
+        for t, v, w in self._sent:   # the commands in flight carry over
+            follower.commanded(t, v, w)
         self.follower = follower
         self.path_frame = frame
         self.path_points = points
+        self.path_goal_yaw = prepared.goal_yaw
         self.path_error = ''
         self._log.info(f'following a new path of {points.shape[0]} poses'
                        + (f" in '{frame}'" if frame else ''), throttle_duration_sec=1.0)
@@ -171,6 +193,7 @@ class ControllerInputs:
         self.follower.clear_path()
         self.path_frame = None
         self.path_points = None
+        self.path_goal_yaw = None
 
     def refuse_path(self, reason: str) -> None:
         """Forget the path (stop) and remember why."""
@@ -229,26 +252,59 @@ class ControllerInputs:
         age = None if result.stamp is None else now_s - result.stamp
         return PathPose(result.transform.pose_2d(pose), '', age)
 
-    def control_pose(self, now: Time, last_command: tuple[float, float]) -> NDArray[np.float64]:
+    def control_input(self, now: Time, last_command: tuple[float, float],
+                      cfg: MpcConfig) -> ControlInput:
         """
-        Return the pose to control from: odometry predicted to ``now`` with the last command.
+        Return the core's inputs from the latest odometry at the tick ``now``.
 
         Odometry is sampled up to a sim or driver period before the tick; at 0.5 m/s 20 ms of
-        that is a centimetre. The prediction uses the message stamp (the time the pose was
-        true) and only when its age on the node's clock is in (0, max_odom_latency]; a stamp
-        further off (other clocks, use_sim_time on one side only) is logged, not used.
+        that is a centimetre. Latency compensation uses the message stamp (the time the pose
+        was true) and only when its age on the node's clock is in (0, max_odom_latency]; a
+        stamp further off (other clocks, use_sim_time on one side only) is logged, not used.
+        Without a drive-train model (``input_delay`` and both lags 0) the pose is driven to
+        ``now`` with the last command (``predict_pose``) and the stamp is None; with one, the
+        stamp goes to the core, whose one prediction runs from it through the commands in
+        flight to when the command takes effect (None: the pose is taken as now's).
         """
-        pose = self.odom.pose
-        if not self.settings.latency_compensation or self.odom.stamp_ns is None:
-            return pose
-        age = (now.nanoseconds - self.odom.stamp_ns) * 1e-9
-        limit = self.settings.max_odom_latency
-        if age > limit or age < -limit:
-            self._log.warning(
-                f'odometry stamp is {age:.3f} s off the node clock (clock skew? use_sim_time '
-                f'mismatch?): no latency compensation (max_odom_latency {limit:g} s)',
-                throttle_duration_sec=5.0)
-        return predict_pose(pose, last_command, age, limit)
+        odom = self.odom
+        stamp, age = None, 0.0
+        if self.settings.latency_compensation and odom.stamp_ns is not None:
+            age = (now.nanoseconds - odom.stamp_ns) * 1e-9
+            limit = self.settings.max_odom_latency
+            if age > limit or age < -limit:
+                self._log.warning(
+                    f'odometry stamp is {age:.3f} s off the node clock (clock skew? '
+                    f'use_sim_time mismatch?): no latency compensation (max_odom_latency '
+                    f'{limit:g} s)', throttle_duration_sec=5.0)
+            elif age > 0.0:
+                stamp = odom.stamp_ns * 1e-9
+        if cfg.input_delay == 0.0 and not cfg.lag_states:
+            pose = odom.pose if stamp is None else predict_pose(
+                odom.pose, last_command, age, self.settings.max_odom_latency)
+            return ControlInput(pose, odom.twist, None)
+        return ControlInput(odom.pose, odom.twist, stamp)
+
+    # ------------------------------------------------------------------ commands sent
+
+    def sent(self, t: float, v: float, w: float, answer: bool) -> None:
+        """
+        Record the command (v, w) published at ``t`` (s, node clock).
+
+        ``answer``: it is the follower's own answer of this tick (which the follower records
+        itself); otherwise the follower is told (``commanded``). Commands older than
+        ``input_delay + max_odom_latency`` and a margin are forgotten; a clock that went
+        back drops the later ones.
+        """
+        sent = self._sent
+        while sent and sent[-1][0] >= t:
+            sent.pop()
+        sent.append((t, v, w))
+        keep = (self.follower.config.input_delay + self.settings.max_odom_latency
+                + COMMAND_HISTORY_MARGIN)
+        while len(sent) > 1 and sent[1][0] <= t - keep:
+            sent.popleft()
+        if not answer:
+            self.follower.commanded(t, v, w)
 
 
 def predict_pose(pose: NDArray[np.float64], command: tuple[float, float], age: float,

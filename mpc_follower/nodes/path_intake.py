@@ -27,7 +27,11 @@ coming while a big path is taken in.
 
 A fresh follower with the path set is what ``set_path`` on the old one gives: progress,
 goal state, fallback plan and warm start all start over, and the node passes the last
-command to every ``compute`` (the acceleration bounds start from it).
+command to every ``compute`` (the acceleration bounds start from it) and gives the new
+follower the commands still in flight (``ControllerInputs.take_path``). The goal heading is
+the path's last orientation, none when every pose has the identity orientation
+(``conversions.path_goal_yaw``); a path is the same as another when its frame, points and
+goal heading are.
 
 Only the latest path waiting counts: one sent while another is being prepared replaces it.
 The interpreter's switch interval is set to 1 ms (``GIL_SWITCH_INTERVAL``; Python's default
@@ -62,11 +66,12 @@ class PreparedPath:
     A path taken in: its points, frame, and a follower on it (or why not).
 
     ``follower`` is None for an empty path, a malformed message (``malformed``), a path the
-    follower refuses (``error``) or the same path as ``same_as`` (nothing to prepare).
+    follower refuses (``error``) or the path followed already (``same``: nothing to prepare).
     """
 
     points: FloatArray
     frame_id: str
+    goal_yaw: float | None = None     # rad; None: no goal heading
     follower: PathFollower | None = None
     error: str = ''
     malformed: str = ''
@@ -77,8 +82,15 @@ class PreparedPath:
         """Return whether the path has no poses."""
         return not self.malformed and self.points.shape[0] == 0
 
+    def same_as(self, frame_id: str | None, points: FloatArray | None,
+                goal_yaw: float | None) -> bool:
+        """Return whether this is the path (frame, points, goal heading) given."""
+        return points is not None and frame_id == self.frame_id and \
+            goal_yaw == self.goal_yaw and np.array_equal(points, self.points)
 
-Current = Callable[[], tuple[str | None, FloatArray | None]]
+
+# (frame, points, goal heading) of the path followed; (None, None, None): none.
+Current = Callable[[], tuple[str | None, FloatArray | None, float | None]]
 
 
 class PathIntake:
@@ -86,8 +98,8 @@ class PathIntake:
     A worker thread preparing followers from serialized paths; ``take`` from the tick.
 
     ``make_follower()`` returns a follower with the configuration in use (called on the
-    worker); ``current()`` returns (frame, points) of the path followed now (None, None:
-    none), to recognize the same path republished.
+    worker); ``current()`` returns (frame, points, goal heading) of the path followed now
+    (None, None, None: none), to recognize the same path republished.
     """
 
     def __init__(self, make_follower: Callable[[], PathFollower], current: Current) -> None:
@@ -176,17 +188,15 @@ class PathIntake:
             return PreparedPath(np.zeros((0, 2)), '', malformed=str(exc))
         if points.shape[0] == 0:
             return PreparedPath(points, frame)
+        goal_yaw = conversions.path_goal_yaw(points)
         if pending is not None:
-            if pending.frame_id == frame and np.array_equal(pending.points, points):
+            if pending.same_as(frame, points, goal_yaw):
                 return None      # the tick has not taken it yet: it stands
-        else:
-            current_frame, current_points = self._current()
-            if current_points is not None and current_frame == frame and \
-                    np.array_equal(current_points, points):
-                return PreparedPath(points, frame, same=True)
+        elif PreparedPath(points, frame, goal_yaw).same_as(*self._current()):
+            return PreparedPath(points, frame, goal_yaw, same=True)
         follower = self._make_follower()
         try:
-            follower.set_path(points)
+            follower.set_path(points, goal_yaw=goal_yaw)
         except ValueError as exc:
-            return PreparedPath(points, frame, error=str(exc))
-        return PreparedPath(points, frame, follower=follower)
+            return PreparedPath(points, frame, goal_yaw, error=str(exc))
+        return PreparedPath(points, frame, goal_yaw, follower=follower)

@@ -39,7 +39,10 @@ Where the points come from (parameters):
 Points without yaw are published with headings along the tangent; points with yaw (the cusp
 path, files with a yaw column) keep theirs. ``offset_x``, ``offset_y``, ``offset_yaw`` move
 the whole path rigidly: rotate by ``offset_yaw`` about the origin, then translate (yaws
-rotate too). The path is in ``frame_id`` (default 'odom').
+rotate too). The path is in ``frame_id`` (default 'odom'). ``goal_yaw`` (rad, default NaN:
+none) sets the last pose's orientation after the move: the controller's goal heading, which
+the robot turns to in place at the goal (without it the last pose keeps its own heading,
+the tangent or the file's yaw, which is the goal heading then).
 
 A localization stand-in: with ``publish_map_to_odom`` the node also publishes the transform
 ``frame_id -> odom_frame_id`` (e.g. ``map -> odom``) on ``/tf`` at ``tf_rate`` Hz, stamped
@@ -71,7 +74,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
-from mpc_follower.conversions import array_to_path, pose_to_transform
+from mpc_follower.conversions import array_to_path, pose_to_transform, tangent_headings
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
 from mpc_follower.core.reference import validate_path
@@ -93,6 +96,8 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('offset_x', 0.0, 'translate the path by this x (m), after the rotation'),
     ('offset_y', 0.0, 'translate the path by this y (m), after the rotation'),
     ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
+    ('goal_yaw', math.nan, "the last pose's orientation, the goal heading (rad, in frame_id); "
+                           'NaN: its own (the tangent or the yaw given)'),
     ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
     ('publish_map_to_odom', False, 'publish frame_id -> odom_frame_id on /tf (a localization '
                                    'stand-in; needs tf2_msgs)'),
@@ -246,6 +251,24 @@ def transform_points(points: ArrayLike, offset_x: float = 0.0, offset_y: float =
     return out
 
 
+def with_goal_yaw(points: ArrayLike, goal_yaw: float) -> FloatArray:
+    """
+    Return ``points`` with the last one's yaw set to ``goal_yaw`` (rad); NaN: unchanged.
+
+    Points without yaw get the tangent headings first. An infinite ``goal_yaw`` is a
+    ValueError.
+    """
+    a = np.array(points, dtype=float)
+    if math.isnan(goal_yaw):
+        return a
+    if not math.isfinite(goal_yaw):
+        raise ValueError(f'goal_yaw: must be finite or NaN (none), got {goal_yaw!r}')
+    if a.shape[1] == 2:
+        a = np.column_stack([a, tangent_headings(a)])
+    a[-1, 2] = wrap_angle(goal_yaw)
+    return a
+
+
 class PathPublisherNode(Node):
     """Publish a built-in or file path, latched (transient local)."""
 
@@ -263,7 +286,8 @@ class PathPublisherNode(Node):
         for name in ('offset_x', 'offset_y', 'offset_yaw', 'republish_period'):
             if not math.isfinite(p[name]):
                 raise ValueError(f'{name}: must be finite, got {p[name]!r}')
-        points = transform_points(points, p['offset_x'], p['offset_y'], p['offset_yaw'])
+        points = with_goal_yaw(transform_points(points, p['offset_x'], p['offset_y'],
+                                                p['offset_yaw']), float(p['goal_yaw']))
         try:   # the follower's own rules: a path it would refuse is not published
             self.points = validate_path(points)
         except ValueError as exc:

@@ -1,0 +1,117 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A closed loop over DDS in lockstep: ``sim`` + ``controller`` + ``path_publisher``, recorded.
+
+As in test_controller_closed_loop.py: the sim publishes ``/clock`` and holds it at every
+controller tick until the command stamped for that tick has come (``lockstep``, stamped
+``cmd_vel`` both ways), every other node runs on ``use_sim_time``, and a probe records
+odometry, the commands and the controller's diagnostics (deep queues) until the controller
+reports ``goal_reached`` and DDS has delivered everything up to then.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from numpy.typing import NDArray
+from ros_helpers import TestNode
+
+from mpc_follower import conversions
+from mpc_follower.nodes.path_publisher import PATH_QOS
+
+WAIT = 15.0               # s, deadline of discovery / start-up waits
+LOCKSTEP_TIMEOUT = 10.0   # s of wall time: only a stuck process waits that long
+
+
+def stamp_s(msg: Any) -> float:
+    """Return a stamped message's header stamp in seconds."""
+    return conversions.time_msg_to_seconds(msg.header.stamp)
+
+
+def status_of(msg: DiagnosticArray) -> str:
+    """Return the controller's ``status`` value of a DiagnosticArray."""
+    return conversions.diagnostic_status_values(msg.status[0]).get('status', '')
+
+
+@dataclass
+class LockstepRun:
+    """What the probe recorded of one run, up to (and a little past) the goal."""
+
+    path: NDArray[np.float64]        # the path as received, conversions.path_to_array
+    t: NDArray[np.float64]           # (K,) odometry stamps (s, simulated time)
+    poses: NDArray[np.float64]       # (K, 3)
+    twists: NDArray[np.float64]      # (K, 2)
+    cmd_t: NDArray[np.float64]       # (C,) command stamps (s)
+    cmds: NDArray[np.float64]        # (C, 2)
+    statuses: list[tuple[float, str]]   # (stamp s, status) of every diagnostics message
+    t_goal: float                    # s: the first diagnostics with goal_reached
+    sim_output: str
+
+
+def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, float, float],
+                 dt: float, controller: Mapping[str, Any], path: Mapping[str, Any],
+                 sim: Mapping[str, Any] | None = None, budget: float = 120.0,
+                 sim_rate: float = 20.0) -> LockstepRun:
+    """Run the three nodes in lockstep until the goal; return what the probe recorded."""
+    x0, y0, yaw0 = start
+    with TestNode(domain_id) as probe:
+        odom = probe.subscribe(Odometry, 'odom', 10_000)
+        diag = probe.subscribe(DiagnosticArray, '/diagnostics', 10_000)
+        received = probe.subscribe(Path, 'path', PATH_QOS)
+        cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
+        sim_proc = node_processes.start('sim', params={
+            'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': sim_rate,
+            'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
+            'lockstep_period': dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT, **(sim or {})})
+        procs = [sim_proc]
+        assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
+        procs.append(node_processes.start('controller', params={
+            **controller, 'use_sim_time': True, 'enable_stamped_cmd_vel': True}))
+        assert probe.wait_for_publishers(cmds, timeout=WAIT), node_processes.describe()
+        assert probe.wait_for_publishers(diag, timeout=WAIT), node_processes.describe()
+        procs.append(node_processes.start('path_publisher', params=dict(path)))
+        assert probe.wait_for(lambda: received.last is not None, WAIT), \
+            node_processes.describe()
+        points, _ = conversions.path_to_array(received.last)
+
+        def goal() -> bool:
+            return diag.last is not None and status_of(diag.last) == 'goal_reached'
+
+        reached = probe.wait_for(lambda: goal() or not all(p.running() for p in procs),
+                                 budget) and goal()
+        assert reached, f'goal not reached\n{node_processes.describe()}'
+        t_goal = next(stamp_s(m) for m in diag.messages if status_of(m) == 'goal_reached')
+        # A second of simulated time past the goal, from every queue.
+        assert probe.wait_for(lambda: stamp_s(odom.last) >= t_goal + 1.0 and
+                              stamp_s(cmds.last) >= t_goal + 1.0 and
+                              stamp_s(diag.last) >= t_goal + 1.0, WAIT), \
+            node_processes.describe()
+        odom_msgs, cmd_msgs = list(odom.messages), list(cmds.messages)
+        statuses = [(stamp_s(m), status_of(m)) for m in diag.messages]
+    assert sim_proc.stop() == 0, sim_proc.describe()
+    return LockstepRun(
+        path=points,
+        t=np.array([stamp_s(m) for m in odom_msgs]),
+        poses=np.array([conversions.odometry_to_pose(m) for m in odom_msgs]),
+        twists=np.array([conversions.odometry_to_twist(m) for m in odom_msgs]),
+        cmd_t=np.array([stamp_s(m) for m in cmd_msgs]),
+        cmds=np.array([conversions.twist_to_cmd(m) for m in cmd_msgs]),
+        statuses=statuses, t_goal=t_goal, sim_output=sim_proc.output())
