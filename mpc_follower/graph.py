@@ -24,7 +24,8 @@ node follows it) and stamped ``cmd_vel`` (the controller publishes and the sim s
 ``TwistStamped``, or both ``Twist``). ``parameters()`` gives a node's parameters from
 those two settings and the run's own values; the values may be plain (the demo) or launch
 substitutions (``launch/follow_path.launch.py``), so this module imports neither ROS nor
-launch.
+launch. ``map_frame()``: the path publisher's parameters of a run in the map frame, with the
+path publisher standing in for localization (``map -> odom`` on ``/tf``, one correction).
 """
 
 from __future__ import annotations
@@ -72,3 +73,17 @@ PATH_PUBLISHER = GraphNode('path_publisher', 'path_publisher')
 CONTROLLER = GraphNode('controller', 'mpc_follower', stamped_parameter='enable_stamped_cmd_vel')
 RECORDER = GraphNode('recorder', 'recorder')
 NODES = {node.executable: node for node in (SIM, PATH_PUBLISHER, CONTROLLER, RECORDER)}
+
+
+# A run in the map frame: the path in MAP_FRAME, the path publisher publishing map -> odom
+# (a localization stand-in) and moving it once by MAP_CORRECTION [dx, dy, dyaw] (m, m, rad);
+# the sim's odom -> base_link completes the tree (its publish_tf, on by default).
+MAP_FRAME = 'map'
+MAP_CORRECTION = (0.0, 0.05, 0.035)
+
+
+def map_frame(correction_time: Any, correction: Any = MAP_CORRECTION) -> dict[str, Any]:
+    """Return the path publisher's values of a map-frame run, corrected at ``correction_time``."""
+    return {'frame_id': MAP_FRAME, 'publish_map_to_odom': True,
+            'correction_time': correction_time,
+            'correction': list(correction) if isinstance(correction, tuple) else correction}

@@ -62,15 +62,32 @@ class LockstepRun:
     cmd_t: NDArray[np.float64]       # (C,) command stamps (s)
     cmds: NDArray[np.float64]        # (C, 2)
     statuses: list[tuple[float, str]]   # (stamp s, status) of every diagnostics message
-    t_goal: float                    # s: the first diagnostics with goal_reached
+    t_goal: float | None             # s: the first diagnostics with goal_reached; None: never
     sim_output: str
+
+    @property
+    def t_start(self) -> float:
+        """Return the stamp of the first non-zero command (s): the run's start."""
+        moving = np.nonzero(np.any(self.cmds != 0.0, axis=1))[0]
+        assert moving.size, 'the controller never commanded a motion'
+        return float(self.cmd_t[moving[0]])
+
+    def settled(self, settle_time: float) -> NDArray[np.bool_]:
+        """Return which odometry samples are ``settle_time`` s after the start, to the goal."""
+        end = self.t_goal if self.t_goal is not None else np.inf
+        return (self.t >= self.t_start + settle_time) & (self.t <= end)
 
 
 def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, float, float],
                  dt: float, controller: Mapping[str, Any], path: Mapping[str, Any],
                  sim: Mapping[str, Any] | None = None, budget: float = 120.0,
-                 sim_rate: float = 20.0) -> LockstepRun:
-    """Run the three nodes in lockstep until the goal; return what the probe recorded."""
+                 sim_rate: float = 20.0, duration: float | None = None) -> LockstepRun:
+    """
+    Run the three nodes in lockstep until the goal; return what the probe recorded.
+
+    ``budget``: s of wall time for the run. ``duration``: s of simulated time after which a
+    run that has not reached the goal ends too (``t_goal`` None); None: the goal is a must.
+    """
     x0, y0, yaw0 = start
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom', 10_000)
@@ -92,17 +109,25 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
             node_processes.describe()
         points, _ = conversions.path_to_array(received.last)
 
+        t_path = stamp_s(odom.last)
+
         def goal() -> bool:
             return diag.last is not None and status_of(diag.last) == 'goal_reached'
 
-        reached = probe.wait_for(lambda: goal() or not all(p.running() for p in procs),
-                                 budget) and goal()
-        assert reached, f'goal not reached\n{node_processes.describe()}'
-        t_goal = next(stamp_s(m) for m in diag.messages if status_of(m) == 'goal_reached')
-        # A second of simulated time past the goal, from every queue.
-        assert probe.wait_for(lambda: stamp_s(odom.last) >= t_goal + 1.0 and
-                              stamp_s(cmds.last) >= t_goal + 1.0 and
-                              stamp_s(diag.last) >= t_goal + 1.0, WAIT), \
+        def over() -> bool:
+            return duration is not None and stamp_s(odom.last) > t_path + duration
+
+        ended = probe.wait_for(lambda: goal() or over() or
+                               not all(p.running() for p in procs), budget)
+        assert ended and (goal() or over()), \
+            f'goal not reached\n{node_processes.describe()}'
+        t_goal = next((stamp_s(m) for m in diag.messages if status_of(m) == 'goal_reached'),
+                      None)
+        t_end = t_goal if t_goal is not None else stamp_s(odom.last)
+        # A second of simulated time past the goal (or the end), from every queue.
+        assert probe.wait_for(lambda: stamp_s(odom.last) >= t_end + 1.0 and
+                              stamp_s(cmds.last) >= t_end + 1.0 and
+                              stamp_s(diag.last) >= t_end + 1.0, WAIT), \
             node_processes.describe()
         odom_msgs, cmd_msgs = list(odom.messages), list(cmds.messages)
         statuses = [(stamp_s(m), status_of(m)) for m in diag.messages]

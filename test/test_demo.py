@@ -41,6 +41,7 @@ from ros_helpers import find_executable, TestNode
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
+from mpc_follower import graph
 from mpc_follower.tools import demo, processes
 
 DEADLINE = 300.0     # s (wall) a demo run may take before the test gives up: not a figure
@@ -153,6 +154,35 @@ def test_figure_eight_end_to_end(tmp_path):
     assert m['commands']['rate_hz'] == pytest.approx(20.0, rel=0.1)
     for name in ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png'):
         assert (bag / name).stat().st_size > 10_000
+
+
+def test_map_frame_with_a_correction_half_way(tmp_path):
+    """The path in map, map -> odom corrected half-way: the robot ends at the map's goal."""
+    with demo_process(tmp_path, '--scenario', 'map_frame') as proc:
+        output, _ = proc.communicate(timeout=DEADLINE)
+    assert proc.returncode == 0, output
+    assert 'goal reached' in output
+    pids, bag, logs = run_name(output)
+    assert survivors(pids, logs) == [], output
+    publisher = (logs / 'path_publisher.log').read_text()
+    assert 'publishing map -> odom on /tf' in publisher, publisher
+    scenario, values = demo.demo_scenario('map_frame')
+    dx, dy, dyaw = graph.MAP_CORRECTION
+    assert values['correction'] == [dx, dy, dyaw]
+    # The correction came half-way, before the goal.
+    assert 'correction [0.0, 0.05, 0.035]: map_to_odom is now' in publisher, publisher
+    msgs = read_with_rosbags(bag)
+    assert msgs['/path'][-1].header.frame_id == 'map'
+    # Odometry ends where the map's goal is after the correction (map -> odom moved by it):
+    # 5 cm off the goal's coordinates, within the goal tolerance of the corrected point.
+    goal = msgs['/path'][-1].poses[-1].pose.position
+    gx, gy = goal.x - dx, goal.y - dy
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    expected = (c * gx + s * gy, -s * gx + c * gy)
+    last = msgs['/odom'][-1].pose.pose.position
+    assert math.hypot(last.x - expected[0], last.y - expected[1]) <= \
+        scenario.config.xy_goal_tolerance + 0.005
+    assert math.hypot(last.x - goal.x, last.y - goal.y) > 0.02
 
 
 def test_ctrl_c_leaves_a_valid_bag_and_no_process(tmp_path, domain_id):

@@ -43,11 +43,17 @@ Output: the bag is ``OUTPUT/demo_<scenario>_<time>/`` (rosbag2, MCAP); the nodes
 in ``OUTPUT/demo_<scenario>_<time>_logs/``.
 
 Parameters: the scenario (``core.scenarios``) fixes the path, start pose and controller
-configuration. ``--params-file`` is a ROS parameters file for the controller that overrides
-the scenario's configuration: its MpcConfig values are merged into the scenario's (and
-validated before anything starts), the merged configuration is what the controller gets
-(``-p``), the analysis' bounds and the printed summary use, and the file itself is passed
-too (for the node-only parameters such as ``odom_timeout``).
+configuration. The demo's own scenario ``map_frame`` is the figure-eight with the path in
+``map``: the path publisher publishes ``map -> odom`` on ``/tf`` and corrects it once by
+``graph.MAP_CORRECTION`` half-way through the expected run (``graph.map_frame``), the
+controller follows the path through TF (the analysis compares odometry with the path, so the
+correction shows there as an offset of its size).
+
+``--params-file`` is a ROS parameters file for the controller that overrides the scenario's
+configuration: its MpcConfig values are merged into the scenario's (and validated before
+anything starts), the merged configuration is what the controller gets (``-p``), the
+analysis' bounds and the printed summary use, and the file itself is passed too (for the
+node-only parameters such as ``odom_timeout``).
 
 Exit codes: 0 goal reached; 1 error (a node failed, no bag); 2 timeout without reaching the
 goal; 130 interrupted (the bag is still closed cleanly and analyzed).
@@ -58,6 +64,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import dataclasses
 import datetime
 import math
 import os
@@ -87,6 +94,8 @@ PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
 STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
 GOAL_LINGER = 0.5            # s (wall) recorded after the goal is reached
 EXIT_OK, EXIT_ERROR, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+# The core's scenarios, and the demo's own: the figure-eight in the map frame, corrected.
+DEMO_SCENARIOS = (*SCENARIO_NAMES, 'map_frame')
 
 
 class DemoError(RuntimeError):
@@ -94,6 +103,27 @@ class DemoError(RuntimeError):
 
 
 # --------------------------------------------------------------------------- parameters
+
+
+def demo_scenario(name: str) -> tuple[Scenario, dict[str, Any]]:
+    """
+    Return a scenario of ``DEMO_SCENARIOS`` and the path publisher's own values for it.
+
+    ``map_frame``: the figure-eight in ``map``, ``map -> odom`` corrected half-way through
+    the expected run (path length / desired_linear_vel, on the path publisher's clock, which
+    starts when the robot does).
+    """
+    if name != 'map_frame':
+        return make_scenario(name), {}
+    base = make_scenario('figure_eight')
+    length = float(np.sum(np.hypot(*np.diff(base.path[:, :2], axis=0).T)))
+    run_time = length / base.config.desired_linear_vel
+    scenario = dataclasses.replace(
+        base, name='map_frame',
+        description=f'{base.description}, the path in {graph.MAP_FRAME} (map -> odom from '
+                    f'the path publisher), corrected by {list(graph.MAP_CORRECTION)} after '
+                    f'{0.5 * run_time:.1f} s')
+    return scenario, graph.map_frame(round(0.5 * run_time, 3))
 
 
 def params_file_values(path: Path, node: str = CONTROLLER_NODE) -> dict[str, Any]:
@@ -317,12 +347,15 @@ def sim_rate(cfg: MpcConfig) -> float:
 
 
 def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
-               bag_name: str) -> dict[str, tuple[graph.GraphNode, dict]]:
+               bag_name: str, path_publisher: Optional[Mapping[str, Any]] = None
+               ) -> dict[str, tuple[graph.GraphNode, dict]]:
     """
     Return each node of the graph (``mpc_follower.graph``) and its parameters, by executable.
 
     The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
     with ``rtf`` 1); every other node runs on it. Plain ``Twist`` on ``cmd_vel``.
+    ``path_publisher``: the path publisher's own values (``demo_scenario``; over the
+    defaults: the path file in ``odom``).
     """
     x, y, yaw = scenario.start
     controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
@@ -332,7 +365,8 @@ def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, o
         graph.CONTROLLER: controller,
         graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
                     'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5},
-        graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom'},
+        graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom',
+                               **(path_publisher or {})},
     }
     return {node.executable: (node, node.parameters(True, False, **values[node]))
             for node in graph.NODES.values()}
@@ -345,7 +379,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
              stop_flag: Optional[Callable[[], bool]] = None,
              log: Callable[[str], None] = print) -> int:
     """Run one scenario end to end; return the exit code (see the module docstring)."""
-    scenario = make_scenario(scenario_name)
+    scenario, publisher_values = demo_scenario(scenario_name)
     cfg = controller_config(scenario, params_file)
     rtf = 1.0 if real_time else float(real_time_factor)
     if not (math.isfinite(rtf) and rtf > 0.0):
@@ -369,7 +403,7 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
         log(f'demo: ROS_DOMAIN_ID={dom}, '
             + (f'simulated time at {rtf:g}x real time' if not real_time else 'real time')
             + f', timeout {sim_timeout:g} s of simulated time; logs in {log_dir}')
-        specs = node_specs(scenario, cfg, rtf, path_csv, output, bag_name)
+        specs = node_specs(scenario, cfg, rtf, path_csv, output, bag_name, publisher_values)
         monitor = None
         try:
             monitor = Monitor(dom)
@@ -494,8 +528,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='demo', description='Run the simulated robot, path publisher, MPC controller and '
         'recorder as separate ROS processes on one scenario, then analyze the bag.')
-    parser.add_argument('--scenario', choices=SCENARIO_NAMES, default='seed',
-                        help="scenario to run (default: seed, the seed's sine path)")
+    parser.add_argument('--scenario', choices=DEMO_SCENARIOS, default='seed',
+                        help="scenario to run (default: seed, the seed's sine path; "
+                        'map_frame: the figure-eight in the map frame, map -> odom '
+                        'corrected half-way)')
     parser.add_argument('--real-time', action='store_true',
                         help='run at wall-clock speed (real-time factor 1)')
     parser.add_argument('--real-time-factor', type=float, default=DEFAULT_REAL_TIME_FACTOR,

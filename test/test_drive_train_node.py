@@ -1,0 +1,85 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Dead time and lag over DDS: the controller node told the drive train, or not.
+
+The figure-eight (``core.scenarios``) in lockstep (``lockstep_helpers``) with the real
+``sim``: a base with a 0.15 s dead time and a 0.25 s first-order lag on both axes
+(``input_delay``, ``linear_time_constant``, ``angular_time_constant`` of the sim). The
+controller told the true values (the same three parameters) must track within twice the
+cross-track RMS of the same harness without delay and lag (after the scenario's settling
+time, to the goal); with values 20 % too large within three times; not told (the parameters
+0) it does worse. The figures of the four runs are printed side by side (``pytest -s``).
+"""
+
+from __future__ import annotations
+
+from lockstep_helpers import LockstepRun, run_lockstep
+import numpy as np
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from test_controller_closed_loop import config_params
+
+from mpc_follower.core.metrics import tracking_errors
+from mpc_follower.core.scenarios import make_scenario
+
+DELAY, LAG = 0.15, 0.25       # s: the simulated base's dead time and lag (both axes)
+PERTURBED = 1.2               # the controller's values 20 % off
+
+
+def drive_train(delay: float, lag: float) -> dict[str, float]:
+    """Return the three drive-train parameters (sim and controller use the same names)."""
+    return {'input_delay': delay, 'linear_time_constant': lag, 'angular_time_constant': lag}
+
+
+def settled_rms(run: LockstepRun, settle_time: float) -> float:
+    """Return the cross-track RMS (m) from ``settle_time`` s after the start to the goal."""
+    errors = tracking_errors(run.poses, run.path).cross_track
+    return float(np.sqrt(np.mean(errors[run.settled(settle_time)] ** 2)))
+
+
+def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
+    """Told the drive train, the node tracks the lagging base about as well as an ideal one."""
+    scenario = make_scenario('figure_eight')
+    base = config_params(scenario.config)
+    lagging = drive_train(DELAY, LAG)
+    runs = {
+        'no delay/lag': (base, {}),
+        'aware': ({**base, **lagging}, lagging),
+        'aware +20 %': ({**base, **drive_train(DELAY * PERTURBED, LAG * PERTURBED)}, lagging),
+        'unaware': (base, lagging),
+    }
+    results: dict[str, tuple[LockstepRun, float]] = {}
+    for name, (controller, sim) in runs.items():
+        run = run_lockstep(domain_id, node_processes, start=scenario.start,
+                           dt=scenario.config.dt, controller=controller,
+                           path={'shape': scenario.path_shape}, sim=sim,
+                           duration=scenario.duration)
+        node_processes.stop_all()
+        results[name] = (run, settled_rms(run, scenario.settle_time))
+
+    print(f'\n[drive train] figure-eight over DDS in lockstep, base with dead time {DELAY} s '
+          f'and lag {LAG} s (v and w); cross-track RMS from {scenario.settle_time:g} s:')
+    for name, (run, value) in results.items():
+        goal = f'goal at {run.t_goal - run.t_start:.1f} s' if run.t_goal is not None \
+            else 'goal not reached'
+        print(f'[drive train]   {name:13s} {value * 1e3:7.2f} mm  ({goal})')
+
+    ideal = results['no delay/lag'][1]
+    aware = results['aware'][1]
+    assert results['no delay/lag'][0].t_goal is not None
+    assert results['aware'][0].t_goal is not None
+    assert aware <= 2.0 * ideal, (aware, ideal)
+    assert results['aware +20 %'][1] <= 3.0 * ideal, (results['aware +20 %'][1], ideal)
+    assert results['unaware'][1] > aware, (results['unaware'][1], aware)
