@@ -32,8 +32,13 @@ import numpy as np
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from test_controller_closed_loop import config_params
 
+from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.metrics import tracking_errors
+from mpc_follower.core.paths import straight_line
 from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.nodes.controller_inputs import ControllerInputs
+from mpc_follower.nodes.parameters import NodeSettings
+from mpc_follower.nodes.path_intake import PreparedPath
 
 DELAY, LAG = 0.15, 0.25       # s: the simulated base's dead time and lag (both axes)
 # Ten sim steps a tick: the base closer to continuous time, as the core's test_core_delay.py
@@ -93,3 +98,42 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     # run as the aware one otherwise), the unaware run's error is the one to beat.
     assert results['aware +20 %'][0].t_goal is not None
     assert perturbed <= 0.2 * unaware, (perturbed, unaware)
+
+
+class _Log:
+    """A logger that takes every call."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+
+def test_the_commands_in_flight_carry_over_to_a_new_paths_follower():
+    """A new path's follower predicts through the commands the node sent before it came."""
+    cfg = MpcConfig(input_delay=DELAY, linear_time_constant=LAG, angular_time_constant=LAG)
+    first, second = straight_line(length=5.0), straight_line(length=6.0)
+    inputs = ControllerInputs(PathFollower(cfg), NodeSettings(), _Log())
+    inputs.follower.set_path(first)
+    sent = [(0.05 * k, 0.02 * k, 0.01 * k) for k in range(60)]   # 3 s of commands
+    for t, v, w in sent:
+        inputs.sent(t, v, w, answer=False)
+    follower = PathFollower(cfg)
+    follower.set_path(second)
+    assert inputs.take_path(PreparedPath(second, 'odom', follower=follower), cfg)
+    assert inputs.follower is follower
+    pose, now = np.array([0.5, 0.0, 0.0]), 3.0
+    carried = follower.compute(pose, twist=(1.0, 0.5), stamp=now - 0.05, now=now)
+    # The same follower told every command sent: the same prediction, to the bit.
+    told = PathFollower(cfg)
+    told.set_path(second)
+    for t, v, w in sent:
+        told.commanded(t, v, w)
+    expected = told.compute(pose, twist=(1.0, 0.5), stamp=now - 0.05, now=now)
+    np.testing.assert_array_equal(carried.in_flight, expected.in_flight)
+    assert (carried.v, carried.w) == (expected.v, expected.w)
+    # Driven ahead by the commands in flight (not from rest): the dead time's travel.
+    assert carried.in_flight[-1, 0] - pose[0] > 0.1
+    # Without them (a fresh follower) the prediction differs.
+    fresh = PathFollower(cfg)
+    fresh.set_path(second)
+    assert not np.array_equal(fresh.compute(pose, twist=(1.0, 0.5), stamp=now - 0.05,
+                                            now=now).in_flight, carried.in_flight)
