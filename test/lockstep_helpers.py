@@ -51,6 +51,15 @@ def status_of(msg: DiagnosticArray) -> str:
     return conversions.diagnostic_status_values(msg.status[0]).get('status', '')
 
 
+def lockstep_sim(start: tuple[float, float, float], dt: float, rate: float,
+                 **values: Any) -> dict[str, Any]:
+    """Return the sim's parameters of a lockstep run from ``start`` with ticks of ``dt`` s."""
+    x0, y0, yaw0 = start
+    return {'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': rate,
+            'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
+            'lockstep_period': dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT, **values}
+
+
 @dataclass
 class LockstepRun:
     """What the probe recorded of one run, up to (and a little past) the goal."""
@@ -88,16 +97,13 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
     ``budget``: s of wall time for the run. ``duration``: s of simulated time after which a
     run that has not reached the goal ends too (``t_goal`` None); None: the goal is a must.
     """
-    x0, y0, yaw0 = start
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom', 10_000)
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 10_000)
         received = probe.subscribe(Path, 'path', PATH_QOS)
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
-        sim_proc = node_processes.start('sim', params={
-            'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': sim_rate,
-            'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
-            'lockstep_period': dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT, **(sim or {})})
+        sim_proc = node_processes.start('sim', params=lockstep_sim(start, dt, sim_rate,
+                                                                   **(sim or {})))
         procs = [sim_proc]
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         procs.append(node_processes.start('controller', params={

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from lockstep_helpers import lockstep_sim
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
@@ -49,7 +50,6 @@ from mpc_follower.core.metrics import tracking_metrics
 from mpc_follower.core.scenarios import make_scenario
 
 SIM_RATE = 20.0        # Hz of simulated time: one step per tick, as in process
-LOCKSTEP_TIMEOUT = 10.0   # s of wall time: only a stuck process waits that long
 # Lockstep makes the runs agree to 1e-13 m on an idle machine. Under load the controller
 # may lose odometry (best effort) and predict from an older sample: that moves the run by
 # up to millimetres at the start, hardly once it follows (the prediction then uses the
@@ -68,7 +68,6 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
     """Track the scenario through three processes as well as the in-process core does."""
     scenario = make_scenario(name)
     tick_ns = int(round(scenario.config.dt * 1e9))
-    x0, y0, yaw0 = scenario.start
     with TestNode(domain_id) as probe:
         # Deep reader queues: DDS fills them while the probe's executor lags behind.
         odom = probe.subscribe(Odometry, 'odom', 10_000)
@@ -76,10 +75,8 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         path = probe.subscribe(Path, 'path', LATCHED)
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
         # The sim first, and the probe hearing it, so that the record starts at the start.
-        sim = node_processes.start('sim', params={
-            'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': SIM_RATE,
-            'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
-            'lockstep_period': scenario.config.dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT})
+        sim = node_processes.start('sim', params=lockstep_sim(scenario.start,
+                                                              scenario.config.dt, SIM_RATE))
         procs = [sim]
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         controller = node_processes.start('controller', params={
