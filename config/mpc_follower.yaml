@@ -90,7 +90,9 @@
     # header.frame_id. A path in another frame (e.g. map) is followed through TF (/tf,
     # /tf_static); a path with an empty frame_id is taken to be in the odometry frame.
     odom_frame_id: ''
-    # header.frame_id of the stamped cmd_vel (only with enable_stamped_cmd_vel).
+    # The robot's base frame: header.frame_id of the stamped cmd_vel (with
+    # enable_stamped_cmd_vel), and the frame the laser's mounting is looked up in (TF
+    # base_link <- the scan's frame_id).
     robot_base_frame: base_link
     # Publish ~/predicted_path and ~/reference_path (nav_msgs/Path) every tick.
     publish_predictions: true
@@ -106,3 +108,28 @@
     # [s], > 0. Static transforms never go stale; future-dated stamps are fine. (Nav2 calls
     # it transform_tolerance.)
     transform_timeout: 1.0
+    # Obstacles (docs/obstacles.md). Check the way ahead against the laser scan on `scan`
+    # (sensor_msgs/LaserScan, best effort) and limit the speed so that the robot can always
+    # stop before it comes within collision_margin of a point; it stops (status blocked), it
+    # does not swerve, and resumes when the way clears. While true the robot does not move
+    # until a first scan has come: set it false on a robot without a laser.
+    use_collision_detection: true
+    # A scan received longer ago than this (node clock) is stale: zero velocity until a fresh
+    # one arrives [s], > 0.
+    scan_timeout: 0.5
+    # The robot's shape: a disc of robot_radius [m] (0.001 to 10) ...
+    robot_radius: 0.2
+    # ... or a polygon in the base frame, Nav2's string form, e.g.
+    # '[[0.3, 0.2], [0.3, -0.2], [-0.2, -0.2], [-0.2, 0.2]]' (its convex hull is checked);
+    # it overrides robot_radius when set ('' or '[]': unset).
+    footprint: ''
+    # The clearance the robot keeps from every scan point [m] (0 to 5).
+    collision_margin: 0.05
+    # Polygon footprint only: the largest motion of a footprint point between two checked
+    # poses [m] (0.001 to 0.5); the polygon is inflated by half of it.
+    sample_spacing: 0.02
+    # What the scan does not see (behind a 270-degree laser) counts as occupied near the
+    # robot: it does not drive or turn there. False: only scan points count.
+    unseen_is_obstacle: true
+    # Grid spacing of the virtual points that fill the unseen area [m] (0.005 to 1).
+    unseen_resolution: 0.05

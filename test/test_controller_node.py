@@ -116,6 +116,8 @@ class ProbeSim:
         self.last_valid_odom: int | None = None   # sim time (ns) of the last 'ok' odometry
         # Replaces the odometry stamp (sim time in ns -> header.stamp) when set.
         self.stamp: Callable[[int], Any] | None = None
+        # Called with the sim time (ns) after each step's odometry, before its /clock.
+        self.on_step: Callable[[int], None] | None = None
         self.poses: list[np.ndarray] = []
         self._commanded = False
         self._answered = False
@@ -171,6 +173,8 @@ class ProbeSim:
             self.odom_pub.publish(msg)
             if self.mode == 'ok':
                 self.last_valid_odom = self.t_ns
+        if self.on_step is not None:
+            self.on_step(self.t_ns)
         self.clock_pub.publish(Clock(clock=stamp))
         self._answered = False
         self._since = time.monotonic()
@@ -289,7 +293,7 @@ def controller_params(**overrides: Any) -> dict[str, Any]:
     """Return the controller parameters of these tests (with ``overrides``): sim time."""
     params = {'controller_frequency': FREQ, 'odom_timeout': ODOM_TIMEOUT,
               'desired_linear_vel': 0.3, 'max_linear_vel': 0.5, 'use_sim_time': True,
-              'enable_stamped_cmd_vel': True}
+              'enable_stamped_cmd_vel': True, 'use_collision_detection': False}
     params.update(overrides)
     return params
 

@@ -45,6 +45,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
                        QoSPolicyKind, QoSProfile, ReliabilityPolicy)
 from rclpy.time import Time
+from sensor_msgs.msg import LaserScan
 
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
@@ -55,6 +56,7 @@ from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parame
                                            ControllerParameters, NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.scan_input import NO_SCAN, ScanCheck, ScanInput, STALE_SCAN
 from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
 
 __all__ = ['ControllerNode', 'INFO', 'main', 'predict_pose', 'stamp_nanoseconds']
@@ -76,6 +78,9 @@ INFO = NodeInfo(
             'exit 0. See docs/controller.md.',
     topics=(
         Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'best effort (matches any publisher)'),
+        Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
+              'best effort; with use_collision_detection the speed is limited so that the '
+              'robot stops before what it sees'),
         Topic('in', 'path', 'nav_msgs/msg/Path',
               'reliable, depth 1, durability from path_durability; in any frame TF links '
               "to odometry's"),
@@ -101,6 +106,8 @@ class ControllerNode(Node):
         self._inputs = ControllerInputs(PathFollower(self._cfg), self._settings,
                                         self.get_logger(), tf, TF_MISSING)
         self._tf_listener = TfListener(self, tf) if tf is not None else None
+        self._scan = ScanInput(self._params.collision, self.get_logger(), tf, TF_MISSING)
+        self._scan_check = ScanCheck('')
 
         self._odom_fresh = False        # for logging transitions only
         self._goal_logged = False
@@ -122,6 +129,8 @@ class ControllerNode(Node):
         self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
         self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
         self.create_subscription(Odometry, 'odom', self._guarded(self._on_odom),
+                                 qos_profile_sensor_data)
+        self.create_subscription(LaserScan, 'scan', self._guarded(self._on_scan),
                                  qos_profile_sensor_data)
         durability = (DurabilityPolicy.TRANSIENT_LOCAL
                       if self._settings.path_durability == 'transient_local'
@@ -179,6 +188,11 @@ class ControllerNode(Node):
     def _apply_pending(self) -> None:
         """Swap in parameter updates accepted since the last tick (called first in a tick)."""
         cfg, settings = self._params.take_pending()
+        collision = self._params.take_pending_collision()
+        if collision is not None:
+            self._params.collision = collision
+            self._scan.set_config(collision)
+            self.get_logger().info(f'applied the robot shape: {collision}')
         if settings is not None:
             self._params.settings = self._inputs.settings = settings
             if self._inputs.tf is not None:
@@ -218,7 +232,15 @@ class ControllerNode(Node):
         return run
 
     def _on_odom(self, msg: Odometry) -> None:
+        previous = self._inputs.odom
         self._inputs.on_odom(msg, self.get_clock().now())
+        odom = self._inputs.odom
+        if odom is not None and odom is not previous:
+            t = odom.received.nanoseconds if odom.stamp_ns is None else odom.stamp_ns
+            self._scan.on_odom(t * 1e-9, odom.pose)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        self._scan.on_scan(msg, self.get_clock().now())
 
     def _on_path(self, data: bytes) -> None:
         self._intake.submit(data)
@@ -266,6 +288,7 @@ class ControllerNode(Node):
 
         cmd: Command | None = None
         where = PathPose(None)
+        self._scan_check = ScanCheck('')
         # The diagnostics 'status' when there is no Command.
         idle = 'no_odometry' if odom_age is None else 'stale_odometry'
         if self._inputs.odom_invalid:
@@ -288,7 +311,11 @@ class ControllerNode(Node):
                 if self._tf_failing:
                     self.get_logger().info('TF lookup succeeds again: controlling')
                     self._tf_failing = False
-                cmd, level, message, idle = self._compute(where.pose)
+                check = self._check_scan(where.pose, now)
+                if check.stop:
+                    level, message, idle = self._scan_problem(check)
+                else:
+                    cmd, level, message, idle = self._compute(where.pose, check.speed_limit)
         self._odom_fresh = fresh
 
         v, w = (cmd.v, cmd.w) if cmd is not None and not Status.is_stop(cmd.status) \
@@ -302,10 +329,32 @@ class ControllerNode(Node):
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)
 
-    def _compute(self, pose: Any) -> tuple[Command | None, int, str, str]:
+    def _check_scan(self, pose: Any, now: Time) -> ScanCheck:
+        """Return this tick's obstacle check (kept for the diagnostics)."""
+        follower = self._follower
+        inputs = self._inputs
+        self._scan_check = self._scan.check(
+            now.nanoseconds * 1e-9, pose, follower, self._cfg, self._settings,
+            self._last_command[0], inputs.odom_frame(), inputs.path_frame or '')
+        if follower.reference_path is None or follower.goal_reached:
+            return ScanCheck('')     # not driving: the follower's own status says why
+        return self._scan_check
+
+    def _scan_problem(self, check: ScanCheck) -> tuple[int, str, str]:
+        """Log (throttled) why there is no usable scan; return level, message, status."""
+        log = self.get_logger()
+        if check.status == NO_SCAN:
+            log.warning(f'{check.message}: not moving', throttle_duration_sec=10.0)
+            return WARN, check.message, check.status
+        log.error(f'{check.message}: stopping', throttle_duration_sec=1.0)
+        return ERROR if check.status != STALE_SCAN else WARN, check.message, check.status
+
+    def _compute(self, pose: Any,
+                 speed_limit: float | None = None) -> tuple[Command | None, int, str, str]:
         """Return the follower's command (None on an error), level, message, idle status."""
         try:
-            cmd = self._follower.compute(pose, last_command=self._last_command)
+            cmd = self._follower.compute(pose, last_command=self._last_command,
+                                         speed_limit=speed_limit)
         except Exception as exc:  # a bug must stop the robot, not end the node
             self.get_logger().error(
                 f'controller error, publishing zero: {type(exc).__name__}: {exc}',
@@ -350,6 +399,12 @@ class ControllerNode(Node):
             log.info(f"waiting for a path on '{self.resolve_topic_name('path')}'",
                      throttle_duration_sec=10.0)
             return OK, 'waiting for a path'
+        if status == Status.BLOCKED:
+            result = self._scan_check.result
+            near = f'{result.clearance:.3f} m' if result is not None else 'unknown'
+            text = f'blocked: an obstacle on the way, nearest point {near} from the footprint'
+            log.warning(f'{text}: stopped until the way clears', throttle_duration_sec=2.0)
+            return WARN, text
         if status == Status.FALLBACK:
             log.warning('MPC solve failed: applying the previous plan shifted by one step',
                         throttle_duration_sec=1.0)
@@ -430,9 +485,30 @@ class ControllerNode(Node):
             'max_angular_vel': self._cfg.max_angular_vel,
             'max_linear_accel': self._cfg.max_linear_accel,
             'max_angular_accel': self._cfg.max_angular_accel,
+            **self._collision_values(),
         }
         self._diagnostics_pub.publish(conversions.diagnostic_array(
             level, f'{self.get_name()}: path follower', message, values, now))
+
+    def _collision_values(self) -> dict[str, Any]:
+        """Return the obstacle check's diagnostics (tools/analyze.py reads robot_radius)."""
+        check, nan = self._scan_check, math.nan
+        result = check.result
+        shape = self._scan.config
+        return {
+            'collision_detection': self._settings.use_collision_detection,
+            'collision_status': check.status or 'unchecked',
+            'collision_message': check.message,
+            'clearance': result.clearance if result is not None else nan,
+            'free_distance': result.free_distance if result is not None else nan,
+            'allowed_speed': result.allowed_speed if result is not None else nan,
+            'unseen': result.unseen if result is not None else False,
+            'scan_age': check.scan_age if check.scan_age is not None else nan,
+            'scan_period': self._scan.period,
+            'robot_radius': shape.radius,
+            'footprint': shape.footprint,
+            'collision_margin': shape.collision_margin,
+        }
 
 
 def main(args: list[str] | None = None) -> int:

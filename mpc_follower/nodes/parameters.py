@@ -41,6 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mpc_follower.core import MpcConfig
+from mpc_follower.core.collision import CollisionConfig
 
 PATH_DURABILITIES = ('transient_local', 'volatile')
 
@@ -66,9 +67,11 @@ class NodeSettings:
     latency_compensation: bool = True
     max_odom_latency: float = 0.1
     transform_timeout: float = 1.0
+    use_collision_detection: bool = True
+    scan_timeout: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout'):
+        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)
                     and math.isfinite(value) and value > 0.0):
@@ -95,7 +98,9 @@ class NodeSettings:
                             "frame is odometry's header.frame_id. A path in another frame is "
                             'followed through TF (/tf, /tf_static)'},
             {'name': 'robot_base_frame', 'default': 'base_link', 'read_only': False,
-             'description': 'header.frame_id of stamped cmd_vel (enable_stamped_cmd_vel)'},
+             'description': 'the robot base frame: header.frame_id of stamped cmd_vel '
+                            '(enable_stamped_cmd_vel), and the frame the scan frame is '
+                            'mounted in (TF base <- scan frame)'},
             {'name': 'publish_predictions', 'default': True, 'read_only': False,
              'description': 'publish ~/predicted_path and ~/reference_path every tick'},
             {'name': 'latency_compensation', 'default': True, 'read_only': False,
@@ -112,6 +117,15 @@ class NodeSettings:
                             'error, zero velocity until it is updated; static transforms '
                             'never go stale, future stamps are fine (Nav2 calls it '
                             'transform_tolerance) [s], > 0'},
+            {'name': 'use_collision_detection', 'default': True, 'read_only': False,
+             'description': "check the way ahead against the laser scan on 'scan' and limit "
+                            'the speed so that the robot stops before any point (see '
+                            'docs/obstacles.md); while true the robot does not move until a '
+                            'first scan has come. Set it false on a robot without a laser'},
+            {'name': 'scan_timeout', 'default': 0.5, 'read_only': False,
+             'description': 'a scan received longer ago than this (node clock) is stale: zero '
+                            'velocity until a fresh one arrives (with '
+                            'use_collision_detection) [s], > 0'},
         ]
 
 
@@ -136,8 +150,9 @@ def _range_text(lo: Any, hi: Any) -> str:
     return f'<= {hi:g}' if hi is not None else ''
 
 
-def mpc_parameter_descriptor(field: Mapping[str, Any]) -> ParameterDescriptor:
-    """Return the ParameterDescriptor of one ``MpcConfig.describe()`` entry."""
+def mpc_parameter_descriptor(field: Mapping[str, Any],
+                             validator: str = 'MpcConfig') -> ParameterDescriptor:
+    """Return the ParameterDescriptor of one ``MpcConfig.describe()`` entry (or alike)."""
     ros_type = _ros_type(field['type'])
     unit = field.get('unit') or ''
     description = field.get('description', '') + (f' [{unit}]' if unit else '')
@@ -147,7 +162,7 @@ def mpc_parameter_descriptor(field: Mapping[str, Any]) -> ParameterDescriptor:
         constraints.append(f'>= {lo}')
     if hi is not None:
         constraints.append(f'<= {hi}')
-    constraints.append('validated together with the other fields by MpcConfig')
+    constraints.append(f'validated together with the other fields by {validator}')
     descriptor = ParameterDescriptor(name=field['name'], type=ros_type, description=description,
                                      additional_constraints='; '.join(constraints))
     if lo is not None and hi is not None:
@@ -287,6 +302,7 @@ def declare_parameters(node: Node, parameters: Iterable[tuple[str, Any, str]],
 
 
 MPC_FIELDS = tuple(f['name'] for f in MpcConfig.describe())
+COLLISION_FIELDS = tuple(f['name'] for f in CollisionConfig.describe())
 NODE_FIELDS = tuple(f['name'] for f in NodeSettings.describe())
 
 
@@ -294,15 +310,18 @@ class ControllerParameters:
     """
     The controller's parameters: declared, validated as a whole, applied between ticks.
 
-    ``cfg`` and ``settings`` are in use; ``propose`` validates an update (MpcConfig's rules
-    and NodeSettings') against what is in use or already pending and keeps it pending;
-    ``take_pending`` hands the pending updates over (at the start of a tick).
+    ``cfg``, ``settings`` and ``collision`` (the robot's shape for the obstacle check) are in
+    use; ``propose`` validates an update (MpcConfig's rules, NodeSettings' and
+    CollisionConfig's) against what is in use or already pending and keeps it pending;
+    ``take_pending`` and ``take_pending_collision`` hand the pending updates over (at the
+    start of a tick).
     """
 
     def __init__(self, node: Node) -> None:
         """Declare the parameters on ``node``; a refused value raises ``ValueError``."""
         float_overrides(node, {f['name']: f['default']
-                               for f in MpcConfig.describe() + NodeSettings.describe()})
+                               for f in MpcConfig.describe() + NodeSettings.describe()
+                               + CollisionConfig.describe()})
         values = {}
         for field in MpcConfig.describe():
             values[field['name']] = declare(node, field['name'],
@@ -314,26 +333,37 @@ class ControllerParameters:
             values[field['name']] = declare(node, field['name'], value, ParameterDescriptor(
                 name=field['name'], type=ros_type, description=field['description'],
                 read_only=field['read_only']))
+        for field in CollisionConfig.describe():
+            values[field['name']] = declare(node, field['name'], field['default'],
+                                            mpc_parameter_descriptor(field, 'CollisionConfig'))
         try:
             self.cfg = MpcConfig.from_mapping({name: values[name] for name in MPC_FIELDS})
             self.settings = NodeSettings(**{name: values[name] for name in NODE_FIELDS})
+            self.collision = CollisionConfig.from_mapping(
+                {name: values[name] for name in COLLISION_FIELDS})
         except (ValueError, TypeError) as exc:
             raise ValueError(f'invalid parameters: {exc}') from None
         self.pending_cfg: MpcConfig | None = None
         self.pending_settings: NodeSettings | None = None
+        self.pending_collision: CollisionConfig | None = None
 
     def propose(self, parameters: Iterable[Parameter]) -> str:
         """Validate an update as a whole and keep it pending; return '' or why it is refused."""
         parameters = list(parameters)
         mpc_changes = {p.name: p.value for p in parameters if p.name in MPC_FIELDS}
         node_changes = {p.name: p.value for p in parameters if p.name in NODE_FIELDS}
+        collision_changes = {p.name: p.value for p in parameters if p.name in COLLISION_FIELDS}
         try:
             cfg = (self.pending_cfg or self.cfg).replace(**mpc_changes) \
                 if mpc_changes else None
             settings = replace(self.pending_settings or self.settings, **node_changes) \
                 if node_changes else None
+            collision = (self.pending_collision or self.collision).replace(
+                **collision_changes) if collision_changes else None
         except (ValueError, TypeError) as exc:
             return str(exc)
+        if collision is not None:
+            self.pending_collision = collision
         if cfg is not None:
             self.pending_cfg = cfg
         if settings is not None:
@@ -346,6 +376,11 @@ class ControllerParameters:
         self.pending_cfg = self.pending_settings = None
         return pending
 
+    def take_pending_collision(self) -> CollisionConfig | None:
+        """Return the pending CollisionConfig update (None: none) and forget it."""
+        pending, self.pending_collision = self.pending_collision, None
+        return pending
+
 
 # --------------------------------------------------------------------------- documentation
 
@@ -353,7 +388,7 @@ class ControllerParameters:
 def controller_parameter_rows() -> list[tuple[str, Any, str]]:
     """Return (name, default, meaning) of every controller parameter, from the schema."""
     rows = []
-    for d in MpcConfig.describe():
+    for d in MpcConfig.describe() + CollisionConfig.describe():
         text = d['description'] + (f" [{d['unit']}]" if d['unit'] else '')
         bounds = _range_text(d['min'], d['max'])
         rows.append((d['name'], d['default'], text + (f'; {bounds}' if bounds else '')))

@@ -27,6 +27,7 @@ import importlib
 from typing import Any, Sequence
 
 from mpc_follower.core import MpcConfig
+from mpc_follower.core.collision import CollisionConfig
 
 
 def _fmt(value: Any) -> str:
@@ -42,11 +43,11 @@ def _fmt(value: Any) -> str:
 
 
 def parameter_table() -> str:
-    """Return every controller parameter (MpcConfig's and the node's) as a markdown table."""
+    """Return every controller parameter (MpcConfig's, the node's, the robot's shape)."""
     from mpc_follower.nodes.parameters import NodeSettings
 
     lines = ['| parameter | default | unit | meaning |', '|---|---|---|---|']
-    for d in MpcConfig.describe():
+    for d in MpcConfig.describe() + CollisionConfig.describe():
         text = d['description']
         if d['min'] is not None and d['max'] is not None:
             text += f" ({d['min']:g} to {d['max']:g})"
@@ -54,7 +55,7 @@ def parameter_table() -> str:
                      f"{text.replace('|', '&#124;')} |")
     for d in NodeSettings.describe():
         text = d['description'] + (' (read-only: set at start-up)' if d.get('read_only') else '')
-        unit = 's' if d['name'] == 'odom_timeout' else '-'
+        unit = 's' if d['name'] in ('odom_timeout', 'scan_timeout') else '-'
         lines.append(f"| `{d['name']}` | {_fmt(d['default'])} | {unit} | "
                      f"{text.replace('|', '&#124;')} |")
     return '\n'.join(lines) + '\n'
