@@ -42,6 +42,7 @@ from test_controller_node import (cmd, command_rate, commands_after, controller_
 import yaml
 
 from mpc_follower.core import MpcConfig
+from mpc_follower.core.collision import CollisionConfig
 from mpc_follower.core.paths import straight_line
 from mpc_follower.nodes.controller import NodeSettings
 
@@ -49,6 +50,9 @@ PARAMS_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'co
                            'mpc_follower.yaml')
 MPC_FIELDS = {f['name']: f for f in MpcConfig.describe()}
 NODE_FIELDS = {f['name']: f for f in NodeSettings.describe()}
+SHAPE_FIELDS = {f['name']: f for f in CollisionConfig.describe()}
+# The fields with a type, unit and range: MpcConfig's and the robot shape's.
+TYPED_FIELDS = {**MPC_FIELDS, **SHAPE_FIELDS}
 READ_ONLY = {name for name, f in NODE_FIELDS.items() if f['read_only']}
 
 
@@ -101,13 +105,16 @@ def same_value(expected: Any, actual: Any) -> bool:
 def test_params_file_has_every_parameter_with_a_comment():
     """Every MpcConfig field and node parameter is in the file, commented, and valid."""
     params = load_params_file()
-    assert set(params) == set(MPC_FIELDS) | set(NODE_FIELDS), \
-        set(params) ^ (set(MPC_FIELDS) | set(NODE_FIELDS))
+    assert set(params) == set(TYPED_FIELDS) | set(NODE_FIELDS), \
+        set(params) ^ (set(TYPED_FIELDS) | set(NODE_FIELDS))
     cfg = MpcConfig.from_mapping({k: v for k, v in params.items() if k in MPC_FIELDS})
     NodeSettings(**{k: v for k, v in params.items() if k in NODE_FIELDS})
+    shape = CollisionConfig.from_mapping({k: v for k, v in params.items()
+                                          if k in SHAPE_FIELDS})
+    assert shape == CollisionConfig()
     # Each value has the YAML type its ROS parameter is declared with (1.0, not 1).
     for name, value in params.items():
-        default = MPC_FIELDS[name]['default'] if name in MPC_FIELDS else \
+        default = TYPED_FIELDS[name]['default'] if name in TYPED_FIELDS else \
             NODE_FIELDS[name]['default']
         if isinstance(default, tuple):
             assert all(isinstance(v, float) for v in value), name
@@ -159,13 +166,14 @@ def test_params_file_loads_and_descriptors(domain_id, node_processes, tmp_path):
         if d.name in NODE_FIELDS:
             assert d.read_only == (d.name in READ_ONLY), d.name
             continue
-        field = MPC_FIELDS[d.name]
+        field = TYPED_FIELDS[d.name]
         assert not d.read_only, d.name
         if field['unit']:
             assert f"[{field['unit']}]" in d.description, d.description
         expected_type = {'int': ParameterType.PARAMETER_INTEGER,
                          'float': ParameterType.PARAMETER_DOUBLE,
-                         'bool': ParameterType.PARAMETER_BOOL}.get(
+                         'bool': ParameterType.PARAMETER_BOOL,
+                         'str': ParameterType.PARAMETER_STRING}.get(
                              field['type'], ParameterType.PARAMETER_DOUBLE_ARRAY)
         assert d.type == expected_type, d.name
         fixed = field['min'] is not None and field['max'] is not None
@@ -193,7 +201,7 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
                                count=10, timeout=10.0)
 
         assert cruising(0.3), proc.output()
-        before = get_parameters(probe, node, sorted(MPC_FIELDS) + sorted(NODE_FIELDS))
+        before = get_parameters(probe, node, sorted(TYPED_FIELDS) + sorted(NODE_FIELDS))
 
         refused = [
             ({'desired_linear_vel': 0.8}, 'desired_linear_vel'),    # > max_linear_vel
@@ -208,6 +216,10 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
             ({'max_odom_latency': math.nan}, 'max_odom_latency'),
             ({'path_durability': 'volatile'}, 'path_durability'),    # read-only
             ({'enable_stamped_cmd_vel': True}, 'enable_stamped_cmd_vel'),
+            ({'robot_radius': 0.0}, 'robot_radius'),
+            ({'collision_margin': -0.1}, 'collision_margin'),
+            ({'footprint': '[[0.3, 0.2], [0.3]]'}, 'footprint'),
+            ({'scan_timeout': 0.0}, 'scan_timeout'),
         ]
         for update, field in refused:
             result, = set_parameters(probe, node, update)
@@ -224,6 +236,12 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         assert cruising(0.15), proc.output()
         report('desired_linear_vel 0.3 -> 0.15: cruising at the new speed after (sim time)',
                (sim.t_ns - t_set) * 1e-9)
+
+        # A new robot shape is applied (and reported) at the next tick.
+        result, = set_parameters(probe, node, {'footprint': '[[0.3, 0.2], [0.3, -0.2], '
+                                               '[-0.2, -0.2], [-0.2, 0.2]]'})
+        assert result.successful, result.reason
+        assert probe.wait_for(lambda: 'applied the robot shape' in proc.output(), WAIT)
 
         # An integer for a double parameter is accepted as that double.
         result, = set_parameters(probe, node, {'max_linear_vel': 1})
