@@ -288,18 +288,6 @@ def poses_to_array(poses: Sequence[PoseStamped]) -> FloatArray:
                     dtype=float).reshape(-1, 3)
 
 
-# --------------------------------------------------------------------------- scans
-
-
-def laser_scan_ranges(msg: Any) -> FloatArray:
-    """Return a ``sensor_msgs/LaserScan``'s ranges as a float array (m), one per beam."""
-    ranges = msg.ranges
-    try:
-        return np.frombuffer(ranges, dtype=np.float32).astype(float)
-    except (TypeError, ValueError):   # a list (a message built in Python)
-        return np.asarray(ranges, dtype=float).reshape(-1)
-
-
 # --------------------------------------------------------------------------- diagnostics
 
 

@@ -16,7 +16,8 @@
 Messages of the simulator's world <-> ndarrays: laser scans and obstacle markers.
 
 * ``ranges_to_scan`` / ``scan_to_points``: sensor_msgs/LaserScan from simulated ranges, and
-  a scan's valid returns as points of its frame (``core.scan.scan_points``).
+  a scan's valid returns as points of its frame (``core.scan.scan_points``); ``scan_ranges``:
+  its ranges as an array.
 * ``obstacles_to_markers`` / ``markers_to_obstacles``: the obstacles as a
   visualization_msgs/MarkerArray (a DELETEALL marker, then a CYLINDER per circle and a CUBE
   per box: each array is the whole set) and back.
@@ -63,6 +64,14 @@ def ranges_to_scan(ranges: ArrayLike, stamp: Any, frame_id: str, angle_min: floa
     ranges.frombytes(r.tobytes())
     msg.ranges = ranges
     return msg
+
+
+def scan_ranges(msg: LaserScan) -> FloatArray:
+    """Return a scan's ranges as a float array (m), one per beam, without a float per beam."""
+    try:
+        return np.frombuffer(msg.ranges, dtype=np.float32).astype(float)
+    except (TypeError, ValueError):   # a list (a message built in Python)
+        return np.asarray(msg.ranges, dtype=float).reshape(-1)
 
 
 def scan_to_points(msg: LaserScan) -> FloatArray:

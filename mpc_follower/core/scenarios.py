@@ -16,12 +16,16 @@
 Named closed-loop scenarios: a path, a start pose, a configuration and a duration.
 
 Shared by the tests, the benchmark and the demo so that they all run the same problems.
+``OBSTACLE_SCENARIO_NAMES`` are for the demo's simulator only (the sim's obstacles and
+laser; the in-process closed loop has no scan).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +48,16 @@ class Scenario:
     config: MpcConfig
     duration: float          # s of simulated time that is ample to reach the goal
     settle_time: float       # s after which the robot is expected on the path
+    # The demo's sim: obstacles (the sim's `obstacles` parameter, JSON) and other parameters.
+    obstacles: str = ''
+    sim_params: tuple[tuple[str, Any], ...] = ()
+    # s of simulated time the robot stands blocked before the demo takes the obstacles away.
+    clear_after_blocked: float | None = None
+
+
+# A laser that sees all around (the sim's is 270 degrees): reversing needs to see behind.
+FULL_CIRCLE_LASER = (('scan_angle_min', -math.pi), ('scan_angle_max', math.pi * (1 - 1 / 360)),
+                     ('scan_beams', 720))
 
 
 def seed_config() -> MpcConfig:
@@ -74,8 +88,18 @@ def make_scenario(name: str) -> Scenario:
     if name == 'cusp':
         return Scenario('cusp', 'forward 3 m, then backwards along a quarter circle '
                         '(allow_reversing)', 'cusp', paths.cusp_path(), (0.0, 0.0, 0.0),
-                        MpcConfig(allow_reversing=True), 60.0, 2.0)
-    raise ValueError(f'unknown scenario {name!r}; choose one of {SCENARIO_NAMES}')
+                        MpcConfig(allow_reversing=True), 60.0, 2.0,
+                        sim_params=FULL_CIRCLE_LASER)
+    if name == 'obstacle':
+        box = {'type': 'box', 'x': 3.0, 'y': 0.0, 'width': 0.3, 'height': 0.6, 'yaw': 0.0}
+        return Scenario('obstacle', 'a 6 m line at 0.5 m/s with a box across it at 3 m: the '
+                        'robot stops before it; the box is taken away 3 s later and the robot '
+                        'goes on', 'straight_line', paths.straight_line(length=6.0),
+                        (0.0, 0.0, 0.0), MpcConfig(), 60.0, 3.0,
+                        obstacles=json.dumps([box]), clear_after_blocked=3.0)
+    raise ValueError(f'unknown scenario {name!r}; choose one of '
+                     f'{SCENARIO_NAMES + OBSTACLE_SCENARIO_NAMES}')
 
 
 SCENARIO_NAMES = ('seed', 'figure_eight', 'square', 'far_start', 'cusp')
+OBSTACLE_SCENARIO_NAMES = ('obstacle',)

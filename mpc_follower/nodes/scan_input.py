@@ -37,7 +37,6 @@ import numpy as np
 from numpy.typing import NDArray
 from rclpy.time import Time
 
-from mpc_follower import conversions
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.collision import (CollisionChecker, CollisionConfig, CollisionResult,
                                          reaction_time, ScanCoverage, stopping_distance)
@@ -46,6 +45,7 @@ from mpc_follower.core.scan import (check_scan_geometry, PoseHistory, scan_point
 from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.controller_inputs import stamp_nanoseconds
 from mpc_follower.nodes.parameters import NodeSettings
+from mpc_follower.scan_conversions import scan_ranges
 
 FloatArray = NDArray[np.float64]
 
@@ -129,7 +129,7 @@ class ScanInput:
 
     def on_scan(self, msg: Any, now: Time) -> None:
         """Keep ``msg`` as the latest scan, or refuse it (malformed) and stop until a good one."""
-        ranges = conversions.laser_scan_ranges(msg)
+        ranges = scan_ranges(msg)
         try:
             check_scan_geometry(len(ranges), float(msg.angle_min), float(msg.angle_increment),
                                 float(msg.range_min), float(msg.range_max),

@@ -72,7 +72,8 @@ import yaml
 
 from mpc_follower import graph
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.scenarios import make_scenario, Scenario, SCENARIO_NAMES
+from mpc_follower.core.scenarios import (make_scenario, OBSTACLE_SCENARIO_NAMES, Scenario,
+                                         SCENARIO_NAMES)
 from mpc_follower.tools import analyze, processes
 from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 
@@ -82,6 +83,8 @@ RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_
 # Topics the recorder must be subscribed to before the path publisher starts (the robot
 # moves once the controller has a path): all but the latched path.
 START_TOPICS = tuple(t for t in RECORDED_TOPICS if t != '/path')
+# Recorded too, once they have a publisher (the sim's world: its laser, obstacles, mounting).
+WORLD_TOPICS = ['/scan', '/unicycle_sim/obstacles', '/tf_static']
 DEFAULT_REAL_TIME_FACTOR = 4.0
 PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
 STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
@@ -253,6 +256,29 @@ class Monitor:
                 return
             self._executor.spin_once(timeout_sec=min(left, 0.05))
 
+    def set_sim_obstacles(self, obstacles: str, timeout: float = 10.0) -> str:
+        """Set the sim's ``obstacles`` parameter; return '' or why it did not work."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters,
+                                         f'/{graph.SIM.name}/set_parameters')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                return 'no set_parameters service'
+            request = SetParameters.Request(
+                parameters=[Parameter('obstacles', value=obstacles).to_parameter_msg()])
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                self._executor.spin_once(timeout_sec=0.05)
+            if not future.done():
+                return 'no answer'
+            result = future.result().results[0]
+            return '' if result.successful else result.reason
+        finally:
+            self.node.destroy_client(client)
+
     def subscribed(self, topic: str, node_name: str) -> bool:
         """Return whether node ``node_name`` subscribes ``topic``."""
         return any(info.node_name == node_name
@@ -327,11 +353,12 @@ def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, o
     x, y, yaw = scenario.start
     controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
     values = {
-        graph.RECORDER: {'topics': RECORDED_TOPICS, 'output_dir': str(output),
+        graph.RECORDER: {'topics': RECORDED_TOPICS + WORLD_TOPICS, 'output_dir': str(output),
                          'bag_name': bag_name},
         graph.CONTROLLER: controller,
         graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
-                    'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5},
+                    'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5,
+                    'obstacles': scenario.obstacles, **dict(scenario.sim_params)},
         graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom'},
     }
     return {node.executable: (node, node.parameters(True, False, **values[node]))
@@ -387,7 +414,8 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                     name, node.executable, params, dom, log_dir,
                     [*node.ros_args(), *(extra if node is graph.CONTROLLER else ())]))
                 log(f'demo: started {name} (pid {children[-1].pid})')
-            outcome = _follow(monitor, children, stop, sim_timeout, rtf, log)
+            outcome = _follow(monitor, children, stop, sim_timeout, rtf, log,
+                              scenario.clear_after_blocked)
         except Interrupted:
             outcome = EXIT_INTERRUPTED
             log('demo: interrupted: stopping the nodes')
@@ -455,11 +483,18 @@ def _wait_until(condition: Callable[[], bool], monitor: Monitor,
 
 
 def _follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[], bool],
-            sim_timeout: float, rtf: float, log: Callable[[str], None]) -> int:
-    """Watch the run until the goal, the timeout or a stop; return the exit code."""
+            sim_timeout: float, rtf: float, log: Callable[[str], None],
+            clear_after_blocked: Optional[float] = None) -> int:
+    """
+    Watch the run until the goal, the timeout or a stop; return the exit code.
+
+    With ``clear_after_blocked``: once the controller has been ``blocked`` that long (sim
+    time), the sim's obstacles are taken away (its ``obstacles`` parameter set to '[]').
+    """
     # Wall-clock guard in case simulated time stalls: twice the expected wall time + 60 s.
     wall_deadline = time.monotonic() + 2.0 * sim_timeout / rtf + STARTUP_TIMEOUT
     t_path: Optional[float] = None
+    t_blocked: Optional[float] = None
     next_line = time.monotonic() + PROGRESS_PERIOD
     while True:
         monitor.spin(0.1)
@@ -470,6 +505,17 @@ def _follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[]
         if t_path is None and values.get('status') in ('ok', 'fallback'):
             t_path = now
             log(f'demo: following the path from sim time {now:.1f} s')
+        if clear_after_blocked is not None and now is not None and \
+                values.get('status') == 'blocked':
+            if t_blocked is None:
+                t_blocked = now
+                log(f'demo: blocked at sim time {now:.1f} s, clearance '
+                    f"{values.get('clearance', '-')} m")
+            elif now - t_blocked >= clear_after_blocked:
+                reason = monitor.set_sim_obstacles('[]')
+                log(f'demo: took the obstacles away at sim time {now:.1f} s'
+                    + (f' (refused: {reason})' if reason else ''))
+                clear_after_blocked = None
         if monitor.goal_reached:
             log(progress_line(values, now, t_path))
             log('demo: goal reached')
@@ -494,7 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='demo', description='Run the simulated robot, path publisher, MPC controller and '
         'recorder as separate ROS processes on one scenario, then analyze the bag.')
-    parser.add_argument('--scenario', choices=SCENARIO_NAMES, default='seed',
+    parser.add_argument('--scenario', choices=SCENARIO_NAMES + OBSTACLE_SCENARIO_NAMES,
+                        default='seed',
                         help="scenario to run (default: seed, the seed's sine path)")
     parser.add_argument('--real-time', action='store_true',
                         help='run at wall-clock speed (real-time factor 1)')
