@@ -139,6 +139,16 @@ def make_rig(node_processes: Any, probe: TestNode, **params: Any) -> Rig:
     return rig
 
 
+def driving(node_processes: Any, probe: TestNode) -> tuple[Rig, Laser]:
+    """Start a controller and the probe's laser (no obstacles); drive along a 40 m line."""
+    rig = make_rig(node_processes, probe)
+    laser = Laser(rig)
+    assert rig.sim.wait_ticks(3), rig.proc.output()
+    rig.publish_path(straight_line(length=40.0, points=400))
+    assert wait_steady(probe, rig.cmds, is_moving), rig.log()
+    return rig, laser
+
+
 @pytest.fixture(name='probe')
 def probe_fixture(domain_id) -> Iterator[TestNode]:
     """Yield the probe node."""
@@ -291,11 +301,7 @@ def test_corridors_0_15_m_beyond_the_disc_do_not_slow_the_robot(node_processes, 
 
 def test_a_dead_scan_stops_within_scan_timeout_and_a_live_one_resumes(node_processes, probe):
     """The scans stop: zero within scan_timeout plus a tick of the last one; back: moving."""
-    rig = make_rig(node_processes, probe)
-    laser = Laser(rig)
-    assert rig.sim.wait_ticks(3), rig.proc.output()
-    rig.publish_path(straight_line(length=40.0, points=400))
-    assert wait_steady(probe, rig.cmds, is_moving), rig.log()
+    rig, laser = driving(node_processes, probe)
     laser.on = False
     last = laser.last_ns
     stale = wait_reaction(probe, rig.cmds, last, is_zero)
@@ -316,11 +322,7 @@ def test_a_dead_scan_stops_within_scan_timeout_and_a_live_one_resumes(node_proce
 
 def test_a_malformed_scan_is_refused_logged_and_stops(node_processes, probe):
     """angle_increment 0: refused with the reason, zero until a valid scan, no crash."""
-    rig = make_rig(node_processes, probe)
-    laser = Laser(rig)
-    assert rig.sim.wait_ticks(3), rig.proc.output()
-    rig.publish_path(straight_line(length=40.0, points=400))
-    assert wait_steady(probe, rig.cmds, is_moving), rig.log()
+    rig, laser = driving(node_processes, probe)
     laser.malformed = True
     assert probe.wait_for(lambda: not laser.malformed, WAIT)
     t_bad = laser.last_ns

@@ -188,8 +188,8 @@ class ScanInput:
                                 cfg.input_delay + max(cfg.time_constants))
         reach = abs(speed) + cfg.max_linear_accel * cfg.dt
         arc = float(np.hypot(*np.diff(way[:, :2], axis=0).T).sum()) if len(way) > 1 else 0.0
-        ahead = follower.reference_ahead(
-            arc + stopping_distance(reach, t_react, cfg.max_linear_accel) + self.config.radius)
+        ahead = _from_nearest(pose, follower.reference_ahead(
+            arc + stopping_distance(reach, t_react, cfg.max_linear_accel) + self.config.radius))
         result = self.checker.check(
             points, way, ahead if len(ahead) else None, speed=speed,
             max_linear_accel=cfg.max_linear_accel,
@@ -256,6 +256,14 @@ class ScanInput:
         return result.transform.apply_2d(points) if len(points) else points
 
 
+def _from_nearest(pose: FloatArray, poses: FloatArray) -> FloatArray:
+    """Return ``poses`` (K, 3) from the one nearest the robot's position on (all if K = 0)."""
+    if not len(poses):
+        return poses
+    p = np.asarray(pose, dtype=float).reshape(3)
+    return poses[int(np.argmin(np.hypot(poses[:, 0] - p[0], poses[:, 1] - p[1]))):]
+
+
 def _predicted_way(pose: FloatArray, predicted: FloatArray) -> FloatArray:
     """
     Return the way the robot is going: its pose now, then the last tick's plan ahead of it.
@@ -267,5 +275,4 @@ def _predicted_way(pose: FloatArray, predicted: FloatArray) -> FloatArray:
     plan = np.asarray(predicted, dtype=float).reshape(-1, 3)
     if not len(plan) or not np.all(np.isfinite(plan)):
         return pose
-    nearest = int(np.argmin(np.hypot(plan[:, 0] - pose[0, 0], plan[:, 1] - pose[0, 1])))
-    return np.concatenate([pose, plan[nearest + 1:]])
+    return np.concatenate([pose, _from_nearest(pose, plan)[1:]])
