@@ -48,7 +48,8 @@ COMMANDS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 def controller_params(**overrides: Any) -> dict[str, Any]:
     """Return the controller parameters of these tests: stamped commands on sim time."""
     params = {'controller_frequency': FREQ, 'desired_linear_vel': 0.4, 'max_linear_vel': 0.5,
-              'enable_stamped_cmd_vel': True, 'use_sim_time': True, 'odom_timeout': 0.5}
+              'enable_stamped_cmd_vel': True, 'use_sim_time': True, 'odom_timeout': 0.5,
+              'use_collision_detection': False}
     params.update(overrides)
     return params
 

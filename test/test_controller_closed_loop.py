@@ -84,7 +84,7 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         controller = node_processes.start('controller', params={
             **config_params(scenario.config), 'use_sim_time': True,
-            'enable_stamped_cmd_vel': True})
+            'enable_stamped_cmd_vel': True, 'use_collision_detection': False})
         # The probe hears the controller before the path starts the run (in lockstep the
         # run takes a few seconds only: a late match would miss most of it).
         assert probe.wait_for_publishers(cmds, timeout=WAIT), controller.describe()

@@ -183,13 +183,16 @@ class ScanInput:
             points = self._into_path_frame(points, odom_frame, path_frame, now_s)
         except LookupError as exc:
             return ScanCheck(SCAN_ERROR, f'cannot place the scan: {exc}', scan_age=age)
-        way = _predicted_way(pose, follower.predicted)
         t_react = reaction_time(min(self.period, settings.scan_timeout), cfg.dt,
                                 cfg.input_delay + max(cfg.time_constants))
         reach = abs(speed) + cfg.max_linear_accel * cfg.dt
+        stop = stopping_distance(reach, t_react, cfg.max_linear_accel)
+        way = _predicted_way(pose, follower.predicted)
         arc = float(np.hypot(*np.diff(way[:, :2], axis=0).T).sum()) if len(way) > 1 else 0.0
-        ahead = _from_nearest(pose, follower.reference_ahead(
-            arc + stopping_distance(reach, t_react, cfg.max_linear_accel) + self.config.radius))
+        ahead = _from_nearest(pose, follower.reference_ahead(arc + stop + self.config.radius))
+        if len(way) == 1:
+            # No plan (the first tick, or stopped): a unicycle sets off along its heading.
+            way, ahead = _heading_way(way[0], ahead, stop + self.config.inflation), ahead[:0]
         result = self.checker.check(
             points, way, ahead if len(ahead) else None, speed=speed,
             max_linear_accel=cfg.max_linear_accel,
@@ -262,6 +265,23 @@ def _from_nearest(pose: FloatArray, poses: FloatArray) -> FloatArray:
         return poses
     p = np.asarray(pose, dtype=float).reshape(3)
     return poses[int(np.argmin(np.hypot(poses[:, 0] - p[0], poses[:, 1] - p[1]))):]
+
+
+def _heading_way(pose: FloatArray, ahead: FloatArray, length: float) -> FloatArray:
+    """
+    Return the way (2, 3) of a robot without a plan: ``length`` m straight along its heading.
+
+    Backwards when the path ahead goes backwards (a reversing section); a unicycle's first
+    motion is along its heading, whatever the path does further on (the next tick checks
+    the plan). Turning in place sweeps a disc's own circle.
+    """
+    c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+    sign = 1.0
+    if len(ahead) > 1:
+        step = ahead[-1, :2] - ahead[0, :2]
+        sign = -1.0 if step[0] * c + step[1] * s < 0.0 else 1.0
+    end = pose + np.array([sign * length * c, sign * length * s, 0.0])
+    return np.stack([pose, end])
 
 
 def _predicted_way(pose: FloatArray, predicted: FloatArray) -> FloatArray:
