@@ -405,9 +405,6 @@ class ControllerNode(Node):
                 log.info('at the goal position: turning to the goal heading')
                 self._turn_logged = True
             return OK, 'turning to the goal heading'
-        if status == Status.BLOCKED:
-            log.warning('the way is blocked: stopped', throttle_duration_sec=1.0)
-            return WARN, 'blocked: stopped'
         if status == Status.NO_PATH:
             if self._inputs.path_error:
                 return ERROR, f'path refused: {self._inputs.path_error}'
