@@ -55,7 +55,10 @@ class Scenario:
     clear_after_blocked: float | None = None
 
 
-# A laser that sees all around (the sim's is 270 degrees): reversing needs to see behind.
+# A laser that sees all around (the sim's is 270 degrees): reversing needs to see behind, and
+# so does a start facing away from the path (the turn towards it sweeps ground behind a
+# 270-degree laser, which counts as occupied: the robot would wait until its plan no longer
+# does; 2.1 s at the seed's start).
 FULL_CIRCLE_LASER = (('scan_angle_min', -math.pi), ('scan_angle_max', math.pi * (1 - 1 / 360)),
                      ('scan_beams', 720))
 
@@ -73,7 +76,8 @@ def make_scenario(name: str) -> Scenario:
         return Scenario(
             'seed', 'the sine-wave run of the original method description (docs/method.md): '
             'y = sin(x), x in [0, 14.4], 0.09 m/s, start (0, 0.25, pi/2)', 'sine',
-            paths.sine_path(), (0.0, 0.25, math.pi / 2.0), seed_config(), 250.0, 20.0)
+            paths.sine_path(), (0.0, 0.25, math.pi / 2.0), seed_config(), 250.0, 20.0,
+            sim_params=FULL_CIRCLE_LASER)
     if name == 'figure_eight':
         return Scenario('figure_eight', 'a self-crossing figure-eight at 0.5 m/s, N = 20',
                         'figure_eight', paths.figure_eight(), (0.0, 0.0, math.pi / 4.0),
@@ -84,7 +88,8 @@ def make_scenario(name: str) -> Scenario:
     if name == 'far_start':
         return Scenario('far_start', 'a straight line, the robot 2.5 m off it facing backwards',
                         'straight_line', paths.straight_line(length=8.0),
-                        (0.0, 2.5, math.pi), MpcConfig(), 60.0, 10.0)
+                        (0.0, 2.5, math.pi), MpcConfig(), 60.0, 10.0,
+                        sim_params=FULL_CIRCLE_LASER)
     if name == 'cusp':
         return Scenario('cusp', 'forward 3 m, then backwards along a quarter circle '
                         '(allow_reversing)', 'cusp', paths.cusp_path(), (0.0, 0.0, 0.0),
