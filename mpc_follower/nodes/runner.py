@@ -23,16 +23,24 @@ arguments and refused parameters are one line ``<prog>: <reason>`` on stderr and
 Signals are handled by ``mpc_follower.nodes.StopSignals`` (a flag, checked between two
 callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed; see the
 ``mpc_follower.nodes`` docstring for the start-up.
+
+Profiling: with ``MPC_FOLLOWER_PROFILE=/path/out.prof`` in the environment, the spin runs
+under ``cProfile`` (timer: the main thread's CPU time, so waiting for work counts nothing)
+and the statistics are written to that file when the node stops (``pstats`` reads them;
+``footprint --breakdown`` sums them up); SIGUSR1 starts them over. Unset, nothing is
+profiled and nothing costs more.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 import os
 import re
 import sys
 import textwrap
-from typing import Any, Callable, NamedTuple, Sequence
+import time
+from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -44,6 +52,7 @@ from mpc_follower.nodes import startup_pause, StopSignals
 
 SPIN_PERIOD = 0.1   # s: longest wait for work, so a stop signal is acted on within it
 HELP_FLAGS = ('-h', '--help')
+PROFILE_ENV = 'MPC_FOLLOWER_PROFILE'   # file to write the spin's cProfile statistics to
 
 
 class Topic(NamedTuple):
@@ -137,6 +146,39 @@ def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
         pass
 
 
+@contextlib.contextmanager
+def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
+    """
+    Profile the block with cProfile when ``PROFILE_ENV`` names a file; dump there at exit.
+
+    The timer is the calling thread's CPU time (``time.thread_time``): only that thread is
+    profiled, and time spent blocked (the executor waiting for work) counts nothing.
+    SIGUSR1 starts the statistics over (to leave out the start-up). Without ``PROFILE_ENV``
+    this does nothing.
+    """
+    path = (os.environ if environ is None else environ).get(PROFILE_ENV, '')
+    if not path:
+        yield
+        return
+    import cProfile
+    import signal
+    current = [cProfile.Profile(time.thread_time)]
+
+    def restart(signum: int, frame: Any) -> None:
+        current[0].disable()
+        current[0] = cProfile.Profile(time.thread_time)
+        current[0].enable()
+
+    previous = signal.signal(signal.SIGUSR1, restart)
+    current[0].enable()
+    try:
+        yield
+    finally:
+        current[0].disable()
+        signal.signal(signal.SIGUSR1, previous)
+        current[0].dump_stats(path)
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
              info: NodeInfo, errors: tuple[type[BaseException], ...] = (),
              error_prefix: str = '',
@@ -195,7 +237,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            spin_until_stopped(executor, stop)
+            with profiled():
+                spin_until_stopped(executor, stop)
         finally:
             if on_stop is not None:
                 on_stop(node, stop.requested)

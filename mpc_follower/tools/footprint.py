@@ -15,17 +15,26 @@
 """
 CPU footprint of the controller process against the rclpy floor, measured from ``/proc``.
 
-``footprint`` (console script) runs, for each configuration, the sim, a path publisher and a
-sink subscribed to every output, once with the real ``controller`` and once with a **floor
-node**: a node with the controller's typed subscriptions (odometry, path, and ``/tf`` when TF
-traffic is part of the configuration) and its publications at the same rates (``cmd_vel``, the
-two predicted paths of ``horizon + 1`` poses, ``/diagnostics``) on the default executor,
-doing no work. The ratio of the two CPU figures is what the controller costs beyond what any
-rclpy node with its interface costs.
+``python -m mpc_follower.tools.footprint`` runs, for each configuration, one graph: the sim,
+a path publisher, a sink subscribed to every output, the real ``controller`` and, beside it
+in the same graph, a **floor node**: a node with the controller's typed subscriptions
+(odometry, path, and ``/tf`` when TF traffic is part of the configuration) and its
+publications at the same rates (``cmd_vel``, remapped so the sim drives from the controller
+alone; the two predicted paths of ``horizon + 1`` poses; ``/diagnostics`` with as many
+key/value pairs as the controller's) on the default executor, doing no work: it publishes
+messages built once. The ratio of the two CPU figures is what the controller costs beyond
+what any rclpy node with its interface costs.
 
-CPU is ``utime + stime`` of the process (``/proc/<pid>/stat``) over a window after a warm-up,
-as a percentage of one core. Both runs of a configuration run back to back, on the same
-private ``ROS_DOMAIN_ID``.
+CPU is ``utime + stime`` of each process (``/proc/<pid>/stat``) as a percentage of one
+core, read for both processes at the same instants: after a warm-up, ``--windows`` windows
+of ``--window`` s each. Measured side by side, both see the same machine load; the table
+gives the medians over the windows and the spread (lowest to highest ratio of a window).
+
+``--breakdown`` runs the same graphs with the controller (and the floor) under cProfile
+(``MPC_FOLLOWER_PROFILE``, ``nodes/runner.py``) and prints where the main thread's CPU goes
+(tick, message conversion, predicted paths, diagnostics, path intake, TF ingestion, taking
+messages, rclpy and its executor) and how the process's CPU splits between the main thread
+and the others (DDS, the path intake's worker). See ``docs/footprint.md``.
 """
 
 from __future__ import annotations
@@ -35,6 +44,9 @@ import contextlib
 from dataclasses import dataclass, field
 import math
 import os
+import shutil
+import signal
+import statistics
 import sys
 import tempfile
 import time
@@ -43,6 +55,9 @@ from typing import Any, Iterator, Sequence
 from mpc_follower.tools.processes import allocate_domain_id, localhost_dds, NodeProcess
 
 CLK_TCK = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+PROFILE_ENV = 'MPC_FOLLOWER_PROFILE'    # as nodes/runner.py (not imported: no rclpy here)
+FLOOR_NAME = 'footprint_floor'
+DIAGNOSTIC_VALUES = 21                  # key/value pairs of the controller's /diagnostics
 
 
 @dataclass(frozen=True)
@@ -66,12 +81,24 @@ CONFIGURATIONS = (
 )
 
 
-def process_cpu_seconds(pid: int) -> float:
-    """Return the CPU time (user + system, s) that process ``pid`` has used so far."""
-    with open(f'/proc/{pid}/stat', 'rb') as f:
+def process_cpu_seconds(pid: int, tid: int | None = None) -> float:
+    """Return the CPU time (user + system, s) process ``pid`` (or its thread ``tid``) used."""
+    name = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
+    with open(name, 'rb') as f:
         stat = f.read().decode()
     fields = stat[stat.rindex(')') + 2:].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def thread_cpu_seconds(pid: int) -> dict[int, tuple[str, float]]:
+    """Return ``{tid: (thread name, CPU s)}`` of every thread of process ``pid``."""
+    threads = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        with contextlib.suppress(OSError):
+            with open(f'/proc/{pid}/task/{tid}/comm', encoding='utf-8') as f:
+                name = f.read().strip()
+            threads[int(tid)] = (name, process_cpu_seconds(pid, int(tid)))
+    return threads
 
 
 # --------------------------------------------------------------------------- the floor node
@@ -91,9 +118,10 @@ def run_floor_node(argv: Sequence[str]) -> int:
                            QoSProfile, ReliabilityPolicy)
 
     from mpc_follower import conversions
+    from mpc_follower.nodes.runner import profiled
 
     rclpy.init(args=list(argv))
-    node = Node('footprint_floor')
+    node = Node(FLOOR_NAME)
     frequency = float(node.declare_parameter('controller_frequency', 20.0).value)
     horizon = int(node.declare_parameter('horizon', 20).value)
     predictions = bool(node.declare_parameter('publish_predictions', True).value)
@@ -114,24 +142,29 @@ def run_floor_node(argv: Sequence[str]) -> int:
         from mpc_follower.nodes.tf_listener import TF_QOS, TF_STATIC_QOS, TFMessage
         node.create_subscription(TFMessage, '/tf', lambda msg: None, TF_QOS)
         node.create_subscription(TFMessage, '/tf_static', lambda msg: None, TF_STATIC_QOS)
-    plan = np.zeros((horizon + 1, 3))
+    # Every message built once: publishing is all the floor does.
+    now = node.get_clock().now()
+    twist = conversions.cmd_to_twist(0.0, 0.0)
+    plan = conversions.array_to_path(np.zeros((horizon + 1, 3)), 'odom', now)
+    status = conversions.diagnostic_array(
+        0, f'{FLOOR_NAME}: path follower', 'following the path',
+        {f'value_{k}': 0.123456 for k in range(DIAGNOSTIC_VALUES)}, now)
     every = max(1, round(frequency * 0.1))   # /diagnostics at 10 Hz, as the controller
     ticks = [0]
 
     def tick() -> None:
-        now = node.get_clock().now()
-        cmd.publish(conversions.cmd_to_twist(0.0, 0.0))
+        cmd.publish(twist)
         if predictions:
-            predicted.publish(conversions.array_to_path(plan, 'odom', now))
-            reference.publish(conversions.array_to_path(plan, 'odom', now))
+            predicted.publish(plan)
+            reference.publish(plan)
         ticks[0] += 1
         if ticks[0] % every == 1 % every:
-            diagnostics.publish(conversions.diagnostic_array(
-                0, 'footprint_floor', 'floor', {'status': 'ok', 'solve_time': 0.0}, now))
+            diagnostics.publish(status)
 
     node.create_timer(1.0 / frequency, tick)
     try:
-        rclpy.spin(node)
+        with profiled():
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -144,9 +177,9 @@ def run_floor_node(argv: Sequence[str]) -> int:
 
 
 class Sink:
-    """An in-process node subscribed to every output of the measured node (counts only)."""
+    """An in-process node subscribed to every output of the measured nodes (counts only)."""
 
-    def __init__(self, domain_id: int, subject: str) -> None:
+    def __init__(self, domain_id: int, subjects: Sequence[str]) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
@@ -158,17 +191,22 @@ class Sink:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('footprint_sink', context=self.context)
-        self.counts = {'cmd_vel': 0, 'predicted_path': 0, 'reference_path': 0,
-                       'diagnostics': 0}
+        self.counts: dict[str, int] = {}
 
         def counter(key: str) -> Any:
+            self.counts[key] = 0
+
             def count(msg: Any) -> None:
                 self.counts[key] += 1
             return count
 
         self.node.create_subscription(Twist, 'cmd_vel', counter('cmd_vel'), 10)
-        for topic in ('predicted_path', 'reference_path'):
-            self.node.create_subscription(Path, f'/{subject}/{topic}', counter(topic), 1)
+        self.node.create_subscription(Twist, f'{FLOOR_NAME}/cmd_vel',
+                                      counter('floor/cmd_vel'), 10)
+        for subject in subjects:
+            for topic in ('predicted_path', 'reference_path'):
+                self.node.create_subscription(Path, f'/{subject}/{topic}',
+                                              counter(f'{subject}/{topic}'), 1)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       counter('diagnostics'), 10)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -181,12 +219,15 @@ class Sink:
             self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
 
     def wait_for_commands(self, count: int, timeout: float) -> bool:
-        """Spin until ``count`` more commands arrived or ``timeout`` s passed."""
-        target = self.counts['cmd_vel'] + count
+        """Spin until ``count`` more commands came from the controller and the floor each."""
+        keys = ('cmd_vel', 'floor/cmd_vel')
+        target = {k: self.counts[k] + count for k in keys}
         deadline = time.monotonic() + timeout
-        while self.counts['cmd_vel'] < target and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
+            if all(self.counts[k] >= target[k] for k in keys):
+                return True
             self.executor.spin_once(timeout_sec=0.05)
-        return self.counts['cmd_vel'] >= target
+        return False
 
     def close(self) -> None:
         """Destroy the node and shut the private context down."""
@@ -195,12 +236,25 @@ class Sink:
         self._rclpy.try_shutdown(context=self.context)
 
 
+@dataclass(frozen=True)
+class Subjects:
+    """The two measured processes of a graph, and the sink."""
+
+    controller: NodeProcess
+    floor: NodeProcess
+    sink: Sink
+
+
 @contextlib.contextmanager
 def _graph(domain_id: int, log_dir: str, config: Configuration,
-           floor: bool) -> Iterator[tuple[NodeProcess, Sink]]:
-    """Start sim, path publisher and the subject (controller or floor); yield the subject."""
+           profile_dir: str | None = None) -> Iterator[Subjects]:
+    """Start sim, path publisher, controller and floor side by side; yield them."""
     procs: list[NodeProcess] = []
     sink: Sink | None = None
+
+    def env(name: str) -> dict[str, str]:
+        return {PROFILE_ENV: os.path.join(profile_dir, f'{name}.prof')} if profile_dir else {}
+
     try:
         procs.append(NodeProcess('sim', domain_id, params={'rate': 50.0, 'publish_tf': False},
                                  log_dir=log_dir).start())
@@ -215,22 +269,20 @@ def _graph(domain_id: int, log_dir: str, config: Configuration,
         procs.append(NodeProcess('path_publisher', domain_id, params={
             **shape, **tf, 'republish_period': config.republish_period},
             log_dir=log_dir).start())
-        if floor:
-            keys = ('controller_frequency', 'horizon', 'publish_predictions')
-            subject = NodeProcess(sys.executable, domain_id,
-                                  args=['-m', 'mpc_follower.tools.footprint', '--floor-node'],
-                                  params={**{k: v for k, v in config.controller.items()
-                                             if k in keys},
-                                          'subscribe_tf': config.tf_rate > 0.0},
-                                  log_dir=log_dir, name='floor').start()
-            name = 'footprint_floor'
-        else:
-            subject = NodeProcess('controller', domain_id, params=dict(config.controller),
-                                  log_dir=log_dir).start()
-            name = 'mpc_follower'
-        procs.append(subject)
-        sink = Sink(domain_id, name)
-        yield subject, sink
+        keys = ('controller_frequency', 'horizon', 'publish_predictions')
+        floor = NodeProcess(sys.executable, domain_id,
+                            args=['-m', 'mpc_follower.tools.footprint', '--floor-node'],
+                            params={**{k: v for k, v in config.controller.items()
+                                       if k in keys},
+                                    'subscribe_tf': config.tf_rate > 0.0},
+                            ros_args=['-r', f'cmd_vel:={FLOOR_NAME}/cmd_vel'],
+                            log_dir=log_dir, name='floor', env=env('floor')).start()
+        procs.append(floor)
+        controller = NodeProcess('controller', domain_id, params=dict(config.controller),
+                                 log_dir=log_dir, env=env('controller')).start()
+        procs.append(controller)
+        sink = Sink(domain_id, ('mpc_follower', FLOOR_NAME))
+        yield Subjects(controller, floor, sink)
     finally:
         if sink is not None:
             sink.close()
@@ -238,48 +290,212 @@ def _graph(domain_id: int, log_dir: str, config: Configuration,
             proc.stop()
 
 
-def measure(config: Configuration, floor: bool, domain_id: int, log_dir: str,
-            warmup: float, window: float) -> float:
-    """Return the CPU use (% of one core) of the subject of ``config``."""
-    with _graph(domain_id, log_dir, config, floor) as (subject, sink):
-        if not sink.wait_for_commands(20, timeout=60.0):
-            raise RuntimeError(f'{subject.name}: no commands within 60 s:\n{subject.tail()}')
-        sink.spin_for(warmup)
-        c0, t0 = process_cpu_seconds(subject.pid), time.monotonic()
-        sink.spin_for(window)
-        c1, t1 = process_cpu_seconds(subject.pid), time.monotonic()
-        if subject.poll() is not None:
-            raise RuntimeError(f'{subject.name} ended:\n{subject.tail()}')
-        return 100.0 * (c1 - c0) / (t1 - t0)
+@dataclass(frozen=True)
+class Footprint:
+    """CPU (% of one core) of controller and floor in each window, read at the same instants."""
+
+    controller: tuple[float, ...]
+    floor: tuple[float, ...]
+
+    @property
+    def ratios(self) -> tuple[float, ...]:
+        """Return controller / floor of each window."""
+        return tuple(c / f if f > 0.0 else math.inf for c, f in zip(self.controller, self.floor))
+
+    def row(self, name: str) -> str:
+        """Return the table row: medians, median ratio and its spread over the windows."""
+        r = self.ratios
+        return (f'| {name} | {statistics.median(self.controller):.2f} | '
+                f'{statistics.median(self.floor):.2f} | {statistics.median(r):.2f}x | '
+                f'{min(r):.2f}-{max(r):.2f}x |')
+
+
+def _check_running(subjects: Subjects) -> None:
+    for proc in (subjects.controller, subjects.floor):
+        if proc.poll() is not None:
+            raise RuntimeError(f'{proc.name} ended:\n{proc.tail()}')
+
+
+def _start(subjects: Subjects, warmup: float) -> None:
+    if not subjects.sink.wait_for_commands(20, timeout=60.0):
+        _check_running(subjects)
+        raise RuntimeError(f'no commands within 60 s:\n{subjects.controller.tail()}\n'
+                           f'{subjects.floor.tail()}')
+    subjects.sink.spin_for(warmup)
+
+
+def _windows(subjects: Subjects, windows: int, window: float) -> Footprint:
+    """Return the CPU of controller and floor over ``windows`` windows of ``window`` s."""
+    pids = (subjects.controller.pid, subjects.floor.pid)
+    ctl: list[float] = []
+    flo: list[float] = []
+    c0, t0 = [process_cpu_seconds(p) for p in pids], time.monotonic()
+    for _ in range(windows):
+        subjects.sink.spin_for(window)
+        c1, t1 = [process_cpu_seconds(p) for p in pids], time.monotonic()
+        ctl.append(100.0 * (c1[0] - c0[0]) / (t1 - t0))
+        flo.append(100.0 * (c1[1] - c0[1]) / (t1 - t0))
+        c0, t0 = c1, t1
+    _check_running(subjects)
+    return Footprint(tuple(ctl), tuple(flo))
+
+
+def measure(config: Configuration, domain_id: int, log_dir: str, warmup: float,
+            window: float, windows: int) -> Footprint:
+    """Return the CPU use of controller and floor of ``config``, window by window."""
+    with _graph(domain_id, log_dir, config) as subjects:
+        _start(subjects, warmup)
+        return _windows(subjects, windows, window)
+
+
+# --------------------------------------------------------------------------- the breakdown
+
+# (category, [(file suffix, function name)]): the cumulative CPU of these functions.
+# Nested ones (the tick's outputs) are taken out of the enclosing 'tick: the rest'.
+CATEGORIES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
+    ('tick: MPC compute (core)', (('core/follower.py', 'compute'),)),
+    ('odometry in (conversion, checks)', (('nodes/controller.py', '_on_odom'),)),
+    ('cmd_vel out (conversion, publish)', (('nodes/controller.py', 'publish_command'),)),
+    ('predicted paths (conversion, publish)',
+     (('nodes/controller.py', '_publish_predictions'),)),
+    ('diagnostics (conversion, publish)', (('nodes/controller.py', '_publish_diagnostics'),)),
+    ('path intake (submit, swap in)', (('nodes/path_intake.py', 'submit'),
+                                       ('nodes/controller.py', '_take_path'))),
+    ('TF ingestion', (('nodes/tf_listener.py', '_take'),)),
+    ('floor: publishing', (('tools/footprint.py', 'tick'),)),
+    ('rclpy: taking messages (deserialization)', (('~', 'take_message'),)),
+)
+TICK = ('nodes/controller.py', '_on_tick')
+REST = 'rclpy: executor and the rest'
+TICK_REST = 'tick: the rest (TF lookup, latency compensation, checks)'
+
+
+def _match(key: tuple[str, int, str], wanted: tuple[str, str]) -> bool:
+    filename, _, function = key
+    suffix, name = wanted
+    if suffix == '~':
+        return filename == '~' and name in function
+    return function == name and filename.replace(os.sep, '/').endswith(suffix)
+
+
+def profile_breakdown(path: str) -> tuple[float, dict[str, float]]:
+    """Return (profiled main-thread CPU s, CPU s of each category) of a cProfile dump."""
+    import pstats
+
+    stats = pstats.Stats(path).stats    # type: ignore[attr-defined]
+    total = sum(entry[2] for entry in stats.values())
+
+    def cumulative(wanted: tuple[str, str]) -> float:
+        return sum(entry[3] for key, entry in stats.items() if _match(key, wanted))
+
+    shares = {name: sum(cumulative(w) for w in funcs) for name, funcs in CATEGORIES}
+    nested = ('tick: MPC compute (core)', 'cmd_vel out (conversion, publish)',
+              'predicted paths (conversion, publish)', 'diagnostics (conversion, publish)')
+    tick = cumulative(TICK)
+    take_path = cumulative(('nodes/controller.py', '_take_path'))
+    shares[TICK_REST] = max(0.0, tick - take_path - sum(shares[n] for n in nested))
+    shares[REST] = max(0.0, total - sum(shares.values()))
+    return total, shares
+
+
+def _thread_split(before: dict[int, tuple[str, float]],
+                  after: dict[int, tuple[str, float]], seconds: float,
+                  main: int) -> dict[str, float]:
+    """Return % of a core per thread group over a window: main thread, then by name."""
+    split: dict[str, float] = {}
+    for tid, (name, cpu) in after.items():
+        used = cpu - before.get(tid, (name, 0.0))[1]
+        label = 'main thread (Python)' if tid == main else \
+            f'thread {name.rstrip("0123456789.")}*'
+        split[label] = split.get(label, 0.0) + 100.0 * used / seconds
+    return dict(sorted(split.items(), key=lambda kv: -kv[1]))
+
+
+def breakdown(config: Configuration, domain_id: int, log_dir: str, warmup: float,
+              window: float, windows: int, keep: str | None = None) -> None:
+    """
+    Run ``config`` with both nodes profiled; print the thread split and the breakdown.
+
+    ``keep``: a folder to leave the two cProfile dumps in (``<configuration>.<node>.prof``).
+    """
+    with tempfile.TemporaryDirectory(prefix='mpc_follower_profile_') as profile_dir:
+        with _graph(domain_id, log_dir, config, profile_dir) as subjects:
+            _start(subjects, warmup)
+            procs = (subjects.controller, subjects.floor)
+            for proc in procs:   # the statistics start over: no start-up in them
+                proc.send_signal(signal.SIGUSR1)
+            before = [thread_cpu_seconds(p.pid) for p in procs]
+            t0 = time.monotonic()
+            footprint = _windows(subjects, windows, window)
+            seconds = time.monotonic() - t0
+            splits = [_thread_split(b, thread_cpu_seconds(p.pid), seconds, p.pid)
+                      for b, p in zip(before, procs)]
+        profiles = [profile_breakdown(os.path.join(profile_dir, f'{n}.prof'))
+                    for n in ('controller', 'floor')]
+        if keep:
+            os.makedirs(keep, exist_ok=True)
+            for n in ('controller', 'floor'):
+                slug = ''.join(c if c.isalnum() else '_' for c in config.name)
+                shutil.copy(os.path.join(profile_dir, f'{n}.prof'),
+                            os.path.join(keep, f'{slug}.{n}.prof'))
+    print(f'\n### {config.name} (both profiled: {footprint.row("ratio")[2:]})\n')
+    print('threads, % of a core over the windows | controller | floor |')
+    print('|---|---:|---:|')
+    for label in dict.fromkeys([*splits[0], *splits[1]]):
+        if max(splits[0].get(label, 0.0), splits[1].get(label, 0.0)) < 0.005:
+            continue
+        print(f'| {label} | {splits[0].get(label, 0.0):.2f} | {splits[1].get(label, 0.0):.2f} |')
+    print('\nmain thread, share of its profiled CPU | controller | floor |')
+    print('|---|---:|---:|')
+    (ct, cs), (ft, fs) = profiles
+    for name in cs:
+        if cs[name] or fs[name]:
+            print(f'| {name} | {100.0 * cs[name] / ct:.1f} % | {100.0 * fs[name] / ft:.1f} % |')
+    print(f'| profiled main-thread CPU (s) | {ct:.2f} | {ft:.2f} |', flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Measure every configuration (or those named) and print the table."""
+    """Measure every configuration (or those named) and print the table (or the breakdown)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == '--floor-node':
         return run_floor_node(argv[1:])
     parser = argparse.ArgumentParser(prog='footprint', description=__doc__.split('\n\n')[0])
-    parser.add_argument('--window', type=float, default=20.0,
-                        help='measured seconds per run (default 20)')
+    parser.add_argument('--window', type=float, default=5.0,
+                        help='seconds per measured window (default 5)')
+    parser.add_argument('--windows', type=int, default=5,
+                        help='windows per configuration (default 5)')
     parser.add_argument('--warmup', type=float, default=3.0,
                         help='seconds before measuring (default 3)')
+    parser.add_argument('--breakdown', action='store_true',
+                        help='profile both nodes and print where their CPU goes')
+    parser.add_argument('--keep-profiles', default=None, metavar='DIR',
+                        help='with --breakdown: leave the cProfile dumps in DIR')
     parser.add_argument('--only', nargs='*', default=None, metavar='NAME',
                         help='configurations to run (default: all): '
                              + ', '.join(repr(c.name) for c in CONFIGURATIONS))
     opts = parser.parse_args(argv)
+    if opts.windows < 1 or opts.window <= 0.0:
+        parser.error('--windows must be >= 1 and --window > 0')
     localhost_dds(os.environ)
     configs = [c for c in CONFIGURATIONS if opts.only is None or c.name in opts.only]
-    print(f'CPU of one core, {opts.window:g} s windows after {opts.warmup:g} s; '
-          f'load average at start {os.getloadavg()[0]:.2f}')
-    print('| configuration | controller % | floor % | controller / floor |')
-    print('|---|---:|---:|---:|')
+    unknown = set(opts.only or ()) - {c.name for c in CONFIGURATIONS}
+    if unknown:
+        parser.error(f'unknown configurations: {", ".join(sorted(unknown))}')
+    print(f'CPU of one core, controller and floor side by side: medians of {opts.windows} '
+          f'windows of {opts.window:g} s after {opts.warmup:g} s; load average at start '
+          f'{os.getloadavg()[0]:.2f}')
+    if not opts.breakdown:
+        print('| configuration | controller % | floor % | controller / floor | spread |')
+        print('|---|---:|---:|---:|---:|')
     with tempfile.TemporaryDirectory(prefix='mpc_follower_footprint_') as log_dir, \
             allocate_domain_id() as domain_id:
         for config in configs:
-            floor = measure(config, True, domain_id, log_dir, opts.warmup, opts.window)
-            ctl = measure(config, False, domain_id, log_dir, opts.warmup, opts.window)
-            ratio = ctl / floor if floor > 0 else math.inf
-            print(f'| {config.name} | {ctl:.2f} | {floor:.2f} | {ratio:.2f}x |', flush=True)
+            if opts.breakdown:
+                breakdown(config, domain_id, log_dir, opts.warmup, opts.window, opts.windows,
+                          opts.keep_profiles)
+            else:
+                print(measure(config, domain_id, log_dir, opts.warmup, opts.window,
+                              opts.windows).row(config.name), flush=True)
     print(f'load average at end {os.getloadavg()[0]:.2f}')
     return 0
 
