@@ -27,8 +27,8 @@ callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed
 Profiling: with ``MPC_FOLLOWER_PROFILE=/path/out.prof`` in the environment, the spin runs
 under ``cProfile`` (timer: the main thread's CPU time, so waiting for work counts nothing)
 and the statistics are written to that file when the node stops (``pstats`` reads them;
-``footprint --breakdown`` sums them up); SIGUSR1 starts them over. Unset, nothing is
-profiled and nothing costs more.
+``footprint --breakdown`` sums them up); SIGUSR1 writes them and starts over. Unset,
+nothing is profiled and nothing costs more.
 """
 
 from __future__ import annotations
@@ -153,8 +153,9 @@ def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
 
     The timer is the calling thread's CPU time (``time.thread_time``): only that thread is
     profiled, and time spent blocked (the executor waiting for work) counts nothing.
-    SIGUSR1 starts the statistics over (to leave out the start-up). Without ``PROFILE_ENV``
-    this does nothing.
+    SIGUSR1 writes the statistics so far to the file and starts them over (a harness
+    leaves out the start-up so, and takes the statistics of a window). The file is replaced
+    whole (written aside, then renamed). Without ``PROFILE_ENV`` this does nothing.
     """
     path = (os.environ if environ is None else environ).get(PROFILE_ENV, '')
     if not path:
@@ -164,8 +165,13 @@ def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
     import signal
     current = [cProfile.Profile(time.thread_time)]
 
-    def restart(signum: int, frame: Any) -> None:
+    def dump() -> None:
         current[0].disable()
+        current[0].dump_stats(path + '.part')
+        os.replace(path + '.part', path)
+
+    def restart(signum: int, frame: Any) -> None:
+        dump()
         current[0] = cProfile.Profile(time.thread_time)
         current[0].enable()
 
@@ -174,9 +180,8 @@ def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
     try:
         yield
     finally:
-        current[0].disable()
         signal.signal(signal.SIGUSR1, previous)
-        current[0].dump_stats(path)
+        dump()
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,

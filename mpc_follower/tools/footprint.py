@@ -411,47 +411,63 @@ def _thread_split(before: dict[int, tuple[str, float]],
     return dict(sorted(split.items(), key=lambda kv: -kv[1]))
 
 
+def _take_profile(proc: NodeProcess, path: str, timeout: float = 10.0) -> None:
+    """Have ``proc`` write its statistics so far to ``path`` (and start over); wait for it."""
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(path)
+    proc.send_signal(signal.SIGUSR1)
+    deadline = time.monotonic() + timeout
+    while not os.path.exists(path):
+        if time.monotonic() > deadline or proc.poll() is not None:
+            raise RuntimeError(f'{proc.name} wrote no profile:\n{proc.tail()}')
+        time.sleep(0.02)
+
+
 def breakdown(config: Configuration, domain_id: int, log_dir: str, warmup: float,
               window: float, windows: int, keep: str | None = None) -> None:
     """
     Run ``config`` with both nodes profiled; print the thread split and the breakdown.
 
-    ``keep``: a folder to leave the two cProfile dumps in (``<configuration>.<node>.prof``).
+    Both profiles and the thread split cover the measured windows only. ``keep``: a folder
+    to leave the two cProfile dumps in (``<configuration>.<node>.prof``).
     """
+    names = ('controller', 'floor')
     with tempfile.TemporaryDirectory(prefix='mpc_follower_profile_') as profile_dir:
+        files = [os.path.join(profile_dir, f'{n}.prof') for n in names]
         with _graph(domain_id, log_dir, config, profile_dir) as subjects:
             _start(subjects, warmup)
             procs = (subjects.controller, subjects.floor)
-            for proc in procs:   # the statistics start over: no start-up in them
-                proc.send_signal(signal.SIGUSR1)
+            for proc, path in zip(procs, files):   # start over: no start-up in the statistics
+                _take_profile(proc, path)
             before = [thread_cpu_seconds(p.pid) for p in procs]
             t0 = time.monotonic()
             footprint = _windows(subjects, windows, window)
             seconds = time.monotonic() - t0
             splits = [_thread_split(b, thread_cpu_seconds(p.pid), seconds, p.pid)
                       for b, p in zip(before, procs)]
-        profiles = [profile_breakdown(os.path.join(profile_dir, f'{n}.prof'))
-                    for n in ('controller', 'floor')]
-        if keep:
-            os.makedirs(keep, exist_ok=True)
-            for n in ('controller', 'floor'):
+            for proc, path in zip(procs, files):
+                _take_profile(proc, path)
+            profiles = [profile_breakdown(path) for path in files]
+            if keep:
+                os.makedirs(keep, exist_ok=True)
                 slug = ''.join(c if c.isalnum() else '_' for c in config.name)
-                shutil.copy(os.path.join(profile_dir, f'{n}.prof'),
-                            os.path.join(keep, f'{slug}.{n}.prof'))
-    print(f'\n### {config.name} (both profiled: {footprint.row("ratio")[2:]})\n')
-    print('threads, % of a core over the windows | controller | floor |')
+                for n, path in zip(names, files):
+                    shutil.copy(path, os.path.join(keep, f'{slug}.{n}.prof'))
+    print(f'\n### {config.name}\n\nboth profiled: controller {footprint.row("")[4:]}\n')
+    print('| threads: % of a core | controller | floor |')
     print('|---|---:|---:|')
     for label in dict.fromkeys([*splits[0], *splits[1]]):
         if max(splits[0].get(label, 0.0), splits[1].get(label, 0.0)) < 0.005:
             continue
         print(f'| {label} | {splits[0].get(label, 0.0):.2f} | {splits[1].get(label, 0.0):.2f} |')
-    print('\nmain thread, share of its profiled CPU | controller | floor |')
+    print('\n| main thread, profiled: ms of CPU a second (share) | controller | floor |')
     print('|---|---:|---:|')
     (ct, cs), (ft, fs) = profiles
     for name in cs:
         if cs[name] or fs[name]:
-            print(f'| {name} | {100.0 * cs[name] / ct:.1f} % | {100.0 * fs[name] / ft:.1f} % |')
-    print(f'| profiled main-thread CPU (s) | {ct:.2f} | {ft:.2f} |', flush=True)
+            print(f'| {name} | {1e3 * cs[name] / seconds:.2f} ({100.0 * cs[name] / ct:.0f} %) '
+                  f'| {1e3 * fs[name] / seconds:.2f} ({100.0 * fs[name] / ft:.0f} %) |')
+    print(f'| total | {1e3 * ct / seconds:.2f} | {1e3 * ft / seconds:.2f} |', flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
