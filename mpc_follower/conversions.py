@@ -50,6 +50,7 @@ FloatArray = NDArray[np.float64]
 
 # Below this norm a quaternion carries no orientation (an all-zero, unset message).
 _MIN_QUATERNION_NORM = 1e-9
+_isfinite = math.isfinite
 
 
 # --------------------------------------------------------------------------- time
@@ -394,10 +395,20 @@ def array_to_path_cdr(points: ArrayLike, frame_id: str = 'odom',
 
 
 def transform_msg_to_transform(msg: Any) -> Transform:
-    """Return the ``core.transforms.Transform`` of a ``geometry_msgs/Transform``."""
+    """
+    Return the ``core.transforms.Transform`` of a ``geometry_msgs/Transform``.
+
+    Values that ``Transform`` takes (a finite translation, a quaternion of finite norm of
+    at least its minimum) are normalized the way its constructor does, without its array
+    round trips; any other is left to the constructor, which raises the ValueError.
+    """
     t, r = msg.translation, msg.rotation
-    return Transform(np.array([t.x, t.y, t.z], dtype=float),
-                     np.array([r.x, r.y, r.z, r.w], dtype=float))
+    tx, ty, tz = float(t.x), float(t.y), float(t.z)
+    x, y, z, w = float(r.x), float(r.y), float(r.z), float(r.w)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if _isfinite(tx + ty + tz) and _isfinite(norm) and norm >= _MIN_QUATERNION_NORM:
+        return Transform._of((tx, ty, tz), (x, y, z, w))   # what the constructor gives
+    return Transform(np.array([tx, ty, tz]), np.array([x, y, z, w]))
 
 
 def pose_msg_to_transform(msg: Any) -> Transform:
