@@ -18,17 +18,20 @@ CPU footprint of the controller process against the rclpy floor, measured from `
 ``python -m mpc_follower.tools.footprint`` runs, for each configuration, one graph: the sim,
 a path publisher, a sink subscribed to every output, the real ``controller`` and, beside it
 in the same graph, a **floor node**: a node with the controller's typed subscriptions
-(odometry, path, and ``/tf`` when TF traffic is part of the configuration) and its
+(odometry, path, and ``/tf`` when TF traffic is part of the configuration: the controller
+subscribes it always, a configuration shows what that costs) and its
 publications at the same rates (``cmd_vel``, remapped so the sim drives from the controller
 alone; the two predicted paths of ``horizon + 1`` poses; ``/diagnostics`` with as many
 key/value pairs as the controller's) on the default executor, doing no work: it publishes
 messages built once. The ratio of the two CPU figures is what the controller costs beyond
 what any rclpy node with its interface costs.
 
-CPU is ``utime + stime`` of each process (``/proc/<pid>/stat``) as a percentage of one
-core, read for both processes at the same instants: after a warm-up, ``--windows`` windows
-of ``--window`` s each. Measured side by side, both see the same machine load; the table
-gives the medians over the windows and the spread (lowest to highest ratio of a window).
+CPU is the time on a CPU of each process's threads (``/proc/<pid>/task/*/schedstat``, in
+ns; ``utime + stime`` of ``stat`` where there is no schedstat) as a percentage of one core,
+read for both processes at the same instants: after a warm-up, ``--windows`` windows of
+``--window`` s each. Measured side by side, both see the same machine load; the table gives
+both over all the windows, their ratio, and the median and spread (lowest to highest) of
+the ratio window by window.
 
 ``--breakdown`` runs the same graphs with the controller (and the floor) under cProfile
 (``MPC_FOLLOWER_PROFILE``, ``nodes/runner.py``) and prints where the main thread's CPU goes
@@ -69,10 +72,12 @@ class Configuration:
     path_poses: int = 0          # > 0: a straight path of this many poses instead of the shape
     republish_period: float = 0.0   # s: the path publisher sends the path again this often
     tf_rate: float = 0.0         # transforms a second on /tf (0: no TF traffic)
+    floor_tf: bool = False       # the floor subscribes /tf and /tf_static without TF traffic
 
 
 CONFIGURATIONS = (
     Configuration('defaults'),
+    Configuration('defaults, floor with the /tf subscriptions', floor_tf=True),
     Configuration('predictions off', {'publish_predictions': False}),
     Configuration('50 Hz', {'controller_frequency': 50.0}),
     Configuration('N = 50', {'horizon': 50}),
@@ -81,13 +86,22 @@ CONFIGURATIONS = (
 )
 
 
-def process_cpu_seconds(pid: int, tid: int | None = None) -> float:
-    """Return the CPU time (user + system, s) process ``pid`` (or its thread ``tid``) used."""
-    name = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
-    with open(name, 'rb') as f:
-        stat = f.read().decode()
-    fields = stat[stat.rindex(')') + 2:].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+def task_cpu_seconds(pid: int, tid: int) -> float:
+    """
+    Return the CPU time (s) thread ``tid`` of process ``pid`` has used so far.
+
+    From ``/proc/<pid>/task/<tid>/schedstat`` (time on a CPU, in ns); where the kernel has
+    no schedstat, ``utime + stime`` of ``.../stat`` (in clock ticks, 10 ms).
+    """
+    base = f'/proc/{pid}/task/{tid}'
+    try:
+        with open(f'{base}/schedstat', 'rb') as f:
+            return int(f.read().split()[0]) * 1e-9
+    except (OSError, ValueError, IndexError):
+        with open(f'{base}/stat', 'rb') as f:
+            stat = f.read().decode()
+        fields = stat[stat.rindex(')') + 2:].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def thread_cpu_seconds(pid: int) -> dict[int, tuple[str, float]]:
@@ -97,8 +111,13 @@ def thread_cpu_seconds(pid: int) -> dict[int, tuple[str, float]]:
         with contextlib.suppress(OSError):
             with open(f'/proc/{pid}/task/{tid}/comm', encoding='utf-8') as f:
                 name = f.read().strip()
-            threads[int(tid)] = (name, process_cpu_seconds(pid, int(tid)))
+            threads[int(tid)] = (name, task_cpu_seconds(pid, int(tid)))
     return threads
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """Return the CPU time (s) of the threads process ``pid`` has now (ended ones aside)."""
+    return sum(cpu for _, cpu in thread_cpu_seconds(pid).values())
 
 
 # --------------------------------------------------------------------------- the floor node
@@ -274,7 +293,7 @@ def _graph(domain_id: int, log_dir: str, config: Configuration,
                             args=['-m', 'mpc_follower.tools.footprint', '--floor-node'],
                             params={**{k: v for k, v in config.controller.items()
                                        if k in keys},
-                                    'subscribe_tf': config.tf_rate > 0.0},
+                                    'subscribe_tf': config.tf_rate > 0.0 or config.floor_tf},
                             ros_args=['-r', f'cmd_vel:={FLOOR_NAME}/cmd_vel'],
                             log_dir=log_dir, name='floor', env=env('floor')).start()
         procs.append(floor)
@@ -303,11 +322,12 @@ class Footprint:
         return tuple(c / f if f > 0.0 else math.inf for c, f in zip(self.controller, self.floor))
 
     def row(self, name: str) -> str:
-        """Return the table row: medians, median ratio and its spread over the windows."""
+        """Return the table row: overall CPU and ratio, the windows' median ratio and spread."""
         r = self.ratios
-        return (f'| {name} | {statistics.median(self.controller):.2f} | '
-                f'{statistics.median(self.floor):.2f} | {statistics.median(r):.2f}x | '
-                f'{min(r):.2f}-{max(r):.2f}x |')
+        ctl, flo = statistics.fmean(self.controller), statistics.fmean(self.floor)
+        ratio = ctl / flo if flo > 0.0 else math.inf
+        return (f'| {name} | {ctl:.2f} | {flo:.2f} | {ratio:.2f}x | '
+                f'{statistics.median(r):.2f}x ({min(r):.2f}-{max(r):.2f}) |')
 
 
 def _check_running(subjects: Subjects) -> None:
@@ -497,11 +517,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = set(opts.only or ()) - {c.name for c in CONFIGURATIONS}
     if unknown:
         parser.error(f'unknown configurations: {", ".join(sorted(unknown))}')
-    print(f'CPU of one core, controller and floor side by side: medians of {opts.windows} '
-          f'windows of {opts.window:g} s after {opts.warmup:g} s; load average at start '
+    print(f'% of one core, controller and floor side by side over {opts.windows} windows of '
+          f'{opts.window:g} s after {opts.warmup:g} s; load average at start '
           f'{os.getloadavg()[0]:.2f}')
     if not opts.breakdown:
-        print('| configuration | controller % | floor % | controller / floor | spread |')
+        print('| configuration | controller % | floor % | controller / floor '
+              '| windows: median (range) |')
         print('|---|---:|---:|---:|---:|')
     with tempfile.TemporaryDirectory(prefix='mpc_follower_footprint_') as log_dir, \
             allocate_domain_id() as domain_id:
