@@ -194,13 +194,22 @@ def test_projection_and_signed_cross_track():
     assert right.cross_track == pytest.approx(-0.2) and right.distance == pytest.approx(0.2)
 
 
-def test_large_path_costs_the_same_per_query():
-    dense = PathReference(paths.sine_path(spacing=14.4 / 100_000), MpcConfig())
-    coarse = PathReference(paths.sine_path(spacing=14.4 / 1_000), MpcConfig())
+def test_a_dense_path_gives_the_same_projection_and_window_as_a_coarse_one():
+    # What a tick computes does not depend on how densely the path was given (its cost is
+    # the benchmark's: `benchmark` times 1,000 against 100,000 points).
+    cfg = MpcConfig()
+    dense = PathReference(paths.sine_path(spacing=14.4 / 100_000), cfg)
+    coarse = PathReference(paths.sine_path(spacing=14.4 / 1_000), cfg)
     # Resampled by arc length: the internal size does not depend on the input's density.
     assert abs(len(dense.s) - len(coarse.s)) <= 2
-    np.testing.assert_allclose(dense.project([5.0, 0.5], 5.0).s, coarse.project([5.0, 0.5],
-                               5.0).s, atol=1e-3)
+    for point, s_from in (([5.0, 0.5], 5.0), ([1.0, 0.8], 0.5), ([12.0, -0.3], 14.0)):
+        a, b = dense.project(point, s_from), coarse.project(point, s_from)
+        np.testing.assert_allclose(a.s, b.s, atol=1e-3)
+        wa = dense.window(a.s, cfg.horizon, cfg.dt, 0.0, speed=cfg.desired_linear_vel)
+        wb = coarse.window(b.s, cfg.horizon, cfg.dt, 0.0, speed=cfg.desired_linear_vel)
+        np.testing.assert_allclose(wa.x_ref, wb.x_ref, atol=2e-3)
+        # w_ref = v_ref * curvature: the coarse path (1.4 cm spacing) bends a little less.
+        np.testing.assert_allclose(wa.u_ref, wb.u_ref, atol=5e-3)
 
 
 def test_path_is_not_modified():
