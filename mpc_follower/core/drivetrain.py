@@ -192,8 +192,10 @@ def predict(pose: ArrayLike, actual: ArrayLike, segments: list[tuple[float, tupl
         The pose at the end of each step, the last one included.
 
     """
-    x, y, yaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
-    va, wa = (float(c) for c in np.asarray(actual, dtype=float).reshape(2))
+    x, y, yaw = np.asarray(pose, dtype=float).reshape(3).tolist()
+    va, wa = np.asarray(actual, dtype=float).reshape(2).tolist()
+    if not segments:
+        return np.array([x, y, yaw]), np.array([va, wa]), np.empty((0, 3))
     tv, tw = (float(t) for t in time_constants)
     lagged = tv > 0.0 or tw > 0.0
     poses = []

@@ -447,6 +447,18 @@ class PathFollower:
         estimate yet: the command in effect then, zero if none); the result is the next
         estimate.
         """
+        measured = np.full(2, np.nan)
+        if twist is not None:
+            try:
+                measured = np.asarray(twist, dtype=float).reshape(2)
+            except (TypeError, ValueError):
+                pass
+        mv, mw = measured.tolist()
+        if math.isfinite(mv) and math.isfinite(mw):
+            # Measured in full: no prediction needed (the usual tick with odometry's twist).
+            actual = np.array([mv, mw])
+            self._twist_estimate = (t_pose, actual)
+            return actual
         cfg = self._cfg
         delay, taus = cfg.input_delay, cfg.time_constants
         estimate = self._twist_estimate
@@ -457,12 +469,6 @@ class PathFollower:
             guess = predict(np.zeros(3), estimate[1], segments, taus, cfg.dt)[1]
         else:
             guess = estimate[1]
-        measured = np.full(2, np.nan)
-        if twist is not None:
-            try:
-                measured = np.asarray(twist, dtype=float).reshape(2)
-            except (TypeError, ValueError):
-                pass
         actual = np.where(np.isfinite(measured), measured, guess)
         self._twist_estimate = (t_pose, actual)
         return actual
