@@ -187,20 +187,24 @@ class _Coo:
                                  shape=shape)
 
 
-def _lag_maps(a: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
+def _lag_map(a: FloatArray, c: FloatArray, n: int) -> FloatArray:
     """
-    Return the first-order lag's rollout over n steps as matrices, per axis j.
+    Return the first-order lag's rollout over n steps as one matrix M, (2 (2n+1), 2n+2).
 
-    ``powers`` (n+1, 2): a_j^k; ``gains`` (2, n+1, n): a_j^(k-1-i) (1 - a_j) for i < k, else
-    0; so the actual twist is ``powers * actual_0 + einsum('jki,ij->kj', gains, u)``.
+    M @ [actual_0, u_0 .. u_{n-1}] (flattened, (v, w) pairs) is [actual_0 .. actual_n, mean_0
+    .. mean_{n-1}] (flattened): per axis, actual_k = a^k actual_0 + sum_{i<k} a^(k-1-i) (1 - a)
+    u_i and the mean twist over step k, mean_k = c u_k + (1 - c) actual_k.
     """
     k = np.arange(n + 1)[:, None]
     i = np.arange(n)[None, :]
-    powers = a[None, :] ** k
-    gains = np.zeros((len(a), n + 1, n))
-    for j, aj in enumerate(a.tolist()):
-        gains[j] = np.where(i < k, (1.0 - aj) * aj ** np.maximum(k - 1 - i, 0), 0.0)
-    return powers, gains
+    m = np.zeros((2 * n + 1, 2, n + 1, 2))            # (output row, axis, input, axis)
+    for j, (aj, cj) in enumerate(zip(a.tolist(), c.tolist())):
+        m[:n + 1, j, 0, j] = aj ** k[:, 0]
+        m[:n + 1, j, 1:, j] = np.where(i < k, (1.0 - aj) * aj ** np.maximum(k - 1 - i, 0),
+                                       0.0)
+        m[n + 1:, j, :, j] = (1.0 - cj) * m[:n, j, :, j]
+        m[n + 1 + np.arange(n), j, 1 + np.arange(n), j] += cj
+    return m.reshape(2 * (2 * n + 1), 2 * (n + 1))
 
 
 def _csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArray:
@@ -237,7 +241,8 @@ class LinearMpc:
         lag_a, lag_c = lag_factors(cfg.time_constants, cfg.dt)
         self._lag_a, self._lag_c = lag_a, lag_c
         if self._lag:
-            self._lag_maps = _lag_maps(lag_a, n)
+            self._lag_map = _lag_map(lag_a, lag_c, n)
+            self._lag_in = np.empty(2 * (n + 1))       # [actual_0, u_0 .. u_{n-1}]
         lay = QpLayout(n, nx=nx, wheel=self._wheel)
         self._layout = lay
         self._nz, self._nc = lay.z.size, lay.rows.size
@@ -494,16 +499,17 @@ class LinearMpc:
         """
         n = self._n
         x_nom = np.empty((n + 1, NX_LAG))
-        actual = x0[NX:] if x0.shape[0] == NX_LAG else u_prev
-        powers, gains = self._lag_maps
-        # actual_k = a^k actual_0 + sum_{j<k} a^(k-1-j) (1 - a) u_j, per axis.
-        x_nom[:, NX:] = powers * actual + np.einsum('jki,ij->kj', gains, u)
-        mean = u + (1.0 - self._lag_c) * (x_nom[:-1, NX:] - u)
+        lag_in = self._lag_in
+        lag_in[:NU] = x0[NX:] if x0.shape[0] == NX_LAG else u_prev
+        lag_in[NU:] = u.ravel()
+        # One product for the actual twists (k = 0..N) and the mean twists (k < N).
+        out = self._lag_map @ lag_in
+        x_nom[:, NX:] = out[:2 * (n + 1)].reshape(n + 1, NU)
+        mean = out[2 * (n + 1):].reshape(n, NU)
         self._mean_nom = mean
-        pose = np.empty((n + 1, NX))
         rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
-                            pose, self._w_pairs, self._forward and bool(mean[:, 0].min() >= 0.0))
-        x_nom[:, :NX] = pose
+                            x_nom[:, :NX], self._w_pairs,
+                            self._forward and bool(mean[:, 0].min() >= 0.0))
         return x_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
