@@ -433,7 +433,7 @@ class PathFollower:
         actual = self._actual_twist(twist, t_pose) if cfg.lag_states else np.zeros(2)
         x, actual_end, poses = predict(pose, actual, flight.segments(t_pose, t_now + delay,
                                                                      delay), taus, cfg.dt)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(actual_end))):
+        if not all(map(math.isfinite, x.tolist() + actual_end.tolist())):   # np.all: 8 us
             x, actual_end, poses = pose, actual, _empty()
         if not cfg.lag_states:
             return x, poses
