@@ -431,10 +431,13 @@ class PathFollower:
         estimate = self._twist_estimate
         flight.prune(t_pose if estimate is None else min(t_pose, estimate[0]), delay)
         actual = self._actual_twist(twist, t_pose) if cfg.lag_states else np.zeros(2)
-        x, actual_end, poses = predict(pose, actual, flight.segments(t_pose, t_now + delay,
-                                                                     delay), taus, cfg.dt)
-        if not all(map(math.isfinite, x.tolist() + actual_end.tolist())):   # np.all: 8 us
+        segments = flight.segments(t_pose, t_now + delay, delay)
+        if not segments:                        # the pose is of now and no dead time: as is
             x, actual_end, poses = pose, actual, _empty()
+        else:
+            x, actual_end, poses = predict(pose, actual, segments, taus, cfg.dt)
+            if not all(map(math.isfinite, x.tolist() + actual_end.tolist())):   # np.all: 8 us
+                x, actual_end, poses = pose, actual, _empty()
         if not cfg.lag_states:
             return x, poses
         return np.concatenate([x, actual_end]), poses
