@@ -507,9 +507,10 @@ class LinearMpc:
         x_nom[:, NX:] = out[:2 * (n + 1)].reshape(n + 1, NU)
         mean = out[2 * (n + 1):].reshape(n, NU)
         self._mean_nom = mean
+        # No v < 0 in the commands nor at the start: none in the mean twists (nonnegative
+        # weights in the lag map).
         rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
-                            x_nom[:, :NX], self._w_pairs,
-                            self._forward and bool(mean[:, 0].min() >= 0.0))
+                            x_nom[:, :NX], self._w_pairs, self._forward and float(lag_in[0]) >= 0.0)
         return x_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
