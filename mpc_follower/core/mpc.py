@@ -509,8 +509,9 @@ class LinearMpc:
         self._mean_nom = mean
         # No v < 0 in the commands nor at the start: none in the mean twists (nonnegative
         # weights in the lag map).
+        forward = self._forward and float(lag_in[0]) >= 0.0
         rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
-                            x_nom[:, :NX], self._w_pairs, self._forward and float(lag_in[0]) >= 0.0)
+                            x_nom[:, :NX], self._w_pairs, forward)
         return x_nom
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
