@@ -431,10 +431,13 @@ class PathFollower:
         estimate = self._twist_estimate
         flight.prune(t_pose if estimate is None else min(t_pose, estimate[0]), delay)
         actual = self._actual_twist(twist, t_pose) if cfg.lag_states else np.zeros(2)
-        x, actual_end, poses = predict(pose, actual, flight.segments(t_pose, t_now + delay,
-                                                                     delay), taus, cfg.dt)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(actual_end))):
+        segments = flight.segments(t_pose, t_now + delay, delay)
+        if not segments:                        # the pose is of now and no dead time: as is
             x, actual_end, poses = pose, actual, _empty()
+        else:
+            x, actual_end, poses = predict(pose, actual, segments, taus, cfg.dt)
+            if not all(map(math.isfinite, x.tolist() + actual_end.tolist())):   # np.all: 8 us
+                x, actual_end, poses = pose, actual, _empty()
         if not cfg.lag_states:
             return x, poses
         return np.concatenate([x, actual_end]), poses
@@ -447,6 +450,18 @@ class PathFollower:
         estimate yet: the command in effect then, zero if none); the result is the next
         estimate.
         """
+        measured = np.full(2, np.nan)
+        if twist is not None:
+            try:
+                measured = np.asarray(twist, dtype=float).reshape(2)
+            except (TypeError, ValueError):
+                pass
+        mv, mw = measured.tolist()
+        if math.isfinite(mv) and math.isfinite(mw):
+            # Measured in full: no prediction needed (the usual tick with odometry's twist).
+            actual = np.array([mv, mw])
+            self._twist_estimate = (t_pose, actual)
+            return actual
         cfg = self._cfg
         delay, taus = cfg.input_delay, cfg.time_constants
         estimate = self._twist_estimate
@@ -457,12 +472,6 @@ class PathFollower:
             guess = predict(np.zeros(3), estimate[1], segments, taus, cfg.dt)[1]
         else:
             guess = estimate[1]
-        measured = np.full(2, np.nan)
-        if twist is not None:
-            try:
-                measured = np.asarray(twist, dtype=float).reshape(2)
-            except (TypeError, ValueError):
-                pass
         actual = np.where(np.isfinite(measured), measured, guess)
         self._twist_estimate = (t_pose, actual)
         return actual
