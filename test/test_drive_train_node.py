@@ -31,11 +31,14 @@ from lockstep_helpers import LockstepRun, run_lockstep
 import numpy as np
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from test_controller_closed_loop import config_params
+from test_core_identified_tracking import excite_and_record
 
 from mpc_follower.core import MpcConfig, PathFollower
+from mpc_follower.core.identification import identify
 from mpc_follower.core.metrics import tracking_errors
 from mpc_follower.core.paths import straight_line
 from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.core.sim import SimParams
 from mpc_follower.nodes.controller_inputs import ControllerInputs
 from mpc_follower.nodes.parameters import NodeSettings
 from mpc_follower.nodes.path_intake import PreparedPath
@@ -64,9 +67,19 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     scenario = make_scenario('figure_eight')
     base = config_params(scenario.config)
     lagging = drive_train(DELAY, LAG)
+    # The values identify finds for this base from an excitation run (in process: the
+    # excitation plan on a noisy UnicycleSim with the same dead time and lags).
+    found = identify(*excite_and_record(SimParams(
+        input_delay=DELAY, linear_time_constant=LAG, angular_time_constant=LAG,
+        twist_noise_std=(0.01, 0.02), seed=7)))
+    assert found.identified, found
+    identified = {'input_delay': max(0.0, float(found.delay)),
+                  'linear_time_constant': float(found.linear.time_constant),
+                  'angular_time_constant': float(found.angular.time_constant)}
     runs = {
         'no delay/lag': (base, {}),
         'aware': ({**base, **lagging}, lagging),
+        'identified': ({**base, **identified}, lagging),
         'aware +20 %': ({**base, **drive_train(DELAY * PERTURBED, LAG * PERTURBED)}, lagging),
         'unaware': (base, lagging),
     }
@@ -92,6 +105,8 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     assert results['aware'][0].t_goal is not None
     perturbed, unaware = results['aware +20 %'][1], results['unaware'][1]
     assert aware <= 2.0 * ideal, (aware, ideal)
+    assert results['identified'][0].t_goal is not None
+    assert results['identified'][1] <= 3.0 * ideal, (results['identified'][1], ideal, identified)
     assert unaware > aware, (unaware, aware)
     # Told values 20 % too large, it keeps most of the gain: the ideal's 0.2 mm is too
     # small a yardstick for a wrong model (about 2.5 mm here, 2.3 mm in process; the same
