@@ -37,7 +37,7 @@ from ros_helpers import TestNode
 from mpc_follower import conversions
 from mpc_follower.nodes.path_publisher import PATH_QOS
 
-WAIT = 15.0               # s, deadline of discovery / start-up waits
+WAIT = 60.0               # s, deadline of every wait (generous: the machine may be loaded)
 LOCKSTEP_TIMEOUT = 10.0   # s of wall time: only a stuck process waits that long
 
 

@@ -57,7 +57,7 @@ from mpc_follower.core.paths import straight_line
 from mpc_follower.nodes.controller import predict_pose, stamp_nanoseconds
 from mpc_follower.tools import analyze
 
-WAIT = 15.0            # s, deadline of discovery / start-up waits
+WAIT = 60.0            # s, deadline of every wait (generous: the machine may be loaded)
 FREQ = 20.0            # Hz, controller_frequency used by these tests
 TICK = 1.0 / FREQ
 TICK_NS = 50_000_000

@@ -87,6 +87,7 @@ from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 CONTROLLER_NODE = graph.CONTROLLER.name
 RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
                    f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
+PATH_TOPIC = '/path'
 # Topics the recorder must be subscribed to before the path publisher starts (the robot
 # moves once the controller has a path): all but the latched path.
 START_TOPICS = tuple(t for t in RECORDED_TOPICS if t != '/path')
@@ -449,6 +450,10 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                     name, node.executable, params, dom, log_dir,
                     [*node.ros_args(), *(extra if node is graph.CONTROLLER else ())]))
                 log(f'demo: started {name} (pid {children[-1].pid})')
+            # The latched path reaches the recorder once it subscribes (it polls the graph):
+            # from here on the bag holds the path, so a Ctrl-C leaves a bag that analyzes.
+            _wait_until(lambda: monitor.subscribed(PATH_TOPIC, graph.RECORDER.name),
+                        monitor, children, stop, f'the recorder to subscribe to {PATH_TOPIC}')
             outcome = _follow(monitor, children, stop, sim_timeout, rtf, log,
                               scenario.clear_after_blocked)
         except Interrupted:
