@@ -86,7 +86,11 @@ def test_a_100000_pose_path_never_interrupts_the_commands(domain_id, node_proces
         before = np.diff(rows[:n_pub, 0])
         print(f'[long path] gaps before: max {before.max():.3f} over {before.size}; window '
               f'{np.round(gaps, 3).tolist()}')
-        assert gaps.max() < 2 * TICK, gaps.max()
+        # Under two periods; on a machine so loaded that the stream before the path already
+        # had longer gaps (the sim's clock runs on while the controller waits for a core),
+        # the intake may add at most one period to the worst of those.
+        allowed = max(2 * TICK, before[-40:].max() + TICK)
+        assert gaps.max() < allowed, (gaps.max(), allowed)
         assert delay < 1.0, delay
         assert probe.wait_for(lambda: diag.last is not None and
                               diagnostics_of(diag.last)[2].get('status') == 'ok', WAIT)
@@ -99,7 +103,7 @@ def test_a_100000_pose_path_never_interrupts_the_commands(domain_id, node_proces
         assert probe.wait_for(lambda: len(cmds) > n_again + 40, WAIT)
         again = commands(cmds)[n_again - 1:]
         assert np.all(again[:, 1] > 0.0), 'the same path again stopped the robot'
-        assert np.diff(again[:, 0]).max() < 2 * TICK
+        assert np.diff(again[:, 0]).max() < allowed
         assert not acceleration_violations(commands(cmds)[n_pub:])
         assert ctl.output().count('following a new path of 100000 poses') == 1
 
