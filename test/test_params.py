@@ -64,11 +64,21 @@ def load_params_file(path: str = PARAMS_FILE) -> dict[str, Any]:
     return doc['/**']['ros__parameters']
 
 
-def call(probe: TestNode, client: Any, request: Any, timeout: float = WAIT) -> Any:
-    """Call a service from the probe and return the response."""
+def call(probe: TestNode, client: Any, request: Any, timeout: float = WAIT,
+         attempts: int = 4) -> Any:
+    """
+    Call a service from the probe and return the response.
+
+    A request sent while the server has not yet matched the client's response reader can be
+    answered into the void (a DDS discovery race seen under load): the call is sent again,
+    up to ``attempts`` times within ``timeout``.
+    """
     assert probe.wait_for(client.service_is_ready, timeout), f'{client.srv_name} not ready'
-    future = client.call_async(request)
-    assert probe.wait_for(future.done, timeout), f'{client.srv_name}: no response'
+    for _ in range(attempts):
+        future = client.call_async(request)
+        if probe.wait_for(future.done, timeout / attempts):
+            break
+    assert future.done(), f'{client.srv_name}: no response in {attempts} attempts'
     return future.result()
 
 
