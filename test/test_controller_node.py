@@ -55,7 +55,7 @@ from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.paths import straight_line
 from mpc_follower.nodes.controller import predict_pose, stamp_nanoseconds
-from mpc_follower.tools import analyze
+from mpc_follower.tools import analyze, footprint
 
 WAIT = 60.0            # s, deadline of every wait (generous: the machine may be loaded)
 FREQ = 20.0            # Hz, controller_frequency used by these tests
@@ -773,6 +773,8 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
                     'max_linear_accel': 0.8, 'max_angular_accel': 3.0}
         assert cfg.v_lower == expected['min_linear_vel']
         assert {k: float(values[k]) for k in expected} == expected, values
+        # The footprint benchmark's floor node publishes as many key/value pairs.
+        assert len(values) == footprint.DIAGNOSTIC_VALUES, sorted(values)
         # Let the recorder see the diagnostics of the run, then finish the bag.
         assert probe.wait_for(lambda: (bagio.read_metadata(bag) or {}).get(
             'message_count', 0) > 200, WAIT), recorder.output()
