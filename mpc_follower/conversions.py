@@ -32,6 +32,7 @@ Stamps (``stamp`` arguments) may be a ``builtin_interfaces/Time`` message, an
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 from typing import Any, Mapping, Sequence
 
@@ -44,6 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.transforms import Transform, TransformBuffer
+from mpc_follower.odomcdr import odometry_from_cdr
 from mpc_follower.pathcdr import path_array_from_cdr, path_array_to_cdr
 
 FloatArray = NDArray[np.float64]
@@ -92,7 +94,10 @@ def quaternion_to_yaw(q: Quaternion) -> float:
     The formula is scale invariant, so a non-normalized quaternion gives the heading of its
     normalized version. A quaternion of zero or non-finite norm gives NaN.
     """
-    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    return _yaw(float(q.x), float(q.y), float(q.z), float(q.w))
+
+
+def _yaw(x: float, y: float, z: float, w: float) -> float:
     norm_sq = x * x + y * y + z * z + w * w
     if not math.isfinite(norm_sq) or norm_sq < _MIN_QUATERNION_NORM ** 2:
         return math.nan
@@ -124,6 +129,44 @@ def odometry_to_twist(msg: Odometry) -> tuple[float, float]:
     """Return ``(v, w)`` of an Odometry message (its twist is in the child frame)."""
     t = msg.twist.twist
     return float(t.linear.x), float(t.angular.z)
+
+
+def stamp_to_nanoseconds(sec: int, nanosec: int) -> int | None:
+    """
+    Return a stamp's ``sec`` and ``nanosec`` as integer nanoseconds, or None if not usable.
+
+    None for an unset (zero) stamp, a negative ``sec`` or ``nanosec`` >= 1e9: such stamps
+    say nothing about when a pose was true (``Time.from_msg`` raises on negative ones).
+    """
+    if sec < 0 or not 0 <= nanosec < 1_000_000_000 or (sec == 0 and nanosec == 0):
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+@dataclass(frozen=True)
+class OdometryReading:
+    """What the controller reads of an Odometry: pose ``[x, y, yaw]``, ``(v, w)``, header."""
+
+    pose: FloatArray
+    twist: tuple[float, float]
+    frame_id: str
+    stamp_ns: int | None       # None: unset or unusable (``stamp_to_nanoseconds``)
+
+
+def odometry_reading(msg: Odometry) -> OdometryReading:
+    """Return the reading of an Odometry message."""
+    stamp = msg.header.stamp
+    return OdometryReading(odometry_to_pose(msg), odometry_to_twist(msg), msg.header.frame_id,
+                           stamp_to_nanoseconds(int(stamp.sec), int(stamp.nanosec)))
+
+
+def odometry_cdr_reading(data: bytes | bytearray | memoryview) -> OdometryReading:
+    """Return the reading of a serialized Odometry (``odomcdr``), as ``odometry_reading``."""
+    odom = odometry_from_cdr(data)
+    x, y, _, qx, qy, qz, qw = odom.pose
+    return OdometryReading(np.array([x, y, _yaw(qx, qy, qz, qw)]),
+                           (odom.twist[0], odom.twist[5]), odom.frame_id,
+                           stamp_to_nanoseconds(odom.stamp_sec, odom.stamp_nanosec))
 
 
 def _covariance(value: ArrayLike | None, name: str) -> FloatArray:

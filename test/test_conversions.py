@@ -15,16 +15,19 @@
 """ROS message <-> ndarray conversions: round trips, yaw wrapping, degenerate inputs."""
 
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from rclpy.time import Time as RclpyTime
 
+from mpc_follower import conversions
 from mpc_follower.conversions import (array_to_path, cmd_to_twist, cmd_to_twist_stamped,
                                       odometry_to_pose, odometry_to_twist, path_to_array,
                                       pose_to_transform, pose_twist_to_odometry,
@@ -278,3 +281,64 @@ def test_tf_message_transforms_reach_the_buffer_and_bad_ones_are_refused():
     unset.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)
     with pytest.raises(ValueError, match='norm'):
         pose_msg_to_transform(unset)
+
+
+def _random_odometry(rng: np.random.Generator, i: int) -> Odometry:
+    msg = Odometry()
+    msg.header.frame_id = 'odom'[:i % 5] + 'é' * (i % 3)
+    msg.child_frame_id = 'base_link'[:i % 10]
+    msg.header.stamp.sec = int(rng.integers(-3, 2_000_000_000)) if i % 4 else 0
+    msg.header.stamp.nanosec = int(rng.integers(0, 1_000_000_000)) if i % 4 else 0
+    p = msg.pose.pose
+    p.position.x, p.position.y, p.position.z = (float(v) for v in rng.normal(size=3) * 100)
+    q = rng.normal(size=4) * (0.0 if i % 7 == 3 else 1.0)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in q)
+    if i % 11 == 5:
+        p.position.x = math.nan
+    msg.pose.covariance = rng.normal(size=36)
+    t = msg.twist.twist
+    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in rng.normal(size=3))
+    t.angular.x, t.angular.y, t.angular.z = (float(v) for v in rng.normal(size=3))
+    msg.twist.covariance = rng.normal(size=36)
+    return msg
+
+
+def _same_reading(a: conversions.OdometryReading, b: conversions.OdometryReading) -> None:
+    np.testing.assert_array_equal(a.pose, b.pose)     # NaN where the other has NaN
+    assert a.twist == b.twist and a.frame_id == b.frame_id and a.stamp_ns == b.stamp_ns
+
+
+def test_odometry_from_cdr_reads_what_rclpy_reads():
+    """The raw reading equals the typed one: frames of every alignment, bad stamps, NaN."""
+    rng = np.random.default_rng(7)
+    for i in range(200):
+        msg = _random_odometry(rng, i)
+        _same_reading(conversions.odometry_cdr_reading(serialize_message(msg)),
+                      conversions.odometry_reading(msg))
+
+
+def test_odometry_from_cdr_big_endian_and_malformed_data():
+    """Big-endian CDR reads the same; truncation and other encodings are a ValueError."""
+    rng = np.random.default_rng(3)
+    msg = _random_odometry(rng, 6)
+    data = serialize_message(msg)
+    header = struct.pack('>iI', msg.header.stamp.sec, msg.header.stamp.nanosec)
+    frame = msg.header.frame_id.encode() + b'\0'
+    child = msg.child_frame_id.encode() + b'\0'
+    body = header + struct.pack('>I', len(frame)) + frame
+    body += b'\0' * (-len(body) % 4) + struct.pack('>I', len(child)) + child
+    body += b'\0' * (-len(body) % 8)
+    p, t = msg.pose.pose, msg.twist.twist
+    body += struct.pack('>43d', p.position.x, p.position.y, p.position.z, p.orientation.x,
+                        p.orientation.y, p.orientation.z, p.orientation.w,
+                        *msg.pose.covariance)
+    body += struct.pack('>42d', t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
+                        t.angular.z, *msg.twist.covariance)
+    big = b'\x00\x00\x00\x00' + body
+    assert len(big) == len(data)
+    _same_reading(conversions.odometry_cdr_reading(big), conversions.odometry_reading(msg))
+    for cut in range(len(data) - 36 * 8):   # every cut before the twist's end
+        with pytest.raises(ValueError, match='Odometry CDR'):
+            conversions.odometry_cdr_reading(data[:cut])
+    with pytest.raises(ValueError, match='not plain CDR'):
+        conversions.odometry_cdr_reading(b'\x00\x07\x00\x00' + data[4:])

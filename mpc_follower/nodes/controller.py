@@ -19,9 +19,11 @@ A thin rclpy adapter around ``mpc_follower.core.PathFollower`` (all the math): i
 parameters are in ``nodes/parameters.py``, its inputs become the core's in
 ``nodes/controller_inputs.py`` (messages via ``mpc_follower.conversions``), paths are taken in
 off the executor's thread by ``nodes/path_intake.py`` and TF comes in through
-``nodes/tf_listener.py``. The MPC runs in the path's frame: odometry's pose is brought into it
-through TF at every tick. Topics, parameters and what the node does in each failure case
-(status, zero velocity, log): ``docs/controller.md`` and ``controller --help``.
+``nodes/tf_listener.py``. Odometry, scans and transforms are taken at each tick, oldest first
+(``nodes/polled.py``): the executor wakes for the timer, not for every message. The MPC runs
+in the path's frame: odometry's pose is brought into it through TF at every tick. Topics,
+parameters and what the node does in each failure case (status, zero velocity, log):
+``docs/controller.md`` and ``controller --help``.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
+from mpc_follower.nodes.polled import PolledSubscription, QosWatch, received_time
+from mpc_follower.nodes.polled import TakenByTheTick
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 from mpc_follower.nodes.scan_input import NO_SCAN, ScanCheck, ScanInput, STALE_SCAN
 from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
@@ -67,6 +71,10 @@ REPEAT_LOG_PERIOD = 1.0   # s: the same callback error is logged at most this of
 QOS_LOG_PERIOD = 5.0      # s: an incompatible-QoS warning (per policy) at most this often
 STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+# Odometry waits for the tick in the reader's queue: deep enough for 200 Hz odometry at 4 Hz.
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 
 INFO = NodeInfo(
     prog='controller',
@@ -77,16 +85,19 @@ INFO = NodeInfo(
             'path, goal reached, solver failure). SIGINT/SIGTERM publish a zero command and '
             'exit 0. See docs/controller.md.',
     topics=(
-        Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'best effort (matches any publisher)'),
+        Topic('in', 'odom', 'nav_msgs/msg/Odometry',
+              f'best effort (matches any publisher), depth {ODOM_QOS.depth}, taken at each '
+              'tick'),
         Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
-              'best effort; with use_collision_detection the speed is limited so that the '
-              'robot stops before what it sees'),
+              'best effort, taken at each tick; with use_collision_detection the speed is '
+              'limited so that the robot stops before what it sees'),
         Topic('in', 'path', 'nav_msgs/msg/Path',
               'reliable, depth 1, durability from path_durability; in any frame TF links '
               "to odometry's"),
-        Topic('in', '/tf', 'tf2_msgs/msg/TFMessage', 'reliable, depth 100 (as tf2_ros)'),
+        Topic('in', '/tf', 'tf2_msgs/msg/TFMessage',
+              'reliable, depth 100 (as tf2_ros), taken at each tick'),
         Topic('in', '/tf_static', 'tf2_msgs/msg/TFMessage',
-              'reliable, transient local, depth 100 (as tf2_ros)'),
+              'reliable, transient local, depth 100 (as tf2_ros), taken at each tick'),
         Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
               'or TwistStamped with enable_stamped_cmd_vel'),
         Topic('out', '~/predicted_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
@@ -105,7 +116,14 @@ class ControllerNode(Node):
         tf = None if TF_MISSING else TransformBuffer(self._settings.transform_timeout)
         self._inputs = ControllerInputs(PathFollower(self._cfg), self._settings,
                                         self.get_logger(), tf, TF_MISSING)
-        self._tf_listener = TfListener(self, tf) if tf is not None else None
+        # Odometry, scans and TF are taken by the tick (nodes/polled.py), their publishers'
+        # QoS and types checked on the graph, a topic a tick.
+        self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
+        polled = TakenByTheTick()
+        self._qos_watch = QosWatch(self)
+        self._tf_listener = TfListener(self, tf, polled, self._qos_watch) \
+            if tf is not None else None
+        self._take_tf = self._guarded(self._take_transforms)
         self._scan = ScanInput(self._params.collision, self.get_logger(), tf, TF_MISSING)
         self._scan_check = ScanCheck('')
 
@@ -127,12 +145,14 @@ class ControllerNode(Node):
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, '/diagnostics', 10)
 
-        self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
         self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
-        self.create_subscription(Odometry, 'odom', self._guarded(self._on_odom),
-                                 qos_profile_sensor_data)
-        self.create_subscription(LaserScan, 'scan', self._guarded(self._on_scan),
-                                 qos_profile_sensor_data)
+        # Odometry raw, read with struct (conversions.odometry_cdr_reading): ~3 us, not ~40.
+        self._odom_sub = self._qos_watch.add(
+            PolledSubscription(self, Odometry, 'odom', ODOM_QOS, polled, raw=True))
+        self._scan_sub = self._qos_watch.add(
+            PolledSubscription(self, LaserScan, 'scan', qos_profile_sensor_data, polled))
+        self._take_odom = self._guarded(self._on_odom)
+        self._take_scan = self._guarded(self._on_scan)
         durability = (DurabilityPolicy.TRANSIENT_LOCAL
                       if self._settings.path_durability == 'transient_local'
                       else DurabilityPolicy.VOLATILE)
@@ -216,13 +236,13 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
-    def _guarded(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+    def _guarded(self, callback: Callable[..., None]) -> Callable[..., None]:
         """Return ``callback`` logging (throttled per callback) and ignoring any exception."""
         name = callback.__name__
 
-        def run(msg: Any) -> None:
+        def run(*args: Any) -> None:
             try:
-                callback(msg)
+                callback(*args)
             except Exception as exc:  # a bad message or a bug must not end the node
                 now = time.monotonic()
                 if now - self._callback_errors.get(name, -math.inf) >= REPEAT_LOG_PERIOD:
@@ -232,16 +252,37 @@ class ControllerNode(Node):
                         f'{type(exc).__name__}: {exc}')
         return run
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _take_inputs(self, now: Time) -> None:
+        """Take the transforms, odometry and scans that came since the last tick, in order."""
+        sim_time = self.get_clock().ros_time_is_active
+        self._take_tf()
+        for polled, take in ((self._odom_sub, self._take_odom),
+                             (self._scan_sub, self._take_scan)):
+            try:
+                taken = polled.take()
+            except Exception as exc:  # a message that cannot be deserialized
+                taken = []
+                self.get_logger().error(
+                    f"'{polled.topic}': ignoring a message that cannot be taken: "
+                    f'{type(exc).__name__}: {exc}', throttle_duration_sec=REPEAT_LOG_PERIOD)
+            for msg, received in taken:
+                take(msg, received_time(received, now, sim_time))
+        self._qos_watch.check_next()
+
+    def _take_transforms(self) -> None:
+        if self._tf_listener is not None:
+            self._tf_listener.take()
+
+    def _on_odom(self, data: bytes, received: Time) -> None:
         previous = self._inputs.odom
-        self._inputs.on_odom(msg, self.get_clock().now())
+        self._inputs.on_odom(conversions.odometry_cdr_reading(data), received)
         odom = self._inputs.odom
         if odom is not None and odom is not previous:
             t = odom.received.nanoseconds if odom.stamp_ns is None else odom.stamp_ns
             self._scan.on_odom(t * 1e-9, odom.pose)
 
-    def _on_scan(self, msg: LaserScan) -> None:
-        self._scan.on_scan(msg, self.get_clock().now())
+    def _on_scan(self, msg: LaserScan, received: Time) -> None:
+        self._scan.on_scan(msg, received)
 
     def _on_path(self, data: bytes) -> None:
         self._intake.submit(data)
@@ -283,6 +324,7 @@ class ControllerNode(Node):
         self._apply_pending()
         self._take_path()
         now = self.get_clock().now()
+        self._take_inputs(now)
         odom_age = self._inputs.odom_age(now)
         fresh = self._inputs.fresh(odom_age)
         self._inputs.check_path_frame()

@@ -34,12 +34,12 @@ import math
 import time
 from typing import Any
 
-from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.typing import NDArray
 from rclpy.time import Time
 
 from mpc_follower import conversions
+from mpc_follower.conversions import OdometryReading
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.transforms import TransformBuffer
@@ -113,7 +113,7 @@ class ControllerInputs:
 
     # ------------------------------------------------------------------ messages
 
-    def on_odom(self, msg: Odometry, now: Time) -> None:
+    def on_odom(self, msg: OdometryReading, now: Time) -> None:
         """
         Keep ``msg`` as the latest odometry (received ``now``) unless it is invalid.
 
@@ -121,14 +121,14 @@ class ControllerInputs:
         stops) until a finite one arrives. Odometry in another frame than ``odom_frame_id``
         is ignored.
         """
-        pose = conversions.odometry_to_pose(msg)
+        pose = msg.pose
         x, y, yaw = pose.tolist()
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
             self.odom_invalid = f'odometry with a non-finite pose {pose.tolist()}'
             self._log.warning(f'{self.odom_invalid}: stopping until finite odometry arrives',
                               throttle_duration_sec=2.0)
             return
-        frame = msg.header.frame_id
+        frame = msg.frame_id
         expected = self.settings.odom_frame_id
         if expected and frame and frame != expected:
             self._log.warning(
@@ -139,8 +139,7 @@ class ControllerInputs:
             self._log.info('finite odometry again', throttle_duration_sec=1.0)
             self.odom_invalid = ''
         self.odom = Odom(pose=pose, frame_id=frame or expected, received=now,
-                         stamp_ns=stamp_nanoseconds(msg.header.stamp),
-                         twist=conversions.odometry_to_twist(msg))
+                         stamp_ns=msg.stamp_ns, twist=msg.twist)
 
     def take_path(self, prepared: PreparedPath, cfg: MpcConfig) -> bool:
         """Follow a path taken in, or stop (empty, refused); return whether it is new."""
@@ -321,19 +320,12 @@ def predict_pose(pose: NDArray[np.float64], command: tuple[float, float], age: f
 
 
 def stamp_nanoseconds(stamp: Any) -> int | None:
-    """
-    Return a ``builtin_interfaces/Time`` as integer nanoseconds, or None if it is not usable.
-
-    None for an unset (zero) stamp, a negative ``sec`` or ``nanosec`` >= 1e9: such stamps
-    say nothing about when the pose was true (``Time.from_msg`` raises on negative ones).
-    """
+    """Return a ``builtin_interfaces/Time`` as ``conversions.stamp_to_nanoseconds`` does."""
     try:
         sec, nanosec = int(stamp.sec), int(stamp.nanosec)
     except (AttributeError, TypeError, ValueError):
         return None
-    if sec < 0 or not 0 <= nanosec < 1_000_000_000 or (sec == 0 and nanosec == 0):
-        return None
-    return sec * 1_000_000_000 + nanosec
+    return conversions.stamp_to_nanoseconds(sec, nanosec)
 
 
 def frame_mismatch(path_frame: str, odom_frame: str, why: str = '') -> str:

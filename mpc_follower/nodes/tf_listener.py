@@ -19,7 +19,8 @@ Two subscriptions with tf2_ros' QoS (``/tf``: reliable, volatile, depth 100;
 ``/tf_static``: reliable, transient local, depth 100, so static transforms published before
 the node started arrive too) feed every transform to the buffer (``conversions.add_tf_message``);
 the buffer does the rest (history, interpolation, chaining, staleness). No tf2 copy: the
-buffer is ``mpc_follower.core.transforms``.
+buffer is ``mpc_follower.core.transforms``. Both are taken by the controller's tick
+(``take``, ``nodes/polled.py``): static transforms first, then ``/tf``, oldest first.
 
 ``tf2_msgs`` comes with a ROS install (and is built into this project's venv by
 ``scripts/setup.sh``), not with the PyPI wheels: ``TF_MISSING`` is '' when it imports, else the
@@ -35,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from mpc_follower.conversions import add_tf_message
 from mpc_follower.core.transforms import TransformBuffer
+from mpc_follower.nodes.polled import PolledSubscription, QosWatch, TakenByTheTick
 
 try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
@@ -53,18 +55,24 @@ REFUSAL_LOG_PERIOD = 5.0   # s: refused transforms are logged at most this often
 
 
 class TfListener:
-    """Subscribe ``/tf`` and ``/tf_static`` on ``node``; every transform goes to ``buffer``."""
+    """Subscribe ``/tf`` and ``/tf_static`` on ``node``; ``take`` feeds the buffer."""
 
-    def __init__(self, node: Node, buffer: TransformBuffer) -> None:
+    def __init__(self, node: Node, buffer: TransformBuffer, group: TakenByTheTick,
+                 watch: QosWatch) -> None:
         if TFMessage is None:
             raise RuntimeError(TF_MISSING)
         self.buffer = buffer
         self.messages = 0          # TFMessages taken in (both topics)
         self._log = node.get_logger()
-        self._subscriptions = [
-            node.create_subscription(TFMessage, '/tf', self._on_tf, TF_QOS),
-            node.create_subscription(TFMessage, '/tf_static', self._on_tf_static,
-                                     TF_STATIC_QOS)]
+        self._static = watch.add(PolledSubscription(node, TFMessage, '/tf_static',
+                                                    TF_STATIC_QOS, group))
+        self._dynamic = watch.add(PolledSubscription(node, TFMessage, '/tf', TF_QOS, group))
+
+    def take(self) -> None:
+        """Feed every transform that came since the last call to the buffer."""
+        for static, sub in ((True, self._static), (False, self._dynamic)):
+            for msg, _ in sub.take():
+                self._take(msg, static)
 
     def _take(self, msg: Any, static: bool) -> None:
         self.messages += 1
@@ -72,9 +80,3 @@ class TfListener:
         if errors:
             self._log.warning(f"ignoring transforms on {'/tf_static' if static else '/tf'}: "
                               + '; '.join(errors), throttle_duration_sec=REFUSAL_LOG_PERIOD)
-
-    def _on_tf(self, msg: Any) -> None:
-        self._take(msg, False)
-
-    def _on_tf_static(self, msg: Any) -> None:
-        self._take(msg, True)

@@ -377,10 +377,13 @@ def measure(config: Configuration, domain_id: int, log_dir: str, warmup: float,
 # --------------------------------------------------------------------------- the breakdown
 
 # (category, [(file suffix, function name)]): the cumulative CPU of these functions.
-# Nested ones (the tick's outputs) are taken out of the enclosing 'tick: the rest'.
+# Those the tick calls (TICK_NESTED, and the path's swap) are taken out of 'tick: the rest'.
+TAKE = 'rclpy: taking messages (deserialization)'
+TAKEN_AT_TICK = 'odometry, scans, TF: taken by the tick (deserialization)'
 CATEGORIES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ('tick: MPC compute (core)', (('core/follower.py', 'compute'),)),
     ('odometry in (conversion, checks)', (('nodes/controller.py', '_on_odom'),)),
+    ('scan in (conversion, checks)', (('nodes/controller.py', '_on_scan'),)),
     ('cmd_vel out (conversion, publish)', (('nodes/controller.py', 'publish_command'),)),
     ('predicted paths (conversion, publish)',
      (('nodes/controller.py', '_publish_predictions'),)),
@@ -388,9 +391,15 @@ CATEGORIES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ('path intake (submit, swap in)', (('nodes/path_intake.py', 'submit'),
                                        ('nodes/controller.py', '_take_path'))),
     ('TF ingestion', (('nodes/tf_listener.py', '_take'),)),
+    ('QoS watch (graph queries)', (('nodes/polled.py', 'check_next'),)),
+    (TAKEN_AT_TICK, (('nodes/polled.py', 'take'),)),
     ('floor: publishing', (('tools/footprint.py', 'tick'),)),
-    ('rclpy: taking messages (deserialization)', (('~', 'take_message'),)),
+    (TAKE, (('~', 'take_message'),)),
 )
+TICK_NESTED = ('tick: MPC compute (core)', 'odometry in (conversion, checks)',
+               'scan in (conversion, checks)', 'cmd_vel out (conversion, publish)',
+               'predicted paths (conversion, publish)', 'diagnostics (conversion, publish)',
+               'TF ingestion', 'QoS watch (graph queries)', TAKEN_AT_TICK)
 TICK = ('nodes/controller.py', '_on_tick')
 REST = 'rclpy: executor and the rest'
 TICK_REST = 'tick: the rest (TF lookup, latency compensation, checks)'
@@ -415,11 +424,14 @@ def profile_breakdown(path: str) -> tuple[float, dict[str, float]]:
         return sum(entry[3] for key, entry in stats.items() if _match(key, wanted))
 
     shares = {name: sum(cumulative(w) for w in funcs) for name, funcs in CATEGORIES}
-    nested = ('tick: MPC compute (core)', 'cmd_vel out (conversion, publish)',
-              'predicted paths (conversion, publish)', 'diagnostics (conversion, publish)')
-    tick = cumulative(TICK)
-    take_path = cumulative(('nodes/controller.py', '_take_path'))
-    shares[TICK_REST] = max(0.0, tick - take_path - sum(shares[n] for n in nested))
+    # What the tick takes is in its own category: the executor's takes are the rest.
+    taken_by_tick = sum(timing[3] for key, entry in stats.items()
+                        if _match(key, ('~', 'take_message'))
+                        for caller, timing in entry[4].items()
+                        if _match(caller, ('nodes/polled.py', 'take')))
+    shares[TAKE] = max(0.0, shares[TAKE] - taken_by_tick)
+    tick = cumulative(TICK) - cumulative(('nodes/controller.py', '_take_path'))
+    shares[TICK_REST] = max(0.0, tick - sum(shares[n] for n in TICK_NESTED))
     shares[REST] = max(0.0, total - sum(shares.values()))
     return total, shares
 
