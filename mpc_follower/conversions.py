@@ -44,8 +44,8 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpc_follower.cdr import diagnostic_array_cdr, odometry_from_cdr, twist_cdr
 from mpc_follower.core.transforms import Transform, TransformBuffer
-from mpc_follower.odomcdr import odometry_from_cdr
 from mpc_follower.pathcdr import path_array_from_cdr, path_array_to_cdr
 
 FloatArray = NDArray[np.float64]
@@ -161,7 +161,7 @@ def odometry_reading(msg: Odometry) -> OdometryReading:
 
 
 def odometry_cdr_reading(data: bytes | bytearray | memoryview) -> OdometryReading:
-    """Return the reading of a serialized Odometry (``odomcdr``), as ``odometry_reading``."""
+    """Return the reading of a serialized Odometry (``cdr``), as ``odometry_reading``."""
     odom = odometry_from_cdr(data)
     x, y, _, qx, qy, qz, qw = odom.pose
     return OdometryReading(np.array([x, y, _yaw(qx, qy, qz, qw)]),
@@ -325,6 +325,17 @@ def cmd_to_twist_stamped(v: float, w: float, stamp: Any = None,
     return msg
 
 
+def cmd_to_twist_cdr(v: float, w: float, stamp_ns: int | None = None,
+                     frame_id: str = 'base_link') -> bytes:
+    """
+    Return the serialized ``cmd_to_twist(v, w)`` (``stamp_ns`` None), else the TwistStamped.
+
+    The stamped one is ``cmd_to_twist_stamped`` with the stamp in node-clock nanoseconds. A
+    publisher sends the bytes as they are (``publish(bytes)``).
+    """
+    return twist_cdr(v, w, stamp_ns, frame_id)
+
+
 def poses_to_array(poses: Sequence[PoseStamped]) -> FloatArray:
     """Return ``(M, 3)`` ``[x, y, yaw]`` of PoseStamped messages (e.g. a predicted plan)."""
     return np.array([[ps.pose.position.x, ps.pose.position.y,
@@ -371,6 +382,16 @@ def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, A
     msg.header.stamp = to_time_msg(stamp)
     msg.status = [status]
     return msg
+
+
+def diagnostic_array_bytes(level: int, name: str, message: str, values: Mapping[str, Any],
+                           stamp_ns: int = 0, hardware_id: str = '') -> bytes:
+    """Return the serialized ``diagnostic_array`` (stamp in ns), with no message objects."""
+    if int(level) not in (0, 1, 2, 3):
+        raise ValueError(f'level: must be 0, 1, 2 or 3, got {level!r}')
+    return diagnostic_array_cdr(int(level), name, message,
+                                [(str(k), diagnostic_value_text(v)) for k, v in values.items()],
+                                stamp_ns, hardware_id)
 
 
 def diagnostic_status_values(status: DiagnosticStatus) -> dict[str, str]:

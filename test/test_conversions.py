@@ -16,6 +16,7 @@
 
 import math
 import struct
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
@@ -24,7 +25,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time as RclpyTime
 
 from mpc_follower import conversions
@@ -342,3 +343,28 @@ def test_odometry_from_cdr_big_endian_and_malformed_data():
             conversions.odometry_cdr_reading(data[:cut])
     with pytest.raises(ValueError, match='not plain CDR'):
         conversions.odometry_cdr_reading(b'\x00\x07\x00\x00' + data[4:])
+
+
+def test_commands_and_diagnostics_written_as_rclpy_serializes_them():
+    """The struct-written Twist, TwistStamped and DiagnosticArray: rclpy reads the message."""
+    def same(data: bytes, expected: Any) -> None:
+        assert len(data) == len(serialize_message(expected))   # padding bytes may differ
+        assert deserialize_message(data, type(expected)) == expected
+
+    for v, w in ((0.0, 0.0), (0.3, -1.25), (-0.5, 1e-9)):
+        same(conversions.cmd_to_twist_cdr(v, w), cmd_to_twist(v, w))
+        for stamp_ns, frame in ((0, ''), (1_797_000_000_123_456_789, 'base_link'),
+                                (5, 'base_footprint_é')):
+            same(conversions.cmd_to_twist_cdr(v, w, stamp_ns, frame),
+                 cmd_to_twist_stamped(v, w, RclpyTime(nanoseconds=stamp_ns), frame))
+    values = {'status': 'ok', 'solve_time': 1.5e-4, 'v': 0.3, 'unseen': False, 'n': 7,
+              'empty': '', 'frame': 'odom', 'text é': 'a b c', 'none': None}
+    for level, message, stamp_ns in ((0, 'following the path', 1_797_000_000_000_000_001),
+                                     (2, '', 0), (1, 'blocked: 0.123 m', 42)):
+        for vals in (values, {}):
+            same(conversions.diagnostic_array_bytes(level, 'mpc_follower: path follower',
+                                                    message, vals, stamp_ns, 'hw'),
+                 conversions.diagnostic_array(level, 'mpc_follower: path follower', message,
+                                              vals, RclpyTime(nanoseconds=stamp_ns), 'hw'))
+    with pytest.raises(ValueError, match='level'):
+        conversions.diagnostic_array_bytes(4, 'x', '', {})

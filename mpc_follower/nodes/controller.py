@@ -473,13 +473,12 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ outputs
 
     def publish_command(self, v: float, w: float, now: Time | None = None) -> None:
-        """Publish one velocity command (Twist or TwistStamped)."""
+        """Publish one velocity command (Twist or TwistStamped, serialized with struct)."""
+        stamp_ns = None
         if self._settings.enable_stamped_cmd_vel:
-            stamp = now if now is not None else self.get_clock().now()
-            msg = conversions.cmd_to_twist_stamped(v, w, stamp, self._settings.robot_base_frame)
-        else:
-            msg = conversions.cmd_to_twist(v, w)
-        self._cmd_pub.publish(msg)
+            stamp_ns = (now if now is not None else self.get_clock().now()).nanoseconds
+        self._cmd_pub.publish(conversions.cmd_to_twist_cdr(v, w, stamp_ns,
+                                                           self._settings.robot_base_frame))
         self._last_command = (v, w)
 
     def stop(self, timeout: float = STOP_ACK_TIMEOUT) -> bool:
@@ -543,8 +542,8 @@ class ControllerNode(Node):
             'max_angular_accel': self._cfg.max_angular_accel,
             **self._collision_values(),
         }
-        self._diagnostics_pub.publish(conversions.diagnostic_array(
-            level, f'{self.get_name()}: path follower', message, values, now))
+        self._diagnostics_pub.publish(conversions.diagnostic_array_bytes(
+            level, f'{self.get_name()}: path follower', message, values, now.nanoseconds))
 
     def _collision_values(self) -> dict[str, Any]:
         """Return the obstacle check's diagnostics (tools/analyze.py reads robot_radius)."""

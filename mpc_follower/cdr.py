@@ -1,0 +1,161 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Small messages straight from and to their serialized CDR bytes, with ``struct``.
+
+rclpy turns a message into Python objects (an Odometry: a dozen of them and two numpy
+covariance arrays, about 40 us here; a DiagnosticArray of 32 values: 35 objects) and
+serializes them again on publishing. The controller reads odometry 50 to 100 times a second
+and publishes a command every tick: it reads and writes these bytes itself. The layout is
+XCDR1, plain CDR, as ``pathcdr`` describes: a 4-byte encapsulation header, then every
+primitive aligned to its size from the payload's start; a ``string`` is a ``uint32`` length
+counting the NUL, the bytes and the NUL (4-aligned).
+
+* ``nav_msgs/msg/Odometry`` (read, ``odometry_from_cdr``): ``std_msgs/Header`` (``int32
+  sec``, ``uint32 nanosec``, ``string frame_id``), ``string child_frame_id``,
+  ``PoseWithCovariance`` (8-aligned: 7 ``float64`` position x y z, orientation x y z w;
+  36 covariance), ``TwistWithCovariance`` (6 ``float64`` linear x y z, angular x y z;
+  36 covariance);
+* ``geometry_msgs/msg/Twist`` and ``TwistStamped`` (written, ``twist_cdr``): 6 ``float64``,
+  after the Header for the stamped one;
+* ``diagnostic_msgs/msg/DiagnosticArray`` (written, ``diagnostic_array_cdr``): Header, then
+  ``sequence<DiagnosticStatus>`` (``uint32`` count; per status ``byte level``, ``string``
+  name, message, hardware_id, ``sequence<KeyValue>`` of two strings each).
+
+What is written is read back by rclpy as the same message (padding bytes zero, where rclpy's
+may hold anything; a test compares them); truncated or malformed data read is a ValueError
+saying where. This module imports no ROS package.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import struct
+from typing import Sequence
+
+_ORDERS = {0x0000: '>', 0x0001: '<'}    # plain CDR, big and little endian
+_HEADER = {o: struct.Struct(o + 'iII') for o in _ORDERS.values()}   # sec, nanosec, length
+_LENGTH = {o: struct.Struct(o + 'I') for o in _ORDERS.values()}
+_POSE = {o: struct.Struct(o + '7d') for o in _ORDERS.values()}
+_TWIST = {o: struct.Struct(o + '6d') for o in _ORDERS.values()}
+_COVARIANCE_BYTES = 36 * 8
+
+
+@dataclass(frozen=True)
+class OdometryCdr:
+    """An Odometry read from CDR: header, child frame, pose (x y z qx qy qz qw), twist."""
+
+    stamp_sec: int
+    stamp_nanosec: int
+    frame_id: str
+    child_frame_id: str
+    pose: tuple[float, float, float, float, float, float, float]
+    twist: tuple[float, float, float, float, float, float]
+
+
+def _string(payload: memoryview, start: int, length: int, what: str) -> tuple[str, int]:
+    end = start + length
+    if end > len(payload):
+        raise ValueError(f'nav_msgs/Odometry CDR truncated: {what} needs bytes {start}..{end} '
+                         f'of a {len(payload)}-byte payload')
+    raw = bytes(payload[start:end])
+    try:
+        return (raw[:-1] if raw.endswith(b'\0') else raw).decode('utf-8'), end
+    except UnicodeDecodeError as exc:
+        raise ValueError(f'nav_msgs/Odometry CDR: {what} is not UTF-8: {exc}') from None
+
+
+def odometry_from_cdr(data: bytes | bytearray | memoryview) -> OdometryCdr:
+    """Return the header, child frame, pose and twist of a serialized Odometry."""
+    view = memoryview(data)
+    if len(view) < 4:
+        raise ValueError(f'nav_msgs/Odometry CDR truncated: {len(view)} bytes, no header')
+    kind = (view[0] << 8) | view[1]
+    order = _ORDERS.get(kind)
+    if order is None:
+        raise ValueError(f'nav_msgs/Odometry CDR: encapsulation 0x{kind:04x} is not plain CDR')
+    payload = view[4:]
+    if len(payload) < 12:
+        raise ValueError('nav_msgs/Odometry CDR truncated: the header needs 12 bytes')
+    sec, nanosec, length = _HEADER[order].unpack_from(payload, 0)
+    frame_id, pos = _string(payload, 12, length, 'header.frame_id')
+    pos = (pos + 3) & ~3
+    if pos + 4 > len(payload):
+        raise ValueError(f'nav_msgs/Odometry CDR truncated: child_frame_id length at byte {pos}')
+    (length,) = _LENGTH[order].unpack_from(payload, pos)
+    child, pos = _string(payload, pos + 4, length, 'child_frame_id')
+    pos = (pos + 7) & ~7
+    twist_at = pos + _POSE[order].size + _COVARIANCE_BYTES
+    if twist_at + _TWIST[order].size > len(payload):
+        raise ValueError(f'nav_msgs/Odometry CDR truncated: pose and twist need bytes '
+                         f'{pos}..{twist_at + _TWIST[order].size} of a {len(payload)}-byte '
+                         'payload')
+    return OdometryCdr(sec, nanosec, frame_id, child, _POSE[order].unpack_from(payload, pos),
+                       _TWIST[order].unpack_from(payload, twist_at))
+
+
+# --------------------------------------------------------------------------- writing
+
+_LE_HEADER = b'\x00\x01\x00\x00'    # plain CDR, little endian
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_SIX = struct.Struct('<6d')
+
+
+def _put_string(out: bytearray, text: str) -> None:
+    """Append a CDR string (4-aligned length, bytes, NUL) to the payload ``out``."""
+    data = text.encode('utf-8') + b'\0'
+    out += bytes(-len(out) % 4)
+    out += _U32.pack(len(data))
+    out += data
+
+
+def _header(stamp_ns: int, frame_id: str) -> bytearray:
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    out = bytearray(_STAMP.pack(sec, nanosec))
+    _put_string(out, frame_id)
+    return out
+
+
+def twist_cdr(v: float, w: float, stamp_ns: int | None = None, frame_id: str = '') -> bytes:
+    """
+    Return a serialized Twist of linear.x = v, angular.z = w (everything else zero).
+
+    With ``stamp_ns`` (node clock, ns) a TwistStamped in ``frame_id``.
+    """
+    if stamp_ns is None:
+        return _LE_HEADER + _SIX.pack(float(v), 0.0, 0.0, 0.0, 0.0, float(w))
+    out = _header(stamp_ns, frame_id)
+    out += bytes(-len(out) % 8)
+    out += _SIX.pack(float(v), 0.0, 0.0, 0.0, 0.0, float(w))
+    return _LE_HEADER + bytes(out)
+
+
+def diagnostic_array_cdr(level: int, name: str, message: str,
+                         values: Sequence[tuple[str, str]], stamp_ns: int = 0,
+                         hardware_id: str = '') -> bytes:
+    """Return a serialized DiagnosticArray of one status with the key/value texts given."""
+    out = _header(stamp_ns, '')
+    out += bytes(-len(out) % 4)
+    out += _U32.pack(1)
+    out.append(int(level))
+    for text in (name, message, hardware_id):
+        _put_string(out, text)
+    out += bytes(-len(out) % 4)
+    out += _U32.pack(len(values))
+    for key, value in values:
+        _put_string(out, key)
+        _put_string(out, value)
+    return _LE_HEADER + bytes(out)
