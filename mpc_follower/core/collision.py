@@ -294,14 +294,17 @@ class CollisionChecker:
         length = stopping_distance(reach, t_react, max_linear_accel)
         poses, s_way, n_pred, j0 = _way(predicted, reference, length)
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        # The geometry is worked out about the robot's position (small coordinates).
+        # The geometry is worked out about the robot's position (small coordinates), the
+        # points as rows x and y (2, K): the operations then run along the points.
         origin = poses[0, :2]
         yaw0 = float(poses[0, 2])
-        centers = poses[:, :2] - origin
+        centers = poses.T[:2] - origin[:, None]
         yaw = poses[:, 2]
-        q = pts - origin
-        p2 = q[:, 0] * q[:, 0]
-        p2 += q[:, 1] * q[:, 1]
+        q = np.empty((2, len(pts)))
+        np.subtract(pts[:, 0], origin[0], out=q[0])
+        np.subtract(pts[:, 1], origin[1], out=q[1])
+        p2 = q * q
+        p2 = np.add(p2[0], p2[1], out=p2[0])
         clearance = self._clearance(q, p2, yaw0)
         way = _Way(centers, yaw, s_way)
         s_free, step, hit = self._contact(way, q, p2)
@@ -314,7 +317,7 @@ class CollisionChecker:
             # The grid stands for the unseen area to within a cell: one cell nearer.
             s_u = max(s_u - cfg.unseen_resolution, 0.0)
             if s_u < s_free:
-                s_free, step, point, unseen = s_u, step_u, grid[hit_u] + origin, True
+                s_free, step, point, unseen = s_u, step_u, grid[:, hit_u] + origin, True
         stop = stopping_distance(speed, t_react, max_linear_accel)
         if point is None:
             return CollisionResult(math.inf, False, math.inf, clearance, -1, '', False, None,
@@ -328,7 +331,7 @@ class CollisionChecker:
 
     def _contact(self, way: '_Way', q: FloatArray, p2: FloatArray) -> tuple[float, int, int]:
         """Return (free distance, way pose ending that step, point index) or (inf, -1, -1)."""
-        if not len(q):
+        if not q.shape[1]:
             return math.inf, -1, -1
         if self.config.polygon is None:
             return _disc_contact(way, q, p2,
@@ -336,8 +339,8 @@ class CollisionChecker:
         return self._polygon_contact(way, q, p2)
 
     def _clearance(self, q: FloatArray, p2: FloatArray, yaw: float) -> float:
-        """Distance from the footprint to the nearest point (q about the robot, p2: |q|^2)."""
-        if not len(q):
+        """Distance from the footprint to the nearest point (q (2, K) about the robot, p2: |q|^2)."""
+        if not len(p2):
             return math.inf
         polygon = self._polygon
         if polygon is None:
@@ -346,7 +349,7 @@ class CollisionChecker:
         # edges' lines and its centre distance less the circumradius; only the points whose
         # bound is at most the distance of the point with the least bound can be the nearest.
         c, s = math.cos(yaw), math.sin(yaw)
-        local = q @ np.array([[c, -s], [s, c]])             # the base frame
+        local = q.T.copy() @ np.array([[c, -s], [s, c]])    # the base frame
         low = (local @ polygon.normals.T - polygon.offsets).max(axis=1)
         np.maximum(low, np.sqrt(p2) - self.config.radius, out=low)
         bound = float(polygon.distance(local[int(low.argmin())])[0])
@@ -355,7 +358,7 @@ class CollisionChecker:
     def _unseen(self, yaw: float, coverage: ScanCoverage,
                 radius: float) -> tuple[FloatArray, FloatArray]:
         """
-        Return the unseen area's virtual points within ``radius`` of the robot, and |q|^2.
+        Return the unseen area's virtual points (2, K) within ``radius`` of the robot, |q|^2.
 
         The points are about the robot's position, in odometry axes (the base frame turned
         by ``yaw``). The grid is built once per coverage and extent, nearest points first
@@ -388,7 +391,7 @@ class CollisionChecker:
             self._grid_key = key
         n = int(np.searchsorted(self._grid_norm, radius, side='right'))
         c, s = math.cos(yaw), math.sin(yaw)
-        return self._grid[:n] @ np.array([[c, s], [-s, c]]), self._grid_norm2[:n]
+        return (self._grid[:n] @ np.array([[c, s], [-s, c]])).T, self._grid_norm2[:n]
 
     def _polygon_candidates(self, way: '_Way', q: FloatArray) -> NDArray[np.int_]:
         """
@@ -404,13 +407,13 @@ class CollisionChecker:
         if not len(k):
             return k
         boxes = _chunk_boxes(way, self._mitre_box, self._mitre_radius, circle)
-        k = k[_in_boxes(q[k], boxes)]
+        k = k[_in_boxes(q[:, k], boxes)]
         if not len(k):
             return k
         # And, as the checked polygon's test leaves out its mitre beyond it: the points the
         # circumscribed circle touches along the way.
         reach = cfg.radius + cfg.collision_margin + cfg.sample_spacing
-        return k[(_segment_d2(way, q[k]) < reach * reach).any(axis=1)]
+        return k[(_segment_d2(way, q[:, k]) < reach * reach).any(axis=0)]
 
     def _polygon_contact(self, way: '_Way', q: FloatArray,
                          p2: FloatArray) -> tuple[float, int, int]:
@@ -428,7 +431,7 @@ class CollisionChecker:
         m[:, :, 0] = normals[:, :1] * c - normals[:, 1:] * sn
         m[:, :, 1] = normals[:, :1] * sn + normals[:, 1:] * c
         h = m[:, :, 0] * xy[:, 0] + m[:, :, 1] * xy[:, 1] + (offsets + infl)[:, None]
-        pq = q[k]
+        pq = np.ascontiguousarray(q[:, k].T)                  # (K, 2)
         vals = m.reshape(-1, 2) @ pq.T                          # (E * S, K)
         vals -= h.reshape(-1, 1)
         inside = np.maximum.reduce(vals.reshape(len(normals), len(yaws), -1), axis=0) <= 0.0
@@ -447,9 +450,9 @@ class CollisionChecker:
 
 
 def _in_boxes(q: FloatArray, boxes: tuple[FloatArray, ...]) -> NDArray[np.bool_]:
-    """Return whether each point (K,) lies in any of the boxes (_chunk_boxes)."""
+    """Return whether each point of q (2, K) lies in any of the boxes (_chunk_boxes)."""
     ux, uy, a_lo, a_hi, c_lo, c_hi = boxes
-    qx, qy = q[:, :1], q[:, 1:]
+    qx, qy = q[0][:, None], q[1][:, None]
     a = qx * ux                                             # (K, C)
     a += qy * uy
     inside = a >= a_lo
@@ -516,9 +519,16 @@ def _arc(poses: FloatArray) -> FloatArray:
     s = np.empty(len(poses))
     s[0] = 0.0
     if len(poses) > 1:
-        d = poses[1:, :2] - poses[:-1, :2]
-        np.hypot(d[:, 0], d[:, 1]).cumsum(out=s[1:])
+        # On the flat poses (one-dimensional operations are the cheapest): x, y, yaw steps.
+        flat = poses.reshape(-1)
+        d = flat[3:] - flat[:-3]
+        np.add.accumulate(np.hypot(d[0::3], d[1::3]), out=s[1:])
     return s
+
+
+def _finite(a: FloatArray) -> bool:
+    """Return whether every element is finite (a finite sum has finite terms)."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
 def _way(predicted: ArrayLike, reference: ArrayLike | None,
@@ -529,7 +539,7 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
     The poses after the predicted ones are the reference's from index j0 on.
     """
     pred = np.asarray(predicted, dtype=float).reshape(-1, 3)
-    if not len(pred) or not np.isfinite(pred).all():
+    if not len(pred) or not _finite(pred):
         raise ValueError('predicted: need at least the robot pose (x, y, yaw), all finite')
     s_pred = _arc(pred)
     n_pred = len(pred)
@@ -542,7 +552,7 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
     n = 128
     while True:
         ref = full[:n]
-        if not len(ref) or not np.isfinite(ref).all():
+        if not len(ref) or not _finite(ref):
             return pred, s_pred, n_pred, 0
         s_ref = _arc(ref)
         have = float(s_ref[-1])
@@ -552,8 +562,8 @@ def _way(predicted: ArrayLike, reference: ArrayLike | None,
     j0 = int(s_ref.searchsorted(s_end, side='right'))
     if j0 >= len(ref):
         return pred, s_pred, n_pred, 0
-    start, last = ref[j0], pred[-1]
-    gap = math.hypot(float(start[0]) - float(last[0]), float(start[1]) - float(last[1]))
+    (x0, y0, _), (x1, y1, _) = pred[-1].tolist(), ref[j0].tolist()
+    gap = math.hypot(x1 - x0, y1 - y0)
     s_tail = s_ref[j0:] + (s_end + gap - float(s_ref[j0]))
     j1 = min(int(s_tail.searchsorted(length, side='left')) + 1, len(s_tail))
     return (np.concatenate((pred, ref[j0:j0 + j1])), np.concatenate((s_pred, s_tail[:j1])),
@@ -567,49 +577,54 @@ _CHUNK = 4
 class _Way:
     """The way about the robot: centers (S+1, 2) from the first, yaws, arc lengths, segments."""
 
-    def __init__(self, centers: FloatArray, yaw: FloatArray, s: FloatArray) -> None:
-        self.centers, self.yaw, self.s = centers, yaw, s
+    def __init__(self, xy: FloatArray, yaw: FloatArray, s: FloatArray) -> None:
+        """Take the centers as rows x and y (2, S+1), their yaws and arc lengths (S+1,)."""
+        self.xy, self.centers, self.yaw, self.s = xy, xy.T, yaw, s
         self._segments: tuple[FloatArray, ...] | None = None
-        # The box along the chord (axes: rows) and the centers' extent in it.
-        chord = centers[-1]
-        norm = math.hypot(float(chord[0]), float(chord[1]))
-        ex, ey = (float(chord[0]) / norm, float(chord[1]) / norm) if norm > 1e-6 else \
-            (1.0, 0.0)
-        self.axes = np.array([[ex, ey], [-ey, ex]])
-        uv = self.axes @ centers.T                          # (2, S + 1)
-        self.lo, self.hi = uv.min(axis=1), uv.max(axis=1)
+        # The box along the chord: its sides' outward unit normals (4, 2) (ahead, behind,
+        # left, right) and how far the centers reach along each (4, 1), grown by 1e-9 of it
+        # (for rounding; >= 0 as the first center is the origin).
+        cx, cy = float(xy[0, -1]), float(xy[1, -1])
+        norm = math.hypot(cx, cy)
+        ex, ey = (cx / norm, cy / norm) if norm > 1e-6 else (1.0, 0.0)
+        self.normals = np.array([[ex, ey], [-ex, -ey], [-ey, ex], [ey, -ex]])
+        self.extent = (self.normals @ xy).max(axis=1, keepdims=True)
+        self.extent *= 1.0 + 1e-9
 
     def segments(self) -> tuple[FloatArray, ...]:
-        """Return the segments' starts x, y, directions x, y, |d|^2 and 1 / |d|^2 (S,)."""
+        """Return the segments' starts x, y, directions x, y, |d|^2, 1 / |d|^2, s and ds."""
         if self._segments is None:
-            centers = self.centers
-            if len(centers) == 1:
-                centers = np.concatenate((centers, centers))
-            ax, ay = centers[:-1, 0], centers[:-1, 1]
-            dx, dy = centers[1:, 0] - ax, centers[1:, 1] - ay
-            len2 = dx * dx + dy * dy
+            xy, s = self.xy, self.s
+            if len(s) == 1:
+                xy, s = np.concatenate((xy, xy), axis=1), np.concatenate((s, s))
+            # On the flat centers (x0 .. xS, y0 .. yS): the steps along x, one unused, along y.
+            flat = xy.reshape(-1)
+            d = flat[1:] - flat[:-1]
+            n = len(s) - 1
+            dd = d * d
+            len2 = dd[:n] + dd[n + 1:]
             # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
             inv = (len2 > 1e-24) / np.maximum(len2, 1e-24)
-            self._segments = (ax, ay, dx, dy, len2, inv)
+
+            # As columns (S, 1), to broadcast against the points along rows (S, K).
+            self._segments = (xy[0, :-1, None], xy[1, :-1, None], d[:n, None], d[n + 1:, None],
+                              len2, inv[:, None], s[:-1], s[1:] - s[:-1])
         return self._segments
 
 
 def _near(way: _Way, q: FloatArray, reach: float, circles: bool = True) -> NDArray[np.int_]:
     """
-    Return the indices of the points that may lie within ``reach`` of the polyline.
+    Return the indices of the points q (2, K) that may lie within ``reach`` of the polyline.
 
     A superset: the way's centers and the points ``q`` are relative to the first center. A
     point within reach of the polyline is within reach of one of its segments, so (1) in the
-    polyline's box along its chord grown by reach (projections onto orthonormal axes shorten
+    polyline's box along its chord grown by reach (projections onto unit normals shorten
     distances), and (2) within (radius + reach) of the centre of any circle that holds the
     segment (the triangle inequality): one circle about the middle vertex of each chunk of
     ``_CHUNK`` segments, when many points are left (and ``circles``).
     """
-    half = (0.5 * (way.hi - way.lo) + reach) * (1.0 + 1e-9) + 1e-12
-    box = (way.axes / half[:, None]) @ q.T
-    box -= (0.5 * (way.lo + way.hi) / half)[:, None]
-    np.abs(box, out=box)
-    k = (np.maximum(box[0], box[1]) <= 1.0).nonzero()[0]
+    bound = way.extent + (reach * (1.0 + 1e-9) + 1e-12)
+    k = (way.normals @ q <= bound).all(axis=0).nonzero()[0]
     segments = len(way.centers) - 1
     if not circles or segments <= 2 * _CHUNK or len(k) * segments <= 2000:
         return k
@@ -618,10 +633,13 @@ def _near(way: _Way, q: FloatArray, reach: float, circles: bool = True) -> NDArr
     c = centers[middle]                                     # (C, 2)
     dv = centers[index] - c[:, None, :]                     # (C, _CHUNK + 1, 2)
     r = np.sqrt(np.einsum('ijk,ijk->ij', dv, dv).max(axis=1)) + reach
-    qk = q[k]
-    dx = qk[:, :1] - c[:, 0]                                # (K, C)
-    dy = qk[:, 1:] - c[:, 1]
-    return k[(dx * dx + dy * dy <= r * r * (1.0 + 1e-9) + 1e-18).any(axis=1)]
+    qk = q.take(k, axis=1)
+    dx = qk[0] - c[:, :1]                                   # (C, K)
+    dy = qk[1] - c[:, 1:]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return k[(dx <= (r * r * (1.0 + 1e-9) + 1e-18)[:, None]).any(axis=0)]
 
 
 @lru_cache(maxsize=64)
@@ -636,10 +654,10 @@ def _chunks(segments: int) -> tuple[NDArray[np.int_], NDArray[np.int_]]:
 
 
 def _segment_terms(way: _Way, q: FloatArray) -> tuple[FloatArray, ...]:
-    """Offsets (K, S) of points q from each segment start, w.d, and d(q, segment)^2."""
-    ax, ay, dx, dy, _, inv = way.segments()
-    wx = q[:, :1] - ax                                      # (K, S)
-    wy = q[:, 1:] - ay
+    """Offsets (S, K) of points q (2, K) from each segment start, w.d, and d(q, segment)^2."""
+    ax, ay, dx, dy, _, inv, _, _ = way.segments()
+    wx = q[0] - ax                                          # (S, K)
+    wy = q[1] - ay
     wd = wx * dx
     wd += wy * dy
     t = wd * inv
@@ -656,7 +674,7 @@ def _segment_terms(way: _Way, q: FloatArray) -> tuple[FloatArray, ...]:
 
 
 def _segment_d2(way: _Way, q: FloatArray) -> FloatArray:
-    """Return the squared distances (K, S) from the points q to the way's segments."""
+    """Return the squared distances (S, K) from the points q (2, K) to the way's segments."""
     return _segment_terms(way, q)[-1]
 
 
@@ -665,9 +683,11 @@ def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
     """
     First contact of a disc of radius ``reach`` swept along the way's centers.
 
-    The points ``q`` are relative to the first center, ``p2`` their squared norms. Returns
-    (arc length, index of the pose ending the step, index of the point), or (inf, -1, -1).
-    The contact is solved exactly on its segment.
+    The points ``q`` (2, K) are relative to the first center, ``p2`` their squared norms.
+    Returns (arc length, index of the pose ending the step, index of the point), or
+    (inf, -1, -1). The contact is solved exactly on its segment: for each point, on the
+    first segment that comes within reach of it; the first contact is the least of them
+    (the first point of the least).
     """
     k = _near(way, q, reach)
     if not len(k):
@@ -677,37 +697,84 @@ def _disc_contact(way: _Way, q: FloatArray, p2: FloatArray,
         # A single pose: the disc where the robot stands.
         inside = (p2[k] < r2).nonzero()[0]
         return (0.0, 0, int(k[inside[0]])) if len(inside) else (math.inf, -1, -1)
-    wx, wy, wd, d2 = _segment_terms(way, q[k])
-    hit = d2 < r2
-    rows = hit.any(axis=1).nonzero()[0]
-    if not len(rows):
+    terms = _segment_terms(way, q.take(k, axis=1))
+    hit = terms[-1] < r2                                    # (S, K)
+    first = int(hit.argmax())
+    m = first // len(k)
+    if not hit[m, first % len(k)]:
         return math.inf, -1, -1
-    seg = hit[rows].argmax(axis=1)
-    wxs, wys = wx[rows, seg], wy[rows, seg]
+    # The first segment any point touches (m): when few points touch it, they are solved
+    # one by one. Any other point is first touched on a later segment, so entered at or
+    # after that segment's start: if one of the few is entered before every later segment
+    # starts, it is the first contact.
+    rows = hit[m].nonzero()[0]
+    if len(rows) <= _FEW:
+        s, step, row = _first_entry(way, terms, rows, m, r2)
+        s0 = way.segments()[6]
+        if m + 1 == len(s0) or s < s0[m + 1:].min():
+            return s, step, int(k[row])
+    rows = hit.any(axis=0).nonzero()[0]
+    seg = hit[:, rows].argmax(axis=0)
+    s, c = _entries(way, terms, rows, seg, r2)
+    i = int(s.argmin())
+    return float(s[i]), int(seg[i]) + (0 if c[i] < 0.0 else 1), int(k[rows[i]])
+
+
+# At most this many points touching the first touched segment are solved one by one.
+_FEW = 16
+
+
+def _entries(way: _Way, terms: tuple[FloatArray, ...], rows: NDArray[np.int_],
+             seg: NDArray[np.int_], r2: float) -> tuple[FloatArray, FloatArray]:
+    """
+    Return where the disc enters each segment ``seg`` toward the points ``rows`` (arc length).
+
+    And |w|^2 - r^2 (< 0: in contact at the segment's start). ``terms``: _segment_terms.
+    """
+    wx, wy, wd, _ = terms
+    wxs, wys, wds = wx[seg, rows], wy[seg, rows], wd[seg, rows]
     c = wxs * wxs
     c += wys * wys
     c -= r2
-    wds = wd[rows, seg]
+    _, _, _, _, len2, _, s0, ds = way.segments()
     # Entry parameter on the segment: the smaller root of |w - t d| = reach, written
     # (|w|^2 - r^2) / (w.d + root) (no cancellation); 0 if the disc is in contact already
     # (c < 0). A segment hit from outside has w.d > 0.
     root = wds * wds
-    root -= way.segments()[4][seg] * c
+    root -= len2[seg] * c
     np.maximum(root, 0.0, out=root)
     np.sqrt(root, out=root)
     root += wds
     t_in = np.maximum(c, 0.0)
     t_in /= np.maximum(root, 1e-300, out=root)
     np.minimum(t_in, 1.0, out=t_in)
-    s_way = way.s
-    s0 = s_way[seg]
-    s = s_way[seg + 1]
-    s -= s0
-    s *= t_in
-    s += s0
-    i = int(s.argmin())
-    step = int(seg[i]) + (0 if c[i] < 0.0 else 1)
-    return float(s[i]), step, int(k[rows[i]])
+    t_in *= ds[seg]
+    t_in += s0[seg]
+    return t_in, c
+
+
+def _first_entry(way: _Way, terms: tuple[FloatArray, ...], rows: NDArray[np.int_], m: int,
+                 r2: float) -> tuple[float, int, int]:
+    """
+    Return the first entry into segment ``m`` toward the points ``rows``: _entries, in floats.
+
+    The same operations, one point at a time: (arc length, way pose ending the step, row).
+    """
+    wx, wy, wd, _ = terms
+    _, _, _, _, len2, _, s0, ds = way.segments()
+    length2, start, span = float(len2[m]), float(s0[m]), float(ds[m])
+    best = (math.inf, -1, -1)
+    wx, wy, wd = wx[m].tolist(), wy[m].tolist(), wd[m].tolist()
+    for row in rows.tolist():
+        x, y, w = wx[row], wy[row], wd[row]
+        c = x * x + y * y - r2
+        root = w * w - length2 * c
+        root = math.sqrt(root if root > 0.0 else 0.0) + w
+        t_in = (c if c > 0.0 else 0.0) / (root if root > 1e-300 else 1e-300)
+        s = (t_in if t_in < 1.0 else 1.0) * span + start
+        if s < best[0]:
+            best = (s, m + (0 if c < 0.0 else 1), row)
+    return best
 
 
 def _samples(centers: FloatArray, yaw: FloatArray, s_way: FloatArray, rho: float,
