@@ -339,7 +339,7 @@ class CollisionChecker:
         return self._polygon_contact(way, q, p2)
 
     def _clearance(self, q: FloatArray, p2: FloatArray, yaw: float) -> float:
-        """Distance from the footprint to the nearest point (q (2, K) about the robot, p2: |q|^2)."""
+        """Distance from the footprint to the nearest point (q (2, K) about the robot, |q|^2)."""
         if not len(p2):
             return math.inf
         polygon = self._polygon
@@ -582,14 +582,13 @@ class _Way:
         self.xy, self.centers, self.yaw, self.s = xy, xy.T, yaw, s
         self._segments: tuple[FloatArray, ...] | None = None
         # The box along the chord: its sides' outward unit normals (4, 2) (ahead, behind,
-        # left, right) and how far the centers reach along each (4, 1), grown by 1e-9 of it
-        # (for rounding; >= 0 as the first center is the origin).
+        # left, right) and how far the centers reach along each (4, 1) (>= 0 as the first
+        # center is the origin; at most the way's length).
         cx, cy = float(xy[0, -1]), float(xy[1, -1])
         norm = math.hypot(cx, cy)
         ex, ey = (cx / norm, cy / norm) if norm > 1e-6 else (1.0, 0.0)
-        self.normals = np.array([[ex, ey], [-ex, -ey], [-ey, ex], [ey, -ex]])
+        self.normals = np.array((ex, ey, -ex, -ey, -ey, ex, ey, -ex)).reshape(4, 2)
         self.extent = (self.normals @ xy).max(axis=1, keepdims=True)
-        self.extent *= 1.0 + 1e-9
 
     def segments(self) -> tuple[FloatArray, ...]:
         """Return the segments' starts x, y, directions x, y, |d|^2, 1 / |d|^2, s and ds."""
@@ -623,7 +622,8 @@ def _near(way: _Way, q: FloatArray, reach: float, circles: bool = True) -> NDArr
     segment (the triangle inequality): one circle about the middle vertex of each chunk of
     ``_CHUNK`` segments, when many points are left (and ``circles``).
     """
-    bound = way.extent + (reach * (1.0 + 1e-9) + 1e-12)
+    # Grown by 1e-9 of the reach and of the way's length, for rounding.
+    bound = way.extent + (reach + (reach + float(way.s[-1])) * 1e-9 + 1e-12)
     k = (way.normals @ q <= bound).all(axis=0).nonzero()[0]
     segments = len(way.centers) - 1
     if not circles or segments <= 2 * _CHUNK or len(k) * segments <= 2000:
