@@ -42,7 +42,11 @@ Cost (a tick's budget): the geometry is worked out about the robot's position. B
 exact tests, cheap ones that only ever keep more points pick the candidates: the way's box
 along its chord grown by the reach, then circles about chunks of the way (disc), or boxes per
 chunk of the way that hold the checked polygon there (polygon); the exact tests then run on
-the candidates alone, so the results are those of testing every point.
+the candidates alone, so the results are those of testing every point. The disc's cost is
+the count of numpy calls on small arrays, more than their arithmetic: the points are held as
+rows x and y, and the entries into the first segment any point touches are solved first
+(in plain floats when few points touch it); every point's first touched segment is solved
+only when a later segment could hold an earlier entry.
 
 Unseen area (``coverage`` given, ``unseen_is_obstacle`` true): the part of the plane around
 the robot that the scan's angular range does not cover counts as occupied: it is filled with
@@ -604,7 +608,6 @@ class _Way:
             len2 = dd[:n] + dd[n + 1:]
             # Segments shorter than 1e-12 m count as points (1 / len2 would overflow).
             inv = (len2 > 1e-24) / np.maximum(len2, 1e-24)
-
             # As columns (S, 1), to broadcast against the points along rows (S, K).
             self._segments = (xy[0, :-1, None], xy[1, :-1, None], d[:n, None], d[n + 1:, None],
                               len2, inv[:, None], s[:-1], s[1:] - s[:-1])
