@@ -31,6 +31,7 @@ from nav_msgs.msg import Odometry, Path
 import pytest
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.serialization import serialize_message
 from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
@@ -59,7 +60,9 @@ def take_until(probe: TestNode, polled: PolledSubscription, count: int,
     deadline = time.monotonic() + timeout
     while len(taken) < count and time.monotonic() < deadline:
         probe.spin_once(0.01)
-        taken.extend(polled.take())
+        got, error = polled.take()
+        assert error is None, error
+        taken.extend(got)
     return taken
 
 
@@ -69,7 +72,7 @@ def test_taken_in_order_with_reception_times_and_never_called(domain_id):
         polled = PolledSubscription(probe.node, Odometry, 'odom', QOS, TakenByTheTick())
         pub = probe.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         assert probe.wait_for_subscribers(pub, timeout=WAIT)
-        assert polled.take() == []
+        assert polled.take() == ([], None)
         before = time.time_ns()
         for i in range(30):
             pub.publish(odometry(float(i)))
@@ -81,14 +84,47 @@ def test_taken_in_order_with_reception_times_and_never_called(domain_id):
         assert stamps == sorted(stamps)
         assert polled.topic == '/odom'
         assert polled.type_name == 'nav_msgs/msg/Odometry'
-        # The queue holds at most its depth: the newest are kept.
+        # The queue holds at most its depth (KEEP_LAST): a take after a burst returns at most
+        # that many, the newest, in order; the last one always comes.
         for i in range(3 * DEPTH):
             pub.publish(odometry(float(i)))
-        taken = take_until(probe, polled, DEPTH)
-        probe.spin_for(0.2)
-        taken += polled.take()
+        probe.spin_for(0.5)
+        first, error = polled.take()
+        assert error is None and 0 < len(first) <= DEPTH, (len(first), error)
+        taken = first
+        while taken[-1][0].pose.pose.position.x < 3 * DEPTH - 1:
+            more = take_until(probe, polled, 1)
+            assert more, 'the last message of the burst never came'
+            taken += more
         xs = [m.pose.pose.position.x for m, _ in taken]
-        assert len(xs) <= 2 * DEPTH and xs[-1] == 3 * DEPTH - 1 and xs == sorted(xs)
+        assert xs == sorted(xs) and xs[-1] == 3 * DEPTH - 1
+
+
+def test_undeserializable_bytes_lose_no_other_message(domain_id):
+    """
+    Truncated bytes among good messages: the good ones come, in order, and the take goes on.
+
+    Fast DDS drops what it cannot deserialize; where the take raises instead, the messages
+    taken before are returned with the error and the rest come at the next take.
+    """
+    with TestNode(domain_id) as probe:
+        polled = PolledSubscription(probe.node, Odometry, 'odom', QOS, TakenByTheTick())
+        pub = probe.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
+        assert probe.wait_for_subscribers(pub, timeout=WAIT)
+        pub.publish(odometry(0.0))
+        pub.publish(serialize_message(odometry(1.0))[:40])   # truncated: cannot deserialize
+        pub.publish(odometry(2.0))
+        taken: list = []
+        errors: list = []
+        deadline = time.monotonic() + WAIT
+        while not (taken and taken[-1][0].pose.pose.position.x == 2.0) and \
+                time.monotonic() < deadline:
+            probe.spin_once(0.01)
+            got, error = polled.take()
+            taken += got
+            errors += [error] if error is not None else []
+        assert [m.pose.pose.position.x for m, _ in taken] == [0.0, 2.0]
+        assert len(errors) <= 1, errors
 
 
 def test_received_time_on_the_node_clock():

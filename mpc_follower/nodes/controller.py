@@ -124,6 +124,7 @@ class ControllerNode(Node):
         self._tf_listener = TfListener(self, tf, polled, self._qos_watch) \
             if tf is not None else None
         self._take_tf = self._guarded(self._take_transforms)
+        self._check_qos = self._guarded(self._qos_watch.check_next)
         self._scan = ScanInput(self._params.collision, self.get_logger(), tf, TF_MISSING)
         self._scan_check = ScanCheck('')
 
@@ -244,13 +245,16 @@ class ControllerNode(Node):
             try:
                 callback(*args)
             except Exception as exc:  # a bad message or a bug must not end the node
-                now = time.monotonic()
-                if now - self._callback_errors.get(name, -math.inf) >= REPEAT_LOG_PERIOD:
-                    self._callback_errors[name] = now
-                    self.get_logger().error(
-                        f'{name}: ignoring the message after an error: '
-                        f'{type(exc).__name__}: {exc}')
+                self._log_repeated(name, f'{name}: ignoring the message after an error: '
+                                   f'{type(exc).__name__}: {exc}')
         return run
+
+    def _log_repeated(self, key: str, text: str) -> None:
+        """Log an error, at most every REPEAT_LOG_PERIOD per ``key``."""
+        now = time.monotonic()
+        if now - self._callback_errors.get(key, -math.inf) >= REPEAT_LOG_PERIOD:
+            self._callback_errors[key] = now
+            self.get_logger().error(text)
 
     def _take_inputs(self, now: Time) -> None:
         """Take the transforms, odometry and scans that came since the last tick, in order."""
@@ -258,16 +262,14 @@ class ControllerNode(Node):
         self._take_tf()
         for polled, take in ((self._odom_sub, self._take_odom),
                              (self._scan_sub, self._take_scan)):
-            try:
-                taken = polled.take()
-            except Exception as exc:  # a message that cannot be deserialized
-                taken = []
-                self.get_logger().error(
-                    f"'{polled.topic}': ignoring a message that cannot be taken: "
-                    f'{type(exc).__name__}: {exc}', throttle_duration_sec=REPEAT_LOG_PERIOD)
+            taken, error = polled.take()
             for msg, received in taken:
                 take(msg, received_time(received, now, sim_time))
-        self._qos_watch.check_next()
+            if error is not None:   # a message that cannot be deserialized
+                self._log_repeated(f'take {polled.topic}', f"'{polled.topic}': ignoring a "
+                                   f'message that cannot be taken: {type(error).__name__}: '
+                                   f'{error}')
+        self._check_qos()
 
     def _take_transforms(self) -> None:
         if self._tf_listener is not None:

@@ -81,23 +81,28 @@ class PolledSubscription:
         """Return the resolved topic name."""
         return self.subscription.topic_name
 
-    def take(self) -> list[tuple[Any, int]]:
+    def take(self) -> tuple[list[tuple[Any, int]], Exception | None]:
         """
-        Return the messages waiting, oldest first, each with its reception time.
+        Return the messages waiting, oldest first, each with its reception time; and an error.
 
         The reception time is the system clock's (ns, from the middleware; 0 when it does
-        not say). A message that cannot be taken (deserialization) raises after those taken.
+        not say): Fast DDS gives the arrival, Cyclone DDS the take (up to a tick later).
+        A message that cannot be taken (deserialization) ends the take: the messages taken
+        before it are returned with the exception, the rest wait for the next take.
         """
         taken: list[tuple[Any, int]] = []
         sub = self.subscription
-        with sub.handle:
-            while len(taken) < self._limit:
-                got = sub.handle.take_message(self.msg_type, sub.raw)
-                if got is None:
-                    break
-                msg, info = got
-                taken.append((msg, int(info.get('received_timestamp') or 0)))
-        return taken
+        try:
+            with sub.handle:
+                while len(taken) < self._limit:
+                    got = sub.handle.take_message(self.msg_type, sub.raw)
+                    if got is None:
+                        break
+                    msg, info = got
+                    taken.append((msg, int(info.get('received_timestamp') or 0)))
+        except Exception as exc:  # returned to the caller, which logs it
+            return taken, exc
+        return taken, None
 
 
 def received_time(received_ns: int, now: Time, sim_time: bool) -> Time:

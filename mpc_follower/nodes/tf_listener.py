@@ -71,8 +71,13 @@ class TfListener:
     def take(self) -> None:
         """Feed every transform that came since the last call to the buffer."""
         for static, sub in ((True, self._static), (False, self._dynamic)):
-            for msg, _ in sub.take():
+            taken, error = sub.take()
+            for msg, _ in taken:
                 self._take(msg, static)
+            if error is not None:
+                self._log.error(f"'{sub.topic}': ignoring a message that cannot be taken: "
+                                f'{type(error).__name__}: {error}',
+                                throttle_duration_sec=REFUSAL_LOG_PERIOD)
 
     def _take(self, msg: Any, static: bool) -> None:
         self.messages += 1

@@ -18,9 +18,8 @@ CPU footprint of the controller process against the rclpy floor, measured from `
 ``python -m mpc_follower.tools.footprint`` runs, for each configuration, one graph: the sim,
 a path publisher, a sink subscribed to every output, the real ``controller`` and, beside it
 in the same graph, a **floor node**: a node with the controller's typed subscriptions
-(odometry, path, the scan with ``use_collision_detection``, and ``/tf`` when TF traffic is
-part of the configuration: the controller subscribes it always, a configuration shows what
-that costs) and its
+(odometry, path, the scan, and ``/tf`` when TF traffic is part of the configuration: the
+controller subscribes it always, a configuration shows what that costs) and its
 publications at the same rates (``cmd_vel``, remapped so the sim drives from the controller
 alone; the two predicted paths of ``horizon + 1`` poses; ``/diagnostics`` with as many
 key/value pairs as the controller's) on the default executor, doing no work: it publishes
@@ -147,7 +146,6 @@ def run_floor_node(argv: Sequence[str]) -> int:
     horizon = int(node.declare_parameter('horizon', 20).value)
     predictions = bool(node.declare_parameter('publish_predictions', True).value)
     tf = bool(node.declare_parameter('subscribe_tf', False).value)
-    scan = bool(node.declare_parameter('use_collision_detection', True).value)
     # The controller's interface, QoS for QoS (nodes/controller.py).
     cmd = node.create_publisher(Twist, 'cmd_vel', 10)
     latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -157,8 +155,9 @@ def run_floor_node(argv: Sequence[str]) -> int:
     reference = node.create_publisher(Path, '~/reference_path', latest)
     diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
     node.create_subscription(Odometry, 'odom', lambda msg: None, qos_profile_sensor_data)
-    if scan:   # the controller takes the scan with use_collision_detection (the default)
-        node.create_subscription(LaserScan, 'scan', lambda msg: None, qos_profile_sensor_data)
+    # The scan, as the controller subscribes it (always; it checks the scan with
+    # use_collision_detection, the default).
+    node.create_subscription(LaserScan, 'scan', lambda msg: None, qos_profile_sensor_data)
     node.create_subscription(Path, 'path', lambda msg: None, QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -293,8 +292,7 @@ def _graph(domain_id: int, log_dir: str, config: Configuration,
         procs.append(NodeProcess('path_publisher', domain_id, params={
             **shape, **tf, 'republish_period': config.republish_period},
             log_dir=log_dir).start())
-        keys = ('controller_frequency', 'horizon', 'publish_predictions',
-                'use_collision_detection')
+        keys = ('controller_frequency', 'horizon', 'publish_predictions')
         floor = NodeProcess(sys.executable, domain_id,
                             args=['-m', 'mpc_follower.tools.footprint', '--floor-node'],
                             params={**{k: v for k, v in config.controller.items()
