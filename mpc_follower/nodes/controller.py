@@ -117,7 +117,7 @@ class ControllerNode(Node):
         self._inputs = ControllerInputs(PathFollower(self._cfg), self._settings,
                                         self.get_logger(), tf, TF_MISSING)
         # Odometry, scans and TF are taken by the tick (nodes/polled.py), their publishers'
-        # QoS and types checked on the graph, a topic a tick.
+        # QoS and types checked on the graph (a topic every polled.CHECK_PERIOD).
         self._callback_errors: dict[str, float] = {}   # callback name -> monotonic time logged
         polled = TakenByTheTick()
         self._qos_watch = QosWatch(self)
@@ -147,7 +147,7 @@ class ControllerNode(Node):
             DiagnosticArray, '/diagnostics', 10)
 
         self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
-        # Odometry raw, read with struct (conversions.odometry_cdr_reading): ~3 us, not ~40.
+        # Odometry raw, read with struct (conversions.odometry_cdr_reading): ~4 us, not ~40.
         self._odom_sub = self._qos_watch.add(
             PolledSubscription(self, Odometry, 'odom', ODOM_QOS, polled, raw=True))
         self._scan_sub = self._qos_watch.add(
