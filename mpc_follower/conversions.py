@@ -361,6 +361,13 @@ def diagnostic_value_text(value: Any) -> str:
     return str(getattr(value, 'value', value))
 
 
+def _diagnostic_level(level: int) -> int:
+    """Return ``level`` as an int if it is 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE)."""
+    if int(level) not in (0, 1, 2, 3):
+        raise ValueError(f'level: must be 0, 1, 2 or 3, got {level!r}')
+    return int(level)
+
+
 def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, Any],
                      stamp: Any = None, hardware_id: str = '') -> DiagnosticArray:
     """
@@ -369,10 +376,8 @@ def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, A
     ``level`` is 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE); ``values`` become the key/value
     pairs in their order, formatted with ``diagnostic_value_text``.
     """
-    if int(level) not in (0, 1, 2, 3):
-        raise ValueError(f'level: must be 0, 1, 2 or 3, got {level!r}')
     status = DiagnosticStatus()
-    status.level = bytes([int(level)])
+    status.level = bytes([_diagnostic_level(level)])
     status.name = name
     status.message = message
     status.hardware_id = hardware_id
@@ -387,9 +392,7 @@ def diagnostic_array(level: int, name: str, message: str, values: Mapping[str, A
 def diagnostic_array_bytes(level: int, name: str, message: str, values: Mapping[str, Any],
                            stamp_ns: int = 0, hardware_id: str = '') -> bytes:
     """Return the serialized ``diagnostic_array`` (stamp in ns), with no message objects."""
-    if int(level) not in (0, 1, 2, 3):
-        raise ValueError(f'level: must be 0, 1, 2 or 3, got {level!r}')
-    return diagnostic_array_cdr(int(level), name, message,
+    return diagnostic_array_cdr(_diagnostic_level(level), name, message,
                                 [(str(k), diagnostic_value_text(v)) for k, v in values.items()],
                                 stamp_ns, hardware_id)
 
