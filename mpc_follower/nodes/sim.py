@@ -60,6 +60,16 @@ the hold. A hold ends anyway after ``lockstep_timeout`` s of wall time: logged (
 and counted; the count is logged at exit. Until the first command ever came (the controller
 is not up yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is
 not counted. Between holds the sim does not wait.
+
+Command pacing (``command_pacing`` > 0, with ``publish_clock``, not in lockstep; off by
+default, so that a test can still make a controller's ticks late): the sim does not step
+while the latest command is ``command_pacing`` s of simulated time old or older, and goes on
+when the next one comes, on a schedule restarted from then (no burst to catch up). So a
+controller on ``use_sim_time`` that a busy machine starves slows the simulated clock down
+instead of falling behind it, as no robot's world would run ahead of its controller. Until
+the first command came, and after a hold of ``pacing_timeout`` s of wall time (logged; the
+controller may be gone) until the next one, the sim does not pace. The holds are counted
+and logged at exit.
 """
 
 from __future__ import annotations
@@ -129,6 +139,11 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
      "controller's period, 1 / controller_frequency; > 0"),
     ('lockstep_timeout', 1.0, 'longest lockstep hold (s, wall clock), then step on (logged '
      'and counted); > 0'),
+    ('command_pacing', 0.0, 'hold /clock while the latest cmd_vel is this old or older (s, '
+     'simulated time), so that a late controller slows the clock instead of falling behind '
+     'it; 0 = off; with publish_clock, not with lockstep'),
+    ('pacing_timeout', 1.0, 'longest command_pacing hold (s, wall clock), then run on '
+     'unpaced until the next command (logged); > 0'),
     ('robot_radius', 0.2, 'radius of the disc footprint for the contact check (m), when '
      'footprint is empty'),
     ('footprint', '', 'robot polygon for the contact check, Nav2 style '
@@ -189,6 +204,14 @@ class UnicycleSimNode(Node):
             raise ValueError(f'lockstep_timeout: must be > 0 s, got '
                              f'{self._lockstep_timeout!r}')
         self._period_ns = int(round(period * 1e9))
+        self._pacing = float(p['command_pacing'])
+        if not math.isfinite(self._pacing) or self._pacing < 0.0:
+            raise ValueError(f'command_pacing: must be >= 0 s (0 = off), got {self._pacing!r}')
+        if self._pacing > 0.0 and (self._lockstep or not p['publish_clock']):
+            raise ValueError('command_pacing: needs publish_clock:=true and lockstep:=false')
+        self._pacing_timeout = float(p['pacing_timeout'])
+        if not math.isfinite(self._pacing_timeout) or self._pacing_timeout <= 0.0:
+            raise ValueError(f'pacing_timeout: must be > 0 s, got {self._pacing_timeout!r}')
         if not p['publish_clock'] and rtf != 1.0:
             self.get_logger().warning(
                 'real_time_factor only applies with publish_clock:=true; running at 1.0')
@@ -232,6 +255,12 @@ class UnicycleSimNode(Node):
         self._commanded = False
         self.lockstep_holds = 0
         self.lockstep_timeouts = 0
+        # Command pacing: when the current hold began (monotonic; None: not holding),
+        # whether pacing is on (off until a command came, and after a hold timed out).
+        self._pace_since: float | None = None
+        self._pacing_on = False
+        self.pacing_holds = 0
+        self.pacing_held = 0.0      # s (wall) held in all
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
@@ -254,7 +283,9 @@ class UnicycleSimNode(Node):
             timing = (f'publishing /clock in lockstep: held every {period:g} s of sim time '
                       f'until the command for it comes (at most {self._lockstep_timeout:g} s)')
         elif self._publish_clock:
-            timing = f'publishing /clock at {rtf:g}x real time'
+            timing = f'publishing /clock at {rtf:g}x real time' + (
+                f', held while the latest cmd_vel is {self._pacing:g} s old'
+                if self._pacing > 0.0 else '')
         else:
             timing = 'wall-clock time'
         self.get_logger().info(
@@ -298,6 +329,7 @@ class UnicycleSimNode(Node):
         self._target = cmd
         self._last_cmd_step = self._steps
         self._timed_out = False
+        self._pacing_on = self._pacing > 0.0
         if self._hold_ns is not None and self._ends_hold(msg):
             if not self._commanded:
                 self.get_logger().info(
@@ -354,6 +386,40 @@ class UnicycleSimNode(Node):
         """Return whether the sim runs in lockstep."""
         return self._lockstep
 
+    @property
+    def paced(self) -> bool:
+        """Return whether the sim paces its clock by the commands (``command_pacing``)."""
+        return self._pacing > 0.0
+
+    def pacing_summary(self) -> str:
+        """Return the command pacing counts (for the log at exit)."""
+        return (f'command pacing: {self.pacing_holds} holds, {self.pacing_held:.3f} s of wall '
+                f'time held, sim time {self.sim_time:.3f} s')
+
+    def _pacing_hold(self) -> bool:
+        """Command pacing: return whether to hold the clock now (the command is too old)."""
+        if not self._pacing_on:
+            return False
+        now = time.monotonic()
+        if (self._steps - self._last_cmd_step) * self._dt < self._pacing - 1e-9:
+            if self._pace_since is not None:
+                self.pacing_held += now - self._pace_since
+                self._pace_since = None
+            return False
+        if self._pace_since is None:
+            self._pace_since = now
+            self.pacing_holds += 1
+        elif now - self._pace_since >= self._pacing_timeout:
+            self.pacing_held += now - self._pace_since
+            self._pace_since = None
+            self._pacing_on = False
+            self.get_logger().warning(
+                f'command pacing: no cmd_vel for {self._pacing_timeout:g} s of wall time at '
+                f'{self.sim_time:.3f} s of sim time: running on unpaced until the next one')
+            return False
+        self._resync()      # when the command comes, the schedule starts from then
+        return True
+
     def lockstep_summary(self) -> str:
         """Return the lockstep counts (for the log at exit)."""
         return (f'lockstep: {self.lockstep_holds} holds, {self.lockstep_timeouts} timeouts, '
@@ -376,6 +442,8 @@ class UnicycleSimNode(Node):
         if self._lockstep:
             self._check_hold()
             return
+        if self._pacing_hold():
+            return
         elapsed = time.monotonic() - self._base_wall
         due = self._base_steps + int(elapsed * self._rate * self._rtf)
         if due - self._steps > MAX_CATCH_UP_STEPS:
@@ -383,7 +451,7 @@ class UnicycleSimNode(Node):
             self._run_step()
             self._resync()
             return
-        while self._steps < due:
+        while self._steps < due and not self._pacing_hold():
             self._run_step()
 
     def _run_step(self) -> None:
@@ -410,7 +478,9 @@ INFO = NodeInfo(
             'for cmd_timeout s. Obstacles (circles and boxes, movable at run time) give a '
             'ray-cast laser scan and a contact check in /diagnostics. With lockstep (and '
             'publish_clock) it holds /clock at every lockstep_period until the command for '
-            'that tick has come (for tests that no loaded machine can fail).',
+            'that tick has come (for tests that no loaded machine can fail); with '
+            'command_pacing it holds /clock while the latest command is too old (a late '
+            'controller slows the clock down).',
     topics=(Topic('in', 'cmd_vel', 'geometry_msgs/msg/Twist',
                   'or TwistStamped with cmd_vel_stamped'),
             Topic('out', 'odom', 'nav_msgs/msg/Odometry', 'every step'),
@@ -433,6 +503,8 @@ def main(args: list[str] | None = None) -> int:
     def stopped(node: UnicycleSimNode, signum: int | None) -> None:
         if node.lockstep:
             node.get_logger().info(node.lockstep_summary())
+        if node.paced:
+            node.get_logger().info(node.pacing_summary())
         if node.world.contacts:
             node.get_logger().info(f'contacts: {node.world.contacts}')
 

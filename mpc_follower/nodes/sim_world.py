@@ -23,8 +23,10 @@ reason if bad) and, at each simulator step, from the robot's true pose:
   frame, transient local) at start and whenever they change;
 * ray-casts a sensor_msgs/LaserScan on ``scan_topic`` (sensor-data QoS) on the step that
   falls on each scan period (``scan_rate`` Hz of simulated time), stamped with that step's
-  time; the laser's mounting pose goes once, latched, on ``/tf_static`` (when tf2_msgs is
-  installed), as robot_state_publisher would;
+  time; the laser's mounting pose goes once, latched, on ``/tf_static``, as
+  robot_state_publisher would. Without tf2_msgs (no ``/tf_static``, so no subscriber could
+  place a scan in its own frame) the scan is cast from the base frame's origin and
+  published in ``base_frame_id`` (``laser_pose`` and ``scan_frame_id`` unused, logged);
 * checks for a contact (``core.raycast.in_contact`` of the disc of ``robot_radius`` or the
   ``footprint`` polygon): a throttled error log naming the obstacle and the pose, a count
   of contacts (each start of one), and the status ``unicycle_sim: contact`` on
@@ -144,6 +146,14 @@ class SimWorld:
         # The scan noise has its own stream of the seed: odometry noise stays as it was.
         self._rng = np.random.default_rng([seed, 1] if seed >= 0 else None)
         self._scan_frame = str(p['scan_frame_id'])
+        self._base_frame = str(p['base_frame_id'])
+        if p['publish_scan'] and TFMessage is None and (
+                self._scan_frame.lstrip('/') != self._base_frame.lstrip('/') or np.any(laser)):
+            node.get_logger().info(
+                f'tf2_msgs is not installed (no /tf_static for the laser mounting): the scan '
+                f"is cast from the origin of '{self._base_frame}' and published in that frame "
+                f"(laser_pose {laser.tolist()} and scan_frame_id '{self._scan_frame}' unused)")
+            self._scan_frame, self._laser = self._base_frame, np.zeros(3)
         self._scan_time = self._scan_period_ns * 1e-9
         self._scan_k = -1
         self._diag_k = -1
@@ -160,7 +170,6 @@ class SimWorld:
         self._tf_static = None
         if p['publish_scan'] and TFMessage is not None:
             self._tf_static = node.create_publisher(TFMessage, '/tf_static', LATCHED)
-        self._base_frame = str(p['base_frame_id'])
         node.add_on_set_parameters_callback(self._on_set_parameters)
 
     def summary(self) -> str:

@@ -43,7 +43,9 @@ try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     TF_MISSING = ''
 except ImportError as exc:   # pragma: no cover - depends on the install
     TFMessage = None
-    TF_MISSING = f'no TF: the tf2_msgs package is not installed ({exc})'
+    TF_MISSING = (f'no TF: the tf2_msgs package is not installed ({exc}); to have it, '
+                  'source a ROS 2 install, or install cmake and a C++ compiler and run '
+                  'bash scripts/setup.sh again (it builds tf2_msgs into the venv)')
 
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE,
