@@ -42,7 +42,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from mpc_follower import graph
-from mpc_follower.tools import demo, processes
+from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.tools import demo, demo_graph, processes
 
 DEADLINE = 300.0     # s (wall) a demo run may take before the test gives up: not a figure
 
@@ -138,7 +139,7 @@ def test_figure_eight_end_to_end(tmp_path):
     # the scenario's duration of it.
     stamps = [stamp(m) for m in odom]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
-    assert 0.0 < stamps[-1] - stamps[0] < demo.make_scenario('figure_eight').duration
+    assert 0.0 < stamps[-1] - stamps[0] < make_scenario('figure_eight').duration
     # The whole run's commands: the recorder was subscribed before the controller had the
     # path, so the bag starts with the zero commands sent while it waited for it.
     first = msgs['/cmd_vel'][0]
@@ -223,22 +224,22 @@ def test_params_file_overrides_the_scenario(tmp_path):
     params.write_text('/**:\n  ros__parameters:\n    max_linear_vel: 0.15\n    horizon: 8\n'
                       '    odom_timeout: 1.0\n'
                       'mpc_follower:\n  ros__parameters:\n    horizon: 9\n')
-    cfg = demo.controller_config(demo.make_scenario('seed'), params)
+    cfg = demo.controller_config(make_scenario('seed'), params)
     assert cfg.max_linear_vel == 0.15 and cfg.horizon == 9     # the node's own key wins
     assert cfg.desired_linear_vel == 0.09                      # the rest is the scenario's
     params.write_text('/**:\n  ros__parameters:\n    max_linear_vel: 0.01\n')
     with pytest.raises(demo.DemoError, match='desired_linear_vel'):
-        demo.controller_config(demo.make_scenario('seed'), params)
+        demo.controller_config(make_scenario('seed'), params)
 
 
 def test_parameter_formatting_and_sim_rate():
     assert processes.format_param(1000.0) == '1000.0' and processes.format_param(3) == '3'
     assert processes.format_param((1e3, 1.0)) == '[1000.0, 1.0]'
     assert processes.format_param(True) == 'true' and processes.format_param('a b') == '"a b"'
-    cfg = demo.make_scenario('seed').config
+    cfg = make_scenario('seed').config
     # 20 Hz control on 40 Hz sim steps: every period is exactly two /clock steps.
-    assert demo.sim_rate(cfg) == 40.0
-    assert demo.sim_rate(cfg.replace(controller_frequency=50.0)) == 100.0
+    assert demo_graph.sim_rate(cfg) == 40.0
+    assert demo_graph.sim_rate(cfg.replace(controller_frequency=50.0)) == 100.0
 
 
 def test_process_helpers_import_no_ros():

@@ -55,6 +55,10 @@ anything starts), the merged configuration is what the controller gets (``-p``),
 analysis' bounds and the printed summary use, and the file itself is passed too (for the
 node-only parameters such as ``odom_timeout``).
 
+Modules: this one starts and stops the run (domain, processes, analysis, command line);
+``demo_graph`` says what runs (scenario, parameters, topics); ``demo_watch`` watches it
+(the monitor node, the waits, the progress lines, the outcome).
+
 Exit codes: 0 goal reached; 1 error (a node failed, no bag); 2 timeout without reaching the
 goal; 130 interrupted (the bag is still closed cleanly and analyzed).
 """
@@ -64,107 +68,23 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
-import dataclasses
 import datetime
 import math
-import os
 from pathlib import Path
 import signal
 import sys
-import time
 from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
 
-import numpy as np
-import yaml
-
 from mpc_follower import graph
-from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.scenarios import (make_scenario, OBSTACLE_SCENARIO_NAMES, Scenario,
-                                         SCENARIO_NAMES)
 from mpc_follower.tools import analyze, processes
+from mpc_follower.tools.demo_graph import (controller_config, demo_scenario, DEMO_SCENARIOS,
+                                           DemoError, node_specs, PATH_TOPIC, START_TOPICS,
+                                           write_path_csv)
+from mpc_follower.tools.demo_watch import (EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, follow,
+                                           Interrupted, Monitor, wait_until)
 from mpc_follower.tools.processes import NodeProcess, STOP_TIMEOUT
 
-CONTROLLER_NODE = graph.CONTROLLER.name
-RECORDED_TOPICS = ['/odom', '/path', '/cmd_vel', f'/{CONTROLLER_NODE}/predicted_path',
-                   f'/{CONTROLLER_NODE}/reference_path', '/diagnostics']
-PATH_TOPIC = '/path'
-# Topics the recorder must be subscribed to before the path publisher starts (the robot
-# moves once the controller has a path): all but the latched path.
-START_TOPICS = tuple(t for t in RECORDED_TOPICS if t != '/path')
-# Recorded too, once they have a publisher (the sim's world: its laser, obstacles, mounting).
-WORLD_TOPICS = ['/scan', '/unicycle_sim/obstacles', '/tf_static']
 DEFAULT_REAL_TIME_FACTOR = 4.0
-PROGRESS_PERIOD = 3.0        # s (wall) between progress lines
-STARTUP_TIMEOUT = 60.0       # s (wall) for the nodes to discover each other
-GOAL_LINGER = 0.5            # s (wall) recorded after the goal is reached
-EXIT_OK, EXIT_ERROR, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-# The core's scenarios (with obstacles: for the sim only), and the demo's own: the
-# figure-eight in the map frame, corrected.
-DEMO_SCENARIOS = (*SCENARIO_NAMES, *OBSTACLE_SCENARIO_NAMES, 'map_frame')
-
-
-class DemoError(RuntimeError):
-    """The demo cannot run (bad option, a node failed or never came up)."""
-
-
-# --------------------------------------------------------------------------- parameters
-
-
-def demo_scenario(name: str) -> tuple[Scenario, dict[str, Any]]:
-    """
-    Return a scenario of ``DEMO_SCENARIOS`` and the path publisher's own values for it.
-
-    ``map_frame``: the figure-eight in ``map``, ``map -> odom`` corrected half-way through
-    the expected run (path length / desired_linear_vel, on the path publisher's clock, which
-    starts when the robot does).
-    """
-    if name != 'map_frame':
-        return make_scenario(name), {}
-    base = make_scenario('figure_eight')
-    length = float(np.sum(np.hypot(*np.diff(base.path[:, :2], axis=0).T)))
-    run_time = length / base.config.desired_linear_vel
-    scenario = dataclasses.replace(
-        base, name='map_frame',
-        description=f'{base.description}, the path in {graph.MAP_FRAME} (map -> odom from '
-                    f'the path publisher), corrected by {list(graph.MAP_CORRECTION)} after '
-                    f'{0.5 * run_time:.1f} s')
-    return scenario, graph.map_frame(round(0.5 * run_time, 3))
-
-
-def params_file_values(path: Path, node: str = CONTROLLER_NODE) -> dict[str, Any]:
-    """Return the parameters a ROS params file gives node ``node`` (``/**`` and by name)."""
-    try:
-        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as exc:
-        raise DemoError(f'--params-file {path}: {exc}') from None
-    if not isinstance(document, Mapping):
-        raise DemoError(f'--params-file {path}: not a ROS parameters file (a mapping)')
-    values: dict[str, Any] = {}
-    for key in ('/**', '**', node, f'/{node}'):     # later (more specific) keys win
-        section = document.get(key)
-        if isinstance(section, Mapping) and isinstance(section.get('ros__parameters'),
-                                                       Mapping):
-            values.update(section['ros__parameters'])
-    return values
-
-
-def controller_config(scenario: Scenario, params_file: Optional[Path]) -> MpcConfig:
-    """Return the scenario's configuration with a params file's MpcConfig values merged in."""
-    if params_file is None:
-        return scenario.config
-    fields = {f['name'] for f in MpcConfig.describe()}
-    changes = {k: v for k, v in params_file_values(params_file).items() if k in fields}
-    try:
-        return MpcConfig.from_mapping({**scenario.config.as_dict(), **changes})
-    except (TypeError, ValueError) as exc:
-        raise DemoError(f'--params-file {params_file}: {exc}') from None
-
-
-def write_path_csv(points: np.ndarray, target: Path) -> Path:
-    """Write path points (M, 2) or (M, 3) as the path publisher's CSV (x, y[, yaw])."""
-    header = 'x,y' + (',yaw' if points.shape[1] == 3 else '')
-    np.savetxt(target, points, delimiter=',', header=header, comments='', fmt='%.17g')
-    return target
 
 
 # --------------------------------------------------------------------------- domains
@@ -244,116 +164,7 @@ def stop_children(children: Sequence[NodeProcess],
     return {child.name: child.stop(timeout, group=True) for child in children}
 
 
-# --------------------------------------------------------------------------- monitor
-
-
-class Monitor:
-    """An in-process rclpy node (own context, no signal handlers) watching the run."""
-
-    def __init__(self, domain: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        # DDS stays on this machine (read by the middleware when the context starts).
-        processes.localhost_dds(os.environ)
-        self._context = Context()
-        rclpy.init(context=self._context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('demo_monitor', context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self.node)
-        self.values: dict[str, str] = {}
-        self.sim_time: Optional[float] = None
-        self.goal_reached = False
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-
-    def _on_diagnostics(self, msg: Any) -> None:
-        from mpc_follower.conversions import diagnostic_status_values, time_msg_to_seconds
-        for status in msg.status:
-            values = diagnostic_status_values(status)
-            if 'status' in values and 'progress' in values:
-                self.values = values
-                self.sim_time = time_msg_to_seconds(msg.header.stamp)
-                self.goal_reached = self.goal_reached or values['status'] == 'goal_reached'
-
-    def spin(self, seconds: float) -> None:
-        """Process callbacks for about ``seconds`` (wall)."""
-        deadline = time.monotonic() + seconds
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0.0:
-                return
-            self._executor.spin_once(timeout_sec=min(left, 0.05))
-
-    def set_sim_obstacles(self, obstacles: str, timeout: float = 10.0) -> str:
-        """Set the sim's ``obstacles`` parameter; return '' or why it did not work."""
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
-
-        client = self.node.create_client(SetParameters,
-                                         f'/{graph.SIM.name}/set_parameters')
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                return 'no set_parameters service'
-            request = SetParameters.Request(
-                parameters=[Parameter('obstacles', value=obstacles).to_parameter_msg()])
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                self._executor.spin_once(timeout_sec=0.05)
-            if not future.done():
-                return 'no answer'
-            result = future.result().results[0]
-            return '' if result.successful else result.reason
-        finally:
-            self.node.destroy_client(client)
-
-    def subscribed(self, topic: str, node_name: str) -> bool:
-        """Return whether node ``node_name`` subscribes ``topic``."""
-        return any(info.node_name == node_name
-                   for info in self.node.get_subscriptions_info_by_topic(topic))
-
-    def close(self) -> None:
-        """Destroy the node and shut the private context down."""
-        self._executor.shutdown()
-        self.node.destroy_node()
-        with contextlib.suppress(Exception):
-            self._context.try_shutdown()
-
-
-def progress_line(values: Mapping[str, str], sim_time: Optional[float],
-                  t_path: Optional[float]) -> str:
-    """Return one progress line from the controller's diagnostic values."""
-    def num(key: str) -> float:
-        try:
-            return float(values.get(key, 'nan'))
-        except ValueError:
-            return math.nan
-
-    if not values:
-        return "waiting for the controller's diagnostics"
-    progress, length, cte = num('progress'), num('path_length'), num('cross_track_error')
-    since = (sim_time - t_path) if sim_time is not None and t_path is not None else None
-    parts = [f'sim time {sim_time:7.1f} s' if sim_time is not None else 'sim time -']
-    if since is not None:
-        parts.append(f'({since:6.1f} s on the path)')
-    if math.isfinite(progress) and math.isfinite(length) and length > 0.0:
-        parts.append(f'progress {progress:6.2f} / {length:.2f} m '
-                     f'({100 * progress / length:3.0f}%)')
-    if math.isfinite(cte):
-        parts.append(f'cross-track {100 * cte:6.2f} cm')
-    parts.append(f'status {values.get("status", "-")}')
-    return '  '.join(parts)
-
-
 # --------------------------------------------------------------------------- the run
-
-
-class Interrupted(Exception):
-    """SIGINT or SIGTERM arrived during the run."""
 
 
 def _bag_name(scenario: str, output: Path) -> str:
@@ -362,43 +173,6 @@ def _bag_name(scenario: str, output: Path) -> str:
     while (output / name).exists() or (output / f'{name}_logs').exists():
         name, index = f'{base}_{index}', index + 1
     return name
-
-
-def sim_rate(cfg: MpcConfig) -> float:
-    """
-    Return a sim rate (Hz) of which the controller period is a whole number of steps.
-
-    On simulated time the controller's timer can only fire on /clock updates (one per sim
-    step): with 20 ms steps a 50 ms period would alternate 40 and 60 ms.
-    """
-    return cfg.controller_frequency * max(2, math.ceil(40.0 / cfg.controller_frequency))
-
-
-def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, output: Path,
-               bag_name: str, path_publisher: Optional[Mapping[str, Any]] = None
-               ) -> dict[str, tuple[graph.GraphNode, dict]]:
-    """
-    Return each node of the graph (``mpc_follower.graph``) and its parameters, by executable.
-
-    The sim is the clock (``/clock`` at ``rtf`` times real time, also for ``--real-time``
-    with ``rtf`` 1); every other node runs on it. Plain ``Twist`` on ``cmd_vel``.
-    ``path_publisher``: the path publisher's own values (``demo_scenario``; over the
-    defaults: the path file in ``odom``).
-    """
-    x, y, yaw = scenario.start
-    controller = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.as_dict().items()}
-    values = {
-        graph.RECORDER: {'topics': RECORDED_TOPICS + WORLD_TOPICS, 'output_dir': str(output),
-                         'bag_name': bag_name},
-        graph.CONTROLLER: controller,
-        graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
-                    'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5,
-                    'obstacles': scenario.obstacles, **dict(scenario.sim_params)},
-        graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom',
-                               **(path_publisher or {})},
-    }
-    return {node.executable: (node, node.parameters(True, False, **values[node]))
-            for node in graph.NODES.values()}
 
 
 def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time: bool = False,
@@ -441,10 +215,10 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                 if name == 'path_publisher':
                     # The robot moves as soon as the controller has the path: the bag must
                     # hold odometry and the controller's outputs from before then.
-                    _wait_until(lambda: all(monitor.subscribed(t, graph.RECORDER.name)
-                                            for t in START_TOPICS),
-                                monitor, children, stop,
-                                'the recorder to subscribe to ' + ', '.join(START_TOPICS))
+                    wait_until(lambda: all(monitor.subscribed(t, graph.RECORDER.name)
+                                           for t in START_TOPICS),
+                               monitor, children, stop,
+                               'the recorder to subscribe to ' + ', '.join(START_TOPICS))
                 node, params = specs[name]
                 children.append(start_child(
                     name, node.executable, params, dom, log_dir,
@@ -452,10 +226,10 @@ def run_demo(scenario_name: str = 'seed', output: Path = Path('bags'), real_time
                 log(f'demo: started {name} (pid {children[-1].pid})')
             # The latched path reaches the recorder once it subscribes (it polls the graph):
             # from here on the bag holds the path, so a Ctrl-C leaves a bag that analyzes.
-            _wait_until(lambda: monitor.subscribed(PATH_TOPIC, graph.RECORDER.name),
-                        monitor, children, stop, f'the recorder to subscribe to {PATH_TOPIC}')
-            outcome = _follow(monitor, children, stop, sim_timeout, rtf, log,
-                              scenario.clear_after_blocked)
+            wait_until(lambda: monitor.subscribed(PATH_TOPIC, graph.RECORDER.name),
+                       monitor, children, stop, f'the recorder to subscribe to {PATH_TOPIC}')
+            outcome = follow(monitor, children, stop, sim_timeout, rtf, log,
+                             scenario.clear_after_blocked)
         except Interrupted:
             outcome = EXIT_INTERRUPTED
             log('demo: interrupted: stopping the nodes')
@@ -501,75 +275,6 @@ class _Cleanup:
     def __call__(self) -> None:
         for child in self.children:
             child.kill()
-
-
-def _check_children(children: Sequence[NodeProcess]) -> None:
-    for child in children:
-        code = child.poll()
-        if code is not None:
-            raise DemoError(f'{child.name} exited with code {code}:\n{child.tail()}')
-
-
-def _wait_until(condition: Callable[[], bool], monitor: Monitor,
-                children: Sequence[NodeProcess], stop: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + STARTUP_TIMEOUT
-    while not condition():
-        if stop():
-            raise Interrupted()
-        _check_children(children)
-        if time.monotonic() > deadline:
-            raise DemoError(f'timed out after {STARTUP_TIMEOUT:g} s waiting for {what}')
-        monitor.spin(0.1)
-
-
-def _follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[], bool],
-            sim_timeout: float, rtf: float, log: Callable[[str], None],
-            clear_after_blocked: Optional[float] = None) -> int:
-    """
-    Watch the run until the goal, the timeout or a stop; return the exit code.
-
-    With ``clear_after_blocked``: once the controller has been ``blocked`` that long (sim
-    time), the sim's obstacles are taken away (its ``obstacles`` parameter set to '[]').
-    """
-    # Wall-clock guard in case simulated time stalls: twice the expected wall time + 60 s.
-    wall_deadline = time.monotonic() + 2.0 * sim_timeout / rtf + STARTUP_TIMEOUT
-    t_path: Optional[float] = None
-    t_blocked: Optional[float] = None
-    next_line = time.monotonic() + PROGRESS_PERIOD
-    while True:
-        monitor.spin(0.1)
-        if stop():
-            raise Interrupted()
-        _check_children(children)
-        values, now = monitor.values, monitor.sim_time
-        if t_path is None and values.get('status') in ('ok', 'fallback'):
-            t_path = now
-            log(f'demo: following the path from sim time {now:.1f} s')
-        if clear_after_blocked is not None and now is not None and \
-                values.get('status') == 'blocked':
-            if t_blocked is None:
-                t_blocked = now
-                log(f'demo: blocked at sim time {now:.1f} s, clearance '
-                    f"{values.get('clearance', '-')} m")
-            elif now - t_blocked >= clear_after_blocked:
-                reason = monitor.set_sim_obstacles('[]')
-                log(f'demo: took the obstacles away at sim time {now:.1f} s'
-                    + (f' (refused: {reason})' if reason else ''))
-                clear_after_blocked = None
-        if monitor.goal_reached:
-            log(progress_line(values, now, t_path))
-            log('demo: goal reached')
-            monitor.spin(GOAL_LINGER)
-            return EXIT_OK
-        if time.monotonic() >= next_line:
-            next_line += PROGRESS_PERIOD
-            log(progress_line(values, now, t_path))
-        if t_path is not None and now is not None and now - t_path > sim_timeout:
-            log(f'demo: timeout: goal not reached after {sim_timeout:g} s of simulated time')
-            return EXIT_TIMEOUT
-        if time.monotonic() > wall_deadline:
-            log('demo: timeout: the run took too long in wall-clock time')
-            return EXIT_TIMEOUT
 
 
 # --------------------------------------------------------------------------- command line
