@@ -39,6 +39,7 @@ PACING = 0.1               # s of simulated time
 RTF = 8.0
 LATE = 0.1                 # s (wall) the probe's controller takes to answer: 0.8 s of sim time
 ANSWERS = 15
+QUIET = 0.02               # s (wall) without a /clock message: the queue is read
 
 
 def late_controller_leads(domain_id: int, node_processes, **params) -> list[float]:
@@ -54,10 +55,10 @@ def late_controller_leads(domain_id: int, node_processes, **params) -> list[floa
         assert probe.wait_for(lambda: len(clock) >= 5, 60), sim.describe()
         sent_at = None
         for _ in range(ANSWERS + 1):
-            # Read what came (all of it: the queue is drained until nothing is left).
-            for _ in range(1000):
+            # Read what came: until nothing more comes for QUIET s (at most a second).
+            for _ in range(int(1.0 / QUIET)):
                 before = len(clock)
-                probe.spin_once(0.0)
+                probe.spin_for(QUIET)
                 if len(clock) == before:
                     break
             seen = time_msg_to_seconds(clock.last.clock)

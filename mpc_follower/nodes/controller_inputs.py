@@ -50,6 +50,11 @@ REPEAT_LOG_PERIOD = 1.0   # s: the same refusal is logged at most this often
 # Commands sent are kept this long beyond input_delay + max_odom_latency (s), for a new
 # path's follower: its prediction starts from the commands in flight at the odometry's stamp.
 COMMAND_HISTORY_MARGIN = 1.0
+# An odometry stamp off the node clock by more than max_odom_latency is called a clock skew
+# only when every odometry of at least SKEW_TICKS ticks over SKEW_PERSISTENCE s (node clock)
+# is so: one late tick (a busy machine) makes one old stamp, a skew makes them all.
+SKEW_TICKS = 5
+SKEW_PERSISTENCE = 1.0
 
 
 @dataclass(frozen=True)
@@ -99,6 +104,10 @@ class ControllerInputs:
         # The commands sent (t in s on the node clock, v, w), the latest last.
         self._sent: deque[tuple[float, float, float]] = deque()
         self.path_error = ''            # why the last path was refused ('' = not refused)
+        # Odometry stamps off the node clock: since when (node clock, s) and for how many
+        # ticks in a row, and the smallest offset of that run (None: the latest was not off).
+        self._skew: tuple[float, int, float] | None = None
+        self._same_after_goal_logged = False    # the same path after the goal: logged once
         self._last_refusal: tuple[str, float] = ('', -math.inf)   # (reason, monotonic time)
 
     def odom_frame(self) -> str:
@@ -154,7 +163,16 @@ class ControllerInputs:
             self._log.info('received an empty path: stopping', throttle_duration_sec=1.0)
             return False
         if prepared.same_as(*self.current_path()):
-            return False   # the same path again (republished): keep progress and goal state
+            # The same path again (republished): keep progress and goal state. A publisher
+            # that republishes at a rate must not start the robot over after the goal.
+            if self.follower.goal_reached and not self._same_after_goal_logged:
+                self._same_after_goal_logged = True
+                self._log.info(
+                    'the same path again after its goal was reached: ignored, the robot '
+                    'stays (a path republished must not start it over). To drive it again, '
+                    'publish an empty path first (path_publisher --ros-args -p empty:=true), '
+                    'then the path; or publish a different one')
+            return False
         if not frame:
             self._log.warning("path has an empty frame_id: taking it to be in odometry's frame",
                               throttle_duration_sec=5.0)
@@ -183,6 +201,7 @@ class ControllerInputs:
         self.path_points = points
         self.path_goal_yaw = prepared.goal_yaw
         self.path_error = ''
+        self._same_after_goal_logged = False
         self._log.info(f'following a new path of {points.shape[0]} poses'
                        + (f" in '{frame}'" if frame else ''), throttle_duration_sec=1.0)
         return True
@@ -259,7 +278,10 @@ class ControllerInputs:
         Odometry is sampled up to a sim or driver period before the tick; at 0.5 m/s 20 ms of
         that is a centimetre. Latency compensation uses the message stamp (the time the pose
         was true) and only when its age on the node's clock is in (0, max_odom_latency]; a
-        stamp further off (other clocks, use_sim_time on one side only) is logged, not used.
+        stamp further off is not used. That is logged as a clock skew (other clocks,
+        use_sim_time on one side only) when it persists (``SKEW_TICKS`` ticks over
+        ``SKEW_PERSISTENCE`` s) measured against the odometry's reception, not the tick: a
+        tick that a busy machine runs late sees an old stamp once, a skew sees them all.
         Without a drive-train model (``input_delay`` and both lags 0) the pose is driven to
         ``now`` with the last command (``predict_pose``) and the stamp is None; with one, the
         stamp goes to the core, whose one prediction runs from it through the commands in
@@ -270,18 +292,32 @@ class ControllerInputs:
         if self.settings.latency_compensation and odom.stamp_ns is not None:
             age = (now.nanoseconds - odom.stamp_ns) * 1e-9
             limit = self.settings.max_odom_latency
-            if age > limit or age < -limit:
-                self._log.warning(
-                    f'odometry stamp is {age:.3f} s off the node clock (clock skew? '
-                    f'use_sim_time mismatch?): no latency compensation (max_odom_latency '
-                    f'{limit:g} s)', throttle_duration_sec=5.0)
-            elif age > 0.0:
+            self._check_skew(now.nanoseconds * 1e-9,
+                             (odom.received.nanoseconds - odom.stamp_ns) * 1e-9, limit)
+            if -limit <= age <= limit and age > 0.0:
                 stamp = odom.stamp_ns * 1e-9
         if cfg.input_delay == 0.0 and not cfg.lag_states:
             pose = odom.pose if stamp is None else predict_pose(
                 odom.pose, last_command, age, self.settings.max_odom_latency)
             return ControlInput(pose, odom.twist, None)
         return ControlInput(odom.pose, odom.twist, stamp)
+
+    def _check_skew(self, now_s: float, offset: float, limit: float) -> None:
+        """Warn (throttled) when odometry's reception-to-stamp ``offset`` stays off."""
+        if -limit <= offset <= limit:
+            self._skew = None
+            return
+        if self._skew is None or (self._skew[2] > 0.0) != (offset > 0.0):
+            self._skew = (now_s, 0, offset)     # a new run (or the other way off)
+        since, ticks, smallest = self._skew
+        smallest = min(smallest, offset, key=abs)
+        self._skew = (since, ticks + 1, smallest)
+        if ticks + 1 >= SKEW_TICKS and now_s - since >= SKEW_PERSISTENCE:
+            self._log.warning(
+                f'odometry stamps have been {abs(smallest):.3f} s or more off the node clock '
+                f"({'older' if smallest > 0.0 else 'newer'} than their reception) for "
+                f'{now_s - since:.1f} s (clock skew? use_sim_time mismatch?): no latency '
+                f'compensation (max_odom_latency {limit:g} s)', throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------------ commands sent
 

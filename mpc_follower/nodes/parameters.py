@@ -26,11 +26,15 @@ The nodes' ROS parameters: schema, descriptors, declaration and integer-to-doubl
   validation of a parameter update as a whole, and the updates waiting for the next tick.
 * ``controller_parameter_rows``: (name, default, meaning) per controller parameter, for
   ``--help`` (the other nodes' (name, default, description) tuples serve as they are).
+* ``warn_unknown_parameters`` (every node, from ``runner.run_node``): a start-up parameter
+  the node did not declare (a typo in a params file or a ``-p``) is a warning naming it
+  and the closest name the node knows, instead of being ignored in silence.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+import difflib
 import math
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -242,6 +246,49 @@ def coerce_to_declared(node: Node) -> Callable[[list[Parameter]], list[Parameter
         return [as_declared_type(p, node.describe_parameter(p.name).type)
                 if node.has_parameter(p.name) else p for p in parameters]
     return coerce
+
+
+# --------------------------------------------------------------------------- unknown names
+
+
+# Start-up parameters that ROS itself takes (the time source, the type description service,
+# the QoS overrides of publishers and subscriptions), whichever node they are given to.
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+ROS_PARAMETER_PREFIXES = ('qos_overrides.',)
+
+
+def unknown_parameters(node: Node) -> list[tuple[str, str]]:
+    """
+    Return (name, closest declared name or '') of each start-up parameter ``node`` lacks.
+
+    Call once the node has declared its parameters. The start-up parameters are the
+    command line's ``-p`` and those of the params files' sections that match the node
+    (its name, or a wildcard such as ``/**``): rcl leaves the sections of other nodes out,
+    so a file shared by several nodes is fine. What ROS takes itself (``ROS_PARAMETERS``,
+    ``ROS_PARAMETER_PREFIXES``) is not unknown.
+    """
+    overrides = _overrides(node) or {}
+    known = list(node.list_parameters([], 0).names)
+    unknown = []
+    for name in sorted(overrides):
+        if node.has_parameter(name) or name in ROS_PARAMETERS or \
+                name.startswith(ROS_PARAMETER_PREFIXES):
+            continue
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        unknown.append((name, close[0] if close else ''))
+    return unknown
+
+
+def warn_unknown_parameters(node: Node) -> list[str]:
+    """Log a warning for each of ``unknown_parameters(node)``; return the warnings."""
+    warnings = []
+    for name, close in unknown_parameters(node):
+        warnings.append(
+            f"unknown parameter '{name}' ignored: node {node.get_fully_qualified_name()} has "
+            'no parameter of that name' + (f" (did you mean '{close}'?)" if close else '')
+            + '; its default stays in use')
+        node.get_logger().warning(warnings[-1])
+    return warnings
 
 
 # --------------------------------------------------------------------------- declaration

@@ -51,6 +51,13 @@ now (a dynamic edge, as AMCL's), with the planar pose ``map_to_odom`` ``[x, y, y
 ``[dx, dy, dyaw]``, added once when the node's clock has run ``correction_time`` s since the
 start (``correction_time`` <= 0: never).
 
+``empty`` (default false) publishes an empty path (no poses, in ``frame_id``) instead: the
+controller stops and forgets the path it follows, so that the same path published after it
+is a new one (the controller ignores a path equal to the one it follows, also after the
+goal: a path republished at a rate must not start the robot over). To drive a path again:
+``path_publisher --ros-args -p empty:=true``, stop it once the controller logged 'received
+an empty path', then publish the path again.
+
 A bad file, shape or ``shape_params``, or a path the follower would refuse
 (``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
 logged as an error naming the problem and the node exits with code 1.
@@ -98,6 +105,8 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
     ('goal_yaw', math.nan, "the last pose's orientation, the goal heading (rad, in frame_id); "
                            'NaN: its own (the tangent or the yaw given)'),
+    ('empty', False, 'publish an empty path instead (no poses): the controller stops and '
+                     'forgets its path, so the same path published next is followed again'),
     ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
     ('publish_map_to_odom', False, 'publish frame_id -> odom_frame_id on /tf (a localization '
                                    'stand-in; needs tf2_msgs)'),
@@ -275,6 +284,9 @@ class PathPublisherNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('path_publisher', **kwargs)
         p = declare_parameters(self, PARAMETERS)
+        if p['empty']:
+            self._publish_empty(p)
+            return
         if p['file']:
             points = load_path_file(str(p['file']))
             source = f'file {p["file"]}'
@@ -304,6 +316,21 @@ class PathPublisherNode(Node):
         self._tf_pub = None
         if p['publish_map_to_odom']:
             self._start_transform(p)
+
+    def _publish_empty(self, p: Mapping[str, Any]) -> None:
+        """Publish an empty path in frame_id, latched (and republished as the path would be)."""
+        period = float(p['republish_period'])
+        if not math.isfinite(period):
+            raise ValueError(f'republish_period: must be finite, got {period!r}')
+        self.points = np.zeros((0, 2))
+        self._frame_id = str(p['frame_id'])
+        self._pub = self.create_publisher(Path, 'path', PATH_QOS)
+        self.publish()
+        self.get_logger().info(
+            f'published an empty path in frame {self._frame_id}: a controller stops and '
+            'forgets its path (stop this node before publishing the path again)')
+        self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
+        self._tf_pub = None
 
     def _start_transform(self, p: Mapping[str, Any]) -> None:
         """Publish frame_id -> odom_frame_id at tf_rate (and the timed correction)."""

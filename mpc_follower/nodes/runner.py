@@ -238,6 +238,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         except errors as exc:
             rclpy.try_shutdown()
             return fail(f'{error_prefix}{exc}')
+        from mpc_follower.nodes.parameters import warn_unknown_parameters
+        warn_unknown_parameters(node)   # a typo in a params file is not silently ignored
         startup_pause('node_built', lambda: stop.requested is not None)
         executor = SingleThreadedExecutor()
         executor.add_node(node)

@@ -47,6 +47,9 @@ PATH_TOPIC = '/path'
 START_TOPICS = tuple(t for t in RECORDED_TOPICS if t != '/path')
 # Recorded too, once they have a publisher (the sim's world: its laser, obstacles, mounting).
 WORLD_TOPICS = ['/scan', '/unicycle_sim/obstacles', '/tf_static']
+# s (wall) the sim holds its clock for a late command at most (then it runs on until the
+# next one): a controller starved that long is still there; one that died ends the run anyway.
+PACING_TIMEOUT = 5.0
 # The core's scenarios (with obstacles: for the sim only), and the demo's own: the
 # figure-eight in the map frame, corrected.
 DEMO_SCENARIOS = (*SCENARIO_NAMES, *OBSTACLE_SCENARIO_NAMES, 'map_frame')
@@ -158,7 +161,7 @@ def node_specs(scenario: Scenario, cfg: MpcConfig, rtf: float, path_csv: Path, o
         graph.CONTROLLER: controller,
         graph.SIM: {'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
                     'rate': sim_rate(cfg), 'real_time_factor': rtf, 'cmd_timeout': 0.5,
-                    'command_pacing': command_pacing(cfg),
+                    'command_pacing': command_pacing(cfg), 'pacing_timeout': PACING_TIMEOUT,
                     'obstacles': scenario.obstacles, **dict(scenario.sim_params)},
         graph.PATH_PUBLISHER: {'file': str(path_csv), 'frame_id': 'odom',
                                **(path_publisher or {})},
