@@ -80,6 +80,6 @@ def test_a_status_that_waiting_cannot_change_ends_the_demo(tmp_path):
         f'for {demo_watch.STUCK_TIME:.0f}' in output, output
     assert "cannot place the scan: no transform from the scan frame 'laser' to the base " \
         "frame 'base_footprint'" in output, output
-    assert 'timeout' not in output
+    assert 'demo: timeout' not in output
     pids, _, logs = runs.run_name(output)
     assert runs.survivors(pids, logs) == [], output

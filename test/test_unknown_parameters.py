@@ -76,9 +76,10 @@ def test_every_node_warns_of_its_own_unknown_parameters_only(domain_id, node_pro
     params.write_text(PARAMS_FILE.format(bags=tmp_path / 'bags'))
     with TestNode(domain_id) as probe:
         logs = probe.subscribe(Log, '/rosout', ROSOUT_QOS)
-        procs = {name: node_processes.start(executable,
-                                            ros_args=['--params-file', str(params)])
-                 for name, (executable, _, _) in TYPOS.items()}
+        # (excite's odometry remapped away: it waits instead of driving the sim.)
+        procs = {name: node_processes.start(executable, ros_args=[
+            '--params-file', str(params), *(['-r', 'odom:=no_odom'] if name == 'excite' else [])])
+            for name, (executable, _, _) in TYPOS.items()}
 
         def unknown() -> dict[str, list[str]]:
             found: dict[str, list[str]] = {}
