@@ -83,3 +83,11 @@ def test_a_status_that_waiting_cannot_change_ends_the_demo(tmp_path):
     assert 'demo: timeout' not in output
     pids, _, logs = runs.run_name(output)
     assert runs.survivors(pids, logs) == [], output
+
+
+def test_a_refused_path_ends_the_demo_at_once():
+    """The demo publishes its path once: a refusal cannot change by waiting."""
+    assert demo_watch.stuck_reason({'status': 'no_path', 'path_error': 'not finite'}) == \
+        'path refused: not finite'
+    assert demo_watch.stuck_reason({'status': 'no_path', 'path_error': ''}) == ''
+    assert demo_watch.stuck_reason({'status': 'scan_error'}) == ''   # only once it persists

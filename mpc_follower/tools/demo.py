@@ -21,7 +21,10 @@ its own process group, with its own ``ROS_DOMAIN_ID`` (``--domain-id``, else a f
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: ``mpc_follower.tools.processes``, which the
 node tests use too. By default the run is on simulated time: the sim
 publishes ``/clock`` ``--real-time-factor`` times faster than the wall clock and every other
-node has ``use_sim_time:=true`` (``--real-time``: factor 1).
+node has ``use_sim_time:=true`` (``--real-time``: factor 1). The sim holds its clock while
+the controller's latest command is a controller period old (``command_pacing``): on a busy
+machine the simulated clock runs slower than asked (the progress lines say so), and the
+controller never falls behind it, as it never would behind a real robot.
 
 Sequence: the recorder, the sim and the controller start; the controller, without a path,
 commands zero. Once the recorder is subscribed to odometry and to every output of the
@@ -32,7 +35,9 @@ while the recorder was still discovering them, and one run's bag lacked 11 s of 
 path is latched, so the recorder gets it whenever it subscribes. A monitor node in this
 process prints a progress line every few seconds from the controller's diagnostics. The run
 ends when the controller reports ``goal_reached``, when ``--timeout`` simulated seconds have
-passed since the path came, or on Ctrl-C (SIGINT) or SIGTERM. The nodes are then stopped
+passed since the path came, when the controller's status is one that waiting cannot change
+(``demo_watch.stuck_reason``, ``STUCK_STATUSES``: the reason is printed), or on Ctrl-C
+(SIGINT) or SIGTERM. The nodes are then stopped
 (SIGINT to each process group in the order controller, sim, path publisher, recorder;
 SIGKILL after a grace period), and the bag is analyzed (``analyze.analyze_bag``:
 metrics.json and the plots go into the bag folder). No child outlives the demo: process
@@ -59,8 +64,9 @@ Modules: this one starts and stops the run (domain, processes, analysis, command
 ``demo_graph`` says what runs (scenario, parameters, topics); ``demo_watch`` watches it
 (the monitor node, the waits, the progress lines, the outcome).
 
-Exit codes: 0 goal reached; 1 error (a node failed, no bag); 2 timeout without reaching the
-goal; 130 interrupted (the bag is still closed cleanly and analyzed).
+Exit codes: 0 goal reached; 1 error (a node failed, no bag, the controller cannot go on);
+2 timeout without reaching the goal; 130 interrupted (the bag is still closed cleanly and
+analyzed).
 """
 
 from __future__ import annotations

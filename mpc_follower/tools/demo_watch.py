@@ -167,7 +167,7 @@ def progress_line(values: Mapping[str, str], sim_time: Optional[float],
     return '  '.join(parts)
 
 
-def stuck_reason(values: Mapping[str, str], message: str) -> str:
+def stuck_reason(values: Mapping[str, str]) -> str:
     """Return why the controller cannot go on by waiting, at once ('' if it might)."""
     if values.get('path_error'):
         return f"path refused: {values['path_error']}"
@@ -227,7 +227,7 @@ def follow(monitor: Monitor, children: Sequence[NodeProcess], stop: Callable[[],
             continue
         t_start = now if t_start is None else t_start
         status = values.get('status', '')
-        reason = stuck_reason(values, monitor.message)
+        reason = stuck_reason(values)
         if status in STUCK_STATUSES:
             stuck = stuck if stuck[0] == status else (status, now)
             if now - stuck[1] >= STUCK_TIME:
