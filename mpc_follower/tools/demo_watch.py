@@ -55,7 +55,7 @@ STUCK_TIME = 10.0            # s (sim) of a status in STUCK_STATUSES that ends t
 # ends; 'blocked' is not among them (the obstacle scenario takes the obstacle away).
 STUCK_STATUSES = ('tf_error', 'scan_error', 'invalid_scan', 'invalid_odometry', 'invalid_pose',
                   'solver_failed', 'controller_error')
-SLOW_CLOCK = 0.8             # simulated clock below this share of the factor asked: said
+SLOW_CLOCK = 0.5             # simulated clock below this share of the factor asked: said
 EXIT_OK, EXIT_ERROR, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
