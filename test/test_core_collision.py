@@ -20,12 +20,14 @@ from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pytest
 
-from mpc_follower.core.collision import _samples, allowed_speed, CollisionChecker
+from mpc_follower.core.collision import allowed_speed, CollisionChecker
 from mpc_follower.core.collision import CollisionConfig, HORIZON, REFERENCE, ScanCoverage
 from mpc_follower.core.collision import stopping_distance
 from mpc_follower.core.footprint import parse_footprint, polygon_distance
+from mpc_follower.core.obstacles import ObstaclePoints, ScanPoints
 from mpc_follower.core.raycast import parse_obstacles, simulate_scan
 from mpc_follower.core.scan import scan_points, transform_points
+from mpc_follower.core.sweep import _samples
 
 R, M = 0.2, 0.05                      # default radius and margin
 A, SCAN, TICK = 1.0, 0.1, 0.05        # accel, scan period, tick period
@@ -359,3 +361,35 @@ def test_polygon_first_contact_is_that_of_every_sample_against_every_point(turns
         assert res.clear
     else:
         assert res.free_distance == pytest.approx(s[first - 1] if first else 0.0, abs=1e-9)
+
+
+class _Points:
+    """A source of fixed points, as a costmap's occupied cells would be (cell: their size)."""
+
+    def __init__(self, points, cell=0.0):
+        self._scan = ScanPoints(points)
+        self._cell = cell
+
+    def about(self, origin, yaw, radius):
+        got = self._scan.about(origin, yaw, radius)
+        return ObstaclePoints(got.q, got.p2, got.odom, self._cell)
+
+
+def test_a_second_source_joins_beside_the_scan_without_changing_the_checker():
+    checker = CollisionChecker()
+    predicted = line(0.0, 1.0)
+    scan = np.array([[3.0, 0.0], [1.0, 2.0]])
+    other = np.array([[0.6, 0.05]])
+    kw = {'speed': 1.0, 'max_linear_accel': A, 'scan_period': SCAN, 'tick_period': TICK}
+    both = checker.check(np.vstack([scan, other]), predicted, line(0.0, 5.0, 101), **kw)
+    joined = checker.check_sources([ScanPoints(scan), _Points(other)], predicted,
+                                   line(0.0, 5.0, 101), **kw)
+    # The first contact is the other source's point, as with all points in one scan.
+    assert joined == both
+    assert joined.point == (0.6, 0.05)
+    assert joined.free_distance == pytest.approx(0.6 - math.sqrt((R + M) ** 2 - 0.05 ** 2))
+    # A source whose points stand for cells: its contact counts a cell nearer.
+    cells = checker.check_sources([_Points(other, cell=0.1)], predicted, line(0.0, 5.0, 101),
+                                  **kw)
+    assert cells.free_distance == pytest.approx(both.free_distance - 0.1)
+    assert cells.allowed_speed < both.allowed_speed

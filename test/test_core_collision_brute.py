@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_follower.core import collision
+from mpc_follower.core import sweep
 from mpc_follower.core.collision import allowed_speed, CollisionChecker
 from mpc_follower.core.collision import HORIZON, ScanCoverage
 from mpc_follower.tools.collision_benchmark import bend, corridor_world, odom_points
@@ -218,5 +218,5 @@ def test_points_solved_one_by_one_give_the_vectorized_result_to_the_bit(monkeypa
 
     one_by_one = results()
     assert sum('inf' not in r.split('free_distance=')[1][:4] for r in one_by_one) > 50
-    monkeypatch.setattr(collision, '_FEW', -1)
+    monkeypatch.setattr(sweep, '_FEW', -1)
     assert results() == one_by_one

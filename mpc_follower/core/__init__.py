@@ -17,6 +17,7 @@
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.follower import Command, PathFollower, Status
 from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution, MpcSolver
+from mpc_follower.core.phases import Phase
 
 __all__ = ['Command', 'LinearMpc', 'MpcConfig', 'MpcProblem', 'MpcSolution', 'MpcSolver',
-           'PathFollower', 'Status']
+           'PathFollower', 'Phase', 'Status']

@@ -12,12 +12,23 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The path follower: progress along the path, the reference window, the MPC and its guards."""
+"""
+The path follower: progress along the path, the reference window, the MPC and its guards.
+
+One tick (``PathFollower.compute``) reads as: the inputs (``_observe``: the clock, the last
+command, the state predicted to when the command takes effect, the progress along the path),
+the phase (``phases.PhaseMachine``), the phase's step (``_track``: the MPC; ``_turn_to_goal``;
+``_stop``) and its command.
+
+Why it stays whole (over 500 lines, a third of them docstrings): what is left is the state one
+path's ticks share, the progress, the section, the window's lead, the reference's speed and
+the last command, and the steps that read and write it; the phases' decision
+(``phases``) and the state's prediction (``prediction``) are modules of their own.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import enum
 import math
 import time
 
@@ -26,9 +37,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.collision import BLOCKED_SPEED
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.drivetrain import InFlight, predict
-from mpc_follower.core.model import exact_step, wrap_angle
+from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem, MpcSolver
+from mpc_follower.core.phases import Decision, heading_error, Phase, PhaseMachine
+from mpc_follower.core.phases import rotate_to_goal, Situation, Status, turn_limits
+from mpc_follower.core.prediction import StatePredictor
 from mpc_follower.core.reference import MAX_COORDINATE, PathReference, Projection
 
 FloatArray = NDArray[np.float64]
@@ -39,12 +52,6 @@ _STOPPED = 1e-3
 _STILL_TURN = 0.05
 # The window start leads a standing robot by at most this much (m).
 _MAX_LEAD = 0.1
-# Turning to the goal heading plans with this share of max_angular_accel: at half of it the
-# profile w = sqrt(2 a |e|) sampled at dt never asks for more than the bound's step.
-_TURN_ACCEL = 0.5
-# Within this of pi from the goal heading, the robot keeps turning the way it turns (either
-# way is as short; a heading error that wraps round must not reverse the turn).
-_KEEP_TURNING = math.pi - 0.05
 
 
 def _empty() -> FloatArray:
@@ -69,31 +76,6 @@ def _distance(px: float, py: float, point: FloatArray) -> float:
     return math.hypot(px - float(point[0]), py - float(point[1]))
 
 
-class Status(str, enum.Enum):
-    """What the follower did this tick."""
-
-    OK = 'ok'
-    NO_PATH = 'no_path'
-    INVALID_POSE = 'invalid_pose'
-    GOAL_REACHED = 'goal_reached'
-    FALLBACK = 'fallback'
-    SOLVER_FAILED = 'solver_failed'
-    ROTATING_TO_GOAL = 'rotating_to_goal'    # at the goal position, turning to its heading
-    BLOCKED = 'blocked'                      # the speed limit is ~0: stopped
-
-    @staticmethod
-    def is_stop(status: 'Status') -> bool:
-        """Whether the status commands v = w = 0."""
-        return status in _STOPS
-
-    def __str__(self) -> str:
-        return self.value
-
-
-_STOPS = frozenset({Status.NO_PATH, Status.INVALID_POSE, Status.GOAL_REACHED,
-                    Status.SOLVER_FAILED, Status.BLOCKED})
-
-
 @dataclass(frozen=True)
 class Command:
     """One tick's result: the command to apply and what the controller saw and planned."""
@@ -115,11 +97,28 @@ class Command:
     # commands in flight), the last one ``predicted[0]``; empty otherwise.
     predicted_twist: FloatArray = field(default_factory=_no_twist)
     in_flight: FloatArray = field(default_factory=_empty)
+    phase: Phase = Phase.TRACKING           # the follower's phase this tick (core.phases)
 
     @property
     def u(self) -> FloatArray:
         """Return the command as an array [v, w]."""
         return np.array([self.v, self.w])
+
+
+@dataclass(frozen=True)
+class _Tick:
+    """One tick's inputs once gathered: what decides the phase, and what its step uses."""
+
+    situation: Situation
+    x0: FloatArray = field(default_factory=_empty)   # the state the plan starts from
+    in_flight: FloatArray = field(default_factory=_empty)
+    proj: Projection | None = None
+    ref: PathReference | None = None
+    limit: float | None = None                       # this tick's bound on |v| (m/s)
+
+
+_INVALID_POSE = Situation(pose_valid=False)
+_NO_PATH = Situation(has_path=False)
 
 
 class PathFollower:
@@ -133,6 +132,7 @@ class PathFollower:
     def __init__(self, cfg: MpcConfig | None = None, solver: MpcSolver | None = None) -> None:
         """Follow with ``cfg`` (default: ``MpcConfig()``) and ``solver`` (default: LinearMpc)."""
         self._cfg = cfg if cfg is not None else MpcConfig()
+        self._phases = PhaseMachine(self._cfg)
         self._derive()
         self._solver = solver if solver is not None else LinearMpc(self._cfg)
         self._ref: PathReference | None = None
@@ -143,10 +143,9 @@ class PathFollower:
 
     def _reset_drive_train(self) -> None:
         """Forget the commands in flight, the actual twist's estimate and the own clock."""
-        self._in_flight = InFlight()
+        self._state = StatePredictor()
         self._clock = 0.0               # the tick's time when ``compute`` is given no ``now``
         self._now = 0.0                 # this tick's time (s)
-        self._twist_estimate: tuple[float, FloatArray] | None = None   # (time, actual twist)
 
     def _derive(self) -> None:
         """Precompute what each tick needs from the configuration."""
@@ -162,10 +161,8 @@ class PathFollower:
         self._creep = cfg.min_approach_linear_velocity * cfg.dt
         self._lead = min(cfg.horizon * self._creep, _MAX_LEAD)
         self._still_w = _STILL_TURN * cfg.max_angular_vel
-        self._turn_top = cfg.max_angular_vel
-        if cfg.max_wheel_speed > 0.0:
-            self._turn_top = min(self._turn_top,
-                                 cfg.max_wheel_speed / (0.5 * cfg.wheel_separation))
+        self._turn = turn_limits(cfg)
+        self._phases.configure(cfg)
 
     @property
     def config(self) -> MpcConfig:
@@ -180,7 +177,7 @@ class PathFollower:
     @property
     def goal_reached(self) -> bool:
         """Whether the current path's goal has been reached."""
-        return self._goal
+        return self._phases.goal
 
     @property
     def goal_yaw(self) -> float | None:
@@ -195,8 +192,7 @@ class PathFollower:
     def _reset_progress(self) -> None:
         self._s: float | None = None
         self._section = 0
-        self._goal = False
-        self._near_goal = 0
+        self._phases.reset()
         self._fallbacks = 0
         self._plan: FloatArray | None = None
         # The reference's own speed at the robot (m/s): each window may speed up from it at
@@ -206,10 +202,6 @@ class PathFollower:
         self._s_ref: float | None = None
         self._s_robot = 0.0
         self._answer = (0.0, 0.0)     # the follower's own last command (v, w)
-        # With a goal heading: the goal position is reached (latched), and the ticks within
-        # yaw_goal_tolerance of the heading since.
-        self._at_goal = False
-        self._near_heading = 0
         self._predicted = _empty()
 
     def set_path(self, path: ArrayLike, goal_yaw: float | None = None) -> None:
@@ -266,7 +258,7 @@ class PathFollower:
         t, v, w = float(t), float(v), float(w)
         if not (math.isfinite(t) and math.isfinite(v) and math.isfinite(w)):
             raise ValueError(f'commanded: time and command must be finite, got {(t, v, w)}')
-        self._in_flight.add(t, v, w)
+        self._state.commanded(t, v, w)
 
     def update_config(self, cfg: MpcConfig) -> None:
         """Apply a new configuration; the path and the progress along it are kept."""
@@ -328,6 +320,19 @@ class PathFollower:
 
         """
         start = time.perf_counter()
+        tick = self._observe(pose, last_command, speed_limit, twist, stamp, now)
+        decision = self._phases.step(tick.situation)
+        return self._run(decision, tick, start)
+
+    def _observe(self, pose: ArrayLike, last_command: ArrayLike | None,
+                 speed_limit: float | None, twist: ArrayLike | None, stamp: float | None,
+                 now: float | None) -> _Tick:
+        """
+        Gather this tick's inputs: the clock, the last command, the state, the progress.
+
+        The state is predicted to when the command takes effect (``StatePredictor``) and
+        projected on the path (``_advance``); the result holds what the phase is decided from.
+        """
         t_now = self._clock if now is None else _time(now)
         self._now = t_now = self._clock if t_now is None else t_now
         self._clock = t_now + self._cfg.dt
@@ -347,33 +352,54 @@ class PathFollower:
             else:
                 px, py, pyaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         except (TypeError, ValueError):
-            return self._stop(Status.INVALID_POSE, start)
+            return _Tick(_INVALID_POSE)
         if not (abs(px) <= MAX_COORDINATE and abs(py) <= MAX_COORDINATE and
                 math.isfinite(pyaw)):                          # NaN fails every comparison
-            return self._stop(Status.INVALID_POSE, start)
+            return _Tick(_INVALID_POSE)
         ref = self._ref
         if ref is None:
-            return self._stop(Status.NO_PATH, start)
+            return _Tick(_NO_PATH)
         yaw = wrap_angle(pyaw)
         cfg = self._cfg
         t_pose = t_now if stamp is None else _time(stamp)
         t_pose = t_now if t_pose is None else t_pose
         in_flight = _empty()
         if cfg.input_delay > 0.0 or cfg.lag_states or t_pose != t_now:
-            x0, in_flight = self._predict(np.array([px, py, yaw]), twist, t_pose, t_now)
+            x0, in_flight = self._state.predict(cfg, np.array([px, py, yaw]), twist, t_pose,
+                                                t_now)
             px, py = float(x0[0]), float(x0[1])
             x0[2] = yaw = wrap_angle(float(x0[2]))
         else:
             x0 = np.array([px, py, yaw])
         proj = self._advance(ref, px, py)
-        if self._goal:
-            return self._stop(Status.GOAL_REACHED, start, proj, ref)
         limit = self._speed_bound(speed_limit)
-        if limit is not None and limit < BLOCKED_SPEED:
-            self._plan = None
-            return self._stop(Status.BLOCKED, start, proj, ref)
-        if self._at_goal:
-            return self._turn_to_goal(x0, start, proj, ref)
+        dv, dw = self._limits[:2]
+        pv, pw = (float(c) for c in self._u_prev.tolist())
+        near_end = self._section == len(ref.sections) - 2 and \
+            proj.s >= ref.length - cfg.xy_goal_tolerance
+        goal = ref.points[-1]
+        situation = Situation(
+            blocked=limit is not None and limit < BLOCKED_SPEED, near_end=near_end,
+            to_goal=_distance(px, py, goal) if near_end else math.inf,
+            level_with_goal=proj.s >= ref.length - 1e-6,
+            slow=abs(pv) <= dv + 1e-9 and abs(pw) <= dw + 1e-9,
+            heading_error=None if self._goal_yaw is None else
+            heading_error(self._goal_yaw, float(x0[2]), pw))
+        return _Tick(situation, x0, in_flight, proj, ref, limit)
+
+    def _run(self, decision: Decision, tick: _Tick, start: float) -> Command:
+        """Run the phase's step; ``start``: the tick's perf_counter (s)."""
+        phase = decision.phase
+        if phase is Phase.TRACKING or phase is Phase.APPROACH:
+            return self._track(tick, phase, start)
+        if phase is Phase.ROTATE_TO_GOAL:
+            return self._turn_to_goal(tick, start)
+        return self._stop(decision.status, start, tick.proj, tick.ref, phase)
+
+    def _track(self, tick: _Tick, phase: Phase, start: float) -> Command:
+        """Run the TRACKING and APPROACH step: the MPC along the path, its fallback, the guard."""
+        cfg = self._cfg
+        x0, proj, ref, limit = tick.x0, tick.proj, tick.ref, tick.limit
         if limit is not None and abs(float(self._u_prev[0])) > limit + self._limits[0]:
             # Emergency braking: the limit wins over the acceleration bound (the QP and the
             # guard start from the last command brought within one step of the limit).
@@ -384,7 +410,7 @@ class PathFollower:
         # can wait for each other for good.
         speed = abs(float(self._u_prev[0])) if self._ref_speed is None else self._ref_speed
         s_ref = self._window_start(ref, proj.s)
-        win = ref.window(s_ref, cfg.horizon, cfg.dt, yaw, speed=speed,
+        win = ref.window(s_ref, cfg.horizon, cfg.dt, float(x0[2]), speed=speed,
                          segment=proj.segment if s_ref == proj.s else None, limit=limit)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
@@ -398,14 +424,13 @@ class PathFollower:
             self._fallbacks += 1
             u, status, predicted = self._plan[self._fallbacks], Status.FALLBACK, sol.x
         else:
-            self._plan = None
             return self._stop(Status.SOLVER_FAILED, start, proj, ref)
         v, w = self._guard(u)
         if limit is not None:
             v = min(max(v, -limit), limit)
         self._u_prev = np.array([v, w])
         self._answer = (v, w)
-        self._in_flight.add(t_now, v, w)
+        self._state.commanded(self._now, v, w)
         twist_plan = _no_twist()
         if cfg.lag_states:
             predicted, twist_plan = predicted[:, :3], predicted[:, 3:]
@@ -414,67 +439,7 @@ class PathFollower:
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations,
-                       predicted_twist=twist_plan, in_flight=in_flight)
-
-    def _predict(self, pose: FloatArray, twist: ArrayLike | None, t_pose: float,
-                 t_now: float) -> tuple[FloatArray, FloatArray]:
-        """
-        Return the state when this tick's command takes effect, and the poses on the way.
-
-        The robot's pose (and, with a lag, its actual twist) at ``t_pose`` is driven through
-        the commands in flight to ``t_now + input_delay``: a (3,) pose, or with lag states
-        (5,) [pose, actual v, w]; the poses at the end of each integration step (K, 3).
-        """
-        cfg = self._cfg
-        delay, taus = cfg.input_delay, cfg.time_constants
-        flight = self._in_flight
-        estimate = self._twist_estimate
-        flight.prune(t_pose if estimate is None else min(t_pose, estimate[0]), delay)
-        actual = self._actual_twist(twist, t_pose) if cfg.lag_states else np.zeros(2)
-        segments = flight.segments(t_pose, t_now + delay, delay)
-        if not segments:                        # the pose is of now and no dead time: as is
-            x, actual_end, poses = pose, actual, _empty()
-        else:
-            x, actual_end, poses = predict(pose, actual, segments, taus, cfg.dt)
-            if not all(map(math.isfinite, x.tolist() + actual_end.tolist())):   # np.all: 8 us
-                x, actual_end, poses = pose, actual, _empty()
-        if not cfg.lag_states:
-            return x, poses
-        return np.concatenate([x, actual_end]), poses
-
-    def _actual_twist(self, twist: ArrayLike | None, t_pose: float) -> FloatArray:
-        """
-        Return the actual (v, w) at ``t_pose``: measured where finite, else predicted.
-
-        The prediction runs the lag from the last estimate through the commands sent (no
-        estimate yet: the command in effect then, zero if none); the result is the next
-        estimate.
-        """
-        measured = np.full(2, np.nan)
-        if twist is not None:
-            try:
-                measured = np.asarray(twist, dtype=float).reshape(2)
-            except (TypeError, ValueError):
-                pass
-        mv, mw = measured.tolist()
-        if math.isfinite(mv) and math.isfinite(mw):
-            # Measured in full: no prediction needed (the usual tick with odometry's twist).
-            actual = np.array([mv, mw])
-            self._twist_estimate = (t_pose, actual)
-            return actual
-        cfg = self._cfg
-        delay, taus = cfg.input_delay, cfg.time_constants
-        estimate = self._twist_estimate
-        if estimate is None:
-            guess = np.array(self._in_flight.effective(t_pose, delay), dtype=float)
-        elif estimate[0] < t_pose:
-            segments = self._in_flight.segments(estimate[0], t_pose, delay)
-            guess = predict(np.zeros(3), estimate[1], segments, taus, cfg.dt)[1]
-        else:
-            guess = estimate[1]
-        actual = np.where(np.isfinite(measured), measured, guess)
-        self._twist_estimate = (t_pose, actual)
-        return actual
+                       predicted_twist=twist_plan, in_flight=tick.in_flight, phase=phase)
 
     def _speed_bound(self, speed_limit: float | None) -> float | None:
         """Return this tick's bound on |v| (m/s), or None when ``speed_limit`` binds nothing."""
@@ -512,66 +477,23 @@ class PathFollower:
         wrap_angle(poses[:, 2], out=poses[:, 2])
         return poses
 
-    def _turn_to_goal(self, x0: FloatArray, start: float, proj: Projection,
-                      ref: PathReference) -> Command:
-        """
-        At the goal position: turn in place to the goal heading, then report the goal.
-
-        v brakes to zero within the acceleration bound; w follows the profile
-        sign(e) * min(w_max, sqrt(2 a |e|), |e| / dt) of the heading error e (the shortest
-        way; a = half of max_angular_accel, so that it stops at the heading), limited by
-        max_angular_accel against the last command. The goal is reached once |e| is within
-        yaw_goal_tolerance and a zero command is within the acceleration bounds, and either
-        |e| is within a quarter of it or two seconds have passed within it.
-        """
-        cfg = self._cfg
-        dv, dw = self._limits[:2]
+    def _turn_to_goal(self, tick: _Tick, start: float) -> Command:
+        """Run the ROTATE_TO_GOAL step: turn in place to the goal heading (``rotate_to_goal``)."""
+        cfg, x0, proj, ref = self._cfg, tick.x0, tick.proj, tick.ref
         pv, pw = (float(c) for c in self._u_prev.tolist())
-        yaw = float(x0[2])
-        e = self._heading_error(yaw, pw)
-        tol = cfg.yaw_goal_tolerance
-        if abs(e) <= tol and abs(pv) <= dv + 1e-9 and abs(pw) <= dw + 1e-9:
-            self._near_heading += 1
-            if abs(e) <= 0.25 * tol or self._near_heading >= 2.0 * cfg.controller_frequency:
-                self._goal = True
-                return self._stop(Status.GOAL_REACHED, start, proj, ref)
-        v, w = self._turn_step(e, pv, pw)
-        predicted = np.empty((cfg.horizon + 1, 3))
-        predicted[0] = x0[:3]
-        vk, wk = v, w
-        for k in range(cfg.horizon):
-            predicted[k + 1] = exact_step(predicted[k], (vk, wk), cfg.dt)
-            vk, wk = self._turn_step(e - (float(predicted[k + 1, 2]) - yaw), vk, wk)
+        e = tick.situation.heading_error
+        v, w, predicted = rotate_to_goal(x0, e, pv, pw, self._turn, cfg.horizon)
         goal = ref.points[-1]
-        reference = np.tile([float(goal[0]), float(goal[1]), yaw + e], (cfg.horizon + 1, 1))
+        reference = np.tile([float(goal[0]), float(goal[1]), float(x0[2]) + e],
+                            (cfg.horizon + 1, 1))
         self._u_prev = np.array([v, w])
         self._answer = (v, w)
-        self._in_flight.add(self._now, v, w)
+        self._state.commanded(self._now, v, w)
         self._predicted = predicted
         return Command(v=v, w=w, status=Status.ROTATING_TO_GOAL, predicted=predicted,
                        reference=reference, solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
-                       path_length=ref.length)
-
-    def _heading_error(self, yaw: float, pw: float) -> float:
-        """Return the goal heading less ``yaw`` (rad), the shortest way unless turning past pi."""
-        e = float(wrap_angle(self._goal_yaw - yaw))
-        if abs(e) > _KEEP_TURNING and e * pw < 0.0:
-            e += math.copysign(2.0 * math.pi, pw)
-        return e
-
-    def _turn_step(self, e: float, pv: float, pw: float) -> tuple[float, float]:
-        """Return the next (v, w) turning in place by ``e`` (rad) from the command (pv, pw)."""
-        cfg = self._cfg
-        dv, dw, _, _, w_max, half_b, wheel_max = self._limits
-        v = min(max(0.0, pv - dv), pv + dv)
-        mag = min(self._turn_top, math.sqrt(2.0 * _TURN_ACCEL * cfg.max_angular_accel * abs(e)),
-                  abs(e) / cfg.dt)
-        w = min(max(math.copysign(mag, e), pw - dw), pw + dw)
-        w = min(max(w, -w_max), w_max)
-        if wheel_max > 0.0 and abs(v) + abs(w) * half_b > wheel_max:
-            w = math.copysign(max(wheel_max - abs(v), 0.0) / half_b, w)
-        return v, w
+                       path_length=ref.length, phase=Phase.ROTATE_TO_GOAL)
 
     def _window_start(self, ref: PathReference, s_robot: float) -> float:
         """
@@ -620,24 +542,6 @@ class PathFollower:
             self._plan = None
             proj = ref.project_xy(px, py, section_end, self._section, 1.0)
         self._s = proj.s
-        if self._section == last and proj.s >= ref.length - cfg.xy_goal_tolerance:
-            # Within tolerance of the end, and either close to it or level with it (so the
-            # robot does not stop at the rim of the tolerance circle while it can do better),
-            # and slow enough to stop within the acceleration bounds (the MPC brings it to
-            # rest at the end; after two seconds in the tolerance the goal counts anyway).
-            to_goal = _distance(px, py, ref.points[-1])
-            if to_goal <= cfg.xy_goal_tolerance and (
-                    to_goal <= 0.25 * cfg.xy_goal_tolerance or proj.s >= ref.length - 1e-6):
-                self._near_goal += 1
-                step = np.array(cfg.input_steps)
-                if np.all(np.abs(self._u_prev) <= step + 1e-9) or \
-                        self._near_goal >= 2.0 * cfg.controller_frequency:
-                    # With a goal heading, the position is reached: it stays so (latched)
-                    # while the robot turns to the heading.
-                    if self._goal_yaw is None:
-                        self._goal = True
-                    else:
-                        self._at_goal = True
         return proj
 
     def _guard(self, u: FloatArray) -> tuple[float, float]:
@@ -658,17 +562,19 @@ class PathFollower:
         return v, w
 
     def _stop(self, status: Status, start: float, proj: Projection | None = None,
-              ref: PathReference | None = None) -> Command:
+              ref: PathReference | None = None, phase: Phase = Phase.STOPPED) -> Command:
         """Return a zero command with ``status``; ``start``: the tick's perf_counter (s)."""
+        if status in (Status.SOLVER_FAILED, Status.BLOCKED):
+            self._plan = None
         self._u_prev = np.zeros(2)
         self._answer = (0.0, 0.0)
         self._ref_speed = 0.0
         self._predicted = _empty()
-        self._in_flight.add(self._now, 0.0, 0.0)
+        self._state.commanded(self._now, 0.0, 0.0)
         if status in (Status.SOLVER_FAILED, Status.GOAL_REACHED):
             self._solver.reset()
         return Command(
             v=0.0, w=0.0, status=status, solve_time=time.perf_counter() - start,
             cross_track_error=proj.cross_track if proj is not None else float('nan'),
             progress=proj.s if proj is not None else 0.0,
-            path_length=ref.length if ref is not None else 0.0)
+            path_length=ref.length if ref is not None else 0.0, phase=phase)

@@ -37,14 +37,13 @@ errors and the inputs, the bounds on the commands, as without a lag. An axis wit
 keeps its state, equal to the last command and steering nothing.
 
 Where every entry of the QP lives (variables, constraint rows, the tick's workspace) is one
-table, ``QpLayout``; the QP itself is written out in ``LinearMpc.__init__``.
+table, ``qp_layout.QpLayout``; the QP itself is written out in ``LinearMpc.__init__``. The
+problem and the answer every solver shares are ``mpc_problem``'s (re-exported here).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import time
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -52,139 +51,16 @@ from scipy import sparse
 
 from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.drivetrain import lag_factors
-from mpc_follower.core.layout import Layout
 from mpc_follower.core.model import exact_jacobian_pairs, rollout_exact_pairs, wrap_angle
+from mpc_follower.core.mpc_problem import input_bounds, MpcProblem, MpcSolution, MpcSolver
 from mpc_follower.core.osqp_qp import OsqpQp
+from mpc_follower.core.qp_layout import Coo, csc_slots, NU, NX, NX_LAG, QpLayout
+
+__all__ = ['input_bounds', 'LinearMpc', 'MpcProblem', 'MpcSolution', 'MpcSolver', 'NU', 'NX',
+           'NX_LAG', 'QpLayout']
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-NX = 3          # pose states per step: x, y, yaw
-NU = 2          # inputs per step: v, w
-NX_LAG = 5      # states per step with the drive train's lag: x, y, yaw, v_actual, w_actual
-
-
-@dataclass(frozen=True)
-class MpcProblem:
-    """One tick's problem: where the robot is, where it should be, what it did last."""
-
-    x0: FloatArray           # (3,) current state (m, m, rad), yaw in [-pi, pi); with lag
-    #                          states (cfg.lag_states) (5,): and the actual (v, w) (m/s, rad/s)
-    x_ref: FloatArray        # (N+1, 3) reference states, yaw unwrapped and aligned to x0
-    u_ref: FloatArray        # (N, 2) reference inputs (m/s, rad/s)
-    u_prev: FloatArray       # (2,) last applied command (m/s, rad/s)
-    # This tick's bound on |v| at every step (m/s; issue 10's speed limit), or None: the
-    # configured box alone. The caller keeps u_prev's v within one acceleration step of it
-    # (PathFollower does), or the QP is infeasible.
-    v_limit: float | None = None
-
-
-@dataclass(frozen=True)
-class MpcSolution:
-    """A solver's answer."""
-
-    ok: bool                 # converged to an acceptable solution
-    status: str              # the solver's own status text
-    u: FloatArray            # (N, 2) planned inputs (m/s, rad/s)
-    x: FloatArray            # (N+1, nx) predicted states, x[0] == x0 (nx: 3, or 5 with lag)
-    solve_time: float        # seconds in the solver
-    iterations: int
-
-
-class MpcSolver(Protocol):
-    """
-    What ``PathFollower`` needs of a solver (``LinearMpc``, or any other: ``solver=``).
-
-    ``PathFollower.update_config`` rebuilds it as ``type(solver)(cfg)``.
-    """
-
-    def solve(self, problem: MpcProblem) -> MpcSolution:
-        """Return the plan for one tick's problem."""
-
-    def reset(self) -> None:
-        """Forget any warm start."""
-
-
-def input_bounds(cfg: MpcConfig) -> tuple[FloatArray, FloatArray]:
-    """
-    Return the box bounds on u = [v, w].
-
-    Returns
-    -------
-    lower, upper : ndarray, shape (2,)
-        [v_lower, -max_angular_vel] and [max_linear_vel, max_angular_vel] (m/s, rad/s).
-
-    """
-    return (np.array([cfg.v_lower, -cfg.max_angular_vel]),
-            np.array([cfg.max_linear_vel, cfg.max_angular_vel]))
-
-
-class QpLayout:
-    """
-    Where every entry of the MPC's QP lives: one table, every offset derived from it.
-
-    ``z`` (the variables): ``dx`` (N, nx) the state deviations dx_1..dx_N, then ``du``
-    (N, nu) the input deviations du_0..du_{N-1}.
-    ``rows`` (the constraints l <= A z <= u), each block (N, width), one row group per step:
-    ``dynamics`` (N, nx), ``box`` (N, nu), ``rate`` (N, nu), ``wheel`` (N, 2) when the wheel
-    limit is set, then ``extra_rows`` in the order given.
-    ``workspace`` (the numbers the tick computes, the input of the per-tick affine map):
-    ``pairs`` (3, N, 2) the Jacobian pairs of ``model.exact_jacobian_pairs`` as (real, imag)
-    floats (first: viewed as complex), ``e_x`` (N, nx) the nominal's state errors, ``e_u``
-    (N, nu) its input errors, ``u_nom`` (N, nu), ``u_prev`` (nu,) the clamped last command,
-    ``one`` (1,) the constant 1.
-    """
-
-    def __init__(self, horizon: int, nx: int = NX, nu: int = NU, wheel: bool = False,
-                 extra_rows: tuple[tuple[str, int], ...] = ()) -> None:
-        """Lay the QP out for ``horizon`` steps; ``extra_rows``: (name, rows per step)."""
-        n = horizon
-        self.horizon, self.nx, self.nu = n, nx, nu
-        self.z = Layout([('dx', (n, nx)), ('du', (n, nu))])
-        self.rows = Layout([('dynamics', (n, nx)), ('box', (n, nu)), ('rate', (n, nu))]
-                           + ([('wheel', (n, 2))] if wheel else [])
-                           + [(name, (n, width)) for name, width in extra_rows])
-        self.workspace = Layout([('pairs', (3, n, 2)), ('e_x', (n, nx)), ('e_u', (n, nu)),
-                                 ('u_nom', (n, nu)), ('u_prev', nu), ('one', 1)])
-
-    def output(self, a_nnz: int) -> Layout:
-        """Return the affine map's output: ``q`` (nz), ``lower``, ``upper`` (nc), ``a`` values."""
-        return Layout([('q', self.z.size), ('lower', self.rows.size),
-                       ('upper', self.rows.size), ('a', a_nnz)])
-
-    def shifted_rows(self) -> IntArray:
-        """Return, for each row, the same row one step later (the last step: itself)."""
-        shift = np.arange(self.rows.size)
-        for block in self.rows:
-            idx = block.index()
-            shift[idx[:-1]] = idx[1:]
-        return shift
-
-
-class _Coo:
-    """Entries (row, column, value) of a sparse matrix, gathered block by block."""
-
-    def __init__(self) -> None:
-        self.rows: list[IntArray] = []
-        self.cols: list[IntArray] = []
-        self.vals: list[FloatArray] = []
-
-    def add(self, r: ArrayLike, c: ArrayLike, v: ArrayLike) -> None:
-        """Add entries at rows ``r`` and columns ``c`` (broadcast), of values ``v``."""
-        r, c, v = np.broadcast_arrays(np.asarray(r), np.asarray(c), np.asarray(v, dtype=float))
-        self.rows.append(r.ravel())
-        self.cols.append(c.ravel())
-        self.vals.append(v.ravel())
-
-    def csc(self, shape: tuple[int, int]) -> sparse.csc_matrix:
-        """Return the matrix in CSC, every entry stored (zeros too, as placeholders)."""
-        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
-        vals = np.concatenate(self.vals)
-        tags = np.arange(1, len(rows) + 1, dtype=float)          # nonzero: all kept
-        tagged = sparse.csc_matrix((tags, (rows, cols)), shape=shape)
-        order = tagged.data.astype(np.int64) - 1                 # CSC slot -> entry
-        return sparse.csc_matrix((vals[order], tagged.indices.copy(), tagged.indptr.copy()),
-                                 shape=shape)
 
 
 def _lag_map(a: FloatArray, c: FloatArray, n: int) -> FloatArray:
@@ -205,18 +81,6 @@ def _lag_map(a: FloatArray, c: FloatArray, n: int) -> FloatArray:
         m[n + 1:, j, :, j] = (1.0 - cj) * m[:n, j, :, j]
         m[n + 1 + np.arange(n), j, 1 + np.arange(n), j] += cj
     return m.reshape(2 * (2 * n + 1), 2 * (n + 1))
-
-
-def _csc_slots(a: sparse.csc_matrix, rows: ArrayLike, cols: ArrayLike) -> IntArray:
-    """Return where entries (rows, cols) (broadcast, flattened) are stored in ``a.data``."""
-    rows, cols = (x.ravel() for x in np.broadcast_arrays(np.asarray(rows), np.asarray(cols)))
-    stored_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
-    keys = stored_cols * a.shape[0] + a.indices                 # ascending in canonical CSC
-    want = cols * a.shape[0] + rows
-    slots = np.searchsorted(keys, want)
-    if np.any(slots >= len(keys)) or np.any(keys[np.minimum(slots, len(keys) - 1)] != want):
-        raise ValueError('_csc_slots: an entry is not stored')
-    return slots
 
 
 class LinearMpc:
@@ -261,7 +125,7 @@ class LinearMpc:
         #                  <= rate - (u_nom_k - u_nom_{k-1})                (rate; k = 0: u_prev)
         #              |(v_nom_k + dv_k) +- b/2 (w_nom_k + dw_k)| <= W      (wheel, if W > 0)
         # Only the values of A_k, B_k, q and the bounds change between ticks.
-        a = _Coo()
+        a = Coo()
         a.add(dyn, dx, 1.0)                                     # dx_{k+1}
         a.add(dyn[1:, :NX], dx[:-1, :NX], -1.0)                 # -I of A_k, k >= 1
         cv, cw = lag_c.tolist()                     # the commands' shares of the mean twist
@@ -295,7 +159,7 @@ class LinearMpc:
             a.add(wheel[:, 0], du[:, 1], self._half_b)
             a.add(wheel[:, 1], du[:, 1], -self._half_b)
         self._a_template = a.csc((self._nc, self._nz))
-        self._slots = np.concatenate([_csc_slots(self._a_template, r, c)
+        self._slots = np.concatenate([csc_slots(self._a_template, r, c)
                                       for r, c, _, _ in changing])
         self._slot_source = np.concatenate([np.broadcast_arrays(src, r)[0].ravel()
                                             for r, _, src, _ in changing])
@@ -347,7 +211,7 @@ class LinearMpc:
         """
         dx, du = self._layout.z['dx'].index(), self._layout.z['du'].index()
         c = self._lag_c
-        cost = _Coo()
+        cost = Coo()
         cost.add(du, du, self._r_diag * (c * c - 1.0))            # R c^2 in all, with p's R
         dua = dx[:-1, NX:]                                       # ua_k, k = 1..N-1
         r = self._r_diag[1:]
