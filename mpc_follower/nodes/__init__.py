@@ -51,6 +51,8 @@ import time
 from types import FrameType
 from typing import Any, Callable
 
+from mpc_follower.ros_domain import refuse_bad_domain
+
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 STARTUP_PAUSE_ENV = 'MPC_FOLLOWER_STARTUP_PAUSE'
 # Where the hook can pause: before the node module is imported, after rclpy.init, after
@@ -121,8 +123,10 @@ def console_script(module: str) -> int:
     Run node module ``mpc_follower.nodes.<module>``'s ``main``; stop signals recorded first.
 
     The handlers go in before the module (and rclpy with it) is imported; ``main`` takes the
-    recorded signals over (``StopSignals``).
+    recorded signals over (``StopSignals``). A ``ROS_DOMAIN_ID`` that Fast DDS cannot take
+    ends the process first (``ros_domain``, exit code 2).
     """
+    refuse_bad_domain(module)
     handler = StartupSignals()
     for signum in STOP_SIGNALS:
         signal.signal(signum, handler)

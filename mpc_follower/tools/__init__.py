@@ -12,4 +12,47 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Command-line tools of mpc_follower: demo, analyze, recover, benchmark."""
+"""
+Command-line tools of mpc_follower: demo, analyze, recover, benchmark, identify.
+
+Their console scripts (setup.py) enter here, at ``demo_script()`` and the like: the shell's
+``ROS_DOMAIN_ID`` is checked first (``mpc_follower.ros_domain``, exit code 2 when Fast DDS
+cannot take it), then the tool's module is imported and its ``main`` runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from mpc_follower.ros_domain import refuse_bad_domain
+
+
+def tool_script(module: str) -> int:
+    """Run ``mpc_follower.tools.<module>``'s ``main`` once the domain is checked."""
+    refuse_bad_domain(module)
+    return importlib.import_module(f'mpc_follower.tools.{module}').main()
+
+
+def demo_script() -> int:
+    """Console script ``demo``."""
+    return tool_script('demo')
+
+
+def analyze_script() -> int:
+    """Console script ``analyze``."""
+    return tool_script('analyze')
+
+
+def recover_script() -> int:
+    """Console script ``recover``."""
+    return tool_script('recover')
+
+
+def benchmark_script() -> int:
+    """Console script ``benchmark``."""
+    return tool_script('benchmark')
+
+
+def identify_script() -> int:
+    """Console script ``identify``."""
+    return tool_script('identify')
