@@ -14,14 +14,22 @@
 
 from glob import glob
 import os
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 package_name = 'mpc_follower'
 
+
+def package_version() -> str:
+    """Return the version of package.xml: the one source (colcon and ROS read that file)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    return ElementTree.parse(os.path.join(here, 'package.xml')).getroot().findtext('version')
+
+
 setup(
     name=package_name,
-    version='0.1.0',
+    version=package_version(),
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -14,4 +14,10 @@
 
 """mpc_follower: linearized model predictive path following for differential-drive robots."""
 
-__version__ = '0.1.0'
+from importlib import metadata
+
+# package.xml holds the version (setup.py reads it); the installed metadata carries it here.
+try:
+    __version__ = metadata.version('mpc_follower')
+except metadata.PackageNotFoundError:   # a source tree on sys.path, never installed
+    __version__ = '0+unknown'
