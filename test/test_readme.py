@@ -17,7 +17,8 @@
 import pathlib
 import re
 
-from mpc_follower.tools.params_doc import parameter_table
+from mpc_follower.nodes.parameters import NodeSettings
+from mpc_follower.tools.params_doc import described_unit, parameter_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
@@ -27,6 +28,27 @@ PARAMETERS = (ROOT / 'docs' / 'parameters.md').read_text()
 def test_parameter_table_is_current():
     assert parameter_table() in PARAMETERS, \
         'docs/parameters.md table is stale: paste `python -m mpc_follower.tools.params_doc`'
+
+
+def table_units() -> dict[str, str]:
+    rows = re.findall(r'^\| `(\w+)` \| [^|]* \| ([^|]*) \|', PARAMETERS, re.M)
+    return {name: unit.strip() for name, unit in rows}
+
+
+def test_every_node_setting_with_a_unit_shows_it_in_the_table():
+    units = table_units()
+    for d in NodeSettings.describe():
+        assert units[d['name']] == described_unit(d['description']), d['name']
+    for name in ('odom_timeout', 'scan_timeout', 'transform_timeout', 'max_odom_latency'):
+        assert units[name] == 's', (name, units[name])
+    assert units['enable_stamped_cmd_vel'] == '-'
+
+
+def test_described_unit_reads_the_bracket_at_the_end():
+    assert described_unit('stale after this long [s], > 0') == 's'
+    assert described_unit('a speed [m/s]') == 'm/s'
+    assert described_unit('publish on ~/x [sic] every tick') == '-'
+    assert described_unit('no unit at all') == '-'
 
 
 def test_the_two_commands_exist_and_ci_runs_the_test_command():

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 from typing import Any, Sequence
 
 from mpc_follower.core import MpcConfig
@@ -42,6 +43,16 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+# The unit a node setting's description ends its meaning with: '... [s], > 0' or '... [s]'.
+_DESCRIBED_UNIT = re.compile(r' \[([^\]]+)\](?:,[^\[]*)?$')
+
+
+def described_unit(description: str) -> str:
+    """Return the unit that ``description`` names in brackets at its end, '-' for none."""
+    found = _DESCRIBED_UNIT.search(description)
+    return found.group(1) if found else '-'
+
+
 def parameter_table() -> str:
     """Return every controller parameter (MpcConfig's, the node's, the robot's shape)."""
     from mpc_follower.nodes.parameters import NodeSettings
@@ -55,7 +66,7 @@ def parameter_table() -> str:
                      f"{text.replace('|', '&#124;')} |")
     for d in NodeSettings.describe():
         text = d['description'] + (' (read-only: set at start-up)' if d.get('read_only') else '')
-        unit = 's' if d['name'] in ('odom_timeout', 'scan_timeout') else '-'
+        unit = described_unit(d['description'])
         lines.append(f"| `{d['name']}` | {_fmt(d['default'])} | {unit} | "
                      f"{text.replace('|', '&#124;')} |")
     return '\n'.join(lines) + '\n'
