@@ -15,6 +15,7 @@
 """The ``path_publisher`` node as its own process, and its file readers in process."""
 
 import math
+import subprocess
 
 from nav_msgs.msg import Path
 import numpy as np
@@ -22,7 +23,7 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
-from ros_helpers import TestNode
+from ros_helpers import find_executable, ros_env, TestNode
 from rosgraph_msgs.msg import Clock
 
 from mpc_follower.conversions import quaternion_to_yaw
@@ -239,3 +240,26 @@ def test_binary_file_is_an_error(tmp_path):
     f.write_bytes(b'\xff\xfe\x00\x81')
     with pytest.raises(PathFileError, match='not a text file'):
         load_path_file(str(f))
+
+
+def test_help_describes_the_file_formats_and_its_examples_load(domain_id, tmp_path):
+    result = subprocess.run([find_executable('path_publisher'), '--help'], capture_output=True,
+                            text=True, timeout=60, env=ros_env(domain_id, {
+                                'ROS_LOG_DIR': str(tmp_path / 'ros_log')}))
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    for text in ('path files (file:=PATH', '.csv', 'x,y or x,y,yaw', 'header',
+                 '.yaml, .yml', '{x: .., y: .., yaw: ..}', 'points (or poses)',
+                 'at least 2 points'):
+        assert text in out, (text, out)
+    # The two example files side by side under '# path.csv' and '# path.yaml' load.
+    lines = out.splitlines()
+    top = next(k for k, line in enumerate(lines) if line.strip().startswith('# path.csv'))
+    column = lines[top].index('# path.yaml')
+    block = lines[top + 1:next(k for k in range(top, len(lines)) if not lines[k].strip())]
+    (tmp_path / 'path.csv').write_text('\n'.join(line[:column].strip() for line in block))
+    (tmp_path / 'path.yaml').write_text('\n'.join(line[column:] for line in block))
+    csv_points = load_path_file(str(tmp_path / 'path.csv'))
+    yaml_points = load_path_file(str(tmp_path / 'path.yaml'))
+    assert csv_points.shape == (3, 3) and yaml_points.shape == (3, 2)
+    np.testing.assert_allclose(csv_points[:, :2], yaml_points)

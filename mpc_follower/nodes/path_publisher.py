@@ -21,15 +21,8 @@ keeps running to serve it; ``republish_period`` > 0 also publishes it again peri
 
 Where the points come from (parameters):
 
-* ``file`` (default ''): when set, a path file, chosen by extension:
-
-  - ``.csv``: columns ``x, y`` or ``x, y, yaw`` (comma separated; ``#`` comments and blank
-    lines skipped). A first row that is not numeric is a header; a header naming ``x``,
-    ``y`` (and ``yaw``) columns selects them by name, in any order, among other columns.
-  - ``.yaml`` / ``.yml``: a list of ``[x, y]``, ``[x, y, yaw]`` or ``{x: .., y: .., yaw: ..}``
-    entries, or a mapping whose ``points`` (or ``poses``) key holds such a list.
-
-  Either every point has a yaw or none has. Values must be finite; at least 2 points.
+* ``file`` (default ''): when set, a path file, ``.csv`` or ``.yaml`` / ``.yml``, in the
+  formats that ``FILE_FORMATS`` describes (``path_publisher --help`` prints it).
 * otherwise ``shape`` (default 'sine'): a built-in path of ``core.paths.make_path`` (sine,
   figure_eight, square, straight_line, circle, cusp), with ``shape_params`` (default ''): a
   YAML/JSON mapping of that function's keyword arguments, e.g.
@@ -91,7 +84,7 @@ PATH_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('shape', 'sine', 'built-in path: sine, figure_eight, square, straight_line, circle, cusp'),
     ('shape_params', '', 'YAML/JSON mapping of keyword arguments of the shape'),
-    ('file', '', 'CSV or YAML path file (overrides shape)'),
+    ('file', '', 'CSV or YAML path file (overrides shape; formats below)'),
     ('frame_id', 'odom', 'frame of the path'),
     ('offset_x', 0.0, 'translate the path by this x (m), after the rotation'),
     ('offset_y', 0.0, 'translate the path by this y (m), after the rotation'),
@@ -357,6 +350,26 @@ class PathPublisherNode(Node):
                                         self.get_clock().now()))
 
 
+FILE_FORMATS = """\
+path files (file:=PATH; the extension says which format):
+  .csv          one point a line: x,y or x,y,yaw (m, m, rad), comma separated; lines
+                starting with # and blank lines are skipped. A first row that is not
+                numeric is a header: one naming x and y (and yaw) columns selects them by
+                name, in any order, among other columns.
+  .yaml, .yml   a list of [x, y], [x, y, yaw] or {x: .., y: .., yaw: ..} entries, or a
+                mapping whose points (or poses) key holds such a list.
+  Either every point has a yaw or none has (then the headings follow the tangent); values
+  must be finite, at least 2 points.
+
+  # path.csv                     # path.yaml
+  x,y,yaw                        points:
+  0.0,0.0,0.0                      - [0.0, 0.0]
+  1.0,0.0,0.0                      - {x: 1.0, y: 0.0}
+  2.0,0.5,0.46                     - [2.0, 0.5]
+
+  path_publisher --ros-args -p file:=path.csv -p frame_id:=map
+"""
+
 INFO = NodeInfo(
     prog='path_publisher',
     summary='Publishes one reference path (a built-in shape or a CSV/YAML file), latched '
@@ -365,7 +378,7 @@ INFO = NodeInfo(
     topics=(Topic('out', 'path', 'nav_msgs/msg/Path', 'reliable, transient local, depth 1'),
             Topic('out', '/tf', 'tf2_msgs/msg/TFMessage',
                   'frame_id -> odom_frame_id with publish_map_to_odom')),
-    parameters=PARAMETERS)
+    parameters=PARAMETERS, epilog=FILE_FORMATS)
 
 
 def main(args: list[str] | None = None) -> int:

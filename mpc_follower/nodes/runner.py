@@ -76,12 +76,13 @@ def _format_default(value: Any) -> str:
 
 @dataclass(frozen=True)
 class NodeInfo:
-    """What ``--help`` says about a node: program, summary, topics, parameters."""
+    """What ``--help`` says about a node: program, summary, topics, parameters, epilog."""
 
     prog: str
     summary: str
     topics: Sequence[Topic]
     parameters: Sequence[tuple[str, Any, str]]   # (name, default, meaning)
+    epilog: str = ''    # printed as it is after the parameters (e.g. a file format)
 
     def help_text(self) -> str:
         """Return the help text."""
@@ -99,6 +100,8 @@ class NodeInfo:
         for name, default, meaning in self.parameters:
             lines.append(f'  {name} = {_format_default(default)}')
             lines += wrap.wrap(meaning)
+        if self.epilog:
+            lines += ['', self.epilog.rstrip('\n')]
         return '\n'.join(lines) + '\n'
 
 
