@@ -46,7 +46,7 @@ from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from mpc_follower import bagio
-from mpc_follower.nodes.recorder import default_bag_name, subscription_qos
+from mpc_follower.nodes.recorder import bag_folder, default_bag_name, subscription_qos
 
 NS = '/robot'
 TOPICS = ['odom', 'path', 'cmd_vel', '/diagnostics', '/mpc_follower/predicted_path']
@@ -179,6 +179,25 @@ def metadata_counts(bag: Path) -> dict[str, int]:
 # --------------------------------------------------------------------------- tests
 
 
+def test_a_second_run_gets_a_stamped_name_and_a_taken_name_is_refused(tmp_path: Path) -> None:
+    now = datetime.datetime(2026, 12, 11, 23, 59, 59)
+    first = bag_folder(tmp_path, '', now)
+    assert first == tmp_path / 'rosbag2_2026_12_11-23_59_59'
+    first.mkdir()
+    second = bag_folder(tmp_path, '', now)   # the same second: a suffix, not a failure
+    assert second == tmp_path / 'rosbag2_2026_12_11-23_59_59_1'
+    second.mkdir()
+    assert bag_folder(tmp_path, '', now).name == 'rosbag2_2026_12_11-23_59_59_2'
+    assert bag_folder(tmp_path, 'run', now) == tmp_path / 'run'
+    (tmp_path / 'run').mkdir()
+    with pytest.raises(FileExistsError, match=r'already exists: .*run \(take another '
+                       r'bag_name, e.g. bag_name:=run_2026_12_11-23_59_59, or leave it empty'):
+        bag_folder(tmp_path, 'run', now)
+    (tmp_path / 'run_2026_12_11-23_59_59').mkdir()
+    with pytest.raises(FileExistsError, match=r'bag_name:=run_2026_12_11-23_59_59_1,'):
+        bag_folder(tmp_path, 'run', now)
+
+
 def test_default_bag_name_is_rosbag2_timestamp() -> None:
     assert default_bag_name(datetime.datetime(2026, 12, 11, 23, 59, 59)) == \
         'rosbag2_2026_12_11-23_59_59'
@@ -303,10 +322,12 @@ def test_sigterm_finishes_bag_and_existing_bag_is_refused(domain_id: int, node_p
     assert seqs == {DIAG: list(range(10))} and summary.statistics.message_count == 10
     assert read_rosbags(bag) == {DIAG: list(range(10))}
 
-    # A second recorder must not overwrite the bag: it exits 1 and says why.
+    # A second recorder must not overwrite the bag: it exits 1, says why and offers a name.
     again = node_processes.start('recorder', params=params)
     assert again.wait(timeout=WAIT) == 1, again.describe()
     assert 'already exists' in again.output()
+    offer = re.search(r'bag_name:=(term_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d)\b', again.output())
+    assert offer and not (tmp_path / offer.group(1)).exists(), again.output()
     assert read_mcap(bag / 'term_0.mcap')[0] == {DIAG: list(range(10))}
 
 

@@ -25,7 +25,9 @@ repairs such a bag. SIGINT and SIGTERM finish the file and metadata.yaml, and ex
 
 Parameters: ``topics`` (names relative to the node namespace unless absolute),
 ``output_dir`` (folder of the bag, default ``bags``), ``bag_name`` (default a timestamp
-``rosbag2_YYYY_MM_DD-HH_MM_SS``), ``flush_period`` (s), ``chunk_size`` (bytes),
+``rosbag2_YYYY_MM_DD-HH_MM_SS``, with ``_1``, ``_2``... when a bag of that second exists; a
+name given that exists is refused, with a stamped name offered instead: ``bag_folder``),
+``flush_period`` (s), ``chunk_size`` (bytes),
 ``discovery_period`` (s). With ``use_sim_time`` the log times are on the simulated clock
 (as rosbag2's ``--use-sim-time``); the publish times stay the publishers' source stamps.
 
@@ -75,8 +77,8 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('topics', DEFAULT_TOPICS, 'topics to record (relative to the node namespace unless '
      'absolute); each is subscribed once it has a publisher'),
     ('output_dir', 'bags', 'folder of the bag folder'),
-    ('bag_name', '', "name of the bag folder; '' = rosbag2_YYYY_MM_DD-HH_MM_SS (now); an "
-     'existing one is refused'),
+    ('bag_name', '', "name of the bag folder; '' = rosbag2_YYYY_MM_DD-HH_MM_SS (now, _1, "
+     '_2... if taken); a name given that exists is refused (a stamped one is offered)'),
     ('flush_period', 0.25, 'write the MCAP file out every this many seconds (wall clock), '
      'in (0, 10]'),
     ('chunk_size', bagio.DEFAULT_CHUNK_SIZE, 'largest MCAP chunk (bytes)'),
@@ -88,6 +90,36 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
 def default_bag_name(now: datetime.datetime | None = None) -> str:
     """Return rosbag2's default bag name for a time: ``rosbag2_YYYY_MM_DD-HH_MM_SS``."""
     return (now or datetime.datetime.now()).strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+def _first_free(output_dir: Path, base: str) -> Path:
+    """Return ``output_dir / base``, else the first of ``base_1``, ``base_2``... not taken."""
+    folder, k = output_dir / base, 1
+    while folder.exists():
+        folder, k = output_dir / f'{base}_{k}', k + 1
+    return folder
+
+
+def bag_folder(output_dir: Path, bag_name: str,
+               now: datetime.datetime | None = None) -> Path:
+    """
+    Return the folder of the bag to write: ``output_dir / bag_name``, or a stamped one.
+
+    Without ``bag_name``: ``default_bag_name(now)``, or with ``_1``, ``_2``... appended when a
+    bag of the same second exists (a second run never stops on the first one's bag). A
+    ``bag_name`` given that exists is a FileExistsError that offers ``<bag_name>_<stamp>``:
+    a bag is never overwritten, and a name asked for is not silently changed.
+    """
+    now = now or datetime.datetime.now()
+    if not bag_name:
+        return _first_free(output_dir, default_bag_name(now))
+    folder = output_dir / bag_name
+    if folder.exists():
+        offer = _first_free(output_dir, f'{bag_name}_{now:%Y_%m_%d-%H_%M_%S}').name
+        raise FileExistsError(f'bag directory already exists: {folder} (take another '
+                              f'bag_name, e.g. bag_name:={offer}, or leave it empty for a '
+                              'stamped one)')
+    return folder
 
 
 def offered_qos(profile: QoSProfile) -> dict[str, Any]:
@@ -125,7 +157,7 @@ class Recorder(Node):
         super().__init__('recorder', **kwargs)
         p = declare_parameters(self, PARAMETERS)
         topics, output_dir = p['topics'], p['output_dir']
-        bag_name = p['bag_name'] or default_bag_name()
+        bag_name = str(p['bag_name'])
         flush_period, chunk_size = float(p['flush_period']), int(p['chunk_size'])
         discovery_period = float(p['discovery_period'])
         if not topics or not all(isinstance(t, str) and t for t in topics):
@@ -136,6 +168,7 @@ class Recorder(Node):
             raise ValueError(f'discovery_period: must be in (0, 10] s, got {discovery_period}')
         if '/' in bag_name or bag_name in ('.', '..'):
             raise ValueError(f'bag_name: must be a plain folder name, got {bag_name!r}')
+        folder = bag_folder(Path(output_dir), bag_name)
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._wanted = sorted({self.resolve_topic_name(t) for t in topics})
         self._recording: dict[str, Any] = {}
@@ -144,7 +177,7 @@ class Recorder(Node):
         self._pending: deque[tuple[str, bytes, int, int]] = deque()
         self._pending_bytes = 0
         self._pending_dropped = 0
-        self.writer = bagio.BagWriter(Path(output_dir) / bag_name, chunk_size=chunk_size)
+        self.writer = bagio.BagWriter(folder, chunk_size=chunk_size)
         if self._sim_time:
             # Called on the /clock message that starts the clock (a jump forward from 0): the
             # held messages get that time, not a later one.
