@@ -19,9 +19,9 @@ rclpy turns a message into Python objects (an Odometry: a dozen of them and two 
 covariance arrays, about 40 us here; a DiagnosticArray of 32 values: 35 objects) and
 serializes them again on publishing. The controller reads odometry 50 to 100 times a second
 and publishes a command every tick: it reads and writes these bytes itself. The layout is
-XCDR1, plain CDR, as ``pathcdr`` describes: a 4-byte encapsulation header, then every
-primitive aligned to its size from the payload's start; a ``string`` is a ``uint32`` length
-counting the NUL, the bytes and the NUL (4-aligned).
+XCDR1, plain CDR, as ``cdr_reader`` describes (and reads, for both byte orders): a 4-byte
+encapsulation header, then every primitive aligned to its size from the payload's start; a
+``string`` is a ``uint32`` length counting the NUL, the bytes and the NUL (4-aligned).
 
 * ``nav_msgs/msg/Odometry`` (read, ``odometry_from_cdr``): ``std_msgs/Header`` (``int32
   sec``, ``uint32 nanosec``, ``string frame_id``), ``string child_frame_id``,
@@ -45,11 +45,11 @@ from dataclasses import dataclass
 import struct
 from typing import Sequence
 
-_ORDERS = {0x0000: '>', 0x0001: '<'}    # plain CDR, big and little endian
-_HEADER = {o: struct.Struct(o + 'iII') for o in _ORDERS.values()}   # sec, nanosec, length
-_LENGTH = {o: struct.Struct(o + 'I') for o in _ORDERS.values()}
-_POSE = {o: struct.Struct(o + '7d') for o in _ORDERS.values()}
-_TWIST = {o: struct.Struct(o + '6d') for o in _ORDERS.values()}
+from mpc_follower.cdr_reader import align, CdrReader, PLAIN_CDR_ORDERS
+
+_HEAD = {o: struct.Struct(o + 'iI') for o in PLAIN_CDR_ORDERS.values()}   # sec, nanosec
+_POSE = {o: struct.Struct(o + '7d') for o in PLAIN_CDR_ORDERS.values()}
+_TWIST = {o: struct.Struct(o + '6d') for o in PLAIN_CDR_ORDERS.values()}
 _COVARIANCE_BYTES = 36 * 8
 
 
@@ -65,45 +65,20 @@ class OdometryCdr:
     twist: tuple[float, float, float, float, float, float]
 
 
-def _string(payload: memoryview, start: int, length: int, what: str) -> tuple[str, int]:
-    end = start + length
-    if end > len(payload):
-        raise ValueError(f'nav_msgs/Odometry CDR truncated: {what} needs bytes {start}..{end} '
-                         f'of a {len(payload)}-byte payload')
-    raw = bytes(payload[start:end])
-    try:
-        return (raw[:-1] if raw.endswith(b'\0') else raw).decode('utf-8'), end
-    except UnicodeDecodeError as exc:
-        raise ValueError(f'nav_msgs/Odometry CDR: {what} is not UTF-8: {exc}') from None
-
-
 def odometry_from_cdr(data: bytes | bytearray | memoryview) -> OdometryCdr:
     """Return the header, child frame, pose and twist of a serialized Odometry."""
-    view = memoryview(data)
-    if len(view) < 4:
-        raise ValueError(f'nav_msgs/Odometry CDR truncated: {len(view)} bytes, no header')
-    kind = (view[0] << 8) | view[1]
-    order = _ORDERS.get(kind)
-    if order is None:
-        raise ValueError(f'nav_msgs/Odometry CDR: encapsulation 0x{kind:04x} is not plain CDR')
-    payload = view[4:]
-    if len(payload) < 12:
-        raise ValueError('nav_msgs/Odometry CDR truncated: the header needs 12 bytes')
-    sec, nanosec, length = _HEADER[order].unpack_from(payload, 0)
-    frame_id, pos = _string(payload, 12, length, 'header.frame_id')
-    pos = (pos + 3) & ~3
-    if pos + 4 > len(payload):
-        raise ValueError(f'nav_msgs/Odometry CDR truncated: child_frame_id length at byte {pos}')
-    (length,) = _LENGTH[order].unpack_from(payload, pos)
-    child, pos = _string(payload, pos + 4, length, 'child_frame_id')
-    pos = (pos + 7) & ~7
+    reader = CdrReader(data, 'nav_msgs/Odometry')
+    order = reader.order
+    reader.need(0, 8, 'header.stamp')
+    sec, nanosec = _HEAD[order].unpack_from(reader.payload, 0)
+    frame_id, pos = reader.text(8, 'header.frame_id')
+    child, pos = reader.text(align(pos, 4), 'child_frame_id')
+    pos = align(pos, 8)
     twist_at = pos + _POSE[order].size + _COVARIANCE_BYTES
-    if twist_at + _TWIST[order].size > len(payload):
-        raise ValueError(f'nav_msgs/Odometry CDR truncated: pose and twist need bytes '
-                         f'{pos}..{twist_at + _TWIST[order].size} of a {len(payload)}-byte '
-                         'payload')
-    return OdometryCdr(sec, nanosec, frame_id, child, _POSE[order].unpack_from(payload, pos),
-                       _TWIST[order].unpack_from(payload, twist_at))
+    reader.need(pos, twist_at + _TWIST[order].size - pos, 'pose and twist')
+    return OdometryCdr(sec, nanosec, frame_id, child,
+                       _POSE[order].unpack_from(reader.payload, pos),
+                       _TWIST[order].unpack_from(reader.payload, twist_at))
 
 
 # --------------------------------------------------------------------------- writing

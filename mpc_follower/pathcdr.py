@@ -30,7 +30,9 @@ stride: that is checked by reading every pose's length field through one strided
 the doubles are then read through one strided ``(M, 7)`` view, with no Python loop over the
 poses (a 100,000-pose path in a few milliseconds instead of rclpy's ~1.6 s of Python
 objects). Otherwise a loop over the poses finds their offsets (about a microsecond a pose)
-and one gather reads the doubles. Malformed or truncated data is a ValueError saying where.
+and one gather reads the doubles. The header, the counts and the strings are read by
+``cdr_reader.CdrReader`` (as odometry's): malformed or truncated data is a ValueError saying
+where.
 
 This module imports no ROS package (``conversions.path_cdr_to_array`` turns the result into
 the follower's points like ``path_to_array``).
@@ -45,14 +47,10 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpc_follower.cdr_reader import align, CdrReader
+
 FloatArray = NDArray[np.float64]
 
-# Encapsulation identifiers (the first two bytes, big endian) of plain CDR (XCDR1).
-_CDR_BE = 0x0000
-_CDR_LE = 0x0001
-_KNOWN_OTHERS = {0x0002: 'PL_CDR_BE', 0x0003: 'PL_CDR_LE', 0x0006: 'CDR2_BE',
-                 0x0007: 'CDR2_LE', 0x0008: 'D_CDR2_BE', 0x0009: 'D_CDR2_LE',
-                 0x000a: 'PL_CDR2_BE', 0x000b: 'PL_CDR2_LE'}
 _POSE_BYTES = 7 * 8
 # The smallest PoseStamped: 12 header bytes (empty string, length 0) and 56 pose bytes.
 _MIN_POSE_BYTES = 12 + _POSE_BYTES
@@ -79,56 +77,14 @@ class PathCdr:
         return float(self.stamp_sec) + 1e-9 * float(self.stamp_nanosec)
 
 
-def _align(pos: int, size: int) -> int:
-    return (pos + size - 1) & ~(size - 1)
+def _distinct(reader: CdrReader, frames: Sequence[bytes]) -> tuple[str, ...]:
+    return tuple(reader.decode(f, 'a pose frame_id') for f in dict.fromkeys(frames))
 
 
-class _Reader:
-    """Bounds-checked reads of CDR primitives from the payload (after the 4-byte header)."""
-
-    def __init__(self, payload: memoryview, order: str) -> None:
-        self.payload = payload
-        self.size = len(payload)
-        self.order = order
-        self.u32 = struct.Struct(order + 'I')
-        self.i32 = struct.Struct(order + 'i')
-
-    def need(self, pos: int, count: int, what: str) -> None:
-        if pos + count > self.size:
-            raise ValueError(f'nav_msgs/Path CDR truncated: {what} needs bytes '
-                             f'{pos}..{pos + count} of a {self.size}-byte payload')
-
-    def uint32(self, pos: int, what: str) -> int:
-        self.need(pos, 4, what)
-        return self.u32.unpack_from(self.payload, pos)[0]
-
-    def int32(self, pos: int, what: str) -> int:
-        self.need(pos, 4, what)
-        return self.i32.unpack_from(self.payload, pos)[0]
-
-    def string(self, pos: int, what: str) -> tuple[bytes, int]:
-        """Return the string's bytes (without its NUL) at 4-aligned ``pos``, and its end."""
-        length = self.uint32(pos, what + ' length')
-        self.need(pos + 4, length, what)
-        raw = bytes(self.payload[pos + 4:pos + 4 + length])
-        return raw[:-1] if raw.endswith(b'\0') else raw, pos + 4 + length
-
-
-def _decode(raw: bytes, what: str) -> str:
-    try:
-        return raw.decode('utf-8')
-    except UnicodeDecodeError as exc:
-        raise ValueError(f'nav_msgs/Path CDR: {what} is not UTF-8: {exc}') from None
-
-
-def _distinct(frames: Sequence[bytes]) -> tuple[str, ...]:
-    return tuple(_decode(f, 'a pose frame_id') for f in dict.fromkeys(frames))
-
-
-def _pose_header(reader: _Reader, start: int, index: int) -> tuple[bytes, int]:
+def _pose_header(reader: CdrReader, start: int, index: int) -> tuple[bytes, int]:
     """Return the frame_id of pose ``index`` at ``start`` and the offset of its doubles."""
     frame, end = reader.string(start + 8, f'pose {index} frame_id')
-    return frame, _align(end, 8)
+    return frame, align(end, 8)
 
 
 def path_array_from_cdr(data: bytes | bytearray | memoryview) -> PathCdr:
@@ -139,23 +95,12 @@ def path_array_from_cdr(data: bytes | bytearray | memoryview) -> PathCdr:
     ``raw=True`` subscription delivers. A ValueError says what is wrong with bad data
     (unknown encapsulation, truncation, a pose count larger than the data).
     """
-    view = memoryview(data).cast('B')
-    if len(view) < 4:
-        raise ValueError(f'nav_msgs/Path CDR truncated: {len(view)} bytes, no encapsulation '
-                         'header')
-    kind = (view[0] << 8) | view[1]
-    if kind not in (_CDR_LE, _CDR_BE):
-        name = _KNOWN_OTHERS.get(kind, 'unknown')
-        raise ValueError(f'nav_msgs/Path CDR: encapsulation 0x{kind:04x} ({name}) is not '
-                         'supported, only plain CDR (XCDR1) 0x0000 / 0x0001')
-    order = '<' if kind == _CDR_LE else '>'
-    payload = view[4:]
-    reader = _Reader(payload, order)
+    reader = CdrReader(data, 'nav_msgs/Path')
+    order, payload = reader.order, reader.payload
     sec = reader.int32(0, 'header stamp sec')
     nanosec = reader.uint32(4, 'header stamp nanosec')
-    frame_raw, pos = reader.string(8, 'header frame_id')
-    frame_id = _decode(frame_raw, 'the header frame_id')
-    pos = _align(pos, 4)
+    frame_id, pos = reader.text(8, 'header frame_id')
+    pos = align(pos, 4)
     count = reader.uint32(pos, 'pose count')
     pos += 4
     if count * _MIN_POSE_BYTES > reader.size - pos:
@@ -169,7 +114,7 @@ def path_array_from_cdr(data: bytes | bytearray | memoryview) -> PathCdr:
     reader.need(d0, _POSE_BYTES, 'pose 0')
     poses[0] = np.frombuffer(payload, doubles_dtype, 7, d0)
     if count == 1:
-        return PathCdr(frame_id, sec, nanosec, poses, _distinct([frame0]))
+        return PathCdr(frame_id, sec, nanosec, poses, _distinct(reader, [frame0]))
     start1 = d0 + _POSE_BYTES
     frame1, d1 = _pose_header(reader, start1, 1)
     stride = d1 + _POSE_BYTES - start1
@@ -190,7 +135,7 @@ def path_array_from_cdr(data: bytes | bytearray | memoryview) -> PathCdr:
             rows = np.ascontiguousarray(names).view(np.dtype((np.void, n))).ravel()
             _, first = np.unique(rows, return_index=True)
             frames = [frame0] + [bytes(rows[i]) for i in np.sort(first)]
-        return PathCdr(frame_id, sec, nanosec, poses, _distinct(frames))
+        return PathCdr(frame_id, sec, nanosec, poses, _distinct(reader, frames))
     # Frame ids of different lengths: find each pose's offsets, then one gather.
     offsets = np.empty(count, dtype=np.int64)
     offsets[0] = d0
@@ -204,7 +149,7 @@ def path_array_from_cdr(data: bytes | bytearray | memoryview) -> PathCdr:
     reader.need(offsets[-1], _POSE_BYTES, f'pose {count - 1}')
     words = np.frombuffer(payload, doubles_dtype, reader.size // 8)
     poses[:] = words[(offsets // 8)[:, None] + np.arange(7)]
-    return PathCdr(frame_id, sec, nanosec, poses, _distinct(frames))
+    return PathCdr(frame_id, sec, nanosec, poses, _distinct(reader, frames))
 
 
 def path_array_to_cdr(poses: ArrayLike, frame_id: str = '', stamp_sec: int = 0,
@@ -224,17 +169,17 @@ def path_array_to_cdr(poses: ArrayLike, frame_id: str = '', stamp_sec: int = 0,
     name = frame_id.encode('utf-8') + b'\0'
     pose_name = (frame_id if pose_frame_id is None else pose_frame_id).encode('utf-8') + b'\0'
     head = struct.pack(order + 'iII', stamp_sec, stamp_nanosec, len(name)) + name
-    head += b'\0' * (_align(len(head), 4) - len(head))
+    head += b'\0' * (align(len(head), 4) - len(head))
     head += struct.pack(order + 'I', p.shape[0])
     # Every pose after the first starts 8-aligned; the first one where the header ends.
     out = bytearray(head)
     pose_head = struct.pack(order + 'iII', stamp_sec, stamp_nanosec, len(pose_name)) + pose_name
     if p.shape[0]:
         first = bytearray(pose_head)
-        first += b'\0' * (_align(len(head) + len(first), 8) - len(head) - len(first))
+        first += b'\0' * (align(len(head) + len(first), 8) - len(head) - len(first))
         out += first + p[0].astype(order + 'f8').tobytes()
     if p.shape[0] > 1:
-        lead = pose_head + b'\0' * (_align(len(pose_head), 8) - len(pose_head))
+        lead = pose_head + b'\0' * (align(len(pose_head), 8) - len(pose_head))
         rows = np.empty((p.shape[0] - 1, len(lead) + _POSE_BYTES), dtype=np.uint8)
         rows[:, :len(lead)] = np.frombuffer(lead, np.uint8)
         rows[:, len(lead):] = p[1:].astype(order + 'f8').view(np.uint8)
