@@ -31,6 +31,11 @@ setup(
     name=package_name,
     version=package_version(),
     packages=find_packages(exclude=['test']),
+    # The packages sit at the top of the source tree, said explicitly: an editable install
+    # (scripts/setup.sh) is then a plain .pth file of this folder. Without it setuptools
+    # (< 80) installs a meta path finder for the flat layout and prints its "Editable
+    # installation ... !!" BuildBackendWarning block on every setup.
+    package_dir={'': '.'},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'README.md']),
