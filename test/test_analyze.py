@@ -482,3 +482,53 @@ def test_table_prints_every_figure_in_its_unit(bag, tmp_path):
     rows = table_rows(document)
     assert rows['command interval std (jitter)'] == '< 0.001 ms'
     assert rows['final distance to goal'] == '10.8 m'
+
+
+def converging_messages() -> list[tuple[str, float, object]]:
+    """
+    Return the known run, converging: 150 mm off at the start, 0.3 mm after a few seconds.
+
+    And one command (v = 0.3) 3 s after the last odometry, outside the tracked span.
+    """
+    out = []
+    for topic, t, msg in scenario_messages():
+        if topic == '/odom':
+            y = 0.15 * math.exp(-(t - SIM0) / 0.5) + 0.0003
+            msg = odom(t, 0.5 * (t - SIM0), y, 0.0)
+        out.append((topic, t, msg))
+    out.append(('/cmd_vel', SIM0 + DURATION + 3.0, twist(0.3, 0.0)))
+    return out
+
+
+def test_plots_show_the_settled_millimetres_and_every_command(tmp_path, monkeypatch):
+    from mpc_follower.tools.analysis import plots
+    figures = {}
+    save = plots._save
+
+    def keep(fig, path):
+        figures[path.name] = fig
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, '_save', keep)
+    bag = write_bagio(tmp_path / 'converging', converging_messages())
+    result = analyze.analyze_bag(bag, output=tmp_path / 'out')
+    assert result.metrics['tracking']['convergence_time'] is not None
+    # The cross-track error on a log scale in mm: the transient (150 mm) and the settled
+    # 0.3 mm are both inside the axis, each far from its ends.
+    error_axes = figures['tracking_error.png'].axes
+    log_axes = [ax for ax in error_axes if ax.get_yscale() == 'log']
+    assert len(log_axes) == 1 and 'mm' in log_axes[0].get_ylabel()
+    bottom, top = log_axes[0].get_ylim()
+    assert bottom < 0.3 < 1.0 < 150.0 < top
+    drawn = np.concatenate([line.get_ydata() for line in log_axes[0].lines
+                            if line.get_label() == '|cross-track error|'])
+    assert drawn.min() == pytest.approx(0.3, rel=0.01) and drawn.max() > 140.0
+    # The commands as sent: the late one inside the time axis, the largest one not clipped.
+    v_axis = figures['commands.png'].axes[0]
+    left, right = v_axis.get_xlim()
+    v_line = next(line for line in v_axis.lines if line.get_label() == 'v command')
+    times = np.asarray(v_line.get_xdata())
+    values = np.asarray(v_line.get_ydata())
+    assert (values == 0.3).sum() == 1
+    assert left <= times.min() and times[values == 0.3].max() <= right
+    assert values.max() == pytest.approx(0.6) and v_axis.get_ylim()[1] >= 0.6

@@ -17,8 +17,10 @@ The four PNG figures of an analysis (matplotlib, imported when they are drawn).
 
 The path with the driven trajectory, robot poses and the obstacles (every set the bag
 holds, the last one darkest; or, without obstacle markers, the scans' returns, faintly) with
-the pose of the minimum clearance, the tracking errors over time, v and w
-against their bounds, and the solve-time histogram.
+the pose of the minimum clearance; the tracking errors over time (the cross-track error in
+cm, and its size in mm on a log scale, where the millimetres after convergence show beside
+the transient); v and w as commanded (every command that is not zero in the time span)
+against their bounds; and the solve-time histogram.
 """
 
 from __future__ import annotations
@@ -106,15 +108,29 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     fig.tight_layout()
     written.append(_save(fig, out / PLOT_FILES[0]))
 
-    # 2. tracking errors over time.
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    # 2. tracking errors over time: the cross-track error as it is (cm, the transient), its
+    # size on a log scale (mm: the millimetres after convergence next to the transient's
+    # centimetres), the heading error.
+    fig, (ax1, ax_log, ax2) = plt.subplots(
+        3, 1, figsize=(10, 8.5), sharex=True, gridspec_kw={'height_ratios': (1.0, 1.2, 1.0)})
     ax1.plot(t, track.cross_track * 100.0, color=ROBOT_COLOUR, lw=1.0,
              label='cross-track error (+ left of path)')
     thr = m.convergence_threshold * 100.0
     ax1.axhspan(-thr, thr, color='tab:green', alpha=0.12,
                 label=f'convergence band (\u00b1{thr:g} cm)')
+    size_mm = np.abs(track.cross_track) * 1000.0
+    floor = _log_floor(size_mm)
+    ax_log.plot(t, np.maximum(size_mm, floor), color=ROBOT_COLOUR, lw=0.8,
+                label='|cross-track error|')
+    ax_log.set_yscale('log')
+    ax_log.axhline(thr * 10.0, color='tab:green', lw=1.0, alpha=0.6,
+                   label=f'convergence threshold ({thr * 10.0:g} mm)')
+    if m.cross_track_rms_converged is not None:
+        rms_mm = m.cross_track_rms_converged * 1000.0
+        ax_log.axhline(max(rms_mm, floor), color='k', ls='-.', lw=1.0,
+                       label=f'RMS after convergence {rms_mm:.3g} mm')
     ax2.plot(t, np.degrees(track.heading), color='tab:orange', lw=1.0, label='heading error')
-    for ax in (ax1, ax2):
+    for ax in (ax1, ax_log, ax2):
         if m.convergence_time is not None:
             ax.axvline(m.convergence_time, color='tab:green', ls=':', lw=1.2,
                        label=f'converged at {m.convergence_time:.1f} s')
@@ -123,7 +139,11 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
                        label=f'goal at {m.time_to_goal:.1f} s')
         ax.grid(True, alpha=0.4)
         ax.legend(loc='upper right', fontsize=8)
+    # Above the settled millimetres and clear of the transient at the start.
+    ax_log.legend(loc='upper center', fontsize=8, ncol=2)
+    ax_log.grid(True, which='minor', alpha=0.15)
     ax1.set_ylabel('cross-track error [cm]')
+    ax_log.set_ylabel('|cross-track error| [mm]')
     ax2.set_ylabel('heading error [deg]')
     ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
     ax1.set_title(f'{name}: tracking error (RMS {m.cross_track_rms * 100:.2f} cm, heading RMS '
@@ -135,8 +155,12 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     bounds = document['bounds']
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     tc = data.cmd_t - t0
-    ax1.step(tc, data.cmd[:, 0], where='post', color=ROBOT_COLOUR, lw=1.0, label='v command')
-    ax2.step(tc, data.cmd[:, 1], where='post', color='tab:purple', lw=1.0, label='w command')
+    # Every command as it was sent, held until the next one, drawn over the bound lines (a
+    # command at a bound stays visible on it); no y limits, so nothing is clipped.
+    ax1.step(tc, data.cmd[:, 0], where='post', color=ROBOT_COLOUR, lw=1.0, label='v command',
+             zorder=3)
+    ax2.step(tc, data.cmd[:, 1], where='post', color='tab:purple', lw=1.0, label='w command',
+             zorder=3)
     lines = ((ax1, bounds.get('max_linear_vel'), 'max_linear_vel'),
              (ax1, bounds.get('min_linear_vel'), 'min_linear_vel'),
              (ax2, bounds.get('max_angular_vel'), 'max_angular_vel'),
@@ -157,7 +181,7 @@ def write_plots(data: BagData, track: Tracking, document: Mapping[str, Any],
     ax1.set_ylabel('v [m/s]')
     ax2.set_ylabel('w [rad/s]')
     ax2.set_xlabel(f'time [s] ({data.time_base}, from the start of the motion)')
-    ax2.set_xlim(-0.02 * t[-1] - 0.5, 1.02 * t[-1] + 0.5)   # the tracked span (sharex)
+    ax2.set_xlim(*_command_span(tc, data.cmd, float(t[-1])))
     rate = document['commands']['rate_hz']
     known = (f'bounds from {bounds["source"]}' if bounds['source'] != 'unknown'
              else 'bounds unknown: see --max-linear-vel')
@@ -228,6 +252,30 @@ def _draw_world(ax: Any, data: BagData, document: Mapping[str, Any], lo: FloatAr
         ax.plot([], [], 'o', mfc='none', mec='tab:red', ls='none',
                 label='closest approach (clearance '
                       f'{format_quantity(document["min_clearance"], "m")})')
+
+
+def _command_span(tc: FloatArray, cmd: FloatArray, end: float) -> tuple[float, float]:
+    """
+    Return the time axis (s) of the command plot, with a margin.
+
+    The tracked span ``0..end``, widened to every command that is not zero and the zero that
+    ended the last of them (the zeros sent while waiting for the path are left out).
+    """
+    lo, hi = 0.0, end
+    moving = np.any(cmd != 0.0, axis=1) if cmd.size else np.zeros(0, dtype=bool)
+    if moving.any():
+        lo, hi = min(lo, float(tc[moving][0])), max(hi, float(tc[moving][-1]))
+        following = np.flatnonzero(moving)[-1] + 1   # the zero that ended the last one
+        if following < tc.size:
+            hi = max(hi, float(tc[following]))
+    margin = 0.02 * (hi - lo) + 0.5
+    return lo - margin, hi + margin
+
+
+def _log_floor(values: FloatArray) -> float:
+    """Return the bottom of a log axis for ``values`` >= 0: their smallest above 0, >= 1e-4."""
+    positive = values[np.isfinite(values) & (values > 0.0)]
+    return max(float(positive.min()) if positive.size else 1.0, 1e-4)
 
 
 def _save(fig: Any, path: Path) -> Path:
