@@ -100,3 +100,24 @@ def test_every_script_is_checked():
 def test_domains_in_range_and_unset_pass(domain):
     assert domain_problem({'ROS_DOMAIN_ID': domain}) == ''
     assert domain_problem({}) == ''
+
+
+# The node modules that still import rclpy at their top (their --help imports it, 3-4 s).
+RCLPY_AT_IMPORT = {'controller', 'sim', 'excite'}
+
+
+@pytest.mark.parametrize('script', sorted(set(SCRIPTS) - RCLPY_AT_IMPORT))
+def test_help_answers_without_importing_rclpy(script, poisoned_path, tmp_path):
+    result = run_script(script, '', poisoned_path, tmp_path, ('--help',))
+    assert result.returncode == 0, result
+    assert result.stdout.startswith(f'usage: {script} '), result
+    assert 'rclpy was imported' not in result.stderr and 'Traceback' not in result.stderr
+
+
+@pytest.mark.parametrize('script', ['path_publisher', 'recorder'])
+def test_a_missing_params_file_is_refused_without_rclpy(script, poisoned_path, tmp_path):
+    missing = tmp_path / 'nope.yaml'
+    result = run_script(script, '', poisoned_path, tmp_path,
+                        ('--ros-args', '--params-file', str(missing)))
+    assert result.returncode == 1, result
+    assert result.stderr.strip() == f"{script}: params file '{missing}' does not exist"

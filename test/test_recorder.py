@@ -451,7 +451,7 @@ def test_held_messages_are_bounded_oldest_dropped(domain_id: int, tmp_path: Path
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from mpc_follower.nodes import recorder as recorder_module
+    from mpc_follower.nodes import recorder_node as recorder_module
 
     monkeypatch.setattr(recorder_module, 'PENDING_MAX_MESSAGES', 3)
     bag = tmp_path / 'bounded'

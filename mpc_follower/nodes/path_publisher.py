@@ -47,6 +47,10 @@ start (``correction_time`` <= 0: never).
 A bad file, shape or ``shape_params``, or a path the follower would refuse
 (``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
 logged as an error naming the problem and the node exits with code 1.
+
+This module holds the path files, the shapes and what ``--help`` says, and imports no
+rclpy: the node (``PathPublisherNode``, ``PATH_QOS``) is ``path_publisher_node``, imported
+when the node starts (or one of those names is asked of this module).
 """
 
 from __future__ import annotations
@@ -57,29 +61,15 @@ import os
 import sys
 from typing import Any, Mapping
 
-from nav_msgs.msg import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
-from mpc_follower.conversions import array_to_path, pose_to_transform, tangent_headings
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.paths import make_path
-from mpc_follower.core.reference import validate_path
-from mpc_follower.nodes.parameters import declare_parameters
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
-from mpc_follower.nodes.tf_listener import TF_MISSING, TF_QOS, TFMessage
 
 FloatArray = NDArray[np.float64]
-
-PATH_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('shape', 'sine', 'built-in path: sine, figure_eight, square, straight_line, circle, cusp'),
@@ -257,97 +247,10 @@ def with_goal_yaw(points: ArrayLike, goal_yaw: float) -> FloatArray:
     if not math.isfinite(goal_yaw):
         raise ValueError(f'goal_yaw: must be finite or NaN (none), got {goal_yaw!r}')
     if a.shape[1] == 2:
+        from mpc_follower.conversions import tangent_headings
         a = np.column_stack([a, tangent_headings(a)])
     a[-1, 2] = wrap_angle(goal_yaw)
     return a
-
-
-class PathPublisherNode(Node):
-    """Publish a built-in or file path, latched (transient local)."""
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('path_publisher', **kwargs)
-        p = declare_parameters(self, PARAMETERS)
-        if p['file']:
-            points = load_path_file(str(p['file']))
-            source = f'file {p["file"]}'
-        else:
-            points = build_shape(str(p['shape']), str(p['shape_params']))
-            source = f'shape {p["shape"]}'
-            if p['shape_params']:
-                source += f' {p["shape_params"]}'
-        for name in ('offset_x', 'offset_y', 'offset_yaw', 'republish_period'):
-            if not math.isfinite(p[name]):
-                raise ValueError(f'{name}: must be finite, got {p[name]!r}')
-        points = with_goal_yaw(transform_points(points, p['offset_x'], p['offset_y'],
-                                                p['offset_yaw']), float(p['goal_yaw']))
-        try:   # the follower's own rules: a path it would refuse is not published
-            self.points = validate_path(points)
-        except ValueError as exc:
-            raise ValueError(f'{source}: gives no valid path: {exc}') from None
-        self._frame_id = str(p['frame_id'])
-        self._pub = self.create_publisher(Path, 'path', PATH_QOS)
-        self.publish()
-        length = float(np.sum(np.hypot(*np.diff(self.points[:, :2], axis=0).T)))
-        self.get_logger().info(
-            f'published {source}: {self.points.shape[0]} points, {length:.2f} m, '
-            f'frame {self._frame_id}' + (' with yaw' if self.points.shape[1] == 3 else ''))
-        period = float(p['republish_period'])
-        self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
-        self._tf_pub = None
-        if p['publish_map_to_odom']:
-            self._start_transform(p)
-
-    def _start_transform(self, p: Mapping[str, Any]) -> None:
-        """Publish frame_id -> odom_frame_id at tf_rate (and the timed correction)."""
-        if TFMessage is None:
-            raise ValueError(f'publish_map_to_odom: {TF_MISSING}')
-        self._odom_frame = str(p['odom_frame_id'])
-        if not self._odom_frame or self._odom_frame == self._frame_id:
-            raise ValueError(f'odom_frame_id: must be a frame other than frame_id '
-                             f'{self._frame_id!r}, got {self._odom_frame!r}')
-        self.map_to_odom = planar_pose(p['map_to_odom'], 'map_to_odom')
-        self._correction = planar_pose(p['correction'], 'correction')
-        rate = float(p['tf_rate'])
-        if not (math.isfinite(rate) and rate > 0.0):
-            raise ValueError(f'tf_rate: must be > 0 Hz, got {rate!r}')
-        correction_time = float(p['correction_time'])
-        if not math.isfinite(correction_time):
-            raise ValueError(f'correction_time: must be finite, got {correction_time!r}')
-        self._correct_at = (self.get_clock().now().nanoseconds + int(correction_time * 1e9)
-                            if correction_time > 0.0 else None)
-        self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._tf_timer = self.create_timer(1.0 / rate, self.publish_transform)
-        self.get_logger().info(
-            f'publishing {self._frame_id} -> {self._odom_frame} on /tf at {rate:g} Hz: '
-            f'{self.map_to_odom.tolist()}')
-
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name == 'map_to_odom':
-                try:
-                    self.map_to_odom = planar_pose(parameter.value, 'map_to_odom')
-                except (TypeError, ValueError) as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-                self.get_logger().info(f'map_to_odom moved to {self.map_to_odom.tolist()}')
-        return SetParametersResult(successful=True)
-
-    def publish_transform(self) -> None:
-        """Publish frame_id -> odom_frame_id stamped now (after the correction when due)."""
-        now = self.get_clock().now()
-        if self._correct_at is not None and now.nanoseconds >= self._correct_at:
-            self._correct_at = None
-            self.map_to_odom = self.map_to_odom + self._correction
-            self.get_logger().info(f'correction {self._correction.tolist()}: map_to_odom '
-                                   f'is now {self.map_to_odom.tolist()}')
-        self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
-            self.map_to_odom, now, self._frame_id, self._odom_frame)]))
-
-    def publish(self) -> None:
-        """Publish the path (stamped now)."""
-        self._pub.publish(array_to_path(self.points, self._frame_id,
-                                        self.get_clock().now()))
 
 
 FILE_FORMATS = """\
@@ -381,10 +284,29 @@ INFO = NodeInfo(
     parameters=PARAMETERS, epilog=FILE_FORMATS)
 
 
+def _make_publisher() -> Any:
+    """Build the node (rclpy is imported here); a bad parameter is a ValueError."""
+    from rclpy.exceptions import ParameterException
+
+    from mpc_follower.nodes.path_publisher_node import PathPublisherNode
+    try:
+        return PathPublisherNode()
+    except ParameterException as exc:
+        raise ValueError(str(exc)) from None
+
+
+def __getattr__(name: str) -> Any:
+    """Return the node's names (``PathPublisherNode``, ``PATH_QOS``) from its module."""
+    if name in ('PathPublisherNode', 'PATH_QOS'):
+        from mpc_follower.nodes import path_publisher_node
+        return getattr(path_publisher_node, name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+
+
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
-    return run_node(PathPublisherNode, args, info=INFO,
-                    errors=(ValueError, ParameterException),
+    return run_node(_make_publisher, args, info=INFO,
+                    errors=(ValueError,),
                     error_prefix='cannot publish a path: ')
 
 

@@ -17,8 +17,10 @@ The ``main`` of every node here: help, init, construct, spin until SIGINT/SIGTER
 
 ``run_node`` answers ``-h``/``--help`` (anywhere on the command line, also after
 ``--ros-args``) with the node's ``NodeInfo`` (what it does, its topics, its parameters)
-without initializing rclpy; a params file that does not exist or does not parse, unknown ROS
-arguments and refused parameters are one line ``<prog>: <reason>`` on stderr and exit code 1.
+without importing rclpy (this module imports it only past the help and the params file
+check: a node module that imports it lazily too answers ``--help`` without it); a params
+file that does not exist or does not parse, unknown ROS arguments and refused parameters are
+one line ``<prog>: <reason>`` on stderr and exit code 1.
 
 Signals are handled by ``mpc_follower.nodes.StopSignals`` (a flag, checked between two
 callbacks) from before ``rclpy.init`` on, rclpy's own handlers are not installed; see the
@@ -40,15 +42,13 @@ import re
 import sys
 import textwrap
 import time
-from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence
-
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
+from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence, TYPE_CHECKING
 
 from mpc_follower.nodes import startup_pause, StopSignals
+
+if TYPE_CHECKING:   # rclpy is imported by run_node, after the help and the argument checks
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
 
 SPIN_PERIOD = 0.1   # s: longest wait for work, so a stop signal is acted on within it
 HELP_FLAGS = ('-h', '--help')
@@ -142,6 +142,7 @@ def rcl_error_line(exc: BaseException) -> str:
 def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
                        period: float = SPIN_PERIOD) -> None:
     """Spin ``executor`` until ``stop`` records a signal or its context shuts down."""
+    from rclpy.executors import ExternalShutdownException
     try:
         while executor.context.ok() and stop.requested is None:
             executor.spin_once(timeout_sec=period)
@@ -218,6 +219,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         problem = params_file_problem(argv)
         if problem:
             return fail(problem)
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.signals import SignalHandlerOptions
         # rcl logs its own "Failed to parse global arguments" before raising: the line here
         # says it all (unless the command line sets log levels: those stay as given).
         quiet = '--log-level' not in argv
