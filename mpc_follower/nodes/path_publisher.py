@@ -49,8 +49,9 @@ A bad file, shape or ``shape_params``, or a path the follower would refuse
 logged as an error naming the problem and the node exits with code 1.
 
 This module holds the path files, the shapes and what ``--help`` says, and imports no
-rclpy: the node (``PathPublisherNode``, ``PATH_QOS``) is ``path_publisher_node``, imported
-when the node starts (or one of those names is asked of this module).
+rclpy (nor the core, until a shape or a move needs it): the node (``PathPublisherNode``,
+``PATH_QOS``) is ``path_publisher_node``, imported when the node starts (or one of those
+names is asked of this module).
 """
 
 from __future__ import annotations
@@ -65,8 +66,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import yaml
 
-from mpc_follower.core.model import wrap_angle
-from mpc_follower.core.paths import make_path
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 FloatArray = NDArray[np.float64]
@@ -214,6 +213,7 @@ def build_shape(shape: str, shape_params: str = '') -> FloatArray:
             raise ValueError(f'shape_params: not valid YAML/JSON: {exc}') from None
         if not isinstance(kwargs, Mapping):
             raise ValueError(f'shape_params: must be a mapping, got {shape_params!r}')
+    from mpc_follower.core.paths import make_path
     try:
         points = make_path(shape, **dict(kwargs))
     except TypeError as exc:
@@ -224,6 +224,7 @@ def build_shape(shape: str, shape_params: str = '') -> FloatArray:
 def transform_points(points: ArrayLike, offset_x: float = 0.0, offset_y: float = 0.0,
                      offset_yaw: float = 0.0) -> FloatArray:
     """Rotate points by ``offset_yaw`` about the origin, then translate; yaw rotates too."""
+    from mpc_follower.core.model import wrap_angle
     a = np.array(points, dtype=float)
     c, s = math.cos(offset_yaw), math.sin(offset_yaw)
     out = a.copy()
@@ -246,6 +247,7 @@ def with_goal_yaw(points: ArrayLike, goal_yaw: float) -> FloatArray:
         return a
     if not math.isfinite(goal_yaw):
         raise ValueError(f'goal_yaw: must be finite or NaN (none), got {goal_yaw!r}')
+    from mpc_follower.core.model import wrap_angle
     if a.shape[1] == 2:
         from mpc_follower.conversions import tangent_headings
         a = np.column_stack([a, tangent_headings(a)])
