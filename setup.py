@@ -14,15 +14,28 @@
 
 from glob import glob
 import os
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 package_name = 'mpc_follower'
 
+
+def package_version() -> str:
+    """Return the version of package.xml: the one source (colcon and ROS read that file)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    return ElementTree.parse(os.path.join(here, 'package.xml')).getroot().findtext('version')
+
+
 setup(
     name=package_name,
-    version='0.1.0',
+    version=package_version(),
     packages=find_packages(exclude=['test']),
+    # The packages sit at the top of the source tree, said explicitly: an editable install
+    # (scripts/setup.sh) is then a plain .pth file of this folder. Without it setuptools
+    # (< 80) installs a meta path finder for the flat layout and prints its "Editable
+    # installation ... !!" BuildBackendWarning block on every setup.
+    package_dir={'': '.'},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'README.md']),
@@ -49,11 +62,11 @@ setup(
             'sim = mpc_follower.nodes:sim_script',
             'path_publisher = mpc_follower.nodes:path_publisher_script',
             'recorder = mpc_follower.nodes:recorder_script',
-            'recover = mpc_follower.tools.recover:main',
-            'analyze = mpc_follower.tools.analyze:main',
-            'demo = mpc_follower.tools.demo:main',
-            'benchmark = mpc_follower.tools.benchmark:main',
-            'identify = mpc_follower.tools.identify:main',
+            'recover = mpc_follower.tools:recover_script',
+            'analyze = mpc_follower.tools:analyze_script',
+            'demo = mpc_follower.tools:demo_script',
+            'benchmark = mpc_follower.tools:benchmark_script',
+            'identify = mpc_follower.tools:identify_script',
             'excite = mpc_follower.nodes:excite_script',
         ],
     },
