@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Set up the venv (if needed) and run every test: core, nodes over DDS, recordings, linters.
+# Set up the venv (if needed) and run the tests: core, nodes over DDS, recordings, linters.
 # Then, where a Python 3.12 exists (Jazzy's own Python), run the ROS-free core tests with it
-# too (the ROS wheels are 3.11 only). Arguments go to the main pytest run (and skip the 3.12
-# stage). Both stages always run; the exit code is non-zero if either failed, and the last
-# lines sum each stage up.
+# too (the ROS wheels are 3.11 only). Arguments go to pytest as they are (test ids, -k, -x,
+# -s ...; without a path it runs test/) and skip the 3.12 stage. Both stages always run; the
+# exit code is non-zero if either failed, and the last lines sum each stage up.
+# SIGTERM and SIGINT are passed on to the running pytest, which stops every node it started.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$here/scripts/setup.sh"
@@ -12,11 +13,58 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out"' EXIT
 
+# The stages and what they take on 2 cores (the whole suite, measured 2026-12-23).
+py312=""
+if [ "$#" -eq 0 ]; then
+  if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
+  for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
+    [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
+  done
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 5 min on" \
+    "2 idle cores, 10 min on a loaded machine"
+  if [ -n "$py312" ]; then
+    echo "[test] stage 2: Python 3.12, the core tests: about 1 min (plus about 1.5 min the" \
+      "first time, to make .venv312)"
+  else
+    echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
+  fi
+else
+  echo "[test] pytest $* (Python 3.11; the Python 3.12 stage is skipped with arguments)"
+fi
+
 # run_stage NAME COMMAND...: run a pytest command, remember its closing line and exit code.
+# pytest runs in the background so that a SIGTERM or SIGINT to this script reaches it at
+# once (bash runs no trap while it waits for a foreground command); it stops its tests,
+# whose nodes end with them.
+set -m                      # pytest in a process group of its own: it gets each signal once
+pytest_pid=""
+forward() {
+  local sig="$1"
+  if [ -n "$pytest_pid" ]; then
+    echo "[test] SIG$sig: stopping pytest (pid $pytest_pid)" >&2
+    kill -s "$sig" "$pytest_pid" 2>/dev/null || true
+  fi
+  interrupted="$sig"
+}
+interrupted=""
+trap 'forward TERM' TERM
+trap 'forward INT' INT
+
 run_stage() {
   local name="$1" code=0 last
   shift
-  "$@" 2>&1 | tee "$summary.out" || code=$?
+  # tee ignores the signals (a Ctrl-C or a timeout's TERM to this group): pytest's last
+  # lines, of the teardown, still reach the terminal.
+  "$@" > >(trap '' INT TERM; exec tee "$summary.out") 2>&1 &
+  pytest_pid=$!
+  # wait returns early when a trapped signal comes: wait again until pytest has ended.
+  while true; do
+    code=0
+    wait "$pytest_pid" || code=$?
+    kill -0 "$pytest_pid" 2>/dev/null || break
+  done
+  pytest_pid=""
+  wait 2>/dev/null || true     # the tee
   last="$(grep -E '(passed|failed|error|no tests ran)' "$summary.out" | tail -n 1 | tr -d '=')"
   rm -f "$summary.out"
   echo "[test] ${name}: $([ "$code" -eq 0 ] && echo ok || echo "FAILED (exit $code)"): ${last:-no result line}" >> "$summary"
@@ -24,24 +72,24 @@ run_stage() {
 }
 
 status=0
-run_stage 'Python 3.11, all tests' \
-  python -m pytest -n 2 --timeout=600 -q -p no:cacheprovider "$@" test || status=1
+run_stage 'Python 3.11' \
+  python -m pytest -n 2 --timeout=600 -q -p no:cacheprovider "$@" || status=1
 
-if [ "$#" -eq 0 ]; then
-  py312=""
-  if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
-  for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
-    [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
-  done
+if [ -n "$interrupted" ]; then
+  echo "[test] Python 3.12 core tests: not run (SIG$interrupted)" >> "$summary"
+elif [ "$#" -eq 0 ]; then
   if [ -n "$py312" ]; then
     venv312="$here/.venv312"
     if [ ! -x "$venv312/bin/pytest" ]; then
-      echo "[test] creating $venv312 for the core tests with $("$py312" --version)"
+      echo "[test] stage 2: creating $venv312 with $("$py312" --version) (about 1.5 min:" \
+        "numpy, scipy, osqp, pytest, hypothesis)"
       "$py312" -m venv "$venv312"
-      "$venv312/bin/python" -m pip install -q numpy scipy 'osqp>=1.0' pytest hypothesis \
+      "$venv312/bin/python" -m pip install -q --progress-bar off \
+        numpy scipy 'osqp>=1.0' pytest hypothesis \
         2> >(grep -v "^WARNING: Location 'file://.*' is ignored" >&2)
+      echo "[test] stage 2: $venv312 ready"
     fi
-    echo "[test] core tests with $("$venv312/bin/python" --version)"
+    echo "[test] stage 2: the core tests with $("$venv312/bin/python" --version)"
     PYTHONPATH="$here" run_stage "$("$venv312/bin/python" --version), core tests" \
       "$venv312/bin/python" -m pytest -q -p no:cacheprovider \
       test/test_core_*.py test/test_metrics.py || status=1
@@ -53,4 +101,5 @@ else
 fi
 echo
 cat "$summary"
+[ -z "$interrupted" ] || status=1
 exit "$status"
