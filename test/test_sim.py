@@ -460,12 +460,13 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
     np.testing.assert_array_equal(np.diff(ticks), STEP_NS)
     odom_ns = np.array([stamp_ns(m) for m in odom.messages])
     np.testing.assert_array_equal(np.diff(odom_ns), STEP_NS)
-    # The steps of each tick carry its command, from the first command on: until then a hold
-    # lasts one period of wall time (no controller yet), which a loaded machine can outlast
-    # before the first answer comes.
+    # The steps of each tick carry its command, after the hold the first command ended: until
+    # then a hold lasts one period of wall time (no controller yet), which a loaded machine
+    # can outlast before the first answer comes; that answer (for the boundary before, then)
+    # ends the hold it comes in, where lockstep starts.
     first = re.search(r'lockstep: first command at ([0-9.]+) s', sim.output())
     assert first, sim.describe()
-    held = {b: v for b, v in answered.items() if b >= round(float(first.group(1)) * 1e9)}
+    held = {b: v for b, v in answered.items() if b > round(float(first.group(1)) * 1e9)}
     assert len(held) >= len(answered) - 2, (sorted(answered), first.group(0))
     for boundary, v in held.items():
         steps = [m for m, t in zip(odom.messages, odom_ns) if boundary < t <= boundary

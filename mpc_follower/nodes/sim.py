@@ -59,7 +59,10 @@ command that comes while the clock is held. An older command is applied but does
 the hold. A hold ends anyway after ``lockstep_timeout`` s of wall time: logged (throttled)
 and counted; the count is logged at exit. Until the first command ever came (the controller
 is not up yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is
-not counted. Between holds the sim does not wait.
+not counted; that first command ends the hold it comes in whatever its stamp (on a loaded
+machine it may come a hold late, for the tick before: lockstep starts there). Between holds
+the sim does not wait. While it holds it sleeps: it wakes for a command, or for the timer
+that ends the hold (restarted at each hold), never to poll.
 """
 
 from __future__ import annotations
@@ -93,6 +96,9 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 # At most this many steps are run in one timer callback to catch up after a late tick.
 MAX_CATCH_UP_STEPS = 5
+# s: a lockstep hold ends on the timer restarted with it; it fires at the hold's timeout,
+# on the same monotonic clock, give or take rounding.
+HOLD_SLACK = 1e-3
 
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('rate', 50.0, 'integration and odometry rate (Hz, simulated time)'),
@@ -246,8 +252,10 @@ class UnicycleSimNode(Node):
         cmd_type = TwistStamped if p['cmd_vel_stamped'] else Twist
         self._cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self._on_cmd, 10)
         self._cmd_stamped = cmd_type is TwistStamped
-        # In lockstep the timer only starts the first period and ends holds that time out.
-        timer_period = min(0.01, self._lockstep_timeout / 10.0) if self._lockstep \
+        # In lockstep the timer only starts the first period and ends holds that time out: it
+        # fires once a hold's time is up (restarted at each hold), at first every period of
+        # wall time divided by real_time_factor, from the first command on lockstep_timeout.
+        timer_period = self._period_ns * 1e-9 / self._rtf if self._lockstep \
             else self._dt / self._rtf
         self._timer = self.create_timer(timer_period, self._on_timer, clock=self._steady)
         if self._lockstep:
@@ -302,13 +310,14 @@ class UnicycleSimNode(Node):
             if not self._commanded:
                 self.get_logger().info(
                     f'lockstep: first command at {self._hold_ns * 1e-9:.3f} s of sim time')
+                self._timer.timer_period_ns = int(round(self._lockstep_timeout * 1e9))
             self._commanded = True
             self._hold_ns = None
             self._advance()
 
     def _ends_hold(self, msg: Twist | TwistStamped) -> bool:
-        """Return whether ``msg`` is the command for the tick held at."""
-        if not self._cmd_stamped:
+        """Return whether ``msg`` is the command for the tick held at (or the first one)."""
+        if not self._cmd_stamped or not self._commanded:
             return True
         stamp = msg.header.stamp
         ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
@@ -323,6 +332,7 @@ class UnicycleSimNode(Node):
                 self._held_k = k
                 self._hold_ns = k * self._period_ns
                 self._hold_since = time.monotonic()
+                self._timer.reset()     # it fires when this hold's time is up
                 self.lockstep_holds += 1
 
     def _check_hold(self) -> None:
@@ -333,7 +343,7 @@ class UnicycleSimNode(Node):
         # Until the first command, at real_time_factor (no controller to wait for yet).
         timeout = self._lockstep_timeout if self._commanded else \
             self._period_ns * 1e-9 / self._rtf
-        if time.monotonic() - self._hold_since < timeout:
+        if time.monotonic() - self._hold_since < timeout - HOLD_SLACK:
             return
         if self._commanded:
             self.lockstep_timeouts += 1
