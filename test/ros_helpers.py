@@ -38,7 +38,10 @@ Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mo
 * ``NodeProcess`` / ``start_node``: an installed console script run as its own process with
   ``--ros-args``, stdout and stderr captured to a file; ``stop()`` sends SIGINT, waits, then
   SIGKILLs, and returns the exit code. Use it as a context manager or through the
-  ``node_processes`` fixture so that teardown happens on failure too.
+  ``node_processes`` fixture so that teardown happens on failure too. ``start_node`` and the
+  fixture start nodes with ``die_with_parent``: the kernel SIGTERMs them when the test
+  process dies, even by SIGKILL (pass ``die_with_parent=True`` to a ``NodeProcess`` made
+  directly, ``preexec_fn=DIE_WITH_PARENT`` to a ``subprocess`` call that runs long).
 * ``TestNode``: an rclpy node on a private Context (no global init, no signal handlers), with
   ``wait_for`` / ``wait_for_subscribers`` / ``wait_for_publishers`` that spin until a condition
   holds or a deadline passes, and ``subscribe`` collecting messages with receive times.
@@ -61,13 +64,18 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import pytest
 
-from mpc_follower.tools.processes import (allocate_domain_id, DOMAIN_IDS, DOMAIN_LOCK_DIR,
-                                          find_executable, format_param, HARD_TIMEOUT,
-                                          localhost_dds, NodeProcess, ros_env)
+from mpc_follower.tools.processes import (allocate_domain_id, die_with_parent_hook,
+                                          DOMAIN_IDS, DOMAIN_LOCK_DIR, find_executable,
+                                          format_param, HARD_TIMEOUT, localhost_dds,
+                                          NodeProcess, ros_env)
 
-__all__ = ['allocate_domain_id', 'domain_id_fixture', 'DOMAIN_IDS', 'DOMAIN_LOCK_DIR',
-           'find_executable', 'format_param', 'HARD_TIMEOUT', 'node_processes_fixture',
-           'NodeProcess', 'NodeProcesses', 'Received', 'ros_env', 'start_node', 'TestNode']
+__all__ = ['allocate_domain_id', 'DIE_WITH_PARENT', 'domain_id_fixture', 'DOMAIN_IDS',
+           'DOMAIN_LOCK_DIR', 'find_executable', 'format_param', 'HARD_TIMEOUT',
+           'node_processes_fixture', 'NodeProcess', 'NodeProcesses', 'Received', 'ros_env',
+           'start_node', 'TestNode']
+
+# preexec_fn of a subprocess a test starts: the kernel SIGTERMs it should the test die.
+DIE_WITH_PARENT = die_with_parent_hook()
 
 
 # --------------------------------------------------------------------------- domains
@@ -89,7 +97,7 @@ def start_node(executable: str, domain_id: int, args: Sequence[str] = (),
                cwd: str | None = None) -> NodeProcess:
     """Start console script ``executable`` as a node on ``domain_id``; return the process."""
     return NodeProcess(executable, domain_id, args=args, params=params, ros_args=ros_args,
-                       log_dir=log_dir, env=env, cwd=cwd).start()
+                       log_dir=log_dir, env=env, cwd=cwd, die_with_parent=True).start()
 
 
 class NodeProcesses:
@@ -105,7 +113,8 @@ class NodeProcesses:
               env: Mapping[str, str] | None = None, cwd: str | None = None) -> NodeProcess:
         """Start ``executable`` on this test's domain and remember it for teardown."""
         proc = NodeProcess(executable, self.domain_id, args=args, params=params,
-                           ros_args=ros_args, log_dir=self.log_dir, env=env, cwd=cwd)
+                           ros_args=ros_args, log_dir=self.log_dir, env=env, cwd=cwd,
+                           die_with_parent=True)
         self.processes.append(proc)
         return proc.start()
 

@@ -42,7 +42,8 @@ HELP_FORMS = (['--help'], ['-h'], ['--ros-args', '-h'],
 
 def run(script: str, domain_id: int, log_dir: Any, args: Sequence[str] = ()) -> NodeProcess:
     """Run ``script args`` to its end (own ROS_LOG_DIR under ``log_dir``); return it."""
-    proc = NodeProcess(script, domain_id, args=args, log_dir=log_dir).start()
+    proc = NodeProcess(script, domain_id, args=args, log_dir=log_dir,
+                       die_with_parent=True).start()
     code = proc.wait(WAIT)
     if code is None:
         proc.stop()

@@ -35,8 +35,8 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from ros_helpers import DIE_WITH_PARENT, TestNode
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
-from ros_helpers import TestNode
 
 from mpc_follower.conversions import odometry_to_pose
 
@@ -81,7 +81,7 @@ def workspace(tmp_path_factory):
         env = clean_env(ws / 'colcon_home')
         result = subprocess.run(
             ['colcon', 'build', '--base-paths', 'src'], cwd=ws, env=env, capture_output=True,
-            text=True, timeout=BUILD_TIMEOUT)
+            text=True, timeout=BUILD_TIMEOUT, preexec_fn=DIE_WITH_PARENT)
         assert result.returncode == 0, \
             f'colcon build failed:\n{result.stdout}\n{result.stderr}'
         yield ws, env

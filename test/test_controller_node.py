@@ -423,7 +423,8 @@ def shared_fixture(tmp_path_factory) -> Iterator[Rig]:
     """
     with allocate_domain_id(timeout=HARD_TIMEOUT) as domain:
         proc = NodeProcess('controller', domain, params=controller_params(),
-                           log_dir=tmp_path_factory.mktemp('controller')).start()
+                           log_dir=tmp_path_factory.mktemp('controller'),
+                           die_with_parent=True).start()
         try:
             with TestNode(domain) as probe:
                 yield Rig(proc, probe, 'ok')

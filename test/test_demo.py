@@ -36,8 +36,8 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
+from ros_helpers import DIE_WITH_PARENT, find_executable, TestNode
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
-from ros_helpers import find_executable, TestNode
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
@@ -88,7 +88,7 @@ def read_with_rosbags(bag: Path) -> dict[str, list]:
 def start_demo(tmp_path: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [find_executable('demo'), '--output', str(tmp_path), *args], stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        stderr=subprocess.STDOUT, text=True, start_new_session=True, preexec_fn=DIE_WITH_PARENT,
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', MPLBACKEND='Agg'))
 
 

@@ -303,9 +303,13 @@ def node_command(executable: str, args: Sequence[str] = (),
 # --------------------------------------------------------------------------- processes
 
 
-def _die_with_parent_hook() -> Callable[[], None] | None:
+def die_with_parent_hook() -> Callable[[], None] | None:
     """
     Return a ``preexec_fn`` that has the kernel SIGTERM the child when its parent dies.
+
+    "Parent" is the thread that started the child: a child started from a thread that ends
+    before the process gets its SIGTERM then. Called in a process itself, the hook has that
+    process SIGTERMed when the thread that started it ends (the test workers do that).
 
     ``prctl`` is looked up here, in the parent: a child forked from a multi-threaded parent
     (the DDS threads) must not load libraries or resolve symbols before it execs, so the
@@ -334,7 +338,8 @@ class NodeProcess:
     when the process is stopped); ROS's own log files go to ``log_dir/ros_log`` unless
     ``env`` sets ``ROS_LOG_DIR``. The environment is ``ros_env(domain_id, env)``: ``env``
     cannot change the domain nor the discovery range.
-    ``die_with_parent``: the kernel sends the node SIGTERM should this process die (Linux).
+    ``die_with_parent``: the kernel sends the node SIGTERM should this process (the thread that
+    called ``start``) die, even by SIGKILL (Linux).
     ``stop()`` always ends the process: a signal, wait, then SIGKILL to its process group.
     """
 
@@ -372,7 +377,7 @@ class NodeProcess:
         self.process = subprocess.Popen(
             self.cmd, stdin=subprocess.DEVNULL, stdout=self._log_file,
             stderr=subprocess.STDOUT, env=self.env, cwd=self.cwd, start_new_session=True,
-            preexec_fn=_die_with_parent_hook() if self.die_with_parent else None)
+            preexec_fn=die_with_parent_hook() if self.die_with_parent else None)
         return self
 
     @property
