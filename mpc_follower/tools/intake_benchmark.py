@@ -35,6 +35,14 @@ callback's own work, ``publish -> points`` the sum. A 50 Hz timer in the subscri
 for the command stream: ``max timer gap`` is the longest time between two of its ticks
 while the paths arrive.
 
+With the nodes (``--node``): a ``sim`` (``/clock`` at 200 Hz, real time) and a
+``controller`` (20 Hz on sim time, stamped commands); an in-process probe publishes a path of
+``--node-poses`` poses ``--node-count`` times (each a new one, 6 s apart) while the robot
+follows the previous one, and times the commands it receives (``CLOCK_MONOTONIC``): the gaps
+between commands in the 3 s after each publication against those in the 3 s before it, in
+wall-clock time and in the commands' stamps (simulated time: a tick the controller skipped
+shows there). This is the figure test/test_long_path.py no longer asserts.
+
 Prints markdown tables of the median and the 99th percentile (the largest of few samples).
 """
 
@@ -43,6 +51,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import subprocess
 import sys
 import time
@@ -52,6 +61,8 @@ import numpy as np
 
 DDS_TOPIC = 'intake_benchmark_path'
 TIMER_PERIOD_S = 0.02
+NODE_WINDOW_S = 3.0        # s of wall time before and after each publication
+NODE_SPACING_S = 6.0       # s between two publications
 
 
 def _random_poses(count: int, seed: int = 0) -> np.ndarray:
@@ -228,15 +239,101 @@ def over_dds(poses: int, count: int, timeout_s: float) -> list[dict]:
     return rows
 
 
+# --------------------------------------------------------------------------- with the nodes
+
+
+def node_gaps(poses: int, count: int, timeout_s: float) -> dict[str, list[float]]:
+    """
+    Return the command gaps (ms) before and after each publication of a long path.
+
+    Keys: ``before`` / ``after`` (wall-clock gaps between received commands) and
+    ``before stamps`` / ``after stamps`` (the same commands' stamp differences, sim time).
+    """
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Path
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    from mpc_follower.pathcdr import path_array_to_cdr
+    from mpc_follower.tools.processes import allocate_domain_id, localhost_dds, NodeProcess
+
+    received: list[tuple[int, int]] = []     # (receive ns monotonic, stamp ns)
+
+    def on_cmd(msg: TwistStamped) -> None:
+        stamp = msg.header.stamp
+        received.append((time.monotonic_ns(), stamp.sec * 1_000_000_000 + stamp.nanosec))
+
+    gaps: dict[str, list[float]] = {'before': [], 'after': [], 'before stamps': [],
+                                    'after stamps': []}
+    with allocate_domain_id() as domain:
+        sim = NodeProcess('sim', domain, params={
+            'rate': 200.0, 'publish_clock': True, 'cmd_vel_stamped': True,
+            'publish_tf': False, 'publish_scan': False}, die_with_parent=True)
+        controller = NodeProcess('controller', domain, params={
+            'controller_frequency': 20.0, 'desired_linear_vel': 0.4, 'use_sim_time': True,
+            'enable_stamped_cmd_vel': True, 'use_collision_detection': False},
+            die_with_parent=True)
+        localhost_dds(os.environ)
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('intake_benchmark_probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        try:
+            with sim, controller:
+                node.create_subscription(TwistStamped, 'cmd_vel', on_cmd, QoSProfile(
+                    depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                pub = node.create_publisher(Path, 'path', QoSProfile(
+                    depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                deadline = time.monotonic() + timeout_s
+                while (len(received) < 40 or pub.get_subscription_count() < 1) and \
+                        time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+                if len(received) < 40:
+                    raise RuntimeError('no commands from the controller:\n'
+                                       + controller.describe())
+                line = _random_poses(poses)
+                for i in range(count):
+                    line[:, 1] += 0.01          # each one a new path
+                    data = path_array_to_cdr(line, 'odom', i + 1, 0)
+                    t_pub = time.monotonic_ns()
+                    pub.publish(data)
+                    end = time.monotonic() + NODE_SPACING_S
+                    while time.monotonic() < end:
+                        executor.spin_once(timeout_sec=0.01)
+                    rows = np.array(received, dtype=np.int64)
+                    for key, lo, hi in (('before', t_pub - int(NODE_WINDOW_S * 1e9), t_pub),
+                                        ('after', t_pub, t_pub + int(NODE_WINDOW_S * 1e9))):
+                        inside = rows[(rows[:, 0] >= lo) & (rows[:, 0] < hi)]
+                        gaps[key] += (1e-6 * np.diff(inside[:, 0])).tolist()
+                        gaps[key + ' stamps'] += (1e-6 * np.diff(inside[:, 1])).tolist()
+                if controller.output().count('following a new path') < count:
+                    raise RuntimeError('the controller did not take every path in:\n'
+                                       + controller.describe())
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            context.shutdown()
+    return gaps
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--sizes', type=int, nargs='+',
+    parser.add_argument('--sizes', type=int, nargs='*',
                         default=[1000, 10000, 100000, 1000000])
     parser.add_argument('--repeats', type=int, default=10)
     parser.add_argument('--dds', action='store_true', help='also measure over DDS')
     parser.add_argument('--dds-poses', type=int, default=100000)
     parser.add_argument('--dds-count', type=int, default=5)
+    parser.add_argument('--node', action='store_true',
+                        help='also measure the command gaps of the sim and controller nodes')
+    parser.add_argument('--node-poses', type=int, default=100000)
+    parser.add_argument('--node-count', type=int, default=5)
     parser.add_argument('--timeout', type=float, default=60.0)
     parser.add_argument('--role', choices=['publisher', 'subscriber', 'raw-subscriber'],
                         help=argparse.SUPPRESS)
@@ -264,6 +361,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                                (row['transport'], row['intake'], row['total']))
             print(f'| {row["subscription"]} | {row["poses"]:,} | {row["received"]} | '
                   f'{cells} | {row["max_gap_ms"]:.1f} |', flush=True)
+    if args.node:
+        print()
+        print(f'sim + controller (20 Hz): {args.node_count} paths of {args.node_poses:,} poses '
+              f'published {NODE_SPACING_S:g} s apart; gaps between the commands received '
+              f'{NODE_WINDOW_S:g} s before and after each publication (ms; the load average '
+              f'was {os.getloadavg()[0]:.1f}):')
+        print('| window | gaps | median | p99 | max | stamps: median | p99 | max |')
+        print('|---|---:|---:|---:|---:|---:|---:|---:|')
+        gaps = node_gaps(args.node_poses, args.node_count, args.timeout)
+        for key in ('before', 'after'):
+            wall, stamps = np.array(gaps[key]), np.array(gaps[key + ' stamps'])
+            if wall.size == 0:
+                print(f'| {key} | 0 | | | | | | |')
+                continue
+            print(f'| {key} the publication | {wall.size} | {np.median(wall):.1f} | '
+                  f'{np.percentile(wall, 99):.1f} | {wall.max():.1f} | '
+                  f'{np.median(stamps):.1f} | {np.percentile(stamps, 99):.1f} | '
+                  f'{stamps.max():.1f} |', flush=True)
     return 0
 
 
