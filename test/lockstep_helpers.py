@@ -102,12 +102,12 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 10_000)
         received = probe.subscribe(Path, 'path', PATH_QOS)
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
+        # The sim and the controller start together (their start-ups overlap).
         sim_proc = node_processes.start('sim', params=lockstep_sim(start, dt, sim_rate,
                                                                    **(sim or {})))
-        procs = [sim_proc]
+        procs = [sim_proc, node_processes.start('controller', params={
+            **controller, 'use_sim_time': True, 'enable_stamped_cmd_vel': True})]
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
-        procs.append(node_processes.start('controller', params={
-            **controller, 'use_sim_time': True, 'enable_stamped_cmd_vel': True}))
         assert probe.wait_for_publishers(cmds, timeout=WAIT), node_processes.describe()
         assert probe.wait_for_publishers(diag, timeout=WAIT), node_processes.describe()
         procs.append(node_processes.start('path_publisher', params=dict(path)))

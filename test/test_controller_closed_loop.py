@@ -74,14 +74,16 @@ def test_closed_loop_over_dds_matches_in_process(name, domain_id, node_processes
         diag = probe.subscribe(DiagnosticArray, '/diagnostics', 10_000)
         path = probe.subscribe(Path, 'path', LATCHED)
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
-        # The sim first, and the probe hearing it, so that the record starts at the start.
+        # The sim and the controller start together (their start-ups overlap); the record
+        # starts at the start: the probe subscribed first, and the path comes once it hears
+        # all three.
         sim = node_processes.start('sim', params=lockstep_sim(scenario.start,
                                                               scenario.config.dt, SIM_RATE))
-        procs = [sim]
-        assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         controller = node_processes.start('controller', params={
             **config_params(scenario.config), 'use_sim_time': True,
             'enable_stamped_cmd_vel': True, 'use_collision_detection': False})
+        procs = [sim]
+        assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         # The probe hears the controller before the path starts the run (in lockstep the
         # run takes a few seconds only: a late match would miss most of it).
         assert probe.wait_for_publishers(cmds, timeout=WAIT), controller.describe()
