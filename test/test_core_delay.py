@@ -142,32 +142,29 @@ def test_the_predicted_start_is_where_the_robot_is_when_the_command_acts():
     assert np.abs(err_none[:, :2]).max() > 0.05
 
 
-@pytest.fixture(scope='module')
-def side_by_side():
-    """Cross-track after settling: ideal plant, unaware and aware controller, two paths."""
+def side_by_side(name):
+    """Cross-track after settling: ideal plant, unaware and aware controller, on ``name``."""
     plant = SimParams(input_delay=DELAY, actuator_time_constant=TAU)
-    table = {}
-    for name in ('figure_eight', 'seed'):
-        sc = make_scenario(name)
-        aware = sc.config.replace(input_delay=DELAY, linear_time_constant=TAU,
-                                  angular_time_constant=TAU)
-        runs = {'no delay, no lag': run_scenario(sc, sim=SimParams(), substeps=SUBSTEPS),
-                'unaware': run_scenario(sc, sim=plant, substeps=SUBSTEPS),
-                'aware': run_scenario(sc, config=aware, sim=plant, substeps=SUBSTEPS)}
-        table[name] = {label: (*settled_cross_track(sc, r), r.goal_reached, r.commands,
-                               r.statuses) for label, r in runs.items()}
+    sc = make_scenario(name)
+    aware = sc.config.replace(input_delay=DELAY, linear_time_constant=TAU,
+                              angular_time_constant=TAU)
+    runs = {'no delay, no lag': run_scenario(sc, sim=SimParams(), substeps=SUBSTEPS),
+            'unaware': run_scenario(sc, sim=plant, substeps=SUBSTEPS),
+            'aware': run_scenario(sc, config=aware, sim=plant, substeps=SUBSTEPS)}
+    rows = {label: (*settled_cross_track(sc, r), r.goal_reached, r.commands, r.statuses)
+            for label, r in runs.items()}
     print(f'\ncross-track after settling, dead time {DELAY} s, lag {TAU} s (v and w):')
-    for name, rows in table.items():
-        print('  ' + name + ': ' + ';  '.join(
-            f'{label} {rms * 1e3:.3f} mm RMS, {top * 1e3:.2f} mm max'
-            + ('' if goal else ' (goal not reached)')
-            for label, (rms, top, goal, _, _) in rows.items()))
-    return table
+    print('  ' + name + ': ' + ';  '.join(
+        f'{label} {rms * 1e3:.3f} mm RMS, {top * 1e3:.2f} mm max'
+        + ('' if goal else ' (goal not reached)')
+        for label, (rms, top, goal, _, _) in rows.items()))
+    return rows
 
 
+# One path a test (not both in a module fixture): pytest-xdist runs the two on two workers.
 @pytest.mark.parametrize('name', ['figure_eight', 'seed'])
-def test_told_the_drive_train_it_tracks_within_twice_the_ideal(side_by_side, name):
-    rows = side_by_side[name]
+def test_told_the_drive_train_it_tracks_within_twice_the_ideal(name):
+    rows = side_by_side(name)
     ideal, unaware, aware = (rows[k] for k in ('no delay, no lag', 'unaware', 'aware'))
     assert aware[2] and ideal[2]                     # both reach the goal
     assert aware[0] <= 2.0 * ideal[0]
