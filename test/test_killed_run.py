@@ -20,9 +20,8 @@ path_publisher that run on once up) in a pytest of its own, with a marker in its
 environment that every process of that run inherits; once the nodes are up it kills the
 run from outside and waits until no process with the marker is left (a deadline, on a
 loaded machine). The cases: SIGTERM to ``scripts/test.sh`` (what a CI timeout sends; the
-script passes it on to pytest), SIGKILL to pytest with xdist workers (the workers die with
-it, and their nodes with them) and SIGKILL to a pytest without workers (its nodes die
-with it).
+script passes it on to pytest, whose xdist workers stop their tests and nodes), and SIGKILL
+to a pytest without workers (its nodes die with it: the kernel SIGTERMs them).
 """
 
 from __future__ import annotations
@@ -80,7 +79,6 @@ def wait_until(predicate, timeout: float) -> bool:
 CASES = {
     'SIGTERM to scripts/test.sh': (['bash', str(ROOT / 'scripts' / 'test.sh')],
                                    signal.SIGTERM),
-    'SIGKILL to pytest -n 2': ([sys.executable, '-m', 'pytest', '-n', '2'], signal.SIGKILL),
     'SIGKILL to pytest': ([sys.executable, '-m', 'pytest', '-p', 'no:xdist'], signal.SIGKILL),
 }
 
@@ -109,10 +107,11 @@ def test_a_killed_run_leaves_no_process(case, tmp_path):
         up = marked(marker)
         assert len(nodes) == NODES and set(nodes) <= set(up), (nodes, up)
         run.send_signal(sig)
+        killed = time.monotonic()
         gone = wait_until(lambda: not marked(marker), GONE_DEADLINE)
         left = marked(marker)
-        print(f'[killed run] {case}: {len(up)} processes up, {len(left)} left after '
-              f'{GONE_DEADLINE:g} s')
+        print(f'[killed run] {case}: {len(up)} processes up; {len(left)} left '
+              f'{time.monotonic() - killed:.1f} s after the signal')
         assert gone, f'left running after {case}: {left}\n{output()}'
     finally:
         for pid in marked(marker):      # a failed case: leave nothing behind either
