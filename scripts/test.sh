@@ -13,18 +13,19 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out"' EXIT
 
-# The stages and what they take on 2 cores (the whole suite, measured 2026-12-23).
+# The stages and what they take on 2 cores (stage 1 measured 2026-12-23: 570 s on an idle
+# machine, 1,172 s beside two CPU hogs).
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 5 min on" \
-    "2 idle cores, 10 min on a loaded machine"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 10 min on" \
+    "2 idle cores, 20 min on a loaded machine"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests: about 1 min (plus about 1.5 min the" \
-      "first time, to make .venv312)"
+    echo "[test] stage 2: Python 3.12, the core tests on one core: a few minutes (plus" \
+      "about 1.5 min the first time, to make .venv312)"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
   fi
@@ -73,7 +74,7 @@ run_stage() {
 
 status=0
 run_stage 'Python 3.11' \
-  python -m pytest -n 2 --timeout=600 -q -p no:cacheprovider "$@" || status=1
+  python -m pytest -n 2 --dist worksteal --timeout=600 -q -p no:cacheprovider "$@" || status=1
 
 if [ -n "$interrupted" ]; then
   echo "[test] Python 3.12 core tests: not run (SIG$interrupted)" >> "$summary"
