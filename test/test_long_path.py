@@ -16,8 +16,9 @@
 Paths as a planner sends them, over DDS: a 100,000-pose path, and replans at 5 Hz.
 
 The sim publishes ``/clock``; the controller and the probe run on it, commands are stamped:
-what is asserted is in simulated time (in lockstep for the long path, so that every tick is
-there however loaded the machine) or in the order of events, never in wall-clock time.
+both tests run in lockstep (every tick has its command, applied over its tick, however
+loaded the machine), and what is asserted is in simulated time or in the order of events,
+never in wall-clock time.
 """
 
 from __future__ import annotations
@@ -33,13 +34,14 @@ from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
 from stream_helpers import (acceleration_violations, commands, COMMANDS_QOS,
                             controller_params, diagnostics_of, first_index, is_moving, LATCHED,
-                            sim_params, stamp_s, TICK, WAIT)
+                            stamp_s, TICK, WAIT)
 
 from mpc_follower import conversions
 from mpc_follower.core.paths import straight_line
 from mpc_follower.pathcdr import path_array_to_cdr
 
 POSES = 100_000
+REPLAN_TICKS = 4          # a replan every fourth command: 5 Hz of simulated time
 # The lockstep run is as fast as the machine: deep reader queues keep every message.
 DEEP_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -111,8 +113,14 @@ def test_a_100000_pose_path_never_interrupts_the_commands(domain_id, node_proces
 
 
 def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
-    """The remaining path and a shifted replan re-sent at 5 Hz: no zero, bounded, onwards."""
-    node_processes.start('sim', params=sim_params(publish_tf=False))
+    """
+    The remaining path and a shifted replan re-sent at 5 Hz: no zero, bounded, onwards.
+
+    In lockstep, and 5 Hz of simulated time: a replan every fourth command (the probe takes
+    one message a spin, so it sees each command), from the latest odometry it has.
+    """
+    node_processes.start('sim', params=lockstep_sim(
+        (0.0, 0.0, 0.0), TICK, 1.0 / TICK, publish_tf=False, publish_scan=False))
     ctl = node_processes.start('controller', params=controller_params())
     with sim_probe(domain_id) as probe:
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', COMMANDS_QOS)
@@ -138,9 +146,16 @@ def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
             path_pub.publish(conversions.array_to_path(shifted, 'odom'))
             replans[0] += 1
 
-        probe.node.create_timer(0.2, replan)
         t0 = stamp_s(cmds.messages[i_move])
-        assert probe.wait_for(lambda: stamp_s(cmds.last) > t0 + 8.0, WAIT), ctl.describe()
+        replanned_at = [len(cmds)]
+
+        def replanning() -> bool:
+            if len(cmds) >= replanned_at[0] + REPLAN_TICKS:
+                replanned_at[0] = len(cmds)
+                replan()
+            return stamp_s(cmds.last) > t0 + 8.0
+
+        assert probe.wait_for(replanning, WAIT), ctl.describe()
         n_replans = replans[0]
     rows = commands(cmds)[i_move:]
     print(f'[replan] {n_replans} replans in 8 s; speed {rows[-40:, 1].mean():.3f} m/s')
