@@ -44,6 +44,13 @@ now (a dynamic edge, as AMCL's), with the planar pose ``map_to_odom`` ``[x, y, y
 ``[dx, dy, dyaw]``, added once when the node's clock has run ``correction_time`` s since the
 start (``correction_time`` <= 0: never).
 
+``empty`` (default false) publishes an empty path (no poses, in ``frame_id``) instead: the
+controller stops and forgets the path it follows, so that the same path published after it
+is a new one (the controller ignores a path equal to the one it follows, also after the
+goal: a path republished at a rate must not start the robot over). To drive a path again:
+``path_publisher --ros-args -p empty:=true``, stop it once the controller logged 'received
+an empty path', then publish the path again.
+
 A bad file, shape or ``shape_params``, or a path the follower would refuse
 (``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
 logged as an error naming the problem and the node exits with code 1.
@@ -80,6 +87,8 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
     ('goal_yaw', math.nan, "the last pose's orientation, the goal heading (rad, in frame_id); "
                            'NaN: its own (the tangent or the yaw given)'),
+    ('empty', False, 'publish an empty path instead (no poses): the controller stops and '
+                     'forgets its path, so the same path published next is followed again'),
     ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
     ('publish_map_to_odom', False, 'publish frame_id -> odom_frame_id on /tf (a localization '
                                    'stand-in; needs tf2_msgs)'),

@@ -49,6 +49,9 @@ class PathPublisherNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('path_publisher', **kwargs)
         p = declare_parameters(self, PARAMETERS)
+        if p['empty']:
+            self._publish_empty(p)
+            return
         if p['file']:
             points = load_path_file(str(p['file']))
             source = f'file {p["file"]}'
@@ -78,6 +81,21 @@ class PathPublisherNode(Node):
         self._tf_pub = None
         if p['publish_map_to_odom']:
             self._start_transform(p)
+
+    def _publish_empty(self, p: Mapping[str, Any]) -> None:
+        """Publish an empty path in frame_id, latched (and republished as the path would be)."""
+        period = float(p['republish_period'])
+        if not math.isfinite(period):
+            raise ValueError(f'republish_period: must be finite, got {period!r}')
+        self.points = np.zeros((0, 2))
+        self._frame_id = str(p['frame_id'])
+        self._pub = self.create_publisher(Path, 'path', PATH_QOS)
+        self.publish()
+        self.get_logger().info(
+            f'published an empty path in frame {self._frame_id}: a controller stops and '
+            'forgets its path (stop this node before publishing the path again)')
+        self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
+        self._tf_pub = None
 
     def _start_transform(self, p: Mapping[str, Any]) -> None:
         """Publish frame_id -> odom_frame_id at tf_rate (and the timed correction)."""
