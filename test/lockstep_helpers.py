@@ -57,7 +57,8 @@ def lockstep_sim(start: tuple[float, float, float], dt: float, rate: float,
     x0, y0, yaw0 = start
     return {'initial_x': x0, 'initial_y': y0, 'initial_yaw': yaw0, 'rate': rate,
             'publish_clock': True, 'cmd_vel_stamped': True, 'lockstep': True,
-            'lockstep_period': dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT, **values}
+            'lockstep_period': dt, 'lockstep_timeout': LOCKSTEP_TIMEOUT,
+            'clock_period': dt, **values}
 
 
 @dataclass

@@ -335,6 +335,26 @@ def test_sim_node_clock_and_odometry_on_sim_time(domain_id, node_processes):
     assert sim.stop() == 0, sim.describe()
 
 
+def test_sim_node_clock_period_publishes_one_clock_a_period(domain_id, node_processes):
+    """With clock_period, /clock comes once a period (on its multiples); odometry every step."""
+    sim = node_processes.start('sim', params={
+        'rate': 100.0, 'publish_clock': True, 'real_time_factor': 4.0, 'clock_period': 0.05})
+    with TestNode(domain_id) as probe:
+        clock = probe.subscribe(Clock, '/clock', 500)
+        odom = probe.subscribe(Odometry, 'odom', 500)
+        assert probe.wait_for(lambda: len(clock) >= 12, 60), sim.describe()
+    assert sim.stop() == 0, sim.describe()
+    clock_ns = np.array([m.clock.sec * 1_000_000_000 + m.clock.nanosec
+                         for m in clock.messages])
+    assert np.all(np.diff(clock_ns) > 0)
+    np.testing.assert_array_equal(clock_ns % 50_000_000, 0)
+    # Odometry still every step (10 ms), so several steps between two /clock messages.
+    odom_ns = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                        for m in odom.messages])
+    inside = odom_ns[(odom_ns > clock_ns[1]) & (odom_ns <= clock_ns[-1])]
+    assert len(inside) > 2 * (len(clock_ns) - 2), (len(inside), len(clock_ns))
+
+
 def test_sim_node_survives_non_finite_commands(domain_id, node_processes):
     sim = node_processes.start('sim', params={'cmd_timeout': 0.0})
     with TestNode(domain_id) as probe:

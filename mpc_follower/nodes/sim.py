@@ -44,7 +44,11 @@ a steady clock and late ticks catch up (a few steps at most; a longer stall is s
 the achieved rate does not drift with timer jitter. The command timeout is measured in
 simulated time. This node is its own clock source: it never follows ``use_sim_time``.
 Each step publishes odometry (and TF) first, then ``/clock``, so that a node on simulated
-time has the odometry of a step when its clock reaches it.
+time has the odometry of a step when its clock reaches it. With ``clock_period`` > 0, only
+the first step at or after each multiple of it publishes ``/clock``: a controller whose
+period is ``clock_period`` still ticks at every one, and it is woken once a tick instead of
+at every step (a 200 Hz sim and a 20 Hz controller: 20 wake-ups a simulated second, not
+200). The lockstep tests run so.
 
 Lockstep (``lockstep``, needs ``publish_clock``; for tests and reproducible runs): the sim
 holds ``/clock`` at every boundary ``k * lockstep_period`` of simulated time (``k >= 1``; the
@@ -137,6 +141,8 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('noise_seed', -1, 'seed of the noise generator; < 0 = random'),
     ('publish_clock', False, 'publish /clock from simulated time and stamp odom with it'),
     ('real_time_factor', 1.0, 'simulated seconds per wall second (with publish_clock)'),
+    ('clock_period', 0.0, 'publish /clock once per this much simulated time (s; the first '
+     'step at or after each multiple), not at every step; 0 = every step; >= 0'),
     ('publish_tf', True, 'publish odom -> base_link on /tf (needs tf2_msgs)'),
     ('lockstep', False, 'hold /clock at every lockstep_period until the command for that tick '
      'came (stamped at or after it, or with Twist: received during the hold); needs '
@@ -242,6 +248,12 @@ class UnicycleSimNode(Node):
             raise ValueError(f'cmd_timeout: must be finite (<= 0 disables the timeout), '
                              f'got {self._cmd_timeout!r}')
         self._publish_clock = bool(p['publish_clock'])
+        clock_period = float(p['clock_period'])
+        if not math.isfinite(clock_period) or clock_period < 0.0:
+            raise ValueError(f'clock_period: must be >= 0 s (0 = every step), got '
+                             f'{clock_period!r}')
+        self._clock_period_ns = int(round(clock_period * 1e9))
+        self._clock_k = 0       # the last multiple of clock_period published (0: the start)
         self._odom_frame = str(p['odom_frame_id'])
         self._base_frame = str(p['base_frame_id'])
         self._pose_cov = params.pose_covariance
@@ -476,8 +488,18 @@ class UnicycleSimNode(Node):
             self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
                 measured.pose, stamp, self._odom_frame, self._base_frame)]))
         self._world.step(self._step_ns(), stamp, self._sim.state.pose)
-        if self._clock_pub is not None:
+        if self._clock_pub is not None and self._clock_due():
             self._clock_pub.publish(ClockMsg(clock=stamp))
+
+    def _clock_due(self) -> bool:
+        """Return whether this step publishes /clock (every step, or one per clock_period)."""
+        if self._clock_period_ns <= 0:
+            return True
+        k = self._step_ns() // self._clock_period_ns
+        if k <= self._clock_k:
+            return False
+        self._clock_k = k
+        return True
 
 
 INFO = NodeInfo(
