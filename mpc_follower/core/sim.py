@@ -15,24 +15,34 @@
 """
 Simulated differential-drive robot: unicycle kinematics with actuator effects and noise.
 
-One ``UnicycleSim.step(cmd, dt)`` sends ``cmd`` at the present time; it takes effect
-``input_delay`` s later (a dead time: until then the commands sent before it act, zero before
-the first). The step is split where the command in effect changes, and each piece of h s
-does, in this order:
+One ``UnicycleSim.step(cmd, dt)`` sends ``cmd`` at the present time. Per axis (v, then w), in
+the order of a Hammerstein drive train (as Nav2's RPP latency benchmark models one):
 
-1. saturate the command in effect to ``max_linear_vel`` / ``max_angular_vel``;
-2. first-order actuator lag towards it, ``u += alpha (u_cmd - u)`` with the exact
-   discretization ``alpha = 1 - exp(-h / tau)`` per axis (``tau = 0``: no lag, ``alpha = 1``;
+1. deadband: a command of magnitude under ``linear_deadband`` / ``angular_deadband`` is cut
+   to zero; one at or over it passes unshifted;
+2. gain: times ``linear_gain`` / ``angular_gain`` (the actual over the commanded twist at
+   steady state);
+3. clamp to ``max_linear_vel`` / ``max_angular_vel``;
+4. dead time: the command takes effect ``linear_delay`` / ``angular_delay`` s later (each by
+   default ``input_delay``; until then the commands sent before it act, zero before the
+   first). The step is split where the command in effect on either axis changes;
+5. first-order lag towards it over each piece of h s, ``u += alpha (u_cmd - u)`` with the
+   exact discretization ``alpha = 1 - exp(-h / tau)`` (``tau = 0``: no lag, ``alpha = 1``;
    tau of v and w: ``linear_time_constant``, ``angular_time_constant``, each by default
    ``actuator_time_constant``);
-3. limit the change of the applied twist to ``max_*_accel * h``;
-4. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``).
+6. limit the change of the applied twist to ``max_*_accel * h``;
+7. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``).
 
-(A plant closer to continuous time: several short steps a control period.)
+(Stages 1-3 hold no state, so they act on the command in effect after the dead time, which is
+the same.) A plant closer to continuous time: several short steps a control period.
 
-Limits of 0 (or infinity) mean no limit. The true state is never noisy: ``measure()`` returns
-a noisy copy (gaussian, ``pose_noise_std`` on x, y, yaw and ``twist_noise_std`` on v, w)
-drawn from a generator seeded with ``seed``, so runs are reproducible.
+Limits of 0 (or infinity) mean no limit; the defaults (gain 1, deadband 0, one dead time)
+leave a stage out. The true state is never noisy: ``measure()`` returns a noisy copy
+(gaussian, ``pose_noise_std`` on x, y, yaw and ``twist_noise_std`` on v, w) drawn from a
+generator seeded with ``seed``, so runs are reproducible. ``motion_noise_std`` is noise on
+the motion itself (a gait's sway, wheel slip): one draw per ``step`` on (v, w), added to the
+twist that moves the pose over that step and to the twist reported, only while the robot
+moves (applied |v| or |w| over 1e-3); the lag's state stays free of it.
 """
 
 from __future__ import annotations
@@ -49,6 +59,9 @@ from mpc_follower.core.drivetrain import InFlight
 from mpc_follower.core.model import exact_step, wrap_angle
 
 FloatArray = NDArray[np.float64]
+
+# An applied |v| (m/s) or |w| (rad/s) over this is moving: the motion noise acts.
+MOVING = 1e-3
 
 
 def _frozen(a: ArrayLike, n: int) -> FloatArray:
@@ -91,13 +104,22 @@ class SimParams:
     input_delay: float = 0.0                       # s from a command to its effect
     linear_time_constant: float | None = None      # s; None: actuator_time_constant
     angular_time_constant: float | None = None     # s; None: actuator_time_constant
+    linear_gain: float = 1.0                       # actual / commanded v at steady state
+    angular_gain: float = 1.0                      # actual / commanded w at steady state
+    linear_deadband: float = 0.0                   # m/s; |v| under it: no motion
+    angular_deadband: float = 0.0                  # rad/s; |w| under it: no turn
+    linear_delay: float | None = None              # s; None: input_delay
+    angular_delay: float | None = None             # s; None: input_delay
+    motion_noise_std: tuple[float, float] = (0.0, 0.0)   # on the motion of v, w while moving
 
     def __post_init__(self) -> None:
         for name in ('max_linear_vel', 'max_angular_vel', 'max_linear_accel',
                      'max_angular_accel', 'actuator_time_constant', 'input_delay',
-                     'linear_time_constant', 'angular_time_constant'):
+                     'linear_time_constant', 'angular_time_constant', 'linear_gain',
+                     'angular_gain', 'linear_deadband', 'angular_deadband', 'linear_delay',
+                     'angular_delay'):
             value = getattr(self, name)
-            if value is None and name.endswith('_time_constant'):
+            if value is None and name in _OPTIONAL:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f'{name}: must be a number, got {value!r}')
@@ -106,11 +128,15 @@ class SimParams:
                 raise ValueError(f'{name}: must be >= 0, got {value!r}')
             if name not in _LIMITS and math.isinf(value):
                 raise ValueError(f'{name}: must be finite, got {value!r}')
+            if name in _GAINS and value == 0.0:
+                raise ValueError(f'{name}: must be > 0, got {value!r}')
             object.__setattr__(self, name, value)
         object.__setattr__(self, 'pose_noise_std', _stds(self.pose_noise_std,
                                                          'pose_noise_std', 3))
         object.__setattr__(self, 'twist_noise_std', _stds(self.twist_noise_std,
                                                           'twist_noise_std', 2))
+        object.__setattr__(self, 'motion_noise_std', _stds(self.motion_noise_std,
+                                                           'motion_noise_std', 2))
         if self.seed is not None:
             if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
                     or self.seed < 0:
@@ -123,6 +149,37 @@ class SimParams:
         common = self.actuator_time_constant
         return np.array([common if tau is None else tau
                          for tau in (self.linear_time_constant, self.angular_time_constant)])
+
+    @property
+    def delays(self) -> FloatArray:
+        """``(dead time of v, dead time of w)`` (s; ``input_delay`` where not set)."""
+        common = self.input_delay
+        return np.array([common if d is None else d
+                         for d in (self.linear_delay, self.angular_delay)])
+
+    @property
+    def gains(self) -> FloatArray:
+        """``(gain of v, gain of w)``: actual over commanded twist at steady state."""
+        return np.array([self.linear_gain, self.angular_gain])
+
+    @property
+    def deadbands(self) -> FloatArray:
+        """``(deadband of v, deadband of w)``: command magnitudes under them do not move."""
+        return np.array([self.linear_deadband, self.angular_deadband])
+
+    def steady_state(self, cmd: ArrayLike) -> FloatArray:
+        """
+        Return the twist a held command ``(v, w)`` settles to: deadband, gain, clamp.
+
+        (Before the accelerations limit it; without lag the twist it takes at once.)
+        """
+        u = np.array(cmd, dtype=float).reshape(2)
+        if self.linear_deadband > 0.0 or self.angular_deadband > 0.0:
+            u[np.abs(u) < self.deadbands] = 0.0
+        if self.linear_gain != 1.0 or self.angular_gain != 1.0:
+            u = u * self.gains
+        vel_lim = self.velocity_limits
+        return np.clip(u, -vel_lim, vel_lim)
 
     @property
     def velocity_limits(self) -> FloatArray:
@@ -152,6 +209,8 @@ class SimParams:
 
 
 _LIMITS = ('max_linear_vel', 'max_angular_vel', 'max_linear_accel', 'max_angular_accel')
+_OPTIONAL = ('linear_time_constant', 'angular_time_constant', 'linear_delay', 'angular_delay')
+_GAINS = ('linear_gain', 'angular_gain')
 
 
 def _limit(value: float) -> float:
@@ -166,6 +225,31 @@ def _stds(value: Any, name: str, n: int) -> tuple[float, ...]:
     if not np.all(np.isfinite(a)) or np.any(a < 0.0):
         raise ValueError(f'{name}: must be finite and >= 0, got {value!r}')
     return tuple(float(v) for v in a)
+
+
+def _merged(linear: list[tuple[float, tuple[float, float]]],
+            angular: list[tuple[float, tuple[float, float]]]
+            ) -> list[tuple[float, tuple[float, float]]]:
+    """
+    Merge two axes' ``InFlight.segments`` over one span into (duration, (v, w)) pieces.
+
+    v comes from ``linear``'s command in effect, w from ``angular``'s; a piece ends wherever
+    either changes.
+    """
+    ends_v = np.cumsum([h for h, _ in linear])
+    ends_w = np.cumsum([h for h, _ in angular])
+    total = float(ends_v[-1])
+    cuts = sorted({float(c) for c in np.concatenate((ends_v[:-1], ends_w[:-1])) if c < total})
+    out: list[tuple[float, tuple[float, float]]] = []
+    start = 0.0
+    for end in cuts + [total]:
+        if end > start:
+            mid = 0.5 * (start + end)
+            i = min(int(np.searchsorted(ends_v, mid)), len(linear) - 1)
+            j = min(int(np.searchsorted(ends_w, mid)), len(angular) - 1)
+            out.append((end - start, (linear[i][1][0], angular[j][1][1])))
+            start = end
+    return out
 
 
 class UnicycleSim:
@@ -194,6 +278,8 @@ class UnicycleSim:
             raise ValueError(f'pose: must be finite, got {p}')
         p[2] = wrap_angle(p[2])
         self._state = SimState(t=float(t), pose=p, twist=np.zeros(2))
+        self._lag = self._state.twist             # the lag's state: the twist without noise
+        self._noise: FloatArray | None = None     # the last step's motion noise, if any
         self._sent = InFlight()                   # the commands sent, for the dead time
         return self._state
 
@@ -203,6 +289,7 @@ class UnicycleSim:
         if not np.all(np.isfinite(u)):
             raise ValueError(f'twist: must be finite, got {u}')
         self._state = SimState(t=self._state.t, pose=self._state.pose, twist=u)
+        self._lag = self._state.twist
         return self._state
 
     def step(self, cmd: ArrayLike, dt: float) -> SimState:
@@ -218,24 +305,52 @@ class UnicycleSim:
             raise ValueError(f'cmd: must be finite, got {u_cmd}')
         if not math.isfinite(dt) or dt <= 0.0:
             raise ValueError(f'dt: must be finite and > 0, got {dt!r}')
-        delay = self._params.input_delay
-        if delay == 0.0:
-            return self._hold(u_cmd, dt)
+        p = self._params
         t = self._state.t
+        noise = self._motion_noise()
+        delay_v, delay_w = (float(d) for d in p.delays)
+        if delay_v == 0.0 and delay_w == 0.0:
+            return self._moved(self._hold(u_cmd, dt, noise), t, dt)
         self._sent.add(t, float(u_cmd[0]), float(u_cmd[1]))
-        self._sent.prune(t, delay)
-        for h, u in self._sent.segments(t, t + dt, delay):
-            self._hold(np.array(u), h)
+        if delay_v == delay_w:
+            self._sent.prune(t, delay_v)
+            pieces = self._sent.segments(t, t + dt, delay_v)
+        else:
+            self._sent.prune(t, max(delay_v, delay_w))
+            pieces = _merged(self._sent.segments(t, t + dt, delay_v),
+                             self._sent.segments(t, t + dt, delay_w))
+        for h, u in pieces:
+            self._hold(np.array(u), h, noise)
+        return self._moved(self._state, t, dt)
+
+    def _moved(self, state: SimState, t: float, dt: float) -> SimState:
+        """End a step: the clock at ``t + dt`` exactly, the reported twist with motion noise."""
         # The pieces' times add up to dt up to rounding: the clock moves by dt exactly.
-        self._state = SimState(t=t + dt, pose=self._state.pose, twist=self._state.twist)
+        twist = state.twist
+        if self._noise is not None and np.any(np.abs(twist) > MOVING):
+            twist = twist + self._noise
+        self._state = SimState(t=t + dt, pose=state.pose, twist=twist)
         return self._state
 
-    def _hold(self, u_cmd: FloatArray, dt: float) -> SimState:
-        """Apply the command in effect ``u_cmd`` for ``dt`` s (limits, lag, exact step)."""
+    def _motion_noise(self) -> FloatArray | None:
+        """Draw this step's noise on the motion of (v, w); None where it is off."""
+        std = self._params.motion_noise_std
+        self._noise = None
+        if any(std):
+            self._noise = self._rng.normal(0.0, 1.0, 2) * np.asarray(std)
+        return self._noise
+
+    def _hold(self, u_cmd: FloatArray, dt: float, noise: FloatArray | None = None) -> SimState:
+        """
+        Apply the command in effect ``u_cmd`` for ``dt`` s (stages 1-3, lag, accel, step).
+
+        ``noise``: the step's motion noise, added to the twist the pose moves with while the
+        robot moves; the twist kept (the lag's state) is without it.
+        """
         p = self._params
         vel_lim = p.velocity_limits
-        target = np.clip(u_cmd, -vel_lim, vel_lim)
-        u_prev = self._state.twist
+        target = p.steady_state(u_cmd)
+        u_prev = self._lag
         tau = p.time_constants
         if not np.any(tau):
             u = target  # exactly the command, no rounding through the lag update
@@ -248,9 +363,12 @@ class UnicycleSim:
         max_change = p.accel_limits * dt
         u = np.clip(u, u_prev - max_change, u_prev + max_change)
         u = np.clip(u, -vel_lim, vel_lim)
+        self._lag = u
+        if noise is not None and np.any(np.abs(u) > MOVING):
+            u = u + noise          # the motion's noise moves the pose, the lag's state is kept
         pose = exact_step(self._state.pose, u, dt)
         pose[2] = wrap_angle(pose[2])
-        self._state = SimState(t=self._state.t + dt, pose=pose, twist=u)
+        self._state = SimState(t=self._state.t + dt, pose=pose, twist=self._lag)
         return self._state
 
     def measure(self) -> SimState:
