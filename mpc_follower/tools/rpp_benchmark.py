@@ -35,7 +35,8 @@ from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.follower import PathFollower
 from mpc_follower.core.latency_benchmark import (BenchmarkScenario, LEGGED, plant, PlantModel,
                                                  plants, run, RunResult, scenarios, SEED, Tick)
-from mpc_follower.tools.rpp_baseline import (BASELINE, COMP, COMP_LEAD, COMP_TIGHT,
+from mpc_follower.tools.rpp_baseline import (BASELINE, BASELINE_TIGHT, COMP,
+                                             COMP_DELAY_ERROR, COMP_LEAD, COMP_TIGHT, PREDICT,
                                              RegulatedPurePursuit, rpp_params, RppVariant,
                                              VARIANTS)
 
@@ -173,7 +174,7 @@ def _cm(result: RunResult) -> str:
 
 
 def _deg(result: RunResult) -> str:
-    return f'{math.degrees(result.goal_overshoot):.1f} deg'
+    return f'{math.degrees(result.goal_overshoot):.2f} deg'
 
 
 def summary_table(rpp_rows: Sequence[Row], project_rows: Sequence[Row]) -> str:
@@ -222,6 +223,46 @@ def reproduction(rpp_rows: Sequence[Row]) -> list[tuple[str, float, float]]:
     return out
 
 
+def upstream_checks(rows: Sequence[Row], full: bool = False) -> list[tuple[str, bool]]:
+    """
+    Return the upstream benchmark's own assertions on RPP's rows, each (what, holds).
+
+    On the ideal plant compensation changes nothing; on plants with a dead time of 0.25 s or
+    more and a lag of 0.2 s or more, every compensated row finishes, the final turn's
+    overshoot is at most max(0.02 rad, half the baseline's), and the compensated rows at 0.3 m
+    and (delay 30 % short) at 0.45 m beat half and 0.8 of the better baseline.
+    """
+    out = []
+    for scenario in scenarios():
+        for p in plants(full):
+            def r(variant: RppVariant) -> RunResult:
+                return _find(rows, scenario.name, p.name, variant.name)
+            base, predict, comp, base_tight = r(BASELINE), r(PREDICT), r(COMP), r(BASELINE_TIGHT)
+            comp_tight, delay_error = r(COMP_TIGHT), r(COMP_DELAY_ERROR)
+            at = f'{scenario.name} {p.name}'
+            if p.is_identity:
+                out.append((f'{at}: baseline finishes', base.success))
+                out.append((f'{at}: compensation changes nothing',
+                            abs(predict.rms_cte - base.rms_cte) <= 1e-9
+                            and abs(comp.rms_cte - base.rms_cte) <= 1e-9
+                            and abs(comp_tight.rms_cte - base_tight.rms_cte) <= 1e-9))
+                continue
+            if p.linear_delay < 0.25 or p.linear_time_constant < 0.2:
+                continue
+            out.append((f'{at}: every compensated row finishes',
+                        all(x.success for x in (predict, comp, comp_tight, delay_error))))
+            if scenario.rotate_at_goal:
+                out.append((f'{at}: final turn overshoot {comp.goal_overshoot:.3f} rad <= '
+                            f'max(0.02, 0.5 x {base.goal_overshoot:.3f})',
+                            comp.goal_overshoot <= max(0.02, 0.5 * base.goal_overshoot)))
+            best = min(base.rms_cte, base_tight.rms_cte)
+            out.append((f'{at}: comp_L0.3 {comp_tight.rms_cte:.4f} < 0.5 x best baseline '
+                        f'{best:.4f}', comp_tight.rms_cte < 0.5 * best))
+            out.append((f'{at}: comp_L0.45_d-30% {delay_error.rms_cte:.4f} < 0.8 x best '
+                        f'baseline {best:.4f}', delay_error.rms_cte < 0.8 * best))
+    return out
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Run the benchmark; print upstream's table, then the README's figures beside ours."""
     parser = argparse.ArgumentParser(prog='rpp_benchmark',
@@ -237,6 +278,10 @@ def main(args: Sequence[str] | None = None) -> int:
     opts = parser.parse_args(args)
     rpp_rows = run_grid(opts.full, opts.csv_dir, opts.seed, opts.upstream_plant)
     print(grid_table(rpp_rows))
+    print()
+    checks = upstream_checks(rpp_rows, opts.full)
+    for what, holds in checks:
+        print(f'{"PASS" if holds else "FAIL"}: {what}')
     project_rows = run_project(opts.csv_dir, opts.seed, opts.upstream_plant)
     print()
     print(grid_table(project_rows))
@@ -246,7 +291,7 @@ def main(args: Sequence[str] | None = None) -> int:
     for label, readme, value in reproduction(rpp_rows):
         off = abs(value - readme) / readme if readme else math.inf
         print(f'{label:<38} README {readme:5.1f}  here {value:6.2f}  ({100 * off:4.0f} % off)')
-    return 0
+    return 0 if all(holds for _, holds in checks) else 1
 
 
 if __name__ == '__main__':
