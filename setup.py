@@ -42,6 +42,8 @@ setup(
     extras_require={
         'test': ['pytest', 'hypothesis', 'flake8', 'pydocstyle', 'rosbags',
                  'mcap-ros2-support', 'casadi'],
+        # `tune` (mpc_follower/tools/tune): the search over weights and horizon.
+        'tune': ['optuna>=4'],
     },
     entry_points={
         'console_scripts': [
@@ -55,6 +57,7 @@ setup(
             'benchmark = mpc_follower.tools.benchmark:main',
             'identify = mpc_follower.tools.identify:main',
             'excite = mpc_follower.nodes:excite_script',
+            'tune = mpc_follower.tools.tune.cli:main',
         ],
     },
 )
