@@ -94,11 +94,11 @@ class Problem:
         return hashlib.sha1(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def make_storage(problem: Problem) -> Any:
-    """Return Optuna's RDB storage with heartbeats and the retry of a stale trial."""
+def make_storage(url: str, heartbeat: int) -> Any:
+    """Return Optuna's RDB storage at ``url``, with heartbeats and one retry of a stale trial."""
     optuna = import_optuna()
     kwargs: dict[str, Any] = {}
-    if problem.storage.startswith('sqlite'):
+    if url.startswith('sqlite'):
         # Several processes write one file: wait for its lock rather than fail at once.
         kwargs['engine_kwargs'] = {'connect_args': {'timeout': 60}}
     storages = optuna.storages
@@ -107,8 +107,8 @@ def make_storage(problem: Problem) -> Any:
             storages.RetryHeartbeatStaleTrialCallback(max_retry=1)
     else:
         kwargs['failed_trial_callback'] = storages.RetryFailedTrialCallback(max_retry=1)
-    return storages.RDBStorage(problem.storage, heartbeat_interval=problem.heartbeat,
-                               grace_period=2 * problem.heartbeat, **kwargs)
+    return storages.RDBStorage(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
+                               **kwargs)
 
 
 def open_study(problem: Problem) -> Any:
@@ -119,7 +119,7 @@ def open_study(problem: Problem) -> Any:
     so that the defaults are scored in the same study and the search starts from them.
     """
     optuna = import_optuna()
-    storage = make_storage(problem)
+    storage = make_storage(problem.storage, problem.heartbeat)
     try:
         study = optuna.create_study(storage=storage, study_name=problem.study,
                                     direction='minimize', load_if_exists=True)
@@ -182,7 +182,7 @@ def work(problem: Problem, index: int = 0,
     Ctrl-C raises KeyboardInterrupt here after Optuna has failed the running trial.
     """
     optuna = import_optuna()
-    storage = make_storage(problem)
+    storage = make_storage(problem.storage, problem.heartbeat)
     study = optuna.load_study(storage=storage, study_name=problem.study)
     seed = None if problem.seed is None else \
         problem.seed + WORKER_SEED_STRIDE * index + len(study.trials)

@@ -1,0 +1,189 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``tune``: a small budget beats the defaults, workers share one study, a killed worker.
+
+Every run is the console script as a process, on short paths with small budgets; nothing is
+timed (the objective is on sim time). The studies are Optuna's own SQLite storage, read back
+here with Optuna.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Sequence
+
+import optuna
+from optuna.trial import TrialState
+import pytest
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import find_executable, TestNode
+from test_params import get_parameters
+import yaml
+
+from mpc_follower.core.config import MpcConfig
+from mpc_follower.tools.tune.study import make_storage
+
+DEADLINE = 900.0      # s: a generous bound on one run on a loaded machine, never asserted
+# A drive train the controller is not told (0.15 s dead time, 0.25 s lags, each varied within
+# its interval): at the default 0.5 m/s the robot overshoots the goal by about 0.2 m.
+PLANT = ('--plant-value', 'input_delay=0.15,0.1,0.2',
+         '--plant-value', 'linear_time_constant=0.25,0.2,0.3',
+         '--plant-value', 'angular_time_constant=0.25,0.2,0.3', '--plants', '2')
+TUNING_PATHS = ('--path', 'sine:{length: 2.5}', '--path', 'straight_line:{length: 2.0}')
+UNSEEN_PATH = 'circle:{radius: 1.0, laps: 0.25}'
+SPACE = {'desired_linear_vel': {'low': 0.05, 'high': 0.5, 'log': True}}
+# A quick problem for the tests of the study itself.
+QUICK = ('--path', 'sine:{length: 2.0}', '--plant-value', 'angular_time_constant=0.3,0.2,0.4',
+         '--plants', '2', '--no-plots')
+
+
+def tune(args: Sequence[str], timeout: float = DEADLINE) -> subprocess.CompletedProcess:
+    """Run the ``tune`` console script to its end; return it (output captured)."""
+    return subprocess.run([find_executable('tune'), *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def load(out: Path, heartbeat: int = 10) -> optuna.Study:
+    """Load the study of an output directory with Optuna."""
+    return optuna.load_study(study_name='tune',
+                             storage=make_storage(f'sqlite:///{out / "study.db"}', heartbeat))
+
+
+@pytest.fixture(scope='module', name='tuned')
+def tuned_fixture(tmp_path_factory) -> Path:
+    """Tune 10 trials on two short paths and a plant the defaults handle poorly."""
+    out = tmp_path_factory.mktemp('tuned')
+    space = out / 'space.yaml'
+    space.write_text(yaml.safe_dump(SPACE))
+    proc = tune([*TUNING_PATHS, '--check-path', UNSEEN_PATH, *PLANT, '--space', str(space),
+                 '--trials', '10', '--seed', '0', '--output', str(out)])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+def test_a_small_budget_beats_the_defaults_also_on_a_path_not_tuned_on(tuned):
+    doc = json.loads((tuned / 'result.json').read_text())
+    assert doc['trials']['complete'] == 10, doc['trials']
+    defaults, best = doc['defaults_figures'], doc['tuned_figures']
+    assert set(defaults['paths']) == {'sine:{length: 2.5}', 'straight_line:{length: 2.0}',
+                                      UNSEEN_PATH}
+    for name, d in defaults['paths'].items():
+        t = best['paths'][name]
+        assert t['score'] < d['score'], (name, d['score'], t['score'])
+    # The defaults pass the goal and stand there; the tuned values reach it on every run.
+    assert defaults['summary']['reached'] < 1.0, defaults['summary']
+    assert best['summary']['reached'] == 1.0, best['summary']
+    assert best['summary']['goal_position'] < defaults['summary']['goal_position']
+    for name in ('history.png', 'pareto.png', 'tracking.png', 'table.md', 'best_nav2.yaml'):
+        assert (tuned / name).stat().st_size > 0, name
+    nav2 = yaml.safe_load((tuned / 'best_nav2.yaml').read_text())
+    node = yaml.safe_load((tuned / 'best.yaml').read_text())
+    assert nav2['controller_server']['ros__parameters']['FollowPath'] == \
+        node['mpc_follower']['ros__parameters'] == doc['tuned']
+
+
+def test_the_fragment_loads_into_the_controller(tuned, domain_id, node_processes):
+    fragment = tuned / 'best.yaml'
+    values = yaml.safe_load(fragment.read_text())['mpc_follower']['ros__parameters']
+    assert set(values) == {'state_weights', 'input_weights', 'terminal_weight', 'horizon',
+                           'desired_linear_vel'}
+    MpcConfig.from_mapping(values)
+    node_processes.start('controller', ros_args=['--params-file', str(fragment)])
+    with TestNode(domain_id) as probe:
+        got = get_parameters(probe, 'mpc_follower', sorted(values))
+    for name, value in values.items():
+        assert got[name] == pytest.approx(value), (name, got[name], value)
+    assert got['state_weights'] != list(MpcConfig().state_weights)
+
+
+def test_two_workers_share_one_study(tmp_path):
+    proc = tune([*QUICK, '--trials', '6', '--workers', '2', '--output', str(tmp_path)])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    trials = load(tmp_path).get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    # Exactly the budget, once each: anything else is a trial pruned unrun at the budget.
+    assert len(complete) == 6, [(t.number, t.state) for t in trials]
+    assert all(t.state == TrialState.PRUNED and t.user_attrs.get('over_budget')
+               for t in trials if t.state != TrialState.COMPLETE)
+    assert sorted(t.number for t in trials) == list(range(len(trials)))
+    assert len({t.user_attrs['worker'] for t in complete}) == 2
+    assert sum(bool(t.user_attrs.get('defaults')) for t in complete) == 1
+    # The same command again continues the study: the budget is spent, nothing is added.
+    again = tune([*QUICK, '--trials', '6', '--workers', '2', '--output', str(tmp_path)])
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert len(load(tmp_path).trials) == len(trials)
+
+
+def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
+    args = [*QUICK, '--trials', '4', '--heartbeat', '1', '--output', str(tmp_path)]
+    worker = subprocess.Popen([find_executable('tune'), *args], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    killed = None
+    try:
+        end = time.monotonic() + DEADLINE
+        while killed is None and worker.poll() is None and time.monotonic() < end:
+            try:
+                trials = load(tmp_path, 1).get_trials(deepcopy=False)
+            except KeyError:            # the storage is there, not the study yet
+                trials = []
+            if trials:
+                if any(t.state == TrialState.COMPLETE for t in trials):
+                    running = [t for t in trials if t.state == TrialState.RUNNING]
+                    if running:
+                        os.kill(worker.pid, signal.SIGKILL)
+                        killed = running[0].number
+            time.sleep(0.05)
+    finally:
+        if worker.poll() is None:
+            worker.kill()
+        worker.wait()
+    assert killed is not None, 'the worker finished before it could be killed mid-trial'
+    study = load(tmp_path, 1)
+    assert study.trials[killed].state == TrialState.RUNNING   # readable, the trial in flight
+    # Its heartbeat goes stale: Optuna fails it (any worker does this before its next trial).
+    end = time.monotonic() + DEADLINE
+    while study.trials[killed].state == TrialState.RUNNING and time.monotonic() < end:
+        optuna.storages.fail_stale_trials(study)
+        time.sleep(0.2)
+    assert study.trials[killed].state == TrialState.FAIL
+    # The same command resumes: the budget is completed, the lost trial retried once.
+    proc = tune(args)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    trials = load(tmp_path).trials
+    assert sum(t.state == TrialState.COMPLETE for t in trials) == 4
+    retry = getattr(optuna.storages, 'RetryHeartbeatStaleTrialCallback',   # Optuna >= 4.9
+                    getattr(optuna.storages, 'RetryFailedTrialCallback', None))
+    retried = [t for t in trials if retry.retried_trial_number(t) == killed]
+    assert len(retried) == 1 and retried[0].state == TrialState.COMPLETE
+    assert retried[0].params == study.trials[killed].params
+
+
+def test_without_optuna_one_line_says_how_to_install_it():
+    code = ('import sys; sys.modules["optuna"] = None\n'
+            'from mpc_follower.tools.tune.cli import main\n'
+            'sys.exit(main(["--trials", "1"]))\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stdout == ''
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and "pip install 'mpc_follower[tune]'" in lines[0], proc.stderr
