@@ -45,6 +45,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import signal
 import socket
 import time
 from typing import Any, Callable, Optional
@@ -146,11 +147,42 @@ def counted(study: Any) -> list[Any]:
     return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
 
 
-def _objective(problem: Problem, study: Any) -> Callable[[Any], float]:
+class _Interrupt:
+    """
+    Ctrl-C (SIGINT) in a worker, so that no trial is left running.
+
+    Inside a trial it fails that trial (KeyboardInterrupt, which Optuna records as failed);
+    between trials (where Optuna may have made a trial that no objective has yet) it is
+    remembered, and the trial then starting fails at once.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.in_trial = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.requested = True
+        if self.in_trial:
+            raise KeyboardInterrupt
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+
+def _objective(problem: Problem, study: Any, interrupt: _Interrupt) -> Callable[[Any], float]:
     optuna = import_optuna()
     worker = f'{socket.gethostname()}:{os.getpid()}'
 
     def objective(trial: Any) -> float:
+        interrupt.in_trial = True
+        try:
+            interrupt.check()
+            return scored(trial)
+        finally:
+            interrupt.in_trial = False
+
+    def scored(trial: Any) -> float:
         if problem.trials is not None:
             ahead = [t for t in counted(study) if t.number < trial.number]
             if len(ahead) >= problem.trials:
@@ -179,7 +211,8 @@ def work(problem: Problem, index: int = 0,
     """
     Run trials until the budget is spent (one worker); return how many this worker ran.
 
-    Ctrl-C raises KeyboardInterrupt here after Optuna has failed the running trial.
+    Ctrl-C (SIGINT) raises KeyboardInterrupt here once Optuna has failed the running trial;
+    the finished trials are in the storage already.
     """
     optuna = import_optuna()
     storage = make_storage(problem.storage, problem.heartbeat)
@@ -189,12 +222,19 @@ def work(problem: Problem, index: int = 0,
     startup = 10 if problem.trials is None else max(3, min(10, problem.trials // 4))
     study.sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=startup,
                                                multivariate=True)
-    objective = _objective(problem, study)
+    interrupt = _Interrupt()
+    objective = _objective(problem, study, interrupt)
     callbacks = [] if progress is None else [lambda s, t: progress(s)]
+    previous = signal.signal(signal.SIGINT, interrupt)
     ran = 0
-    while budget_left(problem, study):
-        study.optimize(objective, n_trials=1, callbacks=callbacks)
-        ran += 1
+    try:
+        while budget_left(problem, study):
+            interrupt.check()
+            study.optimize(objective, n_trials=1, callbacks=callbacks)
+            ran += 1
+        interrupt.check()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return ran
 
 
