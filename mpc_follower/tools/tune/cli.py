@@ -173,8 +173,9 @@ def report(args: argparse.Namespace, problem: Any, checks: Sequence[Any]) -> int
         plots.plot_history(study, args.output / 'history.png')
         plots.plot_pareto(study, best.number, args.output / 'pareto.png')
         first, plant = paths[0], objective.plants[0]
-        plots.plot_tracking(first, run_path(objective.base, first, plant),
-                            run_path(tuned_cfg, first, plant), args.output / 'tracking.png')
+        plots.plot_tracking(first, run_path(objective.base, first, plant, objective.substeps),
+                            run_path(tuned_cfg, first, plant, objective.substeps),
+                            args.output / 'tracking.png')
     print(f'\nbest trial #{best.number} of {len(complete)}: score {best.value:.4g} '
           f'(defaults {defaults.score:.4g} on the same paths'
           + (' and the check paths)' if checks else ')'))

@@ -16,7 +16,8 @@
 A trial's objective: closed-loop runs on sim time, in-process, and one weighted score.
 
 Each configuration runs on every path against every sampled plant (``closed_loop``, the
-sim with the plant's drive train; the controller is told what the params file says). Per
+sim with the plant's drive train, 4 sim steps a tick; the controller is told what the
+params file says). Per
 run, measured on sim time (never the wall clock, so a score depends on the parameters and
 the seed only):
 
@@ -130,13 +131,14 @@ class Objective:
     paths: tuple[TunePath, ...]
     plants: tuple[SimParams, ...]
     weights: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
+    substeps: int = 4      # sim steps a tick: a plant closer to continuous time
 
     def evaluate(self, cfg: MpcConfig, paths: Optional[Sequence[TunePath]] = None
                  ) -> Evaluation:
         """Run ``cfg`` on the paths (default: the tuning paths) and every plant; score it."""
         scored = []
         for p in self.paths if paths is None else paths:
-            runs = tuple(self.score_run(p, cfg, run_path(cfg, p, plant))
+            runs = tuple(self.score_run(p, cfg, run_path(cfg, p, plant, self.substeps))
                          for plant in self.plants)
             scores = [r.score for r in runs]
             combined = 0.5 * (float(np.mean(scores)) + float(np.max(scores)))
@@ -168,10 +170,11 @@ def parse_weight(text: str) -> tuple[str, float]:
     return name, w
 
 
-def run_path(cfg: MpcConfig, path: TunePath, plant: SimParams) -> ClosedLoopResult:
+def run_path(cfg: MpcConfig, path: TunePath, plant: SimParams, substeps: int = 4
+             ) -> ClosedLoopResult:
     """Run ``cfg`` on ``path`` against ``plant`` (sim time) until the goal or the time out."""
     return run_closed_loop(cfg, path.points, path.start, path.duration(cfg.desired_linear_vel),
-                           sim=plant, goal_yaw=path.goal_yaw)
+                           sim=plant, substeps=substeps, goal_yaw=path.goal_yaw)
 
 
 def straight_mask(path: TunePath, states: FloatArray) -> NDArray[np.bool_]:

@@ -86,7 +86,7 @@ class Problem:
     def fingerprint(self) -> str:
         """Return a digest of what the scores depend on (not the budget or the storage)."""
         o = self.objective
-        doc = {'base': o.base.as_dict(), 'weights': dict(o.weights),
+        doc = {'base': o.base.as_dict(), 'weights': dict(o.weights), 'substeps': o.substeps,
                'plants': [repr(p) for p in o.plants],
                'paths': [[p.name, hashlib.sha1(p.points.tobytes()).hexdigest(), p.start,
                           p.goal_yaw] for p in o.paths],
