@@ -115,7 +115,7 @@ def _problem(args: argparse.Namespace) -> Any:
     names = [p.name for p in paths]
     if len(set(names)) != len(names):
         raise InputError(f'a path is given twice: {names}')
-    spec = plant_spec(params.values, args.plant, args.plant_value)
+    spec = plant_spec(params.parameters, args.plant, args.plant_value)
     plants = sample_plants(spec, args.plants, args.seed)
     space = load_space(args.space, params.config)
     weights = dict(DEFAULT_WEIGHTS)

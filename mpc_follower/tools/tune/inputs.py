@@ -19,7 +19,8 @@ A ROS 2 params file (``config/mpc_follower.yaml``, or the fragment ``identify`` 
 node entry is ``mpc_follower`` or ``/**`` (either with ``ros__parameters``), or the only
 entry. Its MpcConfig fields make the base configuration (every field not tuned keeps its
 value); the node's own settings (``odom_timeout``, ...) are not the controller's model and
-are left out. The drive-train values among them are also the nominal plant (``plant``).
+are left out. The drive-train values among all of them (also those this controller does not
+model yet, e.g. gains) are the nominal plant (``plant``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class ParamsFile:
     config: MpcConfig
     values: Mapping[str, Any]      # the MpcConfig fields the file set
     source: str
+    parameters: Mapping[str, Any] = dataclasses.field(default_factory=dict)  # all of them
 
 
 def node_parameters(doc: Any, source: str) -> Mapping[str, Any]:
@@ -81,4 +83,4 @@ def load_params_file(path: Optional[Path]) -> ParamsFile:
         config = MpcConfig.from_mapping(values)
     except ValueError as exc:
         raise InputError(f'{path}: {exc}') from None
-    return ParamsFile(config, values, str(path))
+    return ParamsFile(config, values, str(path), dict(params))
