@@ -23,6 +23,7 @@ here with Optuna.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 import signal
@@ -187,3 +188,81 @@ def test_without_optuna_one_line_says_how_to_install_it():
     assert proc.stdout == ''
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "pip install 'mpc_follower[tune]'" in lines[0], proc.stderr
+
+
+def test_the_inputs_shapes_files_a_bag_the_plant_and_the_space(tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+
+    from mpc_follower.tools.tune.inputs import InputError
+    from mpc_follower.tools.tune.plant import plant_spec, sample_plants
+    from mpc_follower.tools.tune.sources import bag_paths, load_path
+    from mpc_follower.tools.tune.space import load_space
+
+    def path_msg(points, yaw=None):
+        msg = PathMsg()
+        for i, (x, y) in enumerate(points):
+            pose = PoseStamped()
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            if yaw is not None:
+                pose.pose.orientation.z = math.sin(yaw[i] / 2.0)
+                pose.pose.orientation.w = math.cos(yaw[i] / 2.0)
+            else:
+                pose.pose.orientation.w = 1.0
+            msg.poses.append(pose)
+        return serialize_message(msg)
+
+    # A bag written by rosbags: the same path twice, another with headings, and the
+    # controller's predicted path on a topic of the same type (not taken).
+    bag = tmp_path / 'bag'
+    store = get_typestore(Stores.ROS2_JAZZY)
+    line = [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)]
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        path = writer.add_connection('/path', 'nav_msgs/msg/Path', typestore=store)
+        other = writer.add_connection('/mpc_follower/predicted_path', 'nav_msgs/msg/Path',
+                                      typestore=store)
+        writer.write(path, 1, path_msg(line))
+        writer.write(other, 2, path_msg([(5.0, 5.0), (6.0, 5.0)]))
+        writer.write(path, 3, path_msg(line))
+        writer.write(path, 4, path_msg([(0.0, 0.0), (0.0, 1.0)], yaw=[math.pi / 2] * 2))
+    paths = bag_paths(bag)
+    assert [p.points.shape for p in paths] == [(3, 2), (2, 3)]
+    assert paths[0].start == (0.0, 0.0, 0.0) and paths[0].goal_yaw is None
+    assert paths[1].goal_yaw == pytest.approx(math.pi / 2)
+    assert paths[1].start == pytest.approx((0.0, 0.0, math.pi / 2))
+
+    csv = tmp_path / 'route.csv'
+    csv.write_text('x,y\n0,0\n1,1\n2,1\n')
+    route = load_path(str(csv))
+    assert route.start == pytest.approx((0.0, 0.0, math.pi / 4)) and route.length > 2.4
+    assert load_path('sine:{length: 2.0}').points[-1, 0] == pytest.approx(2.0)
+    with pytest.raises(InputError, match='neither a shape'):
+        load_path('no_such_shape')
+
+    spec = plant_spec({'input_delay': 0.1, 'horizon': 20}, None,
+                      ['linear_time_constant=0.25,0.2,0.3', 'input_delay=0.15,0.1,0.2'])
+    assert dict(spec.values) == {'input_delay': 0.15, 'linear_time_constant': 0.25}
+    plants = sample_plants(spec, 5, seed=3)
+    assert plants[0].input_delay == 0.15 and plants[0].time_constants[0] == 0.25
+    delays = sorted(p.input_delay for p in plants[1:])
+    # A Latin hypercube: one plant in each quarter of the interval.
+    assert [int((d - 0.1) / 0.025) for d in delays] == [0, 1, 2, 3]
+    assert sample_plants(spec, 5, seed=3) == plants
+    with pytest.raises(InputError, match='must hold the value'):
+        plant_spec({}, None, ['input_delay=0.3,0.1,0.2'])
+    with pytest.raises(InputError, match='not a plant field'):
+        plant_spec({}, None, ['horizon=3'])
+
+    space_file = tmp_path / 'space.yaml'
+    space_file.write_text('horizon: {low: 10, high: 12}\nterminal_weight: 3.0\n'
+                          'state_weights.yaw: null\n')
+    space = load_space(space_file, MpcConfig())
+    assert {d.name for d in space.dimensions} == {
+        'state_weights.xy', 'input_weights.v', 'input_weights.w', 'horizon'}
+    assert dict(space.fixed) == {'terminal_weight': 3.0}
+    space_file.write_text('desired_linear_vel: {low: 0.2, high: 1.5}\n')
+    with pytest.raises(InputError, match='desired_linear_vel'):
+        load_space(space_file, MpcConfig())
