@@ -33,6 +33,8 @@ import sys
 import time
 from typing import Any, Optional, Sequence
 
+import numpy as np
+
 from mpc_follower.tools.tune.inputs import InputError, load_params_file
 from mpc_follower.tools.tune.objective import DEFAULT_WEIGHTS, Objective, parse_weight, \
     run_path
@@ -176,9 +178,13 @@ def report(args: argparse.Namespace, problem: Any, checks: Sequence[Any]) -> int
         plots.plot_tracking(first, run_path(objective.base, first, plant, objective.substeps),
                             run_path(tuned_cfg, first, plant, objective.substeps),
                             args.output / 'tracking.png')
-    print(f'\nbest trial #{best.number} of {len(complete)}: score {best.value:.4g} '
-          f'(defaults {defaults.score:.4g} on the same paths'
-          + (' and the check paths)' if checks else ')'))
+    n = len(objective.paths)
+    tuned_on = [float(np.mean([p.score for p in ev.paths[:n]])) for ev in (defaults, tuned)]
+    line = (f'\nbest trial #{best.number} of {len(complete)}: score {tuned_on[1]:.4g} against '
+            f"the defaults' {tuned_on[0]:.4g} on the paths tuned on")
+    if checks:
+        line += f', {tuned.score:.4g} against {defaults.score:.4g} with the check paths'
+    print(line)
     print(text)
     print(f'\n# {files["node"]} (this node; {files["nav2"]}: Nav2\'s layout)')
     print(files['node'].read_text(), end='')
