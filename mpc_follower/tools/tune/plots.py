@@ -86,8 +86,9 @@ def plot_pareto(study: Any, best_number: int, path: Path) -> None:
     if trials:
         pts = np.array([[t.user_attrs['cross_track_rms'] * 1000.0, t.user_attrs['jitter']]
                         for t in trials])
+        from matplotlib.colors import LogNorm
         ax.scatter(pts[:, 0], pts[:, 1], c=[t.value for t in trials], cmap='viridis_r',
-                   s=16, label='trial (colour: score)')
+                   norm=LogNorm(), s=16, label='trial (colour: score, log)')
         front = pareto_front(pts)
         front = front[np.argsort(pts[front, 0])]
         ax.plot(pts[front, 0], pts[front, 1], '-', color='C1', label='Pareto front')

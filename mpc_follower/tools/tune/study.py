@@ -40,6 +40,7 @@ The Optuna study: storage, the problem it holds, workers, the shared budget, res
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import hashlib
 import json
@@ -87,12 +88,18 @@ class Problem:
         """Return a digest of what the scores depend on (not the budget or the storage)."""
         o = self.objective
         doc = {'base': o.base.as_dict(), 'weights': dict(o.weights), 'substeps': o.substeps,
-               'plants': [repr(p) for p in o.plants],
+               'plants': [_changed(p) for p in o.plants],
                'paths': [[p.name, hashlib.sha1(p.points.tobytes()).hexdigest(), p.start,
                           p.goal_yaw] for p in o.paths],
                'space': [repr(d) for d in self.space.dimensions],
                'fixed': dict(self.space.fixed)}
         return hashlib.sha1(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _changed(plant: Any) -> dict[str, Any]:
+    """Return a plant's fields that differ from their defaults (new sim fields change none)."""
+    return {f.name: getattr(plant, f.name) for f in dataclasses.fields(plant)
+            if getattr(plant, f.name) != f.default}
 
 
 def make_storage(url: str, heartbeat: int) -> Any:
