@@ -171,7 +171,7 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     trials = load(tmp_path).trials
     assert sum(t.state == TrialState.COMPLETE for t in trials) == 4
-    retry = getattr(optuna.storages, 'RetryHeartbeatStaleTrialCallback',   # Optuna >= 4.9
+    retry = getattr(optuna.storages, 'RetryHeartbeatStaleTrialCallback',   # newer name
                     getattr(optuna.storages, 'RetryFailedTrialCallback', None))
     retried = [t for t in trials if retry.retried_trial_number(t) == killed]
     assert len(retried) == 1 and retried[0].state == TrialState.COMPLETE

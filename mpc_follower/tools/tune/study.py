@@ -110,7 +110,7 @@ def make_storage(url: str, heartbeat: int) -> Any:
         # Several processes write one file: wait for its lock rather than fail at once.
         kwargs['engine_kwargs'] = {'connect_args': {'timeout': 60}}
     storages = optuna.storages
-    if hasattr(storages, 'RetryHeartbeatStaleTrialCallback'):      # Optuna >= 4.9
+    if hasattr(storages, 'RetryHeartbeatStaleTrialCallback'):  # its newer name
         kwargs['heartbeat_stale_trial_callback'] = \
             storages.RetryHeartbeatStaleTrialCallback(max_retry=1)
     else:
