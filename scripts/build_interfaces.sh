@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
-# Build the message packages that the ROS 2 wheels on PyPI lack (tf2_msgs) from their upstream
-# definitions (interfaces/), with the rosidl generators from PyPI, and install them into the
-# venv beside the wheels' own message packages. Needs cmake and a C/C++ compiler; without them
-# it says so and exits 0 (the controller then refuses paths in other frames than odometry's).
-# Never used on a ROS install: there the system's tf2_msgs is found first.
+# Build the message packages that the ROS 2 wheels on PyPI lack (tf2_msgs, a nav2_msgs subset,
+# bond) from their upstream definitions (interfaces/), with the rosidl generators from PyPI,
+# and install them into the venv beside the wheels' own message packages. Needs cmake and a
+# C/C++ compiler; without them it says so and exits 0 (the controller then refuses paths in
+# other frames than odometry's, and has no follow_path action).
+# Never used on a ROS install: there the system packages are found first.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${MPC_FOLLOWER_VENV:-$here/.venv}"
 py="$venv/bin/python"
 if ! command -v cmake >/dev/null 2>&1 || ! command -v c++ >/dev/null 2>&1; then
-  echo "[setup] no cmake or C++ compiler: tf2_msgs not built (paths must be in odometry's frame)"
+  echo "[setup] no cmake or C++ compiler: tf2_msgs, nav2_msgs, bond not built (paths must be" \
+       "in odometry's frame, no follow_path action)"
   exit 0
 fi
 echo "[setup] installing the rosidl generators and ament_cmake (requirements-build.txt)"

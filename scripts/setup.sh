@@ -30,8 +30,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$inputs" ]; then
   pip_install -r "$here/requirements-test.txt"
   echo "[setup] installing mpc_follower (editable: the console scripts run this checkout)"
   pip_install --no-build-isolation -e "$here"
-  # tf2_msgs is not on PyPI: built from its upstream definition (interfaces/) where cmake and
-  # a compiler exist; without it the controller follows paths in odometry's frame only.
+  # tf2_msgs, nav2_msgs and bond are not on PyPI: built from their upstream definitions
+  # (interfaces/) where cmake and a compiler exist; without them the controller follows paths
+  # in odometry's frame only and has no follow_path action.
   MPC_FOLLOWER_VENV="$venv" bash "$here/scripts/build_interfaces.sh"
   echo "$inputs" > "$stamp"
   echo "[setup] done in $((SECONDS - start)) s: $(du -sh "$venv" | cut -f1) in $venv"
