@@ -42,6 +42,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
@@ -54,6 +55,7 @@ from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
+from mpc_follower.nodes.follow_path_server import FollowPathServer
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
@@ -166,6 +168,10 @@ class ControllerNode(Node):
             event_callbacks=SubscriptionEventCallbacks(
                 incompatible_qos=self._guarded(self._on_path_qos)))
 
+        # follow_path (nav2_msgs/action/FollowPath) and speed_limit, answered off the tick.
+        self._follow_path = FollowPathServer(self, self._inputs, lambda: self._cfg,
+                                             lambda: self.publish_command(0.0, 0.0),
+                                             self._settings.speed_limit_topic)
         self.add_pre_set_parameters_callback(coerce_to_declared(self))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(self._cfg.dt, self._on_tick)
@@ -178,7 +184,8 @@ class ControllerNode(Node):
             + 'publishing zero until a path and odometry arrive')
 
     def destroy_node(self) -> None:
-        """Stop the path intake's worker, then destroy the node."""
+        """End the goals, stop the path intake's worker, then destroy the node."""
+        self._follow_path.close()
         self._intake.close()
         super().destroy_node()
 
@@ -294,6 +301,8 @@ class ControllerNode(Node):
         prepared = self._intake.take()
         if prepared is not None and self._inputs.take_path(prepared, self._cfg):
             self._goal_logged = self._turn_logged = False
+        if self._follow_path.take(prepared):   # a goal's path, and the speed limit
+            self._goal_logged = self._turn_logged = False
 
     def _on_path_qos(self, event: Any) -> None:
         kind = getattr(event.last_policy_kind, 'value', event.last_policy_kind)
@@ -371,11 +380,14 @@ class ControllerNode(Node):
                                     throttle_duration_sec=1.0)
             v, w = 0.0, 0.0
             level, message = ERROR, 'non-finite command replaced by zero'
-        self.publish_command(v, w, now)
-        # The follower's prediction runs through every command sent: it is told those that
-        # are not its own answer of this tick (a stop for stale odometry, a TF error).
-        self._inputs.sent(now.nanoseconds * 1e-9, v, w,
-                          answer=cmd is not None and (v, w) == (cmd.v, cmd.w))
+        publish, v, w = self._follow_path.before_publish(v, w)   # action mode: idle quiet
+        if publish:
+            self.publish_command(v, w, now)
+            # The follower's prediction runs through every command sent: it is told those
+            # that are not its own answer of this tick (a stop for stale odometry, TF error).
+            self._inputs.sent(now.nanoseconds * 1e-9, v, w,
+                              answer=cmd is not None and (v, w) == (cmd.v, cmd.w))
+        self._follow_path.after_publish(cmd, idle, message, (v, w) if publish else None)
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)
 
@@ -485,6 +497,7 @@ class ControllerNode(Node):
 
     def stop(self, timeout: float = STOP_ACK_TIMEOUT) -> bool:
         """Publish a zero command; wait up to ``timeout`` s for subscribers to acknowledge it."""
+        self._follow_path.close()
         self.publish_command(0.0, 0.0)
         return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
 
@@ -579,9 +592,10 @@ def main(args: list[str] | None = None) -> int:
             + ': published zero velocity'
             + (' (acknowledged by every subscriber)' if acked else ''))
 
+    # Threads: the tick, and the follow_path goals answered beside it (follow_path_server).
     return run_node(ControllerNode, args, info=INFO,
                     errors=(ValueError, TypeError, ParameterException),
-                    on_stop=stop)
+                    on_stop=stop, executor=lambda: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == '__main__':

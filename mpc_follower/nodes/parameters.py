@@ -69,6 +69,7 @@ class NodeSettings:
     transform_timeout: float = 1.0
     use_collision_detection: bool = True
     scan_timeout: float = 0.5
+    speed_limit_topic: str = 'speed_limit'
 
     def __post_init__(self) -> None:
         for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout'):
@@ -79,6 +80,9 @@ class NodeSettings:
         if self.path_durability not in PATH_DURABILITIES:
             raise ValueError(f'path_durability: must be one of {list(PATH_DURABILITIES)}, '
                              f'got {self.path_durability!r}')
+        if not isinstance(self.speed_limit_topic, str) or not self.speed_limit_topic:
+            raise ValueError(f'speed_limit_topic: must be a topic name, got '
+                             f'{self.speed_limit_topic!r}')
 
     @staticmethod
     def describe() -> list[dict[str, Any]]:
@@ -126,6 +130,10 @@ class NodeSettings:
              'description': 'a scan received longer ago than this (node clock) is stale: zero '
                             'velocity until a fresh one arrives (with '
                             'use_collision_detection) [s], > 0'},
+            {'name': 'speed_limit_topic', 'default': 'speed_limit', 'read_only': True,
+             'description': 'the topic of nav2_msgs/SpeedLimit messages (as in Nav2 '
+                            'controller_server): a cap on desired_linear_vel, in percent of '
+                            'it or in m/s, 0 for none (see docs/nav2.md)'},
         ]
 
 

@@ -1,0 +1,358 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The controller's ``follow_path`` action over DDS, as Nav2's controller_server answers it.
+
+``sim`` (lockstep, stamped ``cmd_vel``) and ``controller`` run as processes on simulated
+time; the probe is an rclpy ``ActionClient`` on the nav2_msgs built here (interfaces/), with
+deep queues for feedback and ``cmd_vel``. A lockstep hold lasts at most ``IDLE_HOLD`` s of
+wall time: in action mode the controller publishes nothing while idle, and the sim then
+steps on after each hold. Everything is asserted on simulated time, message counts and
+order, never on wall-clock durations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Any
+
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import TwistStamped
+from lockstep_helpers import lockstep_sim, stamp_s
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import pytest
+from rclpy.action import ActionClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import TestNode
+
+from mpc_follower import conversions
+
+FollowPath = pytest.importorskip('nav2_msgs.action').FollowPath
+SpeedLimit = pytest.importorskip('nav2_msgs.msg').SpeedLimit
+
+WAIT = 60.0           # s of wall time: deadline of every wait (the machine may be loaded)
+DT = 0.05             # s: controller period (20 Hz) and lockstep period
+IDLE_HOLD = 0.25      # s of wall time: the longest lockstep hold
+DEEP = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
+CONTROLLER = {'use_sim_time': True, 'enable_stamped_cmd_vel': True,
+              'use_collision_detection': False, 'desired_linear_vel': 0.5,
+              'max_linear_vel': 1.0, 'max_linear_accel': 1.0}
+SUCCEEDED, CANCELED, ABORTED = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED,
+                                GoalStatus.STATUS_ABORTED)
+
+
+def line(length: float, heading: float = 0.0, start: tuple[float, float] = (0.0, 0.0),
+         step: float = 0.05) -> np.ndarray:
+    """Return (M, 2) points of a straight line from ``start`` at ``heading`` (rad)."""
+    s = np.linspace(0.0, length, int(round(length / step)) + 1)
+    return np.column_stack([start[0] + s * math.cos(heading), start[1] + s * math.sin(heading)])
+
+
+def path_msg(points: Any, frame: str = 'odom') -> Path:
+    """Return a Path of ``points`` in ``frame`` (orientations along the tangent)."""
+    return conversions.array_to_path(np.asarray(points, dtype=float), frame)
+
+
+@dataclass
+class Goal:
+    """A goal sent: its handle, its result (when it came) and its feedback."""
+
+    handle: Any
+    result_future: Any
+    feedback: list[Any] = field(default_factory=list)
+
+    @property
+    def done(self) -> bool:
+        """Return whether the result came."""
+        return self.result_future.done()
+
+    @property
+    def status(self) -> int:
+        """Return the goal's final status."""
+        return self.result_future.result().status
+
+    @property
+    def result(self) -> Any:
+        """Return the FollowPath result."""
+        return self.result_future.result().result
+
+
+class Nav2Probe:
+    """The probe: a FollowPath action client, odometry, commands, a SpeedLimit publisher."""
+
+    def __init__(self, probe: TestNode, node_processes: Any, controller: dict | None = None,
+                 start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        self.probe = probe
+        self.processes = node_processes
+        self.odom = probe.subscribe(Odometry, 'odom', 10_000)
+        self.cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
+        self.limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
+        self.client = ActionClient(probe.node, FollowPath, 'follow_path',
+                                   feedback_sub_qos_profile=DEEP)
+        self._feedback: dict[bytes, list[Any]] = {}
+        self.sim = node_processes.start('sim', params=lockstep_sim(
+            start, DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD))
+        assert probe.wait_for(lambda: len(self.odom) > 0, WAIT), node_processes.describe()
+        self.controller = node_processes.start('controller',
+                                               params={**CONTROLLER, **(controller or {})})
+        assert probe.wait_for_publishers(self.cmds, timeout=WAIT), node_processes.describe()
+        assert probe.wait_for(self.client.server_is_ready, WAIT), node_processes.describe()
+        assert probe.wait_for_subscribers(self.limit_pub, timeout=WAIT), \
+            node_processes.describe()
+
+    def now(self) -> float:
+        """Return the latest odometry stamp (s of simulated time)."""
+        return stamp_s(self.odom.last)
+
+    def pose(self) -> np.ndarray:
+        """Return the latest odometry pose."""
+        return conversions.odometry_to_pose(self.odom.last)
+
+    def wait_sim(self, seconds: float) -> None:
+        """Wait until ``seconds`` of simulated time have passed."""
+        until = self.now() + seconds
+        assert self.probe.wait_for(lambda: self.now() >= until, WAIT), self.processes.describe()
+
+    def send(self, points: Any, frame: str = 'odom', path: Path | None = None,
+             **ids: str) -> Goal:
+        """Send a goal; wait for it to be accepted; return it."""
+        msg = FollowPath.Goal(path=path if path is not None else path_msg(points, frame), **ids)
+        future = self.client.send_goal_async(msg, feedback_callback=self._on_feedback)
+        assert self.probe.wait_for(future.done, WAIT), self.processes.describe()
+        handle = future.result()
+        assert handle.accepted
+        goal = Goal(handle, handle.get_result_async())
+        goal.feedback = self._feedback.setdefault(bytes(handle.goal_id.uuid), [])
+        return goal
+
+    def _on_feedback(self, msg: Any) -> None:
+        self._feedback.setdefault(bytes(msg.goal_id.uuid), []).append(msg.feedback)
+
+    def wait_result(self, goal: Goal) -> Goal:
+        """Wait for the goal's result."""
+        assert self.probe.wait_for(lambda: goal.done, WAIT), self.processes.describe()
+        return goal
+
+    def commands(self, after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Return the stamps (s) and (v, w) of the commands stamped after ``after``."""
+        t = np.array([stamp_s(m) for m in self.cmds.messages])
+        u = np.array([conversions.twist_to_cmd(m) for m in self.cmds.messages]).reshape(-1, 2)
+        keep = t > after
+        return t[keep], u[keep]
+
+    def limit(self, value: float, percentage: bool) -> None:
+        """Publish a speed limit."""
+        self.limit_pub.publish(SpeedLimit(percentage=percentage, speed_limit=float(value)))
+
+
+@pytest.fixture(name='nav2')
+def nav2_fixture(domain_id, node_processes):
+    """Yield a Nav2Probe with sim and controller running (default parameters)."""
+    with TestNode(domain_id) as probe:
+        yield Nav2Probe(probe, node_processes)
+
+
+def moving_span(u: np.ndarray) -> tuple[int, int]:
+    """Return the index of the first non-zero command and of the last command."""
+    moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
+    assert moving.size, 'the controller never commanded a motion'
+    return int(moving[0]), len(u) - 1
+
+
+def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2):
+    """SUCCEEDED code 0; feedback every tick (distance falling); the zero; then silence."""
+    x = np.linspace(0.0, 3.0, 61)
+    points = np.column_stack([x, 0.3 * np.sin(x)])
+    length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+    goal = nav2.wait_result(nav2.send(points))
+    assert goal.status == SUCCEEDED, goal.result
+    assert goal.result.error_code == FollowPath.Result.NONE
+    assert np.hypot(*(nav2.pose()[:2] - points[-1])) < 0.1
+
+    # The node starts in topic mode (zeros): the goal's ticks run from the first motion.
+    nav2.wait_sim(1.0)
+    t, u = nav2.commands()
+    first, last = moving_span(u)
+    assert np.all(u[last] == 0.0), 'the goal ends with a zero command'
+    ticks = last - first          # the goal's ticks before the succeeding one (a zero)
+    speeds = np.array([f.speed for f in goal.feedback])
+    distances = np.array([f.distance_to_goal for f in goal.feedback])
+    assert len(goal.feedback) == ticks, (len(goal.feedback), ticks)
+    np.testing.assert_allclose(speeds, np.abs(u[first:last, 0]), atol=1e-6)
+    assert abs(distances[0] - length) < 0.05, (distances[0], length)
+    assert np.all(np.diff(distances) <= 1e-4), 'distance_to_goal rose'
+    assert distances[-1] < 0.06
+    # Idle in action mode: nothing on cmd_vel (a second of simulated time and more).
+    assert nav2.now() >= t[last] + 1.0
+    assert len(nav2.commands(after=t[last])[0]) == 0
+
+    # The same path again is a new goal, taken afresh: it succeeds too.
+    again = nav2.wait_result(nav2.send(points))
+    assert again.status == SUCCEEDED and again.result.error_code == 0
+
+
+def test_a_path_resent_every_second_never_stops_the_robot(nav2):
+    """As bt_navigator replans at 1 Hz: each goal aborts the one before (code 0), no zero."""
+    points = line(4.0)
+    goals = [nav2.send(points)]
+    while np.hypot(*(nav2.pose()[:2] - points[-1])) > 0.8:
+        nav2.wait_sim(1.0)
+        goals.append(nav2.send(points))
+    nav2.wait_result(goals[-1])
+    assert goals[-1].status == SUCCEEDED, goals[-1].result
+    assert len(goals) >= 3
+    for goal in goals[:-1]:
+        nav2.wait_result(goal)
+        assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
+    _, u = nav2.commands()
+    first, last = moving_span(u)
+    assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
+    assert np.all(u[first:last, 0] > 0.0)
+
+
+def test_a_different_path_preempts_without_a_stop(nav2):
+    """A new goal on another path: the old one ABORTED (code 0), the new one to its end."""
+    first_goal = nav2.send(line(4.0))
+    nav2.wait_sim(1.5)
+    start = tuple(nav2.pose()[:2])
+    other = line(2.5, heading=0.35, start=start)
+    second = nav2.send(other)
+    nav2.wait_result(first_goal)
+    assert first_goal.status == ABORTED and first_goal.result.error_code == 0
+    nav2.wait_result(second)
+    assert second.status == SUCCEEDED, second.result
+    assert np.hypot(*(nav2.pose()[:2] - other[-1])) < 0.1
+    _, u = nav2.commands()
+    first, last = moving_span(u)
+    assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
+
+
+def test_cancel_is_a_zero_at_the_next_tick_and_canceled(nav2):
+    """Cancel: the first tick without feedback is a zero, the last command; then CANCELED."""
+    goal = nav2.send(line(4.0))
+    nav2.wait_sim(1.5)
+    cancel = goal.handle.cancel_goal_async()
+    assert nav2.probe.wait_for(cancel.done, WAIT)
+    assert len(cancel.result().goals_canceling) == 1
+    nav2.wait_result(goal)
+    assert goal.status == CANCELED, goal.result
+    nav2.wait_sim(1.0)
+    t, u = nav2.commands()
+    first, last = moving_span(u)
+    assert np.all(u[last] == 0.0)
+    assert np.all(np.any(u[first:last] != 0.0, axis=1))
+    assert len(goal.feedback) == last - first      # every tick before the zero fed back
+    assert nav2.now() >= t[last] + 1.0             # and nothing since
+
+
+def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
+    """50 % of desired_linear_vel, then 0.15 m/s, then none: reached within the accel bound."""
+    points = line(9.0)
+    goal = nav2.send(points)
+    a_max = CONTROLLER['max_linear_accel']
+
+    def settle_at(speed: float) -> float:
+        """Wait until the commands are at ``speed`` for a second; return when it began."""
+        def settled() -> bool:
+            t, u = nav2.commands(after=nav2.now() - 1.0)
+            return len(u) >= 15 and bool(np.all(np.abs(u[:, 0] - speed) < 0.02))
+        assert nav2.probe.wait_for(settled, WAIT), nav2.commands()[1][-20:]
+        return nav2.now() - 1.0
+
+    settle_at(0.5)
+    nav2.limit(50.0, percentage=True)
+    t_half = settle_at(0.25)
+    # The limit holds across goals: a new goal (the rest of the way) keeps it.
+    goal.handle  # noqa: B018 (kept: the old goal ends when the new one comes)
+    rest = line(9.0 - nav2.pose()[0], start=tuple(nav2.pose()[:2]))
+    goal = nav2.send(rest)
+    nav2.wait_sim(1.0)
+    t, u = nav2.commands(after=nav2.now() - 1.0)
+    assert np.all(np.abs(u[:, 0] - 0.25) < 0.02), u[:, 0]
+    nav2.limit(0.15, percentage=False)
+    t_slow = settle_at(0.15)
+    nav2.limit(0.0, percentage=False)
+    t_free = settle_at(0.5)
+    cancel = goal.handle.cancel_goal_async()
+    assert nav2.probe.wait_for(cancel.done, WAIT)
+    nav2.wait_result(goal)
+    t, u = nav2.commands()
+    # Never faster than allowed once settled, and never a step beyond the acceleration bound.
+    assert np.all(np.abs(np.diff(u[:, 0])) <= a_max * DT + 1e-6)
+    half = (t >= t_half) & (t < t_slow - 1.0)
+    assert np.all(u[half, 0] <= 0.25 + 0.02)
+    assert t_half < t_slow < t_free
+
+
+@pytest.mark.parametrize('case, goal_kwargs, code', [
+    ('empty', {'points': np.zeros((0, 2))}, FollowPath.Result.INVALID_PATH),
+    ('not finite', {'points': [[0.0, 0.0], [math.nan, 1.0], [2.0, 0.0]]},
+     FollowPath.Result.INVALID_PATH),
+    ('one distinct pose', {'points': [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]},
+     FollowPath.Result.INVALID_PATH),
+    ('frame without TF', {'points': line(2.0), 'frame': 'map'}, FollowPath.Result.TF_ERROR),
+    ('unknown controller', {'points': line(2.0), 'controller_id': 'DWB'},
+     FollowPath.Result.INVALID_CONTROLLER),
+    ('unknown goal checker', {'points': line(2.0), 'goal_checker_id': 'precise'},
+     FollowPath.Result.UNKNOWN),
+    ('unknown progress checker', {'points': line(2.0), 'progress_checker_id': 'slow'},
+     FollowPath.Result.UNKNOWN),
+])
+def test_a_bad_goal_ends_aborted_with_nav2s_code(nav2, case, goal_kwargs, code):
+    """Each bad goal: ABORTED with its code and a message; the robot never moved."""
+    goal = nav2.wait_result(nav2.send(**goal_kwargs))
+    assert goal.status == ABORTED, case
+    assert goal.result.error_code == code, (case, goal.result)
+    assert goal.result.error_msg
+    nav2.wait_sim(0.5)
+    _, u = nav2.commands()
+    assert np.all(u == 0.0)
+
+
+def test_the_configured_names_are_accepted_and_the_robot_is_quiet_when_idle(nav2):
+    """controller_id etc. as Nav2's defaults run; after the goal nothing on cmd_vel."""
+    goal = nav2.send(line(1.0), controller_id='FollowPath',
+                     goal_checker_id='general_goal_checker',
+                     progress_checker_id='progress_checker')
+    nav2.wait_result(goal)
+    assert goal.status == SUCCEEDED, goal.result
+    t, _ = nav2.commands()
+    nav2.wait_sim(2.0)
+    assert len(nav2.commands(after=t[-1])[0]) == 0
+
+
+def test_a_topic_path_and_a_goal_supersede_each_other(nav2):
+    """Topic path followed; a goal takes over; a topic path ends the goal (ABORTED, 0)."""
+    from mpc_follower.nodes.path_publisher import PATH_QOS
+    path_pub = nav2.probe.create_publisher(Path, 'path', PATH_QOS)
+    assert nav2.probe.wait_for_subscribers(path_pub, timeout=WAIT)
+    path_pub.publish(path_msg(line(6.0)))
+    nav2.wait_sim(1.5)
+    assert nav2.pose()[0] > 0.2
+    goal = nav2.send(line(3.0, heading=0.3, start=tuple(nav2.pose()[:2])))
+    nav2.wait_sim(1.5)
+    assert not goal.done
+    path_pub.publish(path_msg(line(1.0, heading=0.3, start=tuple(nav2.pose()[:2]))))
+    nav2.wait_result(goal)
+    assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
+    # Topic mode again: the path is followed to its end, and zeros come while not following.
+    nav2.wait_sim(4.0)
+    t, u = nav2.commands(after=nav2.now() - 1.0)
+    assert len(u) >= 15 and np.all(u == 0.0)
+    first, last = moving_span(nav2.commands()[1])
+    assert np.all(np.any(nav2.commands()[1][first:last - 25] != 0.0, axis=1))
