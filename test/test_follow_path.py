@@ -267,18 +267,20 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     a_max = CONTROLLER['max_linear_accel']
 
     def settle_at(speed: float) -> float:
-        """Wait until the commands are at ``speed`` for a second; return when it began."""
+        """Wait until the commands are at ``speed`` for a second; return when that began."""
+        since = [math.nan]
+
         def settled() -> bool:
-            t, u = nav2.commands(after=nav2.now() - 1.0)
+            since[0] = nav2.now() - 1.0
+            t, u = nav2.commands(after=since[0])
             return len(u) >= 15 and bool(np.all(np.abs(u[:, 0] - speed) < 0.02))
         assert nav2.probe.wait_for(settled, WAIT), nav2.commands()[1][-20:]
-        return nav2.now() - 1.0
+        return since[0]
 
     settle_at(0.5)
     nav2.limit(50.0, percentage=True)
     t_half = settle_at(0.25)
     # The limit holds across goals: a new goal (the rest of the way) keeps it.
-    goal.handle  # noqa: B018 (kept: the old goal ends when the new one comes)
     rest = line(9.0 - nav2.pose()[0], start=tuple(nav2.pose()[:2]))
     goal = nav2.send(rest)
     nav2.wait_sim(1.0)
@@ -292,9 +294,11 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     assert nav2.probe.wait_for(cancel.done, WAIT)
     nav2.wait_result(goal)
     t, u = nav2.commands()
-    # Never faster than allowed once settled, and never a step beyond the acceleration bound.
-    assert np.all(np.abs(np.diff(u[:, 0])) <= a_max * DT + 1e-6)
-    half = (t >= t_half) & (t < t_slow - 1.0)
+    first, last = moving_span(u)
+    assert np.all(u[last] == 0.0)      # the cancel: a zero at once (as Nav2's)
+    # Before it, no step beyond the acceleration bound, and never faster than the limit.
+    assert np.all(np.abs(np.diff(u[:last, 0])) <= a_max * DT + 1e-6)
+    half = (t > t_half) & (t < t_slow - 1.0)
     assert np.all(u[half, 0] <= 0.25 + 0.02)
     assert t_half < t_slow < t_free
 
@@ -354,5 +358,6 @@ def test_a_topic_path_and_a_goal_supersede_each_other(nav2):
     nav2.wait_sim(4.0)
     t, u = nav2.commands(after=nav2.now() - 1.0)
     assert len(u) >= 15 and np.all(u == 0.0)
-    first, last = moving_span(nav2.commands()[1])
-    assert np.all(np.any(nav2.commands()[1][first:last - 25] != 0.0, axis=1))
+    _, u = nav2.commands()
+    moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
+    assert np.all(np.any(u[moving[0]:moving[-1]] != 0.0, axis=1)), 'a stop on the way'
