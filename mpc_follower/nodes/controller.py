@@ -105,6 +105,10 @@ INFO = NodeInfo(
         Topic('out', '~/predicted_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
         Topic('out', '~/reference_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
         Topic('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'about 10 Hz'),
+        Topic('in', 'follow_path', 'nav2_msgs/action/FollowPath',
+              "action server, as Nav2's controller_server (docs/nav2.md); needs nav2_msgs"),
+        Topic('in', 'speed_limit', 'nav2_msgs/msg/SpeedLimit',
+              'reliable; the topic is speed_limit_topic; caps desired_linear_vel'),
     ),
     parameters=controller_parameter_rows())
 
