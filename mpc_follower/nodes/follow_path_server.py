@@ -113,6 +113,8 @@ class FollowPathServer:
         self._closed = False
         self._zero = False                     # a goal ended at this tick: publish a zero
         self._limit: tuple[float, bool] | None = None   # the latest SpeedLimit (value, %)
+        # ((configuration, limit), the configuration limited): the last one worked out.
+        self._limited: tuple[Any, MpcConfig | None] = (None, None)
         self.action_mode = False               # a goal came last (not a topic path)
         self.enabled = not NAV2_MISSING
         if not self.enabled:
@@ -151,13 +153,17 @@ class FollowPathServer:
                            f'speed limit {limit[0]:g}' + (' %' if limit[1] else ' m/s'))
 
     def limited_config(self) -> MpcConfig:
-        """Return the configuration in use with the speed limit applied."""
+        """Return the configuration in use with the speed limit applied (kept: one a tick)."""
         cfg = self._config()
         with self._lock:
             limit = self._limit
         if limit is None:
             return cfg
-        return rules.speed_limited(cfg, rules.speed_cap(cfg.desired_linear_vel, *limit))
+        key, limited = self._limited
+        if key != (cfg, limit):
+            limited = rules.speed_limited(cfg, rules.speed_cap(cfg.desired_linear_vel, *limit))
+            self._limited = ((cfg, limit), limited)
+        return limited
 
     def _execute(self, handle: Any) -> Any:
         """Check and prepare the goal, leave it to the tick, wait until it ends."""
