@@ -24,8 +24,9 @@ executor and nothing else). An rclpy ActionClient sends each server ``--goals`` 
 preempting the one before), ``--rate`` a second, and cancels every other one. The time
 from ``send_goal_async`` to the accepted response, and from ``cancel_goal_async`` to the
 cancel response, is taken on the client's clock (``time.perf_counter``; its executor
-spins on a thread of its own). ``--load`` busy processes (default: one per core) run
-meanwhile. Prints the median, the 99th percentile and the largest.
+spins on a thread of its own); a response that has not come within 10 s counts as lost.
+``--load`` busy processes (default: one per core) run meanwhile. Prints the median, the
+99th percentile and the largest.
 
     python -m mpc_follower.tools.goal_benchmark            # 200 goals of 1,000 poses
     python -m mpc_follower.tools.goal_benchmark --load 0   # on an otherwise idle machine
@@ -45,6 +46,7 @@ from typing import Any, Sequence
 import numpy as np
 
 SERVE_FLAG = '--serve'
+LOST_AFTER = 10.0   # s: a response that has not come by then counts as lost
 
 
 def _busy(stop: Any) -> None:
@@ -100,8 +102,12 @@ def percentiles(samples: Sequence[float]) -> str:
 
 
 def measure(node: Any, action: str, goals: int, poses: int, rate: float,
-            origin: Any) -> tuple[list[float], list[float]]:
-    """Send ``goals`` goals to ``action`` (cancelling every other one); return the times."""
+            origin: Any) -> tuple[list[float], list[float], int]:
+    """
+    Send ``goals`` goals to ``action`` (cancelling every other one); return the times.
+
+    Also returns how many responses did not come within ``LOST_AFTER`` s (lost).
+    """
     from rclpy.action import ActionClient
 
     from mpc_follower import conversions
@@ -112,6 +118,7 @@ def measure(node: Any, action: str, goals: int, poses: int, rate: float,
         raise RuntimeError(f'no {action} server')
     goal_times: list[float] = []
     cancel_times: list[float] = []
+    lost = 0
     for k in range(goals):
         x, y, yaw = origin()
         s = np.linspace(0.0, 0.05 * (poses - 1), poses)
@@ -127,8 +134,9 @@ def measure(node: Any, action: str, goals: int, poses: int, rate: float,
         start = time.perf_counter()
         future = client.send_goal_async(goal)
         future.add_done_callback(answered)
-        if not done.wait(10.0):
-            raise RuntimeError('no goal response within 10 s')
+        if not done.wait(LOST_AFTER):
+            lost += 1
+            continue
         goal_times.append(stamps['goal'] - start)
         handle = future.result()
         if k % 2 == 1 and handle.accepted:
@@ -136,12 +144,13 @@ def measure(node: Any, action: str, goals: int, poses: int, rate: float,
             start = time.perf_counter()
             cancel = handle.cancel_goal_async()
             cancel.add_done_callback(lambda f: answered(f, 'cancel'))
-            if not done.wait(10.0):
-                raise RuntimeError('no cancel response within 10 s')
+            if not done.wait(LOST_AFTER):
+                lost += 1
+                continue
             cancel_times.append(stamps['cancel'] - start)
         time.sleep(max(0.0, 1.0 / rate - (time.perf_counter() - start)))
     client.destroy()
-    return goal_times, cancel_times
+    return goal_times, cancel_times, lost
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -211,10 +220,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'follow_path response times, p50 / p99 / max (samples): {args.goals} goals of '
           f'{args.poses} poses at {args.rate:g} Hz, every other one cancelled, '
           f'{args.load} busy processes on {os.cpu_count()} cores')
-    print('| server | goal response | cancel response |')
-    print('|---|---:|---:|')
-    for label, (goal_times, cancel_times) in figures.items():
-        print(f'| {label} | {percentiles(goal_times)} | {percentiles(cancel_times)} |')
+    print('| server | goal response | cancel response | lost |')
+    print('|---|---:|---:|---:|')
+    for label, (goal_times, cancel_times, lost) in figures.items():
+        print(f'| {label} | {percentiles(goal_times)} | {percentiles(cancel_times)} | '
+              f'{lost} |')
     return 0
 
 
