@@ -219,7 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 proc.stop()
     print(f'follow_path response times, p50 / p99 / max (samples): {args.goals} goals of '
           f'{args.poses} poses at {args.rate:g} Hz, every other one cancelled, '
-          f'{args.load} busy processes on {os.cpu_count()} cores')
+          f'{args.load} busy processes on {os.cpu_count()} cores (load average '
+          f'{os.getloadavg()[0]:.1f} at the end)')
     print('| server | goal response | cancel response | lost |')
     print('|---|---:|---:|---:|')
     for label, (goal_times, cancel_times, lost) in figures.items():
