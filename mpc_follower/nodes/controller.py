@@ -42,7 +42,6 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
@@ -596,10 +595,9 @@ def main(args: list[str] | None = None) -> int:
             + ': published zero velocity'
             + (' (acknowledged by every subscriber)' if acked else ''))
 
-    # Threads: the tick, and the follow_path goals answered beside it (follow_path_server).
     return run_node(ControllerNode, args, info=INFO,
                     errors=(ValueError, TypeError, ParameterException),
-                    on_stop=stop, executor=lambda: MultiThreadedExecutor(num_threads=4))
+                    on_stop=stop)
 
 
 if __name__ == '__main__':

@@ -19,9 +19,13 @@ Nav2's controller_server interface beside the ``path`` topic; the rules (codes, 
 names, the speed limit's arithmetic) are in ``core/follow_path.py``, the behaviour in
 docs/nav2.md.
 
-Threads. The action server and the ``speed_limit`` subscription are in a reentrant callback
-group of their own, run by the node's multi-threaded executor beside the tick: a goal is
-accepted, and a cancel request answered, without waiting on the control loop. Each goal's
+Threads. The action server and the ``speed_limit`` subscription live on a node of their own
+(``<node>_follow_path``, in the controller's namespace, with its ``use_sim_time``; the
+names are the controller's resolved ones) in a reentrant callback group, spun by a
+multi-threaded executor on a thread of its own: a goal is accepted, and a cancel request
+answered, without waiting on the control loop, while the controller node stays on its
+single-threaded executor (cheaper: a multi-threaded executor there costs 1.2x the floor's
+CPU against 0.97x, ``tools/footprint.py --only defaults``). Each goal's
 execute callback checks the goal (plugin names, the path: ``INVALID_PATH`` for an empty,
 non-finite or degenerate one) and prepares a follower on its path off the tick, then leaves
 the goal for the tick and waits (blocked, on an event) until the tick ends it. A goal that
@@ -48,9 +52,12 @@ import math
 import threading
 from typing import Any, Callable
 
+import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mpc_follower import conversions
@@ -73,6 +80,10 @@ SPEED_LIMIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 SUCCEEDED, CANCELED, ABORTED = 'succeeded', 'canceled', 'aborted'
+# The side node's executor: its callbacks, the execute callbacks waiting (at most two) and
+# one to spare.
+THREADS = 4
+SPIN_PERIOD = 0.1   # s: the side executor's longest wait, to notice the end
 
 
 @dataclass(eq=False)
@@ -120,13 +131,33 @@ class FollowPathServer:
         if not self.enabled:
             self._log.info(NAV2_MISSING)
             return
+        # The controller's own command-line remappings and namespace resolve the names.
+        action = node.resolve_topic_name(ACTION_NAME)
+        topic = node.resolve_topic_name(speed_limit_topic)
+        self._side = rclpy.create_node(
+            f'{node.get_name()}_follow_path', namespace=node.get_namespace(),
+            context=node.context, use_global_arguments=False,
+            start_parameter_services=False, parameter_overrides=[Parameter(
+                'use_sim_time', value=node.get_parameter('use_sim_time').value)])
         group = ReentrantCallbackGroup()
         self._server = ActionServer(
-            node, FollowPath, ACTION_NAME, execute_callback=self._execute,
+            self._side, FollowPath, action, execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
             callback_group=group)
-        node.create_subscription(SpeedLimit, speed_limit_topic, self._on_speed_limit,
-                                 SPEED_LIMIT_QOS, callback_group=group)
+        self._side.create_subscription(SpeedLimit, topic, self._on_speed_limit,
+                                       SPEED_LIMIT_QOS, callback_group=group)
+        self._executor = MultiThreadedExecutor(num_threads=THREADS, context=node.context)
+        self._executor.add_node(self._side)
+        self._spinner = threading.Thread(target=self._spin, name='follow_path', daemon=True)
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        """Spin the side node until ``close``."""
+        try:
+            while not self._closed and self._executor.context.ok():
+                self._executor.spin_once(timeout_sec=SPIN_PERIOD)
+        except ExternalShutdownException:
+            pass
 
     # ------------------------------------------------------------------ executor threads
 
@@ -325,12 +356,19 @@ class FollowPathServer:
         self._end(goal, how, outcome)
 
     def close(self) -> None:
-        """End every goal (ABORTED, UNKNOWN): the node stops. Frees their threads."""
+        """End every goal (ABORTED, UNKNOWN), stop the side node's thread, destroy it."""
         with self._lock:
-            self._closed = True
+            closed, self._closed = self._closed, True
             pending, self._pending = self._pending, None
+        if closed or not self.enabled:
+            return
         stopped = rules.Outcome(rules.UNKNOWN, 'the controller stopped')
         if pending is not None:
             self._end(pending, ABORTED, stopped)
         if self._active is not None:
             self._finish(ABORTED, stopped, forget=False)
+        # The results go out before the server goes (a client waiting for one gets it).
+        self._spinner.join(2.0 * SPIN_PERIOD + 1.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self._server.destroy()
+        self._side.destroy_node()

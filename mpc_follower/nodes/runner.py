@@ -43,7 +43,7 @@ import time
 from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -136,7 +136,7 @@ def rcl_error_line(exc: BaseException) -> str:
     return f'cannot start: {text}'
 
 
-def spin_until_stopped(executor: Executor, stop: StopSignals,
+def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
                        period: float = SPIN_PERIOD) -> None:
     """Spin ``executor`` until ``stop`` records a signal or its context shuts down."""
     try:
@@ -187,8 +187,7 @@ def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
              info: NodeInfo, errors: tuple[type[BaseException], ...] = (),
              error_prefix: str = '',
-             on_stop: Callable[[Any, int | None], None] | None = None,
-             executor: Callable[[], Executor] = SingleThreadedExecutor) -> int:
+             on_stop: Callable[[Any, int | None], None] | None = None) -> int:
     """
     Run the node ``make_node()`` builds until SIGINT or SIGTERM; return the exit code.
 
@@ -198,9 +197,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     bag that exists) is one line ``<prog>: <error_prefix><reason>`` on stderr and gives 1.
     Otherwise the node spins until a stop signal; then ``on_stop(node, signal number or
     None)`` runs (zero command, finish the bag), the node is destroyed, rclpy shut down, and
-    the code is 0. ``executor()`` makes the executor that spins the node. A signal during
-    the module imports returns 0 before ``rclpy.init``, one during ``rclpy.init`` before the
-    node is built.
+    the code is 0. A signal during the module imports returns 0 before ``rclpy.init``, one
+    during ``rclpy.init`` before the node is built.
     """
     argv = list(sys.argv if args is None else args)
 
@@ -241,15 +239,15 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
             rclpy.try_shutdown()
             return fail(f'{error_prefix}{exc}')
         startup_pause('node_built', lambda: stop.requested is not None)
-        spinner = executor()
-        spinner.add_node(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         try:
             with profiled():
-                spin_until_stopped(spinner, stop)
+                spin_until_stopped(executor, stop)
         finally:
             if on_stop is not None:
                 on_stop(node, stop.requested)
-            spinner.shutdown()
+            executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown()
     return 0
