@@ -112,6 +112,9 @@ class Nav2Probe:
                                                params={**CONTROLLER, **(controller or {})})
         assert probe.wait_for_publishers(self.cmds, timeout=WAIT), node_processes.describe()
         assert probe.wait_for(self.client.server_is_ready, WAIT), node_processes.describe()
+        # The controller ticks (topic mode: zeros), and the probe has caught up with the sim.
+        assert probe.wait_for(lambda: len(self.cmds) > 0, WAIT), node_processes.describe()
+        assert probe.wait_for(lambda: self.now() >= stamp_s(self.cmds.last), WAIT)
         assert probe.wait_for_subscribers(self.limit_pub, timeout=WAIT), \
             node_processes.describe()
 
