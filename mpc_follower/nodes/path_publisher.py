@@ -21,15 +21,8 @@ keeps running to serve it; ``republish_period`` > 0 also publishes it again peri
 
 Where the points come from (parameters):
 
-* ``file`` (default ''): when set, a path file, chosen by extension:
-
-  - ``.csv``: columns ``x, y`` or ``x, y, yaw`` (comma separated; ``#`` comments and blank
-    lines skipped). A first row that is not numeric is a header; a header naming ``x``,
-    ``y`` (and ``yaw``) columns selects them by name, in any order, among other columns.
-  - ``.yaml`` / ``.yml``: a list of ``[x, y]``, ``[x, y, yaw]`` or ``{x: .., y: .., yaw: ..}``
-    entries, or a mapping whose ``points`` (or ``poses``) key holds such a list.
-
-  Either every point has a yaw or none has. Values must be finite; at least 2 points.
+* ``file`` (default ''): when set, a path file, ``.csv`` or ``.yaml`` / ``.yml``, in the
+  formats that ``FILE_FORMATS`` describes (``path_publisher --help`` prints it).
 * otherwise ``shape`` (default 'sine'): a built-in path of ``core.paths.make_path`` (sine,
   figure_eight, square, straight_line, circle, cusp), with ``shape_params`` (default ''): a
   YAML/JSON mapping of that function's keyword arguments, e.g.
@@ -51,9 +44,21 @@ now (a dynamic edge, as AMCL's), with the planar pose ``map_to_odom`` ``[x, y, y
 ``[dx, dy, dyaw]``, added once when the node's clock has run ``correction_time`` s since the
 start (``correction_time`` <= 0: never).
 
+``empty`` (default false) publishes an empty path (no poses, in ``frame_id``) instead: the
+controller stops and forgets the path it follows, so that the same path published after it
+is a new one (the controller ignores a path equal to the one it follows, also after the
+goal: a path republished at a rate must not start the robot over). To drive a path again:
+``path_publisher --ros-args -p empty:=true``, stop it once the controller logged 'received
+an empty path', then publish the path again.
+
 A bad file, shape or ``shape_params``, or a path the follower would refuse
 (``core.reference.validate_path``: e.g. a circle of radius 0, all points coinciding) is
 logged as an error naming the problem and the node exits with code 1.
+
+This module holds the path files, the shapes and what ``--help`` says, and imports no
+rclpy (nor the core, until a shape or a move needs it): the node (``PathPublisherNode``,
+``PATH_QOS``) is ``path_publisher_node``, imported when the node starts (or one of those
+names is asked of this module).
 """
 
 from __future__ import annotations
@@ -64,40 +69,26 @@ import os
 import sys
 from typing import Any, Mapping
 
-from nav_msgs.msg import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
-from mpc_follower.conversions import array_to_path, pose_to_transform, tangent_headings
-from mpc_follower.core.model import wrap_angle
-from mpc_follower.core.paths import make_path
-from mpc_follower.core.reference import validate_path
-from mpc_follower.nodes.parameters import declare_parameters
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
-from mpc_follower.nodes.tf_listener import TF_MISSING, TF_QOS, TFMessage
 
 FloatArray = NDArray[np.float64]
-
-PATH_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('shape', 'sine', 'built-in path: sine, figure_eight, square, straight_line, circle, cusp'),
     ('shape_params', '', 'YAML/JSON mapping of keyword arguments of the shape'),
-    ('file', '', 'CSV or YAML path file (overrides shape)'),
+    ('file', '', 'CSV or YAML path file (overrides shape; formats below)'),
     ('frame_id', 'odom', 'frame of the path'),
     ('offset_x', 0.0, 'translate the path by this x (m), after the rotation'),
     ('offset_y', 0.0, 'translate the path by this y (m), after the rotation'),
     ('offset_yaw', 0.0, 'rotate the path by this angle about the origin (rad)'),
     ('goal_yaw', math.nan, "the last pose's orientation, the goal heading (rad, in frame_id); "
                            'NaN: its own (the tangent or the yaw given)'),
+    ('empty', False, 'publish an empty path instead (no poses): the controller stops and '
+                     'forgets its path, so the same path published next is followed again'),
     ('republish_period', 0.0, 'publish again every this many seconds; 0 = once (latched)'),
     ('publish_map_to_odom', False, 'publish frame_id -> odom_frame_id on /tf (a localization '
                                    'stand-in; needs tf2_msgs)'),
@@ -231,6 +222,7 @@ def build_shape(shape: str, shape_params: str = '') -> FloatArray:
             raise ValueError(f'shape_params: not valid YAML/JSON: {exc}') from None
         if not isinstance(kwargs, Mapping):
             raise ValueError(f'shape_params: must be a mapping, got {shape_params!r}')
+    from mpc_follower.core.paths import make_path
     try:
         points = make_path(shape, **dict(kwargs))
     except TypeError as exc:
@@ -241,6 +233,7 @@ def build_shape(shape: str, shape_params: str = '') -> FloatArray:
 def transform_points(points: ArrayLike, offset_x: float = 0.0, offset_y: float = 0.0,
                      offset_yaw: float = 0.0) -> FloatArray:
     """Rotate points by ``offset_yaw`` about the origin, then translate; yaw rotates too."""
+    from mpc_follower.core.model import wrap_angle
     a = np.array(points, dtype=float)
     c, s = math.cos(offset_yaw), math.sin(offset_yaw)
     out = a.copy()
@@ -263,99 +256,33 @@ def with_goal_yaw(points: ArrayLike, goal_yaw: float) -> FloatArray:
         return a
     if not math.isfinite(goal_yaw):
         raise ValueError(f'goal_yaw: must be finite or NaN (none), got {goal_yaw!r}')
+    from mpc_follower.core.model import wrap_angle
     if a.shape[1] == 2:
+        from mpc_follower.conversions import tangent_headings
         a = np.column_stack([a, tangent_headings(a)])
     a[-1, 2] = wrap_angle(goal_yaw)
     return a
 
 
-class PathPublisherNode(Node):
-    """Publish a built-in or file path, latched (transient local)."""
+FILE_FORMATS = """\
+path files (file:=PATH; the extension says which format):
+  .csv          one point a line: x,y or x,y,yaw (m, m, rad), comma separated; lines
+                starting with # and blank lines are skipped. A first row that is not
+                numeric is a header: one naming x and y (and yaw) columns selects them by
+                name, in any order, among other columns.
+  .yaml, .yml   a list of [x, y], [x, y, yaw] or {x: .., y: .., yaw: ..} entries, or a
+                mapping whose points (or poses) key holds such a list.
+  Either every point has a yaw or none has (then the headings follow the tangent); values
+  must be finite, at least 2 points.
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('path_publisher', **kwargs)
-        p = declare_parameters(self, PARAMETERS)
-        if p['file']:
-            points = load_path_file(str(p['file']))
-            source = f'file {p["file"]}'
-        else:
-            points = build_shape(str(p['shape']), str(p['shape_params']))
-            source = f'shape {p["shape"]}'
-            if p['shape_params']:
-                source += f' {p["shape_params"]}'
-        for name in ('offset_x', 'offset_y', 'offset_yaw', 'republish_period'):
-            if not math.isfinite(p[name]):
-                raise ValueError(f'{name}: must be finite, got {p[name]!r}')
-        points = with_goal_yaw(transform_points(points, p['offset_x'], p['offset_y'],
-                                                p['offset_yaw']), float(p['goal_yaw']))
-        try:   # the follower's own rules: a path it would refuse is not published
-            self.points = validate_path(points)
-        except ValueError as exc:
-            raise ValueError(f'{source}: gives no valid path: {exc}') from None
-        self._frame_id = str(p['frame_id'])
-        self._pub = self.create_publisher(Path, 'path', PATH_QOS)
-        self.publish()
-        length = float(np.sum(np.hypot(*np.diff(self.points[:, :2], axis=0).T)))
-        self.get_logger().info(
-            f'published {source}: {self.points.shape[0]} points, {length:.2f} m, '
-            f'frame {self._frame_id}' + (' with yaw' if self.points.shape[1] == 3 else ''))
-        period = float(p['republish_period'])
-        self._timer = self.create_timer(period, self.publish) if period > 0.0 else None
-        self._tf_pub = None
-        if p['publish_map_to_odom']:
-            self._start_transform(p)
+  # path.csv                     # path.yaml
+  x,y,yaw                        points:
+  0.0,0.0,0.0                      - [0.0, 0.0]
+  1.0,0.0,0.0                      - {x: 1.0, y: 0.0}
+  2.0,0.5,0.46                     - [2.0, 0.5]
 
-    def _start_transform(self, p: Mapping[str, Any]) -> None:
-        """Publish frame_id -> odom_frame_id at tf_rate (and the timed correction)."""
-        if TFMessage is None:
-            raise ValueError(f'publish_map_to_odom: {TF_MISSING}')
-        self._odom_frame = str(p['odom_frame_id'])
-        if not self._odom_frame or self._odom_frame == self._frame_id:
-            raise ValueError(f'odom_frame_id: must be a frame other than frame_id '
-                             f'{self._frame_id!r}, got {self._odom_frame!r}')
-        self.map_to_odom = planar_pose(p['map_to_odom'], 'map_to_odom')
-        self._correction = planar_pose(p['correction'], 'correction')
-        rate = float(p['tf_rate'])
-        if not (math.isfinite(rate) and rate > 0.0):
-            raise ValueError(f'tf_rate: must be > 0 Hz, got {rate!r}')
-        correction_time = float(p['correction_time'])
-        if not math.isfinite(correction_time):
-            raise ValueError(f'correction_time: must be finite, got {correction_time!r}')
-        self._correct_at = (self.get_clock().now().nanoseconds + int(correction_time * 1e9)
-                            if correction_time > 0.0 else None)
-        self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._tf_timer = self.create_timer(1.0 / rate, self.publish_transform)
-        self.get_logger().info(
-            f'publishing {self._frame_id} -> {self._odom_frame} on /tf at {rate:g} Hz: '
-            f'{self.map_to_odom.tolist()}')
-
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name == 'map_to_odom':
-                try:
-                    self.map_to_odom = planar_pose(parameter.value, 'map_to_odom')
-                except (TypeError, ValueError) as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-                self.get_logger().info(f'map_to_odom moved to {self.map_to_odom.tolist()}')
-        return SetParametersResult(successful=True)
-
-    def publish_transform(self) -> None:
-        """Publish frame_id -> odom_frame_id stamped now (after the correction when due)."""
-        now = self.get_clock().now()
-        if self._correct_at is not None and now.nanoseconds >= self._correct_at:
-            self._correct_at = None
-            self.map_to_odom = self.map_to_odom + self._correction
-            self.get_logger().info(f'correction {self._correction.tolist()}: map_to_odom '
-                                   f'is now {self.map_to_odom.tolist()}')
-        self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
-            self.map_to_odom, now, self._frame_id, self._odom_frame)]))
-
-    def publish(self) -> None:
-        """Publish the path (stamped now)."""
-        self._pub.publish(array_to_path(self.points, self._frame_id,
-                                        self.get_clock().now()))
-
+  path_publisher --ros-args -p file:=path.csv -p frame_id:=map
+"""
 
 INFO = NodeInfo(
     prog='path_publisher',
@@ -365,13 +292,32 @@ INFO = NodeInfo(
     topics=(Topic('out', 'path', 'nav_msgs/msg/Path', 'reliable, transient local, depth 1'),
             Topic('out', '/tf', 'tf2_msgs/msg/TFMessage',
                   'frame_id -> odom_frame_id with publish_map_to_odom')),
-    parameters=PARAMETERS)
+    parameters=PARAMETERS, epilog=FILE_FORMATS)
+
+
+def _make_publisher() -> Any:
+    """Build the node (rclpy is imported here); a bad parameter is a ValueError."""
+    from rclpy.exceptions import ParameterException
+
+    from mpc_follower.nodes.path_publisher_node import PathPublisherNode
+    try:
+        return PathPublisherNode()
+    except ParameterException as exc:
+        raise ValueError(str(exc)) from None
+
+
+def __getattr__(name: str) -> Any:
+    """Return the node's names (``PathPublisherNode``, ``PATH_QOS``) from its module."""
+    if name in ('PathPublisherNode', 'PATH_QOS'):
+        from mpc_follower.nodes import path_publisher_node
+        return getattr(path_publisher_node, name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 
 def main(args: list[str] | None = None) -> int:
     """Publish the path until SIGINT or SIGTERM (exit 0); a bad path or file exits 1."""
-    return run_node(PathPublisherNode, args, info=INFO,
-                    errors=(ValueError, ParameterException),
+    return run_node(_make_publisher, args, info=INFO,
+                    errors=(ValueError,),
                     error_prefix='cannot publish a path: ')
 
 
