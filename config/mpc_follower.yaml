@@ -65,6 +65,16 @@
     # orientation), the robot turns in place to within this of it at the goal [rad],
     # 0.001..pi.
     yaw_goal_tolerance: 0.25
+    # ---------------------------------------------------------------- never a silent stall
+    # The goal counts as reached only once odometry's |v| is at most this [m/s] (and its |w|
+    # at most rot_stopped_velocity [rad/s]); the final turn to the goal heading starts there.
+    trans_stopped_velocity: 0.02
+    rot_stopped_velocity: 0.05
+    # Progress watch: the robot must move required_movement_radius [m] within
+    # movement_time_allowance [s] (near the goal: come nearer to it), or it re-approaches the
+    # goal, then stops with status no_progress and the reason; 0 s = no watch.
+    required_movement_radius: 0.5
+    movement_time_allowance: 10.0
     # ---------------------------------------------------------------- drive train
     # Dead time between a command and its effect [s], 0..2: the controller predicts the state
     # when its command takes effect and plans from there (measure it with `identify`).

@@ -87,6 +87,21 @@ class MpcConfig:
         'at the goal position the robot turns in place to within this of the goal heading '
         "(the path's last orientation; none when every pose has the identity orientation)",
         'rad', 1e-3, math.pi))
+    # --- Never a silent stall (issue 16): the goal checker and the progress watch ---
+    trans_stopped_velocity: float = field(default=0.02, metadata=_desc(
+        "the goal counts as reached only while odometry's |v| is at most this (the robot has "
+        'stopped; without a measured twist, the last command decides); the final turn to '
+        'the goal heading starts below it', 'm/s', 1e-4, 1.0))
+    rot_stopped_velocity: float = field(default=0.05, metadata=_desc(
+        "the goal counts as reached only while odometry's |w| is at most this", 'rad/s',
+        1e-4, 2.0))
+    required_movement_radius: float = field(default=0.5, metadata=_desc(
+        'progress watch: the robot must move this far within movement_time_allowance (near '
+        'the goal: come nearer to it), or it re-approaches the goal or stops with status '
+        'no_progress', 'm', 1e-3, 100.0))
+    movement_time_allowance: float = field(default=10.0, metadata=_desc(
+        'progress watch: the time allowed to move required_movement_radius (0: no watch)',
+        's', 0.0, 3600.0))
     # The drive train's dynamics (all 0: the controller as without them, bit for bit).
     input_delay: float = field(default=0.0, metadata=_desc(
         'dead time between a command and its effect on the robot: the controller predicts '

@@ -40,7 +40,8 @@ from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.mpc import input_bounds, LinearMpc, MpcProblem, MpcSolver
 from mpc_follower.core.phases import Decision, heading_error, Phase, PhaseMachine
-from mpc_follower.core.phases import rotate_to_goal, Situation, Status, turn_limits
+from mpc_follower.core.phases import re_approach, rotate_to_goal, Situation, Status
+from mpc_follower.core.phases import turn_limits
 from mpc_follower.core.prediction import StatePredictor
 from mpc_follower.core.reference import MAX_COORDINATE, PathReference, Projection
 
@@ -50,6 +51,9 @@ FloatArray = NDArray[np.float64]
 # this share of max_angular_vel in |w| (turning in place is not a stall).
 _STOPPED = 1e-3
 _STILL_TURN = 0.05
+# The re-approach stops within this share of xy_goal_tolerance of the goal (inside the quarter
+# where the goal position counts as reached wherever the robot is level with the path).
+_REACH_SHARE = 0.2
 # The window start leads a standing robot by at most this much (m).
 _MAX_LEAD = 0.1
 
@@ -98,6 +102,7 @@ class Command:
     predicted_twist: FloatArray = field(default_factory=_no_twist)
     in_flight: FloatArray = field(default_factory=_empty)
     phase: Phase = Phase.TRACKING           # the follower's phase this tick (core.phases)
+    reason: str = ''                        # why it stopped, for status no_progress
 
     @property
     def u(self) -> FloatArray:
@@ -161,6 +166,8 @@ class PathFollower:
         self._creep = cfg.min_approach_linear_velocity * cfg.dt
         self._lead = min(cfg.horizon * self._creep, _MAX_LEAD)
         self._still_w = _STILL_TURN * cfg.max_angular_vel
+        # The distance to the goal is worked out within this of the path's end (m).
+        self._goal_reach = max(cfg.xy_goal_tolerance, cfg.required_movement_radius)
         self._turn = turn_limits(cfg)
         self._phases.configure(cfg)
 
@@ -300,7 +307,10 @@ class PathFollower:
         twist : array_like, shape (2,), optional
             The measured actual (v, w) at ``stamp`` (m/s, rad/s; odometry's twist): the
             start of the lag states where an entry is finite; elsewhere (and without it) the
-            follower predicts it from the commands sent. Unused without a lag.
+            follower predicts it from the commands sent. The goal counts as reached only
+            while it is within ``trans_stopped_velocity`` / ``rot_stopped_velocity``, and a
+            re-approach turns only once |v| is; without it (or NaN), the last command
+            decides, as before.
         stamp : float, optional
             When ``pose`` (and ``twist``) was true (s); default ``now``.
         now : float, optional
@@ -315,8 +325,10 @@ class PathFollower:
         Command
             The command (m/s, rad/s) and what the controller saw and planned; a zero command
             with a stop status for an invalid pose, no path, the goal, a failed solver or a
-            blocked way (``speed_limit`` ~0); ``rotating_to_goal`` while turning in place to
-            the goal heading (``set_path(goal_yaw=...)``).
+            blocked way (``speed_limit`` ~0) or no progress (``no_progress``, latched until a
+            new path, ``reason`` says why); ``rotating_to_goal`` while turning in place to
+            the goal heading (``set_path(goal_yaw=...)``), ``re_approaching`` while driving
+            back to a goal passed or missed.
 
         """
         start = time.perf_counter()
@@ -375,16 +387,22 @@ class PathFollower:
         limit = self._speed_bound(speed_limit)
         dv, dw = self._limits[:2]
         pv, pw = (float(c) for c in self._u_prev.tolist())
-        near_end = self._section == len(ref.sections) - 2 and \
-            proj.s >= ref.length - cfg.xy_goal_tolerance
+        last = self._section == len(ref.sections) - 2
+        near_end = last and proj.s >= ref.length - cfg.xy_goal_tolerance
         goal = ref.points[-1]
+        to_goal = math.inf
+        if last and proj.s >= ref.length - self._goal_reach:
+            to_goal = _distance(px, py, goal)
+        moving, turning = self._moving(twist)
         situation = Situation(
             blocked=limit is not None and limit < BLOCKED_SPEED, near_end=near_end,
-            to_goal=_distance(px, py, goal) if near_end else math.inf,
+            to_goal=to_goal if near_end else math.inf,
             level_with_goal=proj.s >= ref.length - 1e-6,
             slow=abs(pv) <= dv + 1e-9 and abs(pw) <= dw + 1e-9,
             heading_error=None if self._goal_yaw is None else
-            heading_error(self._goal_yaw, float(x0[2]), pw))
+            heading_error(self._goal_yaw, float(x0[2]), pw),
+            moving=moving, turning=turning, t=t_now, x=px, y=py, yaw=float(x0[2]),
+            goal_near=to_goal)
         return _Tick(situation, x0, in_flight, proj, ref, limit)
 
     def _run(self, decision: Decision, tick: _Tick, start: float) -> Command:
@@ -394,7 +412,9 @@ class PathFollower:
             return self._track(tick, phase, start)
         if phase is Phase.ROTATE_TO_GOAL:
             return self._turn_to_goal(tick, start)
-        return self._stop(decision.status, start, tick.proj, tick.ref, phase)
+        if phase is Phase.RE_APPROACH:
+            return self._re_approach(tick, start)
+        return self._stop(decision.status, start, tick.proj, tick.ref, phase, decision.reason)
 
     def _track(self, tick: _Tick, phase: Phase, start: float) -> Command:
         """Run the TRACKING and APPROACH step: the MPC along the path, its fallback, the guard."""
@@ -495,6 +515,40 @@ class PathFollower:
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, phase=Phase.ROTATE_TO_GOAL)
 
+    def _re_approach(self, tick: _Tick, start: float) -> Command:
+        """Run the RE_APPROACH step: stop, turn to the goal, drive to it (``re_approach``)."""
+        cfg, x0, proj, ref = self._cfg, tick.x0, tick.proj, tick.ref
+        pv, pw = (float(c) for c in self._u_prev.tolist())
+        goal = ref.points[-1]
+        g = (float(goal[0]), float(goal[1]))
+        v_cap = min(cfg.desired_linear_vel, cfg.max_linear_vel)
+        if tick.limit is not None:
+            v_cap = min(v_cap, tick.limit)
+        moving = tick.situation.moving or abs(pv) > self._limits[0] + 1e-9
+        v, w, predicted = re_approach(
+            x0, g, pv, pw, self._turn, (v_cap, cfg.max_linear_accel, cfg.allow_reversing),
+            _REACH_SHARE * cfg.xy_goal_tolerance, moving, cfg.horizon)
+        reference = np.tile([g[0], g[1], float(x0[2])], (cfg.horizon + 1, 1))
+        self._u_prev = np.array([v, w])
+        self._answer = (v, w)
+        self._state.commanded(self._now, v, w)
+        self._predicted = predicted
+        return Command(v=v, w=w, status=Status.RE_APPROACHING, predicted=predicted,
+                       reference=reference, solve_time=time.perf_counter() - start,
+                       cross_track_error=proj.cross_track, progress=proj.s,
+                       path_length=ref.length, phase=Phase.RE_APPROACH)
+
+    def _moving(self, twist: ArrayLike | None) -> tuple[bool, bool]:
+        """Return whether odometry's twist is above the stopped velocities (v, w)."""
+        if twist is None:
+            return False, False
+        try:
+            mv, mw = (float(c) for c in np.asarray(twist, dtype=float).reshape(2))
+        except (TypeError, ValueError):
+            return False, False
+        cfg = self._cfg          # NaN (not measured) fails both comparisons: not moving
+        return abs(mv) > cfg.trans_stopped_velocity, abs(mw) > cfg.rot_stopped_velocity
+
     def _window_start(self, ref: PathReference, s_robot: float) -> float:
         """
         Return where this tick's window starts: at the robot's progress, or a little ahead.
@@ -562,7 +616,8 @@ class PathFollower:
         return v, w
 
     def _stop(self, status: Status, start: float, proj: Projection | None = None,
-              ref: PathReference | None = None, phase: Phase = Phase.STOPPED) -> Command:
+              ref: PathReference | None = None, phase: Phase = Phase.STOPPED,
+              reason: str = '') -> Command:
         """Return a zero command with ``status``; ``start``: the tick's perf_counter (s)."""
         if status in (Status.SOLVER_FAILED, Status.BLOCKED):
             self._plan = None
@@ -577,4 +632,4 @@ class PathFollower:
             v=0.0, w=0.0, status=status, solve_time=time.perf_counter() - start,
             cross_track_error=proj.cross_track if proj is not None else float('nan'),
             progress=proj.s if proj is not None else 0.0,
-            path_length=ref.length if ref is not None else 0.0, phase=phase)
+            path_length=ref.length if ref is not None else 0.0, phase=phase, reason=reason)
