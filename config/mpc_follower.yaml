@@ -66,14 +66,16 @@
     # 0.001..pi.
     yaw_goal_tolerance: 0.25
     # ---------------------------------------------------------------- never a silent stall
-    # The goal counts as reached only once odometry's |v| is at most this [m/s] (and its |w|
-    # at most rot_stopped_velocity [rad/s]); the final turn to the goal heading starts there.
+    # The goal counts as reached only once odometry's |v| is at most this [m/s], 1e-4..1;
+    # the final turn to the goal heading starts there.
     trans_stopped_velocity: 0.02
+    # ... and its |w| at most this [rad/s], 1e-4..2.
     rot_stopped_velocity: 0.05
-    # Progress watch: the robot must move required_movement_radius [m] within
-    # movement_time_allowance [s] (near the goal: come nearer to it), or it re-approaches the
-    # goal, then stops with status no_progress and the reason; 0 s = no watch.
+    # Progress watch: the robot must move this far [m], 0.001..100, within
+    # movement_time_allowance (near the goal: come nearer to it), or it re-approaches the
+    # goal, then stops with status no_progress and the reason.
     required_movement_radius: 0.5
+    # Progress watch: the time allowed [s], 0..3600; 0 = no watch.
     movement_time_allowance: 10.0
     # ---------------------------------------------------------------- drive train
     # Dead time between a command and its effect [s], 0..2: the controller predicts the state
