@@ -97,7 +97,7 @@ class ProbeSim:
     callbacks, so it steps whenever the test spins the probe (``wait_for``).
 
     ``mode``: 'ok' publishes the pose, 'silent' publishes nothing (odometry stops), 'nan'
-    publishes a NaN pose.
+    publishes a NaN pose, 'stuck' publishes the pose but does not move (wheels that spin).
     """
 
     def __init__(self, probe: TestNode, pose: ArrayLike = (0.0, 0.0, 0.0),
@@ -157,7 +157,7 @@ class ProbeSim:
 
     def _step(self) -> None:
         dt = self.period_ns * 1e-9
-        if self.cmds.last is not None:
+        if self.cmds.last is not None and self.mode != 'stuck':
             u = np.array(conversions.twist_to_cmd(self.cmds.last))
             if np.all(np.isfinite(u)):
                 self.pose = exact_step(self.pose, u, dt)
@@ -165,7 +165,7 @@ class ProbeSim:
         self.poses.append(self.pose.copy())
         stamp = Time(nanoseconds=self.t_ns).to_msg()
         if self.mode != 'silent':
-            pose = self.pose if self.mode == 'ok' else np.full(3, math.nan)
+            pose = self.pose if self.mode in ('ok', 'stuck') else np.full(3, math.nan)
             msg = conversions.pose_twist_to_odometry(pose, (0.0, 0.0), stamp,
                                                      frame_id=self.frame_id)
             if self.stamp is not None:
@@ -827,3 +827,24 @@ def test_predict_pose_only_within_max_latency():
     assert stamp_nanoseconds(BuiltinTime(sec=-5, nanosec=0)) is None
     assert stamp_nanoseconds(BuiltinTime(sec=0, nanosec=0)) is None
     assert stamp_nanoseconds(BuiltinTime(sec=3, nanosec=5)) == 3_000_000_005
+
+
+def test_a_base_that_does_not_move_stops_with_no_progress_and_says_why(domain_id,
+                                                                       node_processes):
+    """The progress watch: zero on cmd_vel, status no_progress with its reason, an error log."""
+    proc = node_processes.start('controller',
+                                params=controller_params(movement_time_allowance=1.0))
+    with TestNode(domain_id) as probe:
+        rig = Rig(proc, probe, 'stuck')
+        assert rig.sim.wait_ticks(3), proc.output()
+        t_path = rig.publish_path(line_ahead(rig.sim.pose, 5.0))
+        assert wait_reaction(probe, rig.cmds, t_path, is_moving) is not None, proc.output()
+        assert rig.wait_diagnostics(lambda v: v['status'] == 'no_progress'), proc.output()
+        level, message, _ = diagnostics_of(rig.diag.last)
+        assert level == 2 and 'required_movement_radius' in message, message
+        t_diag = stamp_ns(rig.diag.last)
+        # From then on, zero on every tick; the node says why in its log.
+        assert rig.sim.wait_ticks(10), proc.output()
+        assert all(is_zero(m) for m in commands_after(rig.cmds, t_diag))
+        assert rig.wait_log('no progress, stopped: moved less than 0.5 m'), proc.output()
+        rig.assert_alive()

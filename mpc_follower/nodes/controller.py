@@ -455,6 +455,13 @@ class ControllerNode(Node):
             log.info(f"waiting for a path on '{self.resolve_topic_name('path')}'",
                      throttle_duration_sec=10.0)
             return OK, 'waiting for a path'
+        if status == Status.RE_APPROACHING:
+            log.warning('the goal was passed or missed: re-approaching it',
+                        throttle_duration_sec=5.0)
+            return WARN, 'goal passed or missed: re-approaching it'
+        if status == Status.NO_PROGRESS:
+            log.error(f'no progress, stopped: {cmd.reason}', throttle_duration_sec=5.0)
+            return ERROR, f'no progress: {cmd.reason}'
         if status == Status.BLOCKED:
             result = self._scan_check.result
             near = f'{result.clearance:.3f} m' if result is not None else 'unknown'
