@@ -29,9 +29,11 @@ from typing import Optional
 import numpy as np
 import pytest
 
-from mpc_follower.core.identification import (blocked_by_scan, excitation_plan, identify,
-                                              leaves_area, plan_command, plan_duration,
-                                              predicted_stop_pose, stopping_distance)
+from mpc_follower.core.excitation import (blocked_by_scan, excitation_plan,
+                                          interleaved_commands, leaves_area, plan_command,
+                                          plan_duration, predicted_stop_pose, stopping_distance)
+from mpc_follower.core.identification import identify
+from mpc_follower.core.sim import SimParams, UnicycleSim
 
 NOISE = (0.01, 0.02)   # twist noise std (m/s, rad/s)
 
@@ -48,30 +50,44 @@ def plan_commands(plan, rate: float = 20.0, accel: Optional[float] = None):
 
 
 def plant(delay: float, tau: float, noise=NOISE, seed: int = 0, accel=None,
-          window: int = 1, odom_rate: float = 50.0, plan=None):
+          window: int = 1, odom_rate: float = 50.0, plan=None, decel=None,
+          gain=(1.0, 1.0), deadband=(0.0, 0.0), deadband_steps: bool = False,
+          commands=None):
     """
     Return (cmd_t, cmd, odom_t, twist, poses) of a simulated run.
 
-    The twist is sampled every 1 / odom_rate s; ``window`` > 1 publishes the mean of the
-    last ``window`` noisy samples instead. ``poses`` (K, 3) integrate the true twist.
+    Per axis: the held, delayed command, cut to zero below ``deadband``, times ``gain``,
+    lagged, then its change limited by ``accel`` (|v| growing) and ``decel`` (shrinking,
+    default ``accel``). The twist is sampled every 1 / odom_rate s; ``window`` > 1
+    publishes the mean of the last ``window`` noisy samples instead. ``poses`` (K, 3)
+    integrate the true twist. The default plan has no deadband staircase unless
+    ``deadband_steps``; ``commands(cmd_t, cmd)`` changes the plan's commands (times sorted)
+    before the base gets them.
     """
     rng = np.random.default_rng(seed)
     if plan is None:
         plan = excitation_plan(0.5, 1.5, step_duration=2.0, rest_duration=1.0,
-                               area_radius=10.0)
+                               area_radius=10.0, deadband_steps=deadband_steps)
     cmd_t, cmd = plan_commands(plan)
+    if commands is not None:
+        cmd_t, cmd = commands(cmd_t, cmd)
     dt = 1e-3
     ts = np.arange(int(round((plan_duration(plan) + 1.0) / dt))) * dt
     index = np.searchsorted(cmd_t, ts - delay, side='right') - 1
+    up = None if accel is None else np.asarray(accel, dtype=float) * dt
+    down = up if decel is None else np.asarray(decel, dtype=float) * dt
     u = np.zeros(2)
     out = np.zeros((ts.size, 2))
     pose = np.zeros(3)
     poses = np.zeros((ts.size, 3))
     for k in range(ts.size):
         c = cmd[index[k]] if index[k] >= 0 else np.zeros(2)
+        c = np.where(np.abs(c) < np.asarray(deadband), 0.0, c) * np.asarray(gain)
         new = c if tau == 0.0 else u + (1.0 - math.exp(-dt / tau)) * (c - u)
-        if accel is not None:
-            new = np.clip(new, u - np.asarray(accel) * dt, u + np.asarray(accel) * dt)
+        if up is not None:
+            change = new - u
+            bound = np.where(change * u >= 0.0, up, down)
+            new = u + np.clip(change, -bound, bound)
         u = new
         out[k] = u
         pose = pose + dt * np.array([u[0] * math.cos(pose[2]), u[0] * math.sin(pose[2]), u[1]])
@@ -111,18 +127,22 @@ def test_known_delay_and_lag_are_found(delay: float, tau: float) -> None:
     ('rolling mean of 3', {'window': 3}),
     ('rolling mean of 5', {'window': 5}),
 ])
-def test_unmodelled_plant_is_within_interval_or_cannot_tell(name: str, kwargs: dict) -> None:
+def test_unmodelled_plant_is_within_interval_warned_or_cannot_tell(name: str,
+                                                                   kwargs: dict) -> None:
     delay, tau = 0.1, 0.2
     cmd_t, cmd, t, twist, _ = plant(delay, tau, **kwargs)
     result = identify(cmd_t, cmd, t, twist)
     for fit in result.axes:
-        if fit.identified:
+        if fit.identified and 'filtered twist' not in fit.warning:
             assert fit.delay_interval[0] <= delay <= fit.delay_interval[1], (name, fit)
             assert fit.time_constant_interval[0] <= tau <= fit.time_constant_interval[1], \
                 (name, fit)
+        elif fit.identified:
+            # A rolling mean reads as extra dead time, named in the warning.
+            assert 'rolling' in name and fit.delay > delay, (name, fit)
         else:
             assert fit.reason, fit
-    if not math.isnan(result.delay):
+    if not math.isnan(result.delay) and 'rolling' not in name:
         assert result.delay_interval[0] <= delay <= result.delay_interval[1]
 
 
@@ -131,6 +151,109 @@ def test_acceleration_limit_is_reported() -> None:
     result = identify(cmd_t, cmd, t, twist)
     assert result.linear.max_accel == pytest.approx(0.5, rel=0.05)
     assert result.angular.max_accel == pytest.approx(2.0, rel=0.05)
+
+
+def sim_run(params: SimParams, plan=None):
+    """Return (cmd_t, cmd, odom_t, twist) of ``core.sim`` driven through the plan at 20 Hz."""
+    if plan is None:
+        plan = excitation_plan(0.3, 1.0, step_duration=2.0, rest_duration=1.5,
+                               area_radius=1.0)
+    robot = UnicycleSim(params)
+    cmd_t, cmds, odom_t, twists = [], [], [], []
+    command = (0.0, 0.0)
+    for k in range(int(round((plan_duration(plan) + 1.0) / 0.02))):
+        if k % 5 == 0:
+            command = plan_command(plan, k * 0.02, command, 0.05)
+            cmd_t.append(k * 0.02)
+            cmds.append(command)
+        robot.step(np.array(command), 0.02)
+        odom_t.append((k + 1) * 0.02)
+        twists.append(robot.measure().twist)
+    return np.array(cmd_t), np.array(cmds), np.array(odom_t), np.array(twists)
+
+
+def test_clean_sim_is_identified_without_warning() -> None:
+    # The project's own sim, noise off: a near-perfect fit whose residuals are correlated
+    # (they are rounding and discretization) is identified, not refused.
+    result = identify(*sim_run(SimParams(input_delay=0.1, actuator_time_constant=0.2)))
+    assert result.identified, [f.reason for f in result.axes]
+    assert not result.warnings
+    assert result.delay == pytest.approx(0.1, abs=0.01)
+    for fit in result.axes:
+        assert fit.r_squared > 0.999
+        assert fit.time_constant == pytest.approx(0.2, rel=0.05)
+        assert fit.gain == pytest.approx(1.0, rel=0.01)
+        assert fit.deadband == 0.0
+        assert not fit.saturates and fit.demanded_accel > 0.0
+
+
+def test_acceleration_limited_sim_gives_values_and_names_the_cause() -> None:
+    # core.sim limits the change of the lagged twist (after the lag) at max_*_accel.
+    truth = SimParams(input_delay=0.1, actuator_time_constant=0.2, max_linear_accel=0.5,
+                      max_angular_accel=2.0, twist_noise_std=(0.005, 0.01), seed=4)
+    plan = excitation_plan(0.6, 1.5, step_duration=2.0, rest_duration=1.5, area_radius=4.0)
+    result = identify(*sim_run(truth, plan))
+    assert result.identified, [f.reason for f in result.axes]
+    assert within(result.delay, 0.1)
+    for fit, limit in zip(result.axes, (0.5, 2.0)):
+        assert within(fit.delay, 0.1) and within(fit.time_constant, 0.2), fit
+        assert fit.saturation_accel == pytest.approx(limit, rel=0.2), fit
+        assert fit.saturation_decel == pytest.approx(limit, rel=0.2), fit
+        assert 'acceleration-limited' in fit.warning and f'{limit:.2g}' in fit.warning
+    assert any('acceleration-limited' in w for w in result.warnings)
+
+
+def test_braking_slower_than_speeding_up_is_told_apart() -> None:
+    cmd_t, cmd, t, twist, _ = plant(0.1, 0.2, accel=(1.0, 3.0), decel=(0.5, 1.5))
+    result = identify(cmd_t, cmd, t, twist)
+    assert result.identified, [f.reason for f in result.axes]
+    for fit, (up, down) in zip(result.axes, ((1.0, 0.5), (3.0, 1.5))):
+        assert within(fit.delay, 0.1) and within(fit.time_constant, 0.2), fit
+        assert fit.saturation_decel == pytest.approx(down, rel=0.2), fit
+        # Speeding up saturates or is not asked for beyond the limit.
+        assert fit.saturation_accel == pytest.approx(up, rel=0.2) or \
+            (math.isinf(fit.saturation_accel) and fit.demanded_accel < 1.2 * up), fit
+
+
+def test_gain_and_deadband_are_found() -> None:
+    # The plant of Nav2's RPP latency benchmark, per axis: deadband (cut, no shift), gain,
+    # dead time, lag; the plan's small steps reveal the deadband.
+    cmd_t, cmd, t, twist, _ = plant(0.1, 0.2, gain=(1.0, 0.8), deadband=(0.05, 0.1),
+                                    deadband_steps=True)
+    result = identify(cmd_t, cmd, t, twist)
+    assert result.identified, [f.reason for f in result.axes]
+    for fit, gain, band in zip(result.axes, (1.0, 0.8), (0.05, 0.1)):
+        assert within(fit.delay, 0.1) and within(fit.time_constant, 0.2), fit
+        assert fit.gain == pytest.approx(gain, rel=0.2), fit
+        assert fit.gain_interval[0] <= gain <= fit.gain_interval[1], fit
+        assert fit.deadband == pytest.approx(band, rel=0.2), fit
+        assert fit.deadband_interval[0] <= band <= fit.deadband_interval[1], fit
+
+
+def test_no_small_commands_bound_the_deadband_only_from_above() -> None:
+    cmd_t, cmd, t, twist, _ = plant(0.05, 0.2)
+    result = identify(cmd_t, cmd, t, twist)
+    for fit in result.axes:
+        assert fit.deadband == 0.0
+        assert fit.deadband_interval == (0.0, pytest.approx(fit.smallest_command))
+
+
+def with_zeros_between(cmd_t, cmd):
+    """Return the commands with zeros 25 ms after each of commands 40 to 200 (8 s)."""
+    other_t = cmd_t[40:200] + 0.025
+    both_t = np.concatenate([cmd_t, other_t])
+    order = np.argsort(both_t, kind='stable')
+    return both_t[order], np.concatenate([cmd, np.zeros((other_t.size, 2))])[order]
+
+
+def test_a_second_publisher_is_flagged() -> None:
+    cmd_t, cmd, t, twist, _ = plant(0.05, 0.2)
+    assert not identify(cmd_t, cmd, t, twist).interleaved_commands
+    # A controller left running publishes zeros between excite's commands.
+    cmd_t, cmd, t, twist, _ = plant(0.05, 0.2, commands=with_zeros_between)
+    result = identify(cmd_t, cmd, t, twist)
+    assert result.interleaved_commands >= 100
+    assert any('another publisher' in w for w in result.warnings)
 
 
 def test_constant_command_cannot_tell() -> None:
@@ -217,6 +340,29 @@ def test_plan_stays_within_limits_and_area(v: float, w: float, accel, radius: fl
     assert cmd == (0.0, 0.0)
     assert farthest <= radius / 2.0 + 1e-6
     assert np.hypot(pose[0], pose[1]) < 1e-6           # back at the start
+
+
+def test_plan_drives_small_steps_for_the_deadband() -> None:
+    plan = excitation_plan(0.3, 1.0, step_duration=2.0, rest_duration=1.5, area_radius=1.0)
+    small_v = sorted({abs(seg.v) for seg in plan if 0.0 < abs(seg.v) < 0.1})
+    small_w = sorted({abs(seg.w) for seg in plan if 0.0 < abs(seg.w) < 0.35})
+    # Both directions, levels from 3 % of the top speed, neighbours at most 1.5x apart.
+    assert small_v[0] <= 0.01 and small_w[0] <= 0.03
+    for levels in (small_v, small_w):
+        assert len(levels) >= 5
+        assert max(b / a for a, b in zip(levels, levels[1:])) <= 1.5
+    assert any(seg.v < 0.0 and abs(seg.v) == small_v[0] for seg in plan)
+    assert any(seg.w < 0.0 and abs(seg.w) == small_w[0] for seg in plan)
+    assert len(excitation_plan(0.3, 1.0, deadband_steps=False)) < len(plan)
+
+
+@pytest.mark.parametrize('accel', [None, 0.5])
+def test_a_plan_alone_has_no_interleaved_commands(accel) -> None:
+    plan = excitation_plan(0.3, 1.0, step_duration=2.0, rest_duration=1.5, area_radius=1.0)
+    _, cmd = plan_commands(plan, accel=accel)
+    assert not np.any(interleaved_commands(cmd))
+    cmd[100] = [0.0, 0.3]                     # one message of another sender
+    assert np.flatnonzero(interleaved_commands(cmd)).tolist() == [100]
 
 
 def test_plan_refuses_bad_limits() -> None:

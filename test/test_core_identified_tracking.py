@@ -25,8 +25,8 @@ or 0.02 s of the truth.
 import numpy as np
 
 from mpc_follower.core.closed_loop import run_scenario
-from mpc_follower.core.identification import (excitation_plan, identify, plan_command,
-                                              plan_duration)
+from mpc_follower.core.excitation import excitation_plan, plan_command, plan_duration
+from mpc_follower.core.identification import identify
 from mpc_follower.core.scenarios import make_scenario
 from mpc_follower.core.sim import SimParams, UnicycleSim
 

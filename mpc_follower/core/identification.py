@@ -13,71 +13,79 @@
 # limitations under the License.
 
 """
-Drive-train identification: dead time and first-order lag from commanded and measured twist.
+Drive-train identification: dead time, lag, gain, deadband and saturation per axis.
 
-The model, per axis (linear v, angular w)::
+The model (``core.identification_model``), per axis (linear v, angular w)::
 
-    measured(t) = lag_tau( cmd(t - delay) )
-
-``cmd`` is held between messages (zero-order hold; a command older than ``cmd_timeout`` counts
-as zero, as a base with a command timeout stops; zero before the first command) and
-``lag_tau`` is a first-order lag with time constant ``tau >= 0`` (``tau = 0``: none), started
-from the measured twist at the first sample of the fit window.
+    measured(t) = accel_limit( lag_tau( gain * deadband_b( cmd(t - delay) ) ) )
 
 Fit (``identify``): output error, i.e. the model is simulated and compared to the measured
-twist at the odometry times. The model is simulated on a uniform grid of step ``h`` (at most
-``max_grid_step``, at most half the odometry spacing) with ``scipy.signal.lfilter``, the
-delayed command held over each step at its value mid-step (``tau = 0``: the delayed command
-itself at the odometry times). The sum of squared errors ``J(delay, tau)``
-is evaluated on a grid (delays ``min_delay..max_delay`` at ``h``; a small negative delay
-is allowed: odometry stamped at the end of the base's cycle that applied a command received
-during it, or clocks apart), taus ``0`` and geometric up to
-``max_time_constant``), then refined by Nelder-Mead from the best grid point.
+twist at the odometry times. The gain enters linearly and is solved in closed form
+everywhere. The cost ``J(delay, tau)`` is evaluated on a grid (delays
+``min_delay..max_delay`` at the grid step ``h``; a small negative delay is allowed: odometry
+stamped at the end of the base's cycle that applied a command received during it, or clocks
+apart; taus ``0`` and geometric up to ``max_time_constant``). The deadband is piecewise
+constant in the cost (it only matters which commanded magnitudes it cuts): it is chosen
+among the middles of neighbouring command levels at the grid's best point, the grid is
+evaluated again with it, and Nelder-Mead refines delay and tau. Then the acceleration
+limits are fitted as well (Nelder-Mead, twice, over delay, tau, gain and the inverse limits,
+started from the accelerations measured); they are kept where they act in the fit for at
+least ``min_saturation_time`` and remove at least ``min_limit_improvement`` of the cost,
+significantly (chi-square, two parameters).
 
-Uncertainty: a profile-likelihood interval (95 %): the values whose profile cost is within
-``chi2(1, 0.95) * J_min / n_eff`` of the best. ``n_eff`` is the number of samples corrected
-for the residuals' lag-1 autocorrelation ``rho`` (``n (1 - rho) / (1 + rho)``), so that a
-model that does not fit the plant (structured, correlated residuals) gets the wide interval
-its little independent information warrants; the interval is widened by half the grid step.
-The shared delay is the profile of the sum of both axes' costs, each divided by its own
-residual variance.
+Uncertainty (95 %): without limits, profile-likelihood intervals: the values whose profile
+cost is within ``chi2(1, 0.95) * J_min / n_eff`` of the best. ``n_eff`` is the number of
+samples corrected for the residuals' lag-1 autocorrelation ``rho`` (``n (1 - rho) / (1 +
+rho)``); the delay interval is widened by half the grid step; the gain's is exact (the cost
+is quadratic in it). With limits, the linearized (Gauss-Newton) intervals of the same
+``n_eff``, widened by the grid step (the simulation's resolution). The shared delay is the
+inverse-variance mean of the identified axes'.
 
-Cannot tell (``AxisFit.identified`` False, with ``reason``): too short a run, too little
-excitation (command std or too few steps), no measured twist (all NaN, all zero, or a
-covariance saying unknown, see ``twist_known``), a fit that explains too little
-(``min_r_squared``), residuals that are not white (lag-1 autocorrelation above
-``max_residual_autocorrelation``: the plant is not this model, e.g. an acceleration limit
-ramps the large steps, and its intervals would not be trusted), or an interval that reaches
-the end of the search range. Not detected: a twist filtered by a short rolling mean (as
-ros2_control's diff_drive_controller publishes it) whose noise is white after the filter:
-it looks like extra dead time (about half the window) and is reported as such.
+Cannot tell (``AxisFit.identified`` False, with ``reason``), only where the data cannot
+separate the parameters: too short a run, too little excitation (command std or too few
+steps), no measured twist (all NaN, all zero, or a covariance saying unknown, see
+``twist_known``), a fit that explains too little (``min_r_squared``), an interval that
+reaches the end of the search range, or a gain not bounded away from zero. Residuals that
+stay structured after the best model (a near-perfect fit of clean data is correlated too,
+and is not refused) give a warning naming the likely cause instead (``AxisFit.warning``):
+an acceleration limit where one was found, else a filtered twist or an unmodelled limit.
+Not detected: a twist filtered by a short rolling mean (as ros2_control's
+diff_drive_controller publishes it) whose noise is white after the filter: it looks like
+extra dead time (about half the window) and is reported as such.
 
-Also here: the excitation plan for the ``excite`` node (``excitation_plan``,
-``plan_command``) and its safety predictions (``stopping_distance``,
-``predicted_stop_pose``, ``leaves_area``, ``blocked_by_scan``); pure functions of their
-parameters.
+Commands that one sender of the excitation plan does not produce (``interleaved_commands``:
+another publisher on the command topic) are counted and warned about; the fit is still of
+what the base received.
+
+The excitation plan and its safety checks are in ``core.excitation``, the simulated model in
+``core.identification_model``, the report in ``tools.identify``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize, minimize_scalar
-from scipy.signal import lfilter
 from scipy.stats import chi2
+
+from mpc_follower.core.excitation import interleaved_commands
+from mpc_follower.core.identification_model import AxisProblem, held_command
 
 FloatArray = NDArray[np.float64]
 
 AXES = ('linear', 'angular')
+UNITS = {'linear': 'm/s', 'angular': 'rad/s'}
 CONFIDENCE = 0.95
 # A twist covariance diagonal entry below 0 (the sensor_msgs "unknown" convention) or at
 # least this ((m/s)^2 or (rad/s)^2: a std of 30 m/s, the "huge = not measured" convention
 # of many drivers) says that axis of the twist is not measured.
 UNKNOWN_COVARIANCE = 1e3
+MAX_DEADBAND_CANDIDATES = 60
+SATURATED = 0.9        # measured below this share of the demanded acceleration: try limits
 
 
 @dataclass(frozen=True)
@@ -95,7 +103,10 @@ class IdentifySettings:
     min_cmd_std: tuple[float, float] = (0.02, 0.05)   # (m/s, rad/s) command std at least
     min_steps: int = 2               # command changes of at least half the std, at least
     min_r_squared: float = 0.5       # the fit must explain this share of the variance
-    max_residual_autocorrelation: float = 0.5   # lag-1, at the odometry spacing, at most
+    max_residual_autocorrelation: float = 0.5   # lag-1 above this, with more than
+    max_unexplained: float = 0.01    # this normalized RMS residual: warned as structured
+    min_saturation_time: float = 0.05   # s: an acceleration limit must act this long
+    min_limit_improvement: float = 0.1  # share of the cost the limits must remove
     accel_window: float = 0.1        # s: span of the differences for the accelerations
 
     def __post_init__(self) -> None:
@@ -124,6 +135,15 @@ class AxisFit:
     delay_interval: tuple[float, float] = (math.nan, math.nan)
     time_constant: float = math.nan  # s
     time_constant_interval: tuple[float, float] = (math.nan, math.nan)
+    gain: float = math.nan           # measured / commanded, in steady state
+    gain_interval: tuple[float, float] = (math.nan, math.nan)
+    deadband: float = math.nan       # m/s or rad/s: commands below it do not move the base
+    deadband_interval: tuple[float, float] = (math.nan, math.nan)
+    smallest_command: float = math.nan   # the smallest nonzero |command| of the run
+    saturation_accel: float = math.nan   # unit/s: where speeding up saturates (inf: not
+    saturation_decel: float = math.nan   # seen up to demanded_*), braking the same
+    demanded_accel: float = math.nan     # unit/s: the most the fit without limits asked
+    demanded_decel: float = math.nan     # (speeding up, braking)
     rms_residual: float = math.nan   # m/s or rad/s
     nrms: float = math.nan           # rms residual / std of the measured twist
     r_squared: float = math.nan
@@ -132,6 +152,13 @@ class AxisFit:
     max_accel: float = math.nan      # m/s^2 or rad/s^2: largest |d twist / dt| measured
     cmd_std: float = math.nan
     steps: int = 0                   # command changes counted
+    model: str = ''                  # what was fitted, e.g. 'dead time, lag, gain, deadband'
+    warning: str = ''                # where the model does not fit exactly: the likely cause
+
+    @property
+    def saturates(self) -> bool:
+        """Return True if an acceleration limit was found on this axis."""
+        return math.isfinite(self.saturation_accel) or math.isfinite(self.saturation_decel)
 
 
 @dataclass(frozen=True)
@@ -144,6 +171,7 @@ class Identification:
     delay_interval: tuple[float, float] = (math.nan, math.nan)
     duration: float = 0.0            # s: the fit window
     grid_step: float = math.nan      # s
+    interleaved_commands: int = 0    # commands one plan sender does not send (see module)
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -157,86 +185,65 @@ class Identification:
         return self.linear.identified and self.angular.identified
 
 
-# --------------------------------------------------------------------------- the model
+# --------------------------------------------------------------------------- measures
 
 
-def held_command(cmd_t: ArrayLike, cmd: ArrayLike, t: ArrayLike,
-                 cmd_timeout: float = 0.0) -> FloatArray:
+def count_steps(u: FloatArray, threshold: float) -> int:
+    """Return how many times the held command changes by more than ``threshold``."""
+    changes = np.abs(np.diff(u))
+    return int(np.count_nonzero(changes > threshold))
+
+
+def twist_known(covariance_diagonal: ArrayLike) -> NDArray[np.bool_]:
+    """Return, per sample, whether a twist covariance diagonal entry says it is measured."""
+    c = np.asarray(covariance_diagonal, dtype=float)
+    return np.isfinite(c) & (c >= 0.0) & (c < UNKNOWN_COVARIANCE)
+
+
+def accelerations(t: FloatArray, y: FloatArray, window: float) -> tuple[FloatArray, FloatArray]:
     """
-    Return the zero-order-held command ``cmd`` (C,) sent at ``cmd_t`` (C,) at times ``t``.
+    Return ``(dy/dt, speeding up)`` over differences spanning at least ``window`` s.
 
-    Zero before the first command and, with ``cmd_timeout`` > 0, once the last command is
-    older than that.
+    ``speeding up`` is True where ``|y|`` grows (or leaves zero).
     """
-    cmd_t = np.asarray(cmd_t, dtype=float)
-    cmd = np.asarray(cmd, dtype=float)
-    t = np.asarray(t, dtype=float)
-    index = np.searchsorted(cmd_t, t, side='right') - 1
-    held = np.where(index >= 0, cmd[np.clip(index, 0, None)], 0.0) if cmd.size else \
-        np.zeros_like(t)
-    if cmd_timeout > 0.0 and cmd.size:
-        age = t - cmd_t[np.clip(index, 0, None)]
-        held = np.where(age > cmd_timeout, 0.0, held)
-    return held
+    if t.size < 2:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    spacing = float(np.median(np.diff(t)))
+    m = max(1, int(math.ceil(window / max(spacing, 1e-9) / 2.0)))
+    if t.size <= 2 * m:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    dt = t[2 * m:] - t[:-2 * m]
+    ok = dt > 0.0
+    rate = (y[2 * m:] - y[:-2 * m])[ok] / dt[ok]
+    middle = y[m:-m][ok]
+    return rate, rate * middle >= 0.0
 
 
-def lag_response(u: ArrayLike, h: float, tau: float, y0: float) -> FloatArray:
-    """
-    Return the first-order lag (time constant ``tau`` s) of ``u`` held over steps of ``h`` s.
-
-    ``y[0] = y0``, ``y[k+1] = a y[k] + (1 - a) u[k]`` with ``a = exp(-h / tau)`` (exact for
-    ``u`` constant over each step); ``tau = 0`` gives ``y[k+1] = u[k]``.
-    """
-    u = np.asarray(u, dtype=float)
-    y = np.empty(u.size + 1)
-    y[0] = y0
-    if tau <= 0.0:
-        y[1:] = u
-        return y[:-1]
-    a = math.exp(-h / tau)
-    y[1:], _ = lfilter([1.0 - a], [1.0, -a], u, zi=[a * y0])
-    return y[:-1]
+def max_acceleration(t: FloatArray, y: FloatArray, window: float) -> float:
+    """Return the largest |dy/dt| over differences spanning at least ``window`` s."""
+    rate, _ = accelerations(t, y, window)
+    return float(np.max(np.abs(rate))) if rate.size else math.nan
 
 
-class _AxisProblem:
-    """The output-error cost of one axis on a fixed simulation grid."""
+def _largest(values: FloatArray) -> float:
+    return float(np.max(np.abs(values))) if values.size else math.nan
 
-    def __init__(self, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: FloatArray,
-                 h: float, cmd_timeout: float) -> None:
-        self.cmd_t, self.cmd, self.t, self.y = cmd_t, cmd, t, y
-        self.h = h
-        self.cmd_timeout = cmd_timeout
-        self.grid = t[0] + h * np.arange(int(math.ceil((t[-1] - t[0]) / h)) + 2)
-        self.y0 = float(y[0])
 
-    def _held(self, t: FloatArray, delay: float) -> FloatArray:
-        return held_command(self.cmd_t, self.cmd, t - delay, self.cmd_timeout)
+def _autocorrelation(r: FloatArray) -> float:
+    r = r - r.mean()
+    denominator = float(r @ r)
+    return float(r[:-1] @ r[1:] / denominator) if denominator > 0.0 else 0.0
 
-    def _response(self, u_mid: FloatArray, tau: float) -> FloatArray:
-        """Return the lag of the command held over each grid step (sampled mid-step)."""
-        return np.interp(self.t, self.grid, lag_response(u_mid, self.h, tau, self.y0))
 
-    def predict(self, delay: float, tau: float) -> FloatArray:
-        """Return the model's twist at the odometry times (s, s)."""
-        if tau <= 0.0:
-            return self._held(self.t, delay)
-        return self._response(self._held(self.grid + self.h / 2.0, delay), tau)
+# --------------------------------------------------------------------------- the fit
 
-    def cost(self, delay: float, tau: float) -> float:
-        """Return the sum of squared errors of the model (s, s)."""
-        r = self.predict(delay, tau) - self.y
-        return float(r @ r)
 
-    def costs(self, delays: FloatArray, taus: FloatArray) -> FloatArray:
-        """Return the cost on the grid ``delays`` x ``taus`` (the delayed command once each)."""
-        out = np.empty((delays.size, taus.size))
-        for k, d in enumerate(delays):
-            u_mid = self._held(self.grid + self.h / 2.0, d)
-            for j, tau in enumerate(taus):
-                r = (self._response(u_mid, tau) if tau > 0.0 else self._held(self.t, d)) \
-                    - self.y
-                out[k, j] = r @ r
-        return out
+@dataclass
+class _Profile:
+    """A fitted axis' delay and its standard deviation, kept for the shared delay."""
+
+    delay: float
+    std: float
 
 
 def _tau_grid(max_tau: float, h: float) -> FloatArray:
@@ -271,64 +278,137 @@ def _refined_profile(costs: FloatArray, values: FloatArray, others: FloatArray,
     return profile
 
 
-def _autocorrelation(r: FloatArray) -> float:
-    r = r - r.mean()
-    denominator = float(r @ r)
-    return float(r[:-1] @ r[1:] / denominator) if denominator > 0.0 else 0.0
+def _deadband_candidates(levels: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """
+    Return the deadbands worth trying and the range of each: ``(middle, low, high)``.
+
+    A deadband between two neighbouring command levels cuts the same commands wherever it
+    lies: 0 (nothing cut, up to the smallest level) and the middles of the levels up to
+    half the largest, at most ``MAX_DEADBAND_CANDIDATES``.
+    """
+    if not levels.size:
+        return np.zeros(1), np.zeros(1), np.zeros(1)
+    index = np.flatnonzero(levels[:-1] <= 0.5 * levels[-1])
+    if index.size + 1 > MAX_DEADBAND_CANDIDATES:
+        index = index[np.unique(np.linspace(0, index.size - 1,
+                                            MAX_DEADBAND_CANDIDATES - 1).astype(int))]
+    low = np.concatenate([[0.0], levels[index]])
+    high = np.concatenate([[levels[0]], levels[index + 1]])
+    middle = np.concatenate([[0.0], (levels[index] + levels[index + 1]) / 2.0])
+    return middle, low, high
 
 
-def max_acceleration(t: FloatArray, y: FloatArray, window: float) -> float:
-    """Return the largest |dy/dt| over differences spanning at least ``window`` s."""
-    if t.size < 2:
-        return math.nan
-    spacing = float(np.median(np.diff(t)))
-    m = max(1, int(math.ceil(window / max(spacing, 1e-9) / 2.0)))
-    if t.size <= 2 * m:
-        return math.nan
-    dt = t[2 * m:] - t[:-2 * m]
-    ok = dt > 0.0
-    return float(np.max(np.abs((y[2 * m:] - y[:-2 * m])[ok] / dt[ok]))) if ok.any() \
-        else math.nan
+def _scan_deadband(problem: AxisProblem, delay: float, tau: float,
+                   candidates: FloatArray) -> FloatArray:
+    u_mid = problem.held_mid(delay)
+    return np.array([problem.fit(delay, tau, float(b), u_mid)[0] for b in candidates])
 
 
-def count_steps(u: FloatArray, threshold: float) -> int:
-    """Return how many times the held command changes by more than ``threshold``."""
-    changes = np.abs(np.diff(u))
-    return int(np.count_nonzero(changes > threshold))
+def _refine(problem: AxisProblem, start: tuple[float, float], width: float, h: float,
+            s: IdentifySettings) -> tuple[float, float, float]:
+    """Return (delay, tau, cost) refined by Nelder-Mead from ``start``."""
+    def objective(x: FloatArray) -> float:
+        d, tau = float(x[0]), float(x[1])
+        if not (s.min_delay <= d <= s.max_delay and 0.0 <= tau <= s.max_time_constant):
+            return math.inf
+        return problem.cost(d, tau, width)
+
+    d0, tau0 = start
+    best = minimize(objective, [d0, tau0], method='Nelder-Mead',
+                    options={'xatol': h / 20.0, 'fatol': 1e-12, 'maxiter': 400,
+                             'initial_simplex': [[d0, tau0], [min(d0 + h, s.max_delay), tau0],
+                                                 [d0, tau0 + max(h, 0.1 * tau0)]]})
+    j0 = problem.cost(d0, tau0, width)
+    if not float(best.fun) <= j0:
+        return d0, tau0, j0
+    return float(best.x[0]), float(best.x[1]), float(best.fun)
 
 
-def twist_known(covariance_diagonal: ArrayLike) -> NDArray[np.bool_]:
-    """Return, per sample, whether a twist covariance diagonal entry says it is measured."""
-    c = np.asarray(covariance_diagonal, dtype=float)
-    return np.isfinite(c) & (c >= 0.0) & (c < UNKNOWN_COVARIANCE)
+def _fit_limits(problem: AxisProblem, delay: float, tau: float, gain: float, width: float,
+                start: tuple[float, float], s: IdentifySettings) -> Optional[dict]:
+    """Return the fit with acceleration limits, or None if the search found nothing."""
+    def unpack(x: FloatArray) -> Optional[tuple[float, ...]]:
+        d, t, g, inv_up, inv_down = (float(v) for v in x)
+        if not (s.min_delay <= d <= s.max_delay and 0.0 <= t <= s.max_time_constant
+                and g > 0.0 and inv_up >= 0.0 and inv_down >= 0.0):
+            return None
+        return (d, t, g, 1.0 / inv_up if inv_up > 0.0 else math.inf,
+                1.0 / inv_down if inv_down > 0.0 else math.inf)
+
+    def objective(x: FloatArray) -> float:
+        p = unpack(x)
+        if p is None:
+            return math.inf
+        r = problem.predict_limited(p[0], p[1], p[2], width, p[3], p[4])[0] - problem.y
+        return float(r @ r)
+
+    x0 = np.array([delay, tau, gain, 1.0 / start[0], 1.0 / start[1]])
+    simplex = [x0]
+    for i, step in enumerate((2.0 * problem.h, max(0.02, 0.2 * tau), 0.05 * gain,
+                              0.3 * x0[3], 0.3 * x0[4])):
+        x = x0.copy()
+        x[i] += step
+        simplex.append(x)
+    best = minimize(objective, x0, method='Nelder-Mead',
+                    options={'xatol': 1e-4, 'fatol': 1e-12, 'maxiter': 800,
+                             'initial_simplex': np.array(simplex)})
+    p = unpack(best.x)
+    if p is None or not math.isfinite(best.fun):
+        return None
+    _, up_time, down_time = problem.predict_limited(*p[:3], width, p[3], p[4])
+    if max(up_time, down_time) < s.min_saturation_time:
+        return None
+    # Once more from there: Nelder-Mead in five dimensions stalls on a shrunken simplex.
+    x1 = best.x
+    steps = 0.1 * np.abs(x1) + np.array([2.0 * problem.h, 1e-3, 1e-3, 1e-3, 1e-3])
+    simplex = [x1] + [x1 + np.eye(5)[i] * steps[i] for i in range(5)]
+    again = minimize(objective, x1, method='Nelder-Mead',
+                     options={'xatol': 1e-4, 'fatol': 1e-12, 'maxiter': 800,
+                              'initial_simplex': np.array(simplex)})
+    if again.fun < best.fun and unpack(again.x) is not None:
+        best = again
+        p = unpack(best.x)
+        _, up_time, down_time = problem.predict_limited(*p[:3], width, p[3], p[4])
+    accel = p[3] if up_time >= s.min_saturation_time else math.inf
+    decel = p[4] if down_time >= s.min_saturation_time else math.inf
+    return {'delay': p[0], 'time_constant': p[1], 'gain': p[2], 'accel': accel,
+            'decel': decel, 'cost': float(best.fun)}
 
 
-# --------------------------------------------------------------------------- the fit
-
-
-@dataclass
-class _Profile:
-    """A fitted axis' profile costs, kept for the shared delay."""
-
-    delays: FloatArray
-    delay_profile: FloatArray     # min over tau of J, per delay
-    variance: float               # J_min / n
-    n_eff: float
+def _linearized_intervals(problem: AxisProblem, fit: dict, width: float, variance: float,
+                          inflation: float) -> dict[str, tuple[float, float]]:
+    """Return Gauss-Newton 95 % intervals of delay, tau and gain of the limited fit."""
+    names = ('delay', 'time_constant', 'gain')
+    p0 = [fit[n] for n in names]
+    steps = (problem.h, max(1e-3, 0.05 * p0[1]), max(1e-3, 0.01 * p0[2]))
+    base = problem.predict_limited(*p0, width, fit['accel'], fit['decel'])[0]
+    columns = []
+    for i, step in enumerate(steps):
+        p = list(p0)
+        p[i] += step
+        columns.append((problem.predict_limited(*p, width, fit['accel'], fit['decel'])[0]
+                        - base) / step)
+    jac = np.column_stack(columns)
+    cov = np.linalg.pinv(jac.T @ jac) * variance * inflation
+    half = math.sqrt(chi2.ppf(CONFIDENCE, 1)) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return {n: (float(p0[i] - half[i]), float(p0[i] + half[i])) for i, n in enumerate(names)}
 
 
 def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: FloatArray,
               h: float, s: IdentifySettings) -> tuple[AxisFit, Optional[_Profile]]:
     i = AXES.index(axis)
+    unit = UNITS[axis]
     held = held_command(cmd_t, cmd, t, s.cmd_timeout)
     cmd_std = float(np.std(held))
     steps = count_steps(held, max(0.5 * cmd_std, 1e-9)) if cmd_std > 0.0 else 0
-    accel = max_acceleration(t, y, s.accel_window) if np.all(np.isfinite(y)) else math.nan
+    finite = bool(np.all(np.isfinite(y)))
+    rate, speeding = accelerations(t, y, s.accel_window) if finite else \
+        (np.zeros(0), np.zeros(0, dtype=bool))
     base = {'axis': axis, 'samples': int(t.size), 'cmd_std': cmd_std, 'steps': steps,
-            'max_accel': accel}
-    if not np.all(np.isfinite(y)):
+            'max_accel': _largest(rate)}
+    if not finite:
         return AxisFit(identified=False, reason='the measured twist is NaN', **base), None
     if cmd_std < s.min_cmd_std[i]:
-        unit = 'm/s' if i == 0 else 'rad/s'
         return AxisFit(identified=False, reason=(
             f'too little excitation: commanded {axis} velocity std {cmd_std:.3g} {unit} '
             f'< {s.min_cmd_std[i]:g} {unit}'), **base), None
@@ -339,42 +419,45 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
         return AxisFit(identified=False, reason=(
             f'no measured {axis} twist (all zero) although it was commanded'), **base), None
 
-    problem = _AxisProblem(cmd_t, cmd, t, y, h, s.cmd_timeout)
+    problem = AxisProblem(cmd_t, cmd, t, y, h, s.cmd_timeout)
     count = int(math.floor((s.max_delay - s.min_delay) / h + 1e-9)) + 1
     delays = s.min_delay + h * np.arange(count)
     taus = _tau_grid(s.max_time_constant, h)
-    costs = problem.costs(delays, taus)
-    k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+    levels = problem.levels()
+    candidates, band_low, band_high = _deadband_candidates(levels)
 
-    def objective(x: FloatArray) -> float:
-        d, tau = float(x[0]), float(x[1])
-        if not (s.min_delay <= d <= s.max_delay and 0.0 <= tau <= s.max_time_constant):
-            return math.inf
-        return problem.cost(d, tau)
+    # Grid without deadband, the deadband at its best point, the grid again with it, then
+    # delay and tau refined; once more if the refined point prefers another deadband.
+    width = 0.0
+    costs = problem.costs(delays, taus, width)
+    for _ in range(2):
+        k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+        band_costs = _scan_deadband(problem, float(delays[k]), float(taus[j]), candidates)
+        new_width = float(candidates[int(np.argmin(band_costs))])
+        if new_width != width:
+            width = new_width
+            costs = problem.costs(delays, taus, width)
+            k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+        delay, tau, j_min = _refine(problem, (float(delays[k]), float(taus[j])), width, h, s)
+        band_costs = _scan_deadband(problem, delay, tau, candidates)
+        if float(candidates[int(np.argmin(band_costs))]) == width:
+            break
+        width = float(candidates[int(np.argmin(band_costs))])
+        costs = problem.costs(delays, taus, width)
+    j_min, gain = problem.fit(delay, tau, width)
+    response, _ = problem.basis(delay, tau, width)
 
-    best = minimize(objective, [delays[k], taus[j]], method='Nelder-Mead',
-                    options={'xatol': h / 20.0, 'fatol': 1e-12, 'maxiter': 400,
-                             'initial_simplex': [[delays[k], taus[j]],
-                                                 [min(delays[k] + h, s.max_delay), taus[j]],
-                                                 [delays[k], taus[j] + max(h, 0.1 * taus[j])]]})
-    delay, tau = float(best.x[0]), float(best.x[1])
-    j_min = float(best.fun)
-    if not j_min <= costs[k, j]:
-        delay, tau, j_min = float(delays[k]), float(taus[j]), float(costs[k, j])
-
-    residual = problem.predict(delay, tau) - y
     n = int(t.size)
-    variance = j_min / n
     y_var = float(np.var(y))
-    r_squared = 1.0 - variance / y_var if y_var > 0.0 else math.nan
+    residual = problem.predict(delay, tau, gain, width) - y
     rho = min(max(_autocorrelation(residual), 0.0), 0.999)
     n_eff = max(2.0, n * (1.0 - rho) / (1.0 + rho))
     margin = chi2.ppf(CONFIDENCE, 1) * j_min / n_eff
     threshold = j_min + margin
     delay_profile = _refined_profile(costs, delays, taus, j_min + 50.0 * margin,
-                                     lambda d, tau: problem.cost(d, tau))
+                                     lambda d, tau_: problem.cost(d, tau_, width))
     tau_profile = _refined_profile(costs.T, taus, delays, j_min + 50.0 * margin,
-                                   lambda tau, d: problem.cost(d, tau))
+                                   lambda tau_, d: problem.cost(d, tau_, width))
     delay_iv = _interval(delays, delay_profile, threshold, delay, h, s.min_delay,
                          s.max_delay)
     tau_iv = _interval(taus, tau_profile, threshold, tau, 0.0, 0.0, s.max_time_constant)
@@ -383,27 +466,89 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
     hi_index = int(np.searchsorted(taus, tau_iv[1], side='right'))
     tau_iv = (min(tau, float(taus[max(lo_index - 1, 0)])),
               max(tau, float(taus[min(hi_index, taus.size - 1)])))
+    norm = float(response @ response)
+    gain_half = math.sqrt(margin / norm) if norm > 0.0 else math.inf
+    gain_iv = (gain - gain_half, gain + gain_half)
+    inside = _scan_deadband(problem, delay, tau, candidates) <= threshold
+    inside[int(np.argmin(np.abs(candidates - width)))] = True
+    band_iv = (float(band_low[inside].min()), float(band_high[inside].max()))
+
+    # Demanded accelerations: the unlimited model's largest change, speeding up and braking.
+    grid_twist = problem.predict_grid(delay, tau, gain, width)
+    change = np.diff(grid_twist) / h
+    growing = change * grid_twist[:-1] >= 0.0
+    demanded = (_largest(change[growing]), _largest(change[~growing]))
+    measured = (_largest(rate[speeding]), _largest(rate[~speeding]))
+    limits = (math.inf, math.inf)
+    model = 'dead time, lag, gain, deadband'
+    warning = ''
+    # The limits are tried where the run measured less acceleration than the fit without
+    # them asks for (somewhere: speeding up or braking).
+    short = [m < SATURATED * d for m, d in zip(measured, demanded)]
+    if all(math.isfinite(m) and m > 0.0 for m in measured) and any(short):
+        limited = _fit_limits(problem, delay, tau, gain, width, measured, s)
+        if limited is not None and (math.isfinite(limited['accel'])
+                                    or math.isfinite(limited['decel'])):
+            j_lim = limited['cost']
+            significant = j_min - j_lim > chi2.ppf(CONFIDENCE, 2) * j_lim / n_eff
+            if significant and j_lim <= (1.0 - s.min_limit_improvement) * j_min:
+                accel, decel = limited['accel'], limited['decel']
+                residual = problem.predict_limited(
+                    limited['delay'], limited['time_constant'], limited['gain'], width,
+                    accel, decel)[0] - y
+                j_min = float(residual @ residual)
+                rho = min(max(_autocorrelation(residual), 0.0), 0.999)
+                n_eff = max(2.0, n * (1.0 - rho) / (1.0 + rho))
+                ivs = _linearized_intervals(problem, limited, width, j_min / n,
+                                            n / n_eff)
+                delay, tau, gain = (limited['delay'], limited['time_constant'],
+                                    limited['gain'])
+                # Widened by the grid step: the simulation's resolution, which the
+                # linearization does not see.
+                delay_iv = (max(s.min_delay, ivs['delay'][0] - h),
+                            min(s.max_delay, ivs['delay'][1] + h))
+                tau_iv = (max(0.0, ivs['time_constant'][0] - h),
+                          min(s.max_time_constant, ivs['time_constant'][1] + h))
+                gain_iv = ivs['gain']
+                limits = (accel, decel)
+                model += ', acceleration limit'
+                where = [f'{value:.2g} {unit}² {what}' for value, what in
+                         ((accel, 'speeding up'), (decel, 'braking')) if math.isfinite(value)]
+                warning = (f'acceleration-limited: the {axis} axis saturates at about '
+                           f'{" and ".join(where)} (the dead time and lag alone do not fit '
+                           'it: torque-limited motors or a velocity smoother)')
+    variance = j_min / n
+    r_squared = 1.0 - variance / y_var if y_var > 0.0 else math.nan
+    nrms = math.sqrt(variance / y_var) if y_var > 0.0 else math.nan
+    if rho > s.max_residual_autocorrelation and nrms > s.max_unexplained:
+        warning = (warning + '; ' if warning else '') + (
+            f'the {axis} residuals stay structured (lag-1 autocorrelation {rho:.2f}, '
+            f'normalized RMS {nrms:.3f}): the base is not exactly this model (a filtered '
+            'twist reads as extra dead time; or a limit or a second command source this run '
+            'does not separate)')
     fit = {'delay': delay, 'delay_interval': delay_iv, 'time_constant': tau,
-           'time_constant_interval': tau_iv, 'rms_residual': math.sqrt(variance),
-           'nrms': math.sqrt(variance / y_var) if y_var > 0.0 else math.nan,
-           'r_squared': r_squared, 'residual_autocorrelation': rho, **base}
+           'time_constant_interval': tau_iv, 'gain': gain, 'gain_interval': gain_iv,
+           'deadband': width, 'deadband_interval': band_iv,
+           'smallest_command': float(levels[0]) if levels.size else math.nan,
+           'saturation_accel': limits[0], 'saturation_decel': limits[1],
+           'demanded_accel': demanded[0], 'demanded_decel': demanded[1],
+           'rms_residual': math.sqrt(variance), 'nrms': nrms, 'r_squared': r_squared,
+           'residual_autocorrelation': rho, 'model': model, 'warning': warning, **base}
     reason = ''
     if not r_squared >= s.min_r_squared:
         reason = (f'the model explains too little of the measured {axis} twist '
                   f'(R² {r_squared:.2f} < {s.min_r_squared:g})')
-    elif rho > s.max_residual_autocorrelation:
-        reason = (f'the {axis} residuals are structured (lag-1 autocorrelation {rho:.2f} > '
-                  f'{s.max_residual_autocorrelation:g}): the drive is not a dead time and a '
-                  'first-order lag (e.g. an acceleration limit acts, or the twist is '
-                  'filtered), so the fit is not trusted')
     elif delay_iv[1] >= s.max_delay - 1e-9 or delay_iv[0] <= s.min_delay + 1e-9:
         reason = (f'the delay is not bounded within the search range {s.min_delay:g} .. '
                   f'{s.max_delay:g} s')
     elif tau_iv[1] >= s.max_time_constant - 1e-9:
         reason = (f'the time constant is not bounded within the search range (interval '
                   f'reaches {s.max_time_constant:g} s)')
-    profile = _Profile(delays=delays, delay_profile=delay_profile, variance=variance,
-                       n_eff=n_eff)
+    elif not gain_iv[0] > 0.0:
+        reason = (f'the gain is not bounded away from 0 (95 % {gain_iv[0]:.3g} .. '
+                  f'{gain_iv[1]:.3g})')
+    half = (delay_iv[1] - delay_iv[0]) / 2.0
+    profile = _Profile(delay=delay, std=max(half, 1e-6) / math.sqrt(chi2.ppf(CONFIDENCE, 1)))
     return AxisFit(identified=not reason, reason=reason, **fit), (None if reason else profile)
 
 
@@ -412,7 +557,7 @@ def identify(cmd_t: ArrayLike, cmd: ArrayLike, odom_t: ArrayLike, twist: ArrayLi
              twist_covariance: Optional[ArrayLike] = None,
              window: tuple[Optional[float], Optional[float]] = (None, None)) -> Identification:
     """
-    Fit dead time and lag time constants of both axes to a run.
+    Fit dead time, lag, gain, deadband and acceleration limits of both axes to a run.
 
     ``cmd_t`` (C,) s and ``cmd`` (C, 2) ``[v m/s, w rad/s]`` are the commands, ``odom_t``
     (K,) s and ``twist`` (K, 2) the measured twist, all on one clock. ``twist_covariance``
@@ -444,6 +589,14 @@ def identify(cmd_t: ArrayLike, cmd: ArrayLike, odom_t: ArrayLike, twist: ArrayLi
     duration = float(end - start) if t_all.size else 0.0
     spacing = float(np.median(np.diff(t_all))) if t_all.size >= 2 else math.nan
     h = min(s.max_grid_step, spacing / 2.0) if spacing > 0.0 else s.max_grid_step
+    in_window = (cmd_t >= start) & (cmd_t <= end)
+    foreign = int(np.count_nonzero(interleaved_commands(cmd[in_window])))
+    if foreign:
+        warnings.append(
+            f'{foreign} of {int(np.count_nonzero(in_window))} commands leave the value of '
+            'the one before and the next goes back to it: excite does not send such '
+            'commands, another publisher on the command topic did (a controller left '
+            'running?); the fit is of what the base received, not of the excitation plan')
     if not cmd_t.size or not odom_t.size or t_all.size < s.min_samples \
             or duration < s.min_duration:
         reason = (f'too short: {t_all.size} odometry samples over {max(duration, 0.0):.2f} s '
@@ -454,7 +607,7 @@ def identify(cmd_t: ArrayLike, cmd: ArrayLike, odom_t: ArrayLike, twist: ArrayLi
         fits = [AxisFit(axis=a, identified=False, reason=reason, samples=int(t_all.size))
                 for a in AXES]
         return Identification(*fits, duration=max(duration, 0.0), grid_step=h,
-                              warnings=tuple(warnings))
+                              interleaved_commands=foreign, warnings=tuple(warnings))
 
     fits, profiles = [], []
     known = np.ones_like(y_all, dtype=bool) if twist_covariance is None else \
@@ -470,182 +623,16 @@ def identify(cmd_t: ArrayLike, cmd: ArrayLike, odom_t: ArrayLike, twist: ArrayLi
                                  y_all[known[:, i], i], h, s)
         fits.append(fit)
         profiles.append(profile)
+        if fit.warning:
+            warnings.append(fit.warning)
 
     delay, delay_iv = math.nan, (math.nan, math.nan)
     used = [p for p in profiles if p is not None]
     if used:
-        total = sum(p.delay_profile / p.variance for p in used)
-        n_eff = sum(p.n_eff for p in used)
-        delays = used[0].delays
-        j_min = float(np.min(total))
-        # Each term is about n_eff-distributed at its minimum: the same chi-square margin.
-        threshold = j_min + chi2.ppf(CONFIDENCE, 1) * j_min / n_eff
-        identified = [f for f in fits if f.identified]
-        weights = [1.0 / max((f.delay_interval[1] - f.delay_interval[0]) ** 2, 1e-12)
-                   for f in identified]
-        delay = float(np.average([f.delay for f in identified], weights=weights))
-        delay_iv = _interval(delays, total, threshold, delay, h, s.min_delay, s.max_delay)
+        weights = np.array([1.0 / p.std ** 2 for p in used])
+        delay = float(np.average([p.delay for p in used], weights=weights))
+        half = math.sqrt(chi2.ppf(CONFIDENCE, 1)) / math.sqrt(float(weights.sum()))
+        delay_iv = (max(s.min_delay, delay - half), min(s.max_delay, delay + half))
     return Identification(fits[0], fits[1], delay=delay, delay_interval=delay_iv,
-                          duration=duration, grid_step=h, warnings=tuple(warnings))
-
-
-# --------------------------------------------------------------------------- excitation
-
-
-@dataclass(frozen=True)
-class Segment:
-    """One piece of the excitation plan: hold (v, w) for ``duration`` s after ramping."""
-
-    duration: float    # s
-    v: float           # m/s
-    w: float           # rad/s
-    label: str = ''
-
-
-def excitation_plan(max_linear_vel: float, max_angular_vel: float,
-                    step_duration: float = 2.0, rest_duration: float = 1.5,
-                    area_radius: float = 1.0,
-                    max_linear_accel: Optional[float] = None) -> list[Segment]:
-    """
-    Return the plan of steps and turns that ``excite`` drives, within the limits and area.
-
-    Linear: rest, forward steps ``0 -> a -> b -> 0`` (a = b / 2, b = the top speed), rest,
-    the same backwards (so the robot comes back), rest. Angular, turning in place: ``+w/2,
-    +w, 0, -w, -w/2, 0`` with rests, ``w = max_angular_vel``. The top speed is lowered so
-    that one forward (or backward) pass, ramps with ``max_linear_accel`` included, stays
-    within ``area_radius / 2`` of the start: the nominal path stays in half the area, the
-    rest is margin for lag and stopping. Raises ValueError for limits that are not > 0.
-    """
-    for name, value in (('max_linear_vel', max_linear_vel),
-                        ('max_angular_vel', max_angular_vel),
-                        ('step_duration', step_duration), ('area_radius', area_radius)):
-        if not math.isfinite(value) or value <= 0.0:
-            raise ValueError(f'{name}: must be finite and > 0, got {value!r}')
-    if not math.isfinite(rest_duration) or rest_duration < 0.0:
-        raise ValueError(f'rest_duration: must be finite and >= 0, got {rest_duration!r}')
-    if max_linear_accel is not None and not (max_linear_accel > 0.0):
-        raise ValueError(f'max_linear_accel: must be > 0 or None, got {max_linear_accel!r}')
-    # One pass holds b/2 and b for a step each: 1.5 b T (plus the ramps' own distance,
-    # bounded by b^2 / accel), at most area_radius / 2.
-    extra = 0.0 if max_linear_accel is None else 1.0 / max_linear_accel
-    b = max_linear_vel
-    budget = area_radius / 2.0
-    if 1.5 * b * step_duration + b * b * extra > budget:
-        # Solve extra b^2 + 1.5 T b - budget = 0 for b.
-        if extra > 0.0:
-            b = (-1.5 * step_duration + math.sqrt((1.5 * step_duration) ** 2
-                                                  + 4.0 * extra * budget)) / (2.0 * extra)
-        else:
-            b = budget / (1.5 * step_duration)
-    w = max_angular_vel
-    rest = Segment(rest_duration, 0.0, 0.0, 'rest')
-    plan = [rest]
-    for sign, name in ((1.0, 'forward'), (-1.0, 'backward')):
-        plan += [Segment(step_duration, sign * b / 2.0, 0.0, f'{name} {b / 2.0:.3g} m/s'),
-                 Segment(step_duration, sign * b, 0.0, f'{name} {b:.3g} m/s'), rest]
-    for value in (w / 2.0, w, 0.0, -w, -w / 2.0, 0.0):
-        duration = step_duration if value else rest_duration
-        plan.append(Segment(duration, 0.0, value, f'turn {value:+.3g} rad/s' if value
-                            else 'rest'))
-    return [seg for seg in plan if seg.duration > 0.0]
-
-
-def plan_duration(plan: Sequence[Segment]) -> float:
-    """Return the plan's total duration (s)."""
-    return float(sum(seg.duration for seg in plan))
-
-
-def plan_segment(plan: Sequence[Segment], t: float) -> Optional[int]:
-    """Return the index of the segment running at ``t`` s from the start, None after."""
-    edge = 0.0
-    for index, seg in enumerate(plan):
-        edge += seg.duration
-        if t < edge:
-            return index
-    return None
-
-
-def plan_command(plan: Sequence[Segment], t: float, previous: tuple[float, float],
-                 dt: float, max_linear_accel: Optional[float] = None,
-                 max_angular_accel: Optional[float] = None) -> tuple[float, float]:
-    """
-    Return the command at ``t`` s: the running segment's, ramped from ``previous``.
-
-    With an acceleration limit (None: steps) the command moves towards the segment's value
-    by at most ``accel * dt``; after the plan it is zero (ramped down the same way).
-    """
-    index = plan_segment(plan, t)
-    target = (0.0, 0.0) if index is None else (plan[index].v, plan[index].w)
-    out = []
-    for goal, prev, accel in zip(target, previous, (max_linear_accel, max_angular_accel)):
-        if accel is None or accel <= 0.0:
-            out.append(float(goal))
-        else:
-            step = accel * dt
-            out.append(float(min(max(goal, prev - step), prev + step)))
-    return out[0], out[1]
-
-
-def stopping_distance(v: float, stop_latency: float,
-                      max_linear_accel: Optional[float] = None) -> float:
-    """
-    Return how far (m) a base at ``v`` m/s goes after a zero command.
-
-    ``stop_latency`` s of travel at ``v`` (dead time and lag, before they are identified)
-    plus ``v^2 / (2 accel)`` when the base brakes at ``max_linear_accel``.
-    """
-    distance = abs(v) * stop_latency
-    if max_linear_accel is not None and max_linear_accel > 0.0:
-        distance += v * v / (2.0 * max_linear_accel)
-    return float(distance)
-
-
-def predicted_stop_pose(pose: ArrayLike, v: float, w: float, stop_latency: float,
-                        max_linear_accel: Optional[float] = None) -> FloatArray:
-    """Return the pose one stopping distance ahead along the arc of ``(v, w)``."""
-    x, y, yaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
-    distance = math.copysign(stopping_distance(v, stop_latency, max_linear_accel), v)
-    if abs(v) < 1e-9:
-        return np.array([x, y, yaw + w * stop_latency])
-    turn = w / v * distance
-    if abs(turn) < 1e-9:
-        return np.array([x + distance * math.cos(yaw), y + distance * math.sin(yaw), yaw])
-    radius = distance / turn
-    return np.array([x + radius * (math.sin(yaw + turn) - math.sin(yaw)),
-                     y - radius * (math.cos(yaw + turn) - math.cos(yaw)), yaw + turn])
-
-
-def leaves_area(pose: ArrayLike, start: ArrayLike, v: float, w: float, area_radius: float,
-                stop_latency: float, max_linear_accel: Optional[float] = None) -> bool:
-    """
-    Return True if stopping from ``(v, w)`` at ``pose`` would end outside the area.
-
-    The area is the circle of ``area_radius`` m around ``start`` (x, y). A command that
-    moves towards the centre is allowed even from outside (to come back).
-    """
-    ahead = predicted_stop_pose(pose, v, w, stop_latency, max_linear_accel)
-    centre = np.asarray(start, dtype=float).reshape(-1)[:2]
-    here = float(np.hypot(*(np.asarray(pose, dtype=float)[:2] - centre)))
-    there = float(np.hypot(*(ahead[:2] - centre)))
-    return there > area_radius and there > here - 1e-9
-
-
-def blocked_by_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
-                    range_min: float, range_max: float, v: float, clearance: float,
-                    half_angle: float = math.pi / 4.0) -> bool:
-    """
-    Return True if a finite scan point lies within ``clearance`` m in the direction of motion.
-
-    The direction is the scanner's +x for ``v`` > 0 and -x for ``v`` < 0 (the scanner is
-    taken as aligned with the base); points within ``half_angle`` rad of it count. Turning
-    in place (``v`` = 0) checks nothing. Points outside ``[range_min, range_max]`` are
-    ignored, as the LaserScan message says they are invalid.
-    """
-    if abs(v) < 1e-9:
-        return False
-    r = np.asarray(ranges, dtype=float).reshape(-1)
-    angles = angle_min + angle_increment * np.arange(r.size)
-    heading = 0.0 if v > 0.0 else math.pi
-    off = np.abs(np.angle(np.exp(1j * (angles - heading))))
-    valid = np.isfinite(r) & (r >= range_min) & (r <= range_max)
-    return bool(np.any(valid & (off <= half_angle) & (r < clearance)))
+                          duration=duration, grid_step=h, interleaved_commands=foreign,
+                          warnings=tuple(warnings))

@@ -58,9 +58,9 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 
 from mpc_follower.conversions import cmd_to_twist, cmd_to_twist_stamped, odometry_to_pose
-from mpc_follower.core.identification import (blocked_by_scan, excitation_plan,
-                                              leaves_area, plan_command, plan_duration,
-                                              plan_segment, stopping_distance)
+from mpc_follower.core.excitation import (blocked_by_scan, excitation_plan, leaves_area,
+                                          plan_command, plan_duration, plan_segment,
+                                          stopping_distance)
 from mpc_follower.nodes.parameters import float_overrides
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 

@@ -20,11 +20,16 @@ geometry_msgs/Twist or TwistStamped) and odometry (nav_msgs/Odometry with a twis
 are found by type (``analysis.load.choose_topics``) unless given, and every time is put on
 the odometry stamps' clock (``analysis.load``: header stamps where there are any, else the
 recording times). The fit (``core.identification.identify``) estimates, per axis, the dead
-time and first-order time constant from commanded to measured twist, with 95 % intervals and
-the fit quality (normalized RMS residual, R²), a shared dead time, and the largest
-accelerations in the measured twist. It prints them and a params-file fragment for the
-controller node (``mpc_follower:``, so that the sim's own parameters are not set); a
-negative dead time (odometry stamped late) is given to the controller as 0.
+time, first-order time constant, gain and deadband from commanded to measured twist, with
+95 % intervals and the fit quality (normalized RMS residual, R²), a shared dead time, and
+where the motors saturate (the acceleration speeding up and braking, or the most the run
+asked for without saturating). It prints them, a warning where the base is not exactly the
+model (naming the likely cause: an acceleration limit, a filtered twist, another publisher
+on the command topic), and a params-file fragment for the controller node
+(``mpc_follower:``, so that the sim's own parameters are not set): the values identified,
+each under the controller's name, with a comment on those the controller does not declare
+(yet): a node ignores parameters it does not declare. A negative dead time (odometry
+stamped late) is given to the controller as 0.
 
 Exit codes: 0 both axes identified; 2 the run cannot tell one or both (the reason is
 printed; what can be told still is); 1 the bag cannot be read.
@@ -40,14 +45,17 @@ from pathlib import Path
 import sys
 from typing import Any, Optional, Sequence
 
+import yaml
+
+from mpc_follower.bagio.metadata import read_metadata
+from mpc_follower.core.config import MpcConfig
 from mpc_follower.core.identification import (AxisFit, Identification, identify,
-                                              IdentifySettings)
+                                              IdentifySettings, UNITS)
 from mpc_follower.tools.analysis.load import BagError, load_bag
 from mpc_follower.tools.units import format_quantity
 
 NODE_NAME = 'mpc_follower'
 EXIT_OK, EXIT_ERROR, EXIT_CANNOT_TELL = 0, 1, 2
-PARAMETER_OF_AXIS = {'linear': 'linear_time_constant', 'angular': 'angular_time_constant'}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,9 +93,26 @@ def _interval(iv: tuple[float, float]) -> str:
     return f'[{_seconds(iv[0])}, {_seconds(iv[1])}]'
 
 
+def _value(value: float, unit: str) -> str:
+    return f'{value:.3g} {unit}' if math.isfinite(value) else 'n/a'
+
+
+def _saturation(fit: AxisFit) -> str:
+    unit = UNITS[fit.axis] + '²'
+    parts = []
+    for what, found, demanded in (('speeding up', fit.saturation_accel, fit.demanded_accel),
+                                  ('braking', fit.saturation_decel, fit.demanded_decel)):
+        if math.isfinite(found):
+            parts.append(f'{what} at {_value(found, unit)}')
+        else:
+            parts.append(f'{what} none up to {_value(demanded, unit)} (the most this run '
+                         'asked for)')
+    return ', '.join(parts)
+
+
 def format_axis(fit: AxisFit) -> str:
     """Return the lines printed for one axis."""
-    unit = 'm/s' if fit.axis == 'linear' else 'rad/s'
+    unit = UNITS[fit.axis]
     head = f'{fit.axis}: ' + ('identified' if fit.identified else f'cannot tell: {fit.reason}')
     lines = [head]
     if math.isfinite(fit.delay):
@@ -95,29 +120,96 @@ def format_axis(fit: AxisFit) -> str:
                      f'{_interval(fit.delay_interval)}')
         lines.append(f'  time constant   {_seconds(fit.time_constant):>10}  95 % '
                      f'{_interval(fit.time_constant_interval)}')
+        lines.append(f'  gain            {fit.gain:>10.3f}  95 % [{fit.gain_interval[0]:.3f}, '
+                     f'{fit.gain_interval[1]:.3f}]')
+        if fit.deadband > 0.0:
+            lines.append(f'  deadband        {_value(fit.deadband, unit):>10}  95 % '
+                         f'[{fit.deadband_interval[0]:.3g}, {fit.deadband_interval[1]:.3g}]')
+        else:
+            lines.append(f'  deadband        none seen (below the smallest command, '
+                         f'{_value(fit.smallest_command, unit)})')
+        lines.append(f'  saturation      {_saturation(fit)}')
         lines.append(f'  fit             R² {fit.r_squared:.3f}, normalized RMS residual '
                      f'{fit.nrms:.3f} (RMS {fit.rms_residual:.3g} {unit}), residual '
-                     f'autocorrelation {fit.residual_autocorrelation:.2f}')
+                     f'autocorrelation {fit.residual_autocorrelation:.2f}; model: {fit.model}')
     lines.append(f'  excitation      command std {fit.cmd_std:.3g} {unit}, {fit.steps} steps, '
                  f'{fit.samples} odometry samples')
     if math.isfinite(fit.max_accel):
         lines.append(f'  largest accel   {fit.max_accel:.3g} {unit}/s (measured twist)')
+    if fit.warning:
+        lines.append(f'  warning: {fit.warning}')
     return '\n'.join(lines)
+
+
+def proposed_parameters(result: Identification) -> list[tuple[str, float, str]]:
+    """Return ``(name, value, comment)`` of each controller parameter identified."""
+    out: list[tuple[str, float, str]] = []
+    if math.isfinite(result.delay):
+        out.append(('input_delay', max(0.0, result.delay), 'shared by both axes'))
+    for fit in result.axes:
+        if not fit.identified:
+            continue
+        a = fit.axis
+        out.append((f'{a}_time_constant', fit.time_constant, ''))
+        out.append((f'{a}_delay', max(0.0, fit.delay), ''))
+        out.append((f'{a}_gain', fit.gain, ''))
+        out.append((f'{a}_deadband', fit.deadband, '' if fit.deadband > 0.0 else
+                    f'none seen down to {fit.smallest_command:.3g} {UNITS[a]}'))
+    for fit in result.axes:
+        if not fit.identified:
+            continue
+        unit = UNITS[fit.axis] + '²'
+        for name, found, demanded in (
+                (f'max_{fit.axis}_accel', fit.saturation_accel, fit.demanded_accel),
+                (f'max_{fit.axis}_decel', fit.saturation_decel, fit.demanded_decel)):
+            if math.isfinite(found):
+                out.append((name, found, 'where the base saturates'))
+            else:
+                out.append((name, math.nan, f'not proposed: no saturation up to '
+                            f'{_value(demanded, unit)}, the most this run asked for'))
+    return out
 
 
 def params_fragment(result: Identification) -> Optional[str]:
     """Return the controller's params-file fragment of what was identified, or None."""
-    values = {}
-    if math.isfinite(result.delay):
-        values['input_delay'] = max(0.0, result.delay)   # the controller takes >= 0
-    for fit in result.axes:
-        if fit.identified:
-            values[PARAMETER_OF_AXIS[fit.axis]] = fit.time_constant
-    if not values:
+    values = proposed_parameters(result)
+    if not any(math.isfinite(v) for _, v, _ in values):
         return None
-    lines = [f'{NODE_NAME}:', '  ros__parameters:']
-    lines += [f'    {name}: {value:.3f}' for name, value in values.items()]
+    declared = {f.name for f in dataclasses.fields(MpcConfig)}
+    unused = [name for name, value, _ in values if math.isfinite(value)
+              and name not in declared]
+    lines = []
+    if unused:
+        lines.append('# not yet parameters of the controller (issue 16), ignored by it until '
+                     'it declares them: ' + ', '.join(unused))
+    lines += [f'{NODE_NAME}:', '  ros__parameters:']
+    for name, value, comment in values:
+        if not math.isfinite(value):
+            lines.append(f'    # {name}: {comment}')
+            continue
+        notes = [c for c in (comment, '' if name in declared else 'not yet used')
+                 if c]
+        lines.append(f'    {name}: {value:.3f}' + (f'  # {"; ".join(notes)}' if notes else ''))
     return '\n'.join(lines)
+
+
+def command_publishers(bag: Path, topic: Optional[str]) -> Optional[int]:
+    """Return how many publishers the bag's metadata lists for ``topic`` (None: unknown)."""
+    info = read_metadata(bag if bag.is_dir() else bag.parent)
+    if not info or topic is None:
+        return None
+    for entry in info.get('topics_with_message_count') or []:
+        meta = entry.get('topic_metadata') or {}
+        if meta.get('name') != topic:
+            continue
+        profiles = meta.get('offered_qos_profiles')
+        if isinstance(profiles, str):
+            try:
+                profiles = yaml.safe_load(profiles)
+            except yaml.YAMLError:
+                return None
+        return len(profiles) if isinstance(profiles, list) else None
+    return None
 
 
 def report(result: Identification, bag: Path, topics: dict[str, Any],
@@ -125,7 +217,8 @@ def report(result: Identification, bag: Path, topics: dict[str, Any],
     """Return the whole printed report."""
     lines = [f'bag: {bag}', f'commands: {topics.get("cmd")}, odometry: {topics.get("odom")}, '
              f'fit over {_seconds(result.duration)}, grid {_seconds(result.grid_step)}']
-    lines += [f'warning: {w}' for w in warnings]
+    axis_warnings = {fit.warning for fit in result.axes}
+    lines += [f'warning: {w}' for w in warnings if w not in axis_warnings]
     lines += [format_axis(fit) for fit in result.axes]
     if math.isfinite(result.delay):
         lines.append(f'shared dead time {_seconds(result.delay)}  95 % '
@@ -169,7 +262,13 @@ def run(args: argparse.Namespace) -> int:
               None if args.end is None else t0 + args.end)
     result = identify(data.cmd_t, data.cmd, data.odom_t, data.twists, settings,
                       twist_covariance=data.twist_cov, window=window)
-    print(report(result, args.bag, data.topics, [*data.warnings, *result.warnings]))
+    warnings = [*data.warnings, *result.warnings]
+    publishers = command_publishers(args.bag, data.topics.get('cmd'))
+    if publishers is not None and publishers > 1:
+        warnings.insert(0, f'the bag lists {publishers} publishers on {data.topics.get("cmd")} '
+                        'when it was recorded: something besides excite commanded the base (a '
+                        'controller left running?)')
+    print(report(result, args.bag, data.topics, warnings))
     if args.json is not None:
         doc = result_document(result)
         doc['bag'] = str(args.bag)
