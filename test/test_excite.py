@@ -100,6 +100,37 @@ def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None
     assert is_zero(cmd.last)
 
 
+def test_another_publisher_on_cmd_vel_is_refused_by_name(domain_id: int,
+                                                         node_processes) -> None:
+    with TestNode(domain_id, name='left_running') as probe:
+        other = probe.create_publisher(Twist, 'cmd_vel')
+        cmd = probe.subscribe(Twist, 'cmd_vel')
+        odom = probe.subscribe(Odometry, 'odom')
+        node_processes.start('sim', params={'rate': 50.0})
+        assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT)
+        excite = node_processes.start('excite', params=SHORT_PLAN)
+        assert probe.wait_for_publishers(cmd, count=2, timeout=WAIT), excite.describe()
+        assert excite.wait_for_output('another publisher on /cmd_vel: /left_running',
+                                      timeout=WAIT), excite.describe()
+        # It keeps refusing (a second throttled error), and commands nothing meanwhile.
+        assert excite.wait_for_output('not driving while it is there', timeout=WAIT)
+        assert probe.wait_for(lambda: excite.output().count('not driving') >= 2,
+                              timeout=WAIT), excite.describe()
+        assert not any(not is_zero(m) for m in cmd.messages)
+        assert excite.poll() is None
+        # Gone: excite drives.
+        probe.node.destroy_publisher(other)
+        assert probe.wait_for(lambda: any(not is_zero(m) for m in cmd.messages),
+                              timeout=WAIT), excite.describe()
+        # One that appears during the run stops it.
+        probe.create_publisher(Twist, 'cmd_vel')
+        assert excite.wait_for_output('appeared: /left_running', timeout=WAIT), \
+            excite.describe()
+        assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT)
+        assert probe.wait_for(lambda: is_zero(cmd.last), timeout=WAIT)
+    assert 'the run is aborted' in excite.output()
+
+
 def test_sigint_sends_zero_and_exits_0(domain_id: int, node_processes) -> None:
     with TestNode(domain_id) as probe:
         sim, excite, odom, cmd = start_driving(node_processes, probe)

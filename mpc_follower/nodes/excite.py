@@ -15,10 +15,12 @@
 """
 Drive a short excitation run for ``identify`` (node ``excite``, console script ``excite``).
 
-It drives the plan of ``core.identification.excitation_plan``: forward steps 0 -> v/2 -> v
--> 0, the same backwards (the robot comes back), then turns in place +w/2, +w, 0, -w, -w/2,
-with rests between, ``step_duration`` s a step. The top speed is lowered so that one pass
-stays within half of ``area_radius``.
+It drives the plan of ``core.excitation.excitation_plan``: forward steps 0 -> v/2 -> v -> 0,
+the same backwards (the robot comes back), a staircase of small speeds forward and back (3 to
+30 % of ``max_linear_vel``: they reveal a deadband), then turns in place +w/2, +w, 0, -w,
+-w/2 and the same small staircase turning, with rests between, ``step_duration`` s a step
+(half that a small one). The top speed is lowered so that one pass stays within half of
+``area_radius``.
 
 Topics: publishes ``cmd_vel`` (geometry_msgs/Twist; TwistStamped with
 ``enable_stamped_cmd_vel``) at ``rate`` Hz; subscribes ``odom`` (nav_msgs/Odometry) and,
@@ -35,6 +37,12 @@ the start). A scan point within ``min_clearance`` plus the stopping distance ahe
 +-``scan_half_angle`` of the direction of driving, scanner assumed aligned with the base)
 skips the segment the same way. This is a simple check: a later issue adds a full collision
 check in core.
+
+Another publisher on ``cmd_vel`` (a controller left running, a teleop): before it drives,
+excite looks up the topic's publishers (``get_publishers_info_by_topic``) and refuses to start
+while any other than itself is there, naming it (an error every 2 s; it starts once that
+publisher is gone). One that appears during the run stops it (zero command, the run is
+aborted). Two senders would make the run tell nothing about the base.
 
 Timing is on the steady clock (a stalled /clock cannot hide stale odometry). When it ends,
 it prints how to record and identify: run ``recorder`` alongside, then ``identify BAG``.
@@ -95,7 +103,8 @@ INFO = NodeInfo(
     prog='excite',
     summary=('Drives a short excitation run (speed steps and turns in place within the given '
              'limits and area) to record for `identify`. It stops with a zero command on '
-             'Ctrl-C, on stale odometry, at the edge of the area and for near scan points. '
+             'Ctrl-C, on stale odometry, at the edge of the area and for near scan points; it '
+             'does not drive while another node publishes on cmd_vel. '
              'Record it with `recorder --ros-args -p topics:="[cmd_vel, odom]" -p '
              'bag_name:=excite`, then run `identify bags/excite`.'),
     topics=(Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
@@ -170,6 +179,14 @@ class ExciteNode(Node):
     def _on_scan(self, msg: LaserScan) -> None:
         self._scan = msg
 
+    def other_publishers(self) -> list[str]:
+        """Return the nodes (full names) other than this one publishing on cmd_vel."""
+        topic = self.resolve_topic_name('cmd_vel')
+        mine = (self.get_name(), self.get_namespace())
+        return sorted({f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                       for info in self.get_publishers_info_by_topic(topic)
+                       if (info.node_name, info.node_namespace) != mine})
+
     def wait_for_acked(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s until every subscriber acknowledged what was published."""
         return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
@@ -210,6 +227,19 @@ class ExciteNode(Node):
                 self.context.try_shutdown()
             return
         now = self._now()
+        others = self.other_publishers()
+        if others and self._start_time is None:
+            self.get_logger().error(
+                f'another publisher on {self.resolve_topic_name("cmd_vel")}: '
+                f'{", ".join(others)}; not driving while it is there (stop it: a controller '
+                'left running?)', throttle_duration_sec=2.0)
+            return
+        if others:
+            self.get_logger().error(
+                f'another publisher on {self.resolve_topic_name("cmd_vel")} appeared: '
+                f'{", ".join(others)}; stopping, the run is aborted')
+            self.stop('another publisher')
+            return
         if self._start_time is None:
             if self._odom_time is None or now - self._odom_time > self._p['odom_timeout']:
                 self.get_logger().info('waiting for odometry before moving',
