@@ -172,10 +172,19 @@ def sim_run(params: SimParams, plan=None):
     return np.array(cmd_t), np.array(cmds), np.array(odom_t), np.array(twists)
 
 
+def show(name: str, result) -> None:
+    """Print what was found per axis (``pytest -s`` shows it; docs/drive_train.md quotes it)."""
+    print(f'\n[identify: {name}] shared delay {result.delay:.4f} s; ' + '; '.join(
+        f'{f.axis}: delay {f.delay:.4f} s, tau {f.time_constant:.4f} s, gain {f.gain:.4f}, '
+        f'deadband {f.deadband:.4g}, saturates at {f.saturation_accel:.3g} / '
+        f'{f.saturation_decel:.3g}' for f in result.axes))
+
+
 def test_clean_sim_is_identified_without_warning() -> None:
     # The project's own sim, noise off: a near-perfect fit whose residuals are correlated
     # (they are rounding and discretization) is identified, not refused.
     result = identify(*sim_run(SimParams(input_delay=0.1, actuator_time_constant=0.2)))
+    show('clean sim', result)
     assert result.identified, [f.reason for f in result.axes]
     assert not result.warnings
     assert result.delay == pytest.approx(0.1, abs=0.01)
@@ -193,6 +202,7 @@ def test_acceleration_limited_sim_gives_values_and_names_the_cause() -> None:
                       max_angular_accel=2.0, twist_noise_std=(0.005, 0.01), seed=4)
     plan = excitation_plan(0.6, 1.5, step_duration=2.0, rest_duration=1.5, area_radius=4.0)
     result = identify(*sim_run(truth, plan))
+    show('acceleration-limited sim', result)
     assert result.identified, [f.reason for f in result.axes]
     assert within(result.delay, 0.1)
     for fit, limit in zip(result.axes, (0.5, 2.0)):
@@ -228,6 +238,23 @@ def test_gain_and_deadband_are_found() -> None:
         assert fit.gain_interval[0] <= gain <= fit.gain_interval[1], fit
         assert fit.deadband == pytest.approx(band, rel=0.2), fit
         assert fit.deadband_interval[0] <= band <= fit.deadband_interval[1], fit
+
+
+def test_the_rpp_benchmark_plant_on_core_sim() -> None:
+    # Nav2 RPP's latency benchmark robot (its README): 0.3 s dead time and 0.3 s lag on both
+    # axes, angular gain 0.8, deadbands 0.05 m/s and 0.1 rad/s; here the linear dead time
+    # differs, so that the per-axis delays are told apart.
+    truth = SimParams(linear_delay=0.2, angular_delay=0.3, actuator_time_constant=0.3,
+                      angular_gain=0.8, linear_deadband=0.05, angular_deadband=0.1,
+                      twist_noise_std=(0.005, 0.01), seed=11)
+    result = identify(*sim_run(truth))
+    show('RPP benchmark plant', result)
+    assert result.identified, [f.reason for f in result.axes]
+    for fit, delay, gain, band in zip(result.axes, (0.2, 0.3), (1.0, 0.8), (0.05, 0.1)):
+        assert within(fit.delay, delay) and within(fit.time_constant, 0.3), fit
+        assert fit.gain == pytest.approx(gain, rel=0.2), fit
+        assert fit.deadband == pytest.approx(band, rel=0.2), fit
+        assert not fit.saturates and not fit.warning, fit
 
 
 def test_no_small_commands_bound_the_deadband_only_from_above() -> None:

@@ -154,6 +154,8 @@ def test_full_chain_identifies_the_sim(domain_id: int, node_processes,
         listener = probe.create_publisher(Twist, 'cmd_vel')
         assert probe.wait_for_subscribers(listener, count=2, timeout=WAIT), \
             recorder.describe()
+        # Gone before excite starts: excite does not drive beside another publisher.
+        probe.node.destroy_publisher(listener)
         excite = node_processes.start('excite', params={
             'step_duration': 1.5, 'rest_duration': 1.0, 'area_radius': 2.0})
         assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \

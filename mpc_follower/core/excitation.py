@@ -35,9 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-# The deadband staircase, as fractions of max_linear_vel / max_angular_vel (ratio about 1.45:
-# the middle of two neighbouring levels is within 20 % of any deadband between them).
-DEADBAND_LEVELS = (0.03, 0.045, 0.065, 0.095, 0.14, 0.2, 0.3)
+# The deadband staircase, as fractions of max_linear_vel / max_angular_vel (neighbours at most
+# 1.33x apart: the middle of two is within 15 % of any deadband between them).
+DEADBAND_LEVELS = (0.03, 0.04, 0.05, 0.065, 0.085, 0.11, 0.145, 0.19, 0.25, 0.3)
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def excitation_plan(max_linear_vel: float, max_angular_vel: float,
     lowered so that one forward (or backward) pass, ramps with ``max_linear_accel``
     included, stays within ``area_radius / 2`` of the start: the nominal path stays in half
     the area, the rest is margin for lag and stopping; the staircase keeps its levels up to
-    that speed and is held shorter where it would go farther. Raises ValueError for limits
+    that speed, less its top ones where it would go farther. Raises ValueError for limits
     that are not > 0.
     """
     for name, value in (('max_linear_vel', max_linear_vel),
@@ -99,11 +99,10 @@ def excitation_plan(max_linear_vel: float, max_angular_vel: float,
     if deadband_steps:
         levels = [f * max_linear_vel for f in DEADBAND_LEVELS if f * max_linear_vel <= b]
         hold = step_duration / 2.0
-        if levels:
-            # One staircase pass: sum(levels) hold, plus its last ramp down.
-            far = sum(levels) * hold + levels[-1] ** 2 * extra
-            if far > budget:
-                hold *= (budget - levels[-1] ** 2 * extra) / (far - levels[-1] ** 2 * extra)
+        # One staircase pass goes sum(levels) hold, plus its last ramp down: the top levels
+        # go where that is farther than the budget.
+        while levels and sum(levels) * hold + levels[-1] ** 2 * extra > budget:
+            levels.pop()
         for sign, name in ((1.0, 'forward'), (-1.0, 'backward')):
             plan += [Segment(hold, sign * v, 0.0, f'{name} small {v:.3g} m/s')
                      for v in levels]

@@ -426,24 +426,27 @@ def _fit_axis(axis: str, cmd_t: FloatArray, cmd: FloatArray, t: FloatArray, y: F
     levels = problem.levels()
     candidates, band_low, band_high = _deadband_candidates(levels)
 
-    # Grid without deadband, the deadband at its best point, the grid again with it, then
-    # delay and tau refined; once more if the refined point prefers another deadband.
-    width = 0.0
-    costs = problem.costs(delays, taus, width)
+    # A coarse grid without deadband (every 4th delay, every 2nd tau), the deadband at its
+    # best point, delay and tau refined with it (and again if the refined point prefers
+    # another deadband); then the full grid with that deadband, for the profiles and to
+    # check that the refined point is its best.
+    coarse_delays, coarse_taus = delays[::4], taus[::2]
+    coarse = problem.costs(coarse_delays, coarse_taus, 0.0)
+    k, j = np.unravel_index(int(np.argmin(coarse)), coarse.shape)
+    point = (float(coarse_delays[k]), float(coarse_taus[j]))
+    width = float(candidates[int(np.argmin(_scan_deadband(problem, *point, candidates)))])
     for _ in range(2):
-        k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
-        band_costs = _scan_deadband(problem, float(delays[k]), float(taus[j]), candidates)
-        new_width = float(candidates[int(np.argmin(band_costs))])
-        if new_width != width:
-            width = new_width
-            costs = problem.costs(delays, taus, width)
-            k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
-        delay, tau, j_min = _refine(problem, (float(delays[k]), float(taus[j])), width, h, s)
-        band_costs = _scan_deadband(problem, delay, tau, candidates)
-        if float(candidates[int(np.argmin(band_costs))]) == width:
+        delay, tau, j_min = _refine(problem, point, width, h, s)
+        better = float(candidates[int(np.argmin(_scan_deadband(problem, delay, tau,
+                                                               candidates)))])
+        point = (delay, tau)
+        if better == width:
             break
-        width = float(candidates[int(np.argmin(band_costs))])
-        costs = problem.costs(delays, taus, width)
+        width = better
+    costs = problem.costs(delays, taus, width)
+    k, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+    if costs[k, j] < problem.cost(delay, tau, width):
+        delay, tau, j_min = _refine(problem, (float(delays[k]), float(taus[j])), width, h, s)
     j_min, gain = problem.fit(delay, tau, width)
     response, _ = problem.basis(delay, tau, width)
 

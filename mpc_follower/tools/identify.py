@@ -135,7 +135,7 @@ def format_axis(fit: AxisFit) -> str:
     lines.append(f'  excitation      command std {fit.cmd_std:.3g} {unit}, {fit.steps} steps, '
                  f'{fit.samples} odometry samples')
     if math.isfinite(fit.max_accel):
-        lines.append(f'  largest accel   {fit.max_accel:.3g} {unit}/s (measured twist)')
+        lines.append(f'  largest accel   {fit.max_accel:.3g} {unit}² (measured twist)')
     if fit.warning:
         lines.append(f'  warning: {fit.warning}')
     return '\n'.join(lines)
