@@ -58,7 +58,8 @@ another publisher on the command topic) are counted and warned about; the fit is
 what the base received.
 
 The excitation plan and its safety checks are in ``core.excitation``, the simulated model in
-``core.identification_model``, the report in ``tools.identify``.
+``core.identification_model``, the report in ``tools.identify``. What stays here is one job,
+the fit: the search, its intervals and its verdicts share the grid and the costs.
 """
 
 from __future__ import annotations
