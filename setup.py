@@ -70,7 +70,7 @@ setup(
             'benchmark = mpc_follower.tools:benchmark_script',
             'identify = mpc_follower.tools:identify_script',
             'excite = mpc_follower.nodes:excite_script',
-            'tune = mpc_follower.tools.tune.cli:main',
+            'tune = mpc_follower.tools:tune_script',
         ],
     },
 )

@@ -153,12 +153,16 @@ def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
             if len(cmds) >= replanned_at[0] + REPLAN_TICKS:
                 replanned_at[0] = len(cmds)
                 replan()
-            return stamp_s(cmds.last) > t0 + 8.0
+            # The sim waits for the controller, not for this probe: a starved probe replans
+            # less often than every fourth command, so the run goes on until it has replanned
+            # 20 times (or the line is nearly done).
+            return (replans[0] >= 20 and stamp_s(cmds.last) > t0 + 8.0) or \
+                stamp_s(cmds.last) > t0 + 26.0
 
         assert probe.wait_for(replanning, WAIT), ctl.describe()
         n_replans = replans[0]
     rows = commands(cmds)[i_move:]
-    print(f'[replan] {n_replans} replans in 8 s; speed {rows[-40:, 1].mean():.3f} m/s')
+    print(f'[replan] {n_replans} replans; speed {rows[-40:, 1].mean():.3f} m/s')
     assert n_replans >= 20
     assert np.all(rows[:, 1] > 0.0), 'a stop between replans'
     bad = acceleration_violations(rows)

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Command-line tools of mpc_follower: demo, analyze, recover, benchmark, identify.
+Command-line tools of mpc_follower: demo, analyze, recover, benchmark, identify, tune.
 
 Their console scripts (setup.py) enter here, at ``demo_script()`` and the like: the shell's
 ``ROS_DOMAIN_ID`` is checked first (``mpc_follower.ros_domain``, exit code 2 when Fast DDS
@@ -56,3 +56,9 @@ def benchmark_script() -> int:
 def identify_script() -> int:
     """Console script ``identify``."""
     return tool_script('identify')
+
+
+def tune_script() -> int:
+    """Console script ``tune`` (its module is the package ``tools.tune``)."""
+    refuse_bad_domain('tune')
+    return importlib.import_module('mpc_follower.tools.tune.cli').main()

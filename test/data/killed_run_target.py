@@ -47,7 +47,10 @@ def test_nodes_up_then_wait(domain_id, node_processes):
         node_processes.start('path_publisher', params={'shape': 'straight_line'})
         assert probe.wait_for(lambda: len(odom) > 0 and len(cmds) > 0 and
                               path.last is not None, WAIT), node_processes.describe()
-        with open(os.environ[READY_ENV], 'w') as ready:
-            ready.write(' '.join(str(p.pid) for p in node_processes.processes))
+        # Written whole, then renamed: the test must never read a ready file half-written.
+        ready = os.environ[READY_ENV]
+        with open(ready + '.part', 'w') as part:
+            part.write(' '.join(str(p.pid) for p in node_processes.processes))
+        os.replace(ready + '.part', ready)
         probe.wait_for(lambda: not all(p.running() for p in node_processes.processes), LINGER)
     raise AssertionError('not killed: ' + node_processes.describe())
