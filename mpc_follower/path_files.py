@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import csv
 import os
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -137,3 +137,25 @@ def load_path_file(path: str) -> FloatArray:
         raise PathFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
     except UnicodeDecodeError:
         raise PathFileError(f'{path}: not a text file') from None
+
+
+def build_shape(shape: str, shape_params: str = '', what: str = 'shape_params') -> FloatArray:
+    """
+    Build a built-in path from its name and a YAML/JSON mapping of its keyword arguments.
+
+    A ValueError names ``what`` (the parameter or option the arguments came from).
+    """
+    kwargs: Any = {}
+    if shape_params.strip():
+        try:
+            kwargs = yaml.safe_load(shape_params)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{what}: not valid YAML/JSON: {exc}') from None
+        if not isinstance(kwargs, Mapping):
+            raise ValueError(f'{what}: must be a mapping, got {shape_params!r}')
+    from mpc_follower.core.paths import make_path
+    try:
+        points = make_path(shape, **dict(kwargs))
+    except TypeError as exc:
+        raise ValueError(f'{what}: {exc}') from None
+    return np.asarray(points, dtype=float)

@@ -65,15 +65,14 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-import yaml
 
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 from mpc_follower.path_files import (  # noqa: F401 (the node's names for them)
-    load_csv, load_path_file, load_yaml, PathFileError)
+    build_shape, load_csv, load_path_file, load_yaml, PathFileError)
 
 FloatArray = NDArray[np.float64]
 
@@ -108,24 +107,6 @@ def planar_pose(value: Any, name: str) -> FloatArray:
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f'{name}: must be 3 finite numbers [x, y, yaw], got {list(value)!r}')
     return a
-
-
-def build_shape(shape: str, shape_params: str = '') -> FloatArray:
-    """Build a built-in path from its name and a YAML/JSON mapping of its keyword arguments."""
-    kwargs: Any = {}
-    if shape_params.strip():
-        try:
-            kwargs = yaml.safe_load(shape_params)
-        except yaml.YAMLError as exc:
-            raise ValueError(f'shape_params: not valid YAML/JSON: {exc}') from None
-        if not isinstance(kwargs, Mapping):
-            raise ValueError(f'shape_params: must be a mapping, got {shape_params!r}')
-    from mpc_follower.core.paths import make_path
-    try:
-        points = make_path(shape, **dict(kwargs))
-    except TypeError as exc:
-        raise ValueError(f'shape_params: {exc}') from None
-    return np.asarray(points, dtype=float)
 
 
 def transform_points(points: ArrayLike, offset_x: float = 0.0, offset_y: float = 0.0,

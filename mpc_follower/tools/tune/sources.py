@@ -36,16 +36,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-import yaml
 
-from mpc_follower.core.paths import make_path, PATHS
+from mpc_follower.core.paths import PATHS
 from mpc_follower.core.reference import validate_path
 from mpc_follower.core.scenarios import make_scenario, SCENARIO_NAMES
-from mpc_follower.path_files import load_path_file, PathFileError
+from mpc_follower.path_files import build_shape, load_path_file, PathFileError
 from mpc_follower.tools.tune.inputs import InputError
 
 FloatArray = NDArray[np.float64]
@@ -95,21 +94,12 @@ def make_tune_path(name: str, points: Any, start: Optional[Sequence[float]] = No
 def shape_path(spec: str) -> TunePath:
     """Build a built-in shape from ``NAME`` or ``NAME:{kwargs}``."""
     name, _, args = spec.partition(':')
-    kwargs: Any = {}
-    if args.strip():
-        try:
-            kwargs = yaml.safe_load(args)
-        except yaml.YAMLError as exc:
-            raise InputError(f'--path {spec!r}: arguments are not valid YAML: {exc}') from None
-        if not isinstance(kwargs, Mapping):
-            raise InputError(f'--path {spec!r}: arguments must be a mapping, e.g. '
-                             "'sine:{length: 4.0}'")
     try:
-        points = make_path(name, **dict(kwargs))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f'--path {spec!r}: {exc}') from None
+        points = build_shape(name, args, what=f'--path {spec!r}')
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
     start = None
-    if name in SCENARIO_NAMES and not kwargs:
+    if name in SCENARIO_NAMES and not args.strip():
         scenario = make_scenario(name)
         if scenario.path_shape == name:
             start = scenario.start
