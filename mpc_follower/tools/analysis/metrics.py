@@ -45,7 +45,8 @@ FloatArray = NDArray[np.float64]
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
 IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'stale_odometry', 'controller_error',
-                           'invalid_pose', 'goal_reached', 'blocked', 'rotating_to_goal'})
+                           'invalid_pose', 'goal_reached', 'blocked', 'rotating_to_goal',
+                           're_approaching', 'no_progress'})
 # A robot that moves less than this (m) from a sample to the end of the bag is at rest there.
 REST_DISTANCE = 1e-3
 # A command counts as beyond a bound when it exceeds it by more than this (float noise).
@@ -265,8 +266,8 @@ def solve_times(diag_values: Sequence[Mapping[str, str]]) -> FloatArray:
     Return the diagnostics' finite ``solve_time`` values (s) of ticks that solved.
 
     Ticks whose ``status`` says the controller did not solve (``IDLE_STATUSES``: no path, no
-    odometry, a bad pose, the goal reached, blocked, rotating to the goal heading) are left
-    out.
+    odometry, a bad pose, the goal reached, blocked, rotating to the goal heading, the
+    re-approach of a passed goal, no progress) are left out.
     """
     solve = np.array([_float(v.get('solve_time')) for v in diag_values
                       if v.get('status') not in IDLE_STATUSES], dtype=float)
