@@ -66,17 +66,29 @@ def node_parameters(doc: Any, source: str) -> Mapping[str, Any]:
     return entry['ros__parameters']
 
 
+def read_yaml(path: Path, what: str) -> Any:
+    """Return the YAML document of ``path``; raise ``InputError`` naming the problem."""
+    try:
+        return yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except OSError as exc:
+        raise InputError(f'{path}: cannot read {what}: {exc.strerror or exc}') from None
+    except yaml.YAMLError as exc:
+        raise InputError(f'{path}: {what} is not valid YAML: {exc}') from None
+
+
+def read_yaml_mapping(path: Path, what: str) -> Mapping[str, Any]:
+    """Return the YAML mapping of ``path`` (empty: {}); raise ``InputError`` if not one."""
+    doc = read_yaml(path, what) or {}
+    if not isinstance(doc, Mapping):
+        raise InputError(f'{path}: expected a mapping of {what}')
+    return doc
+
+
 def load_params_file(path: Optional[Path]) -> ParamsFile:
     """Read the params file (None: the defaults); raise ``InputError`` naming the problem."""
     if path is None:
         return ParamsFile(MpcConfig(), {}, 'defaults')
-    try:
-        doc = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise InputError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise InputError(f'{path}: not valid YAML: {exc}') from None
-    params = node_parameters(doc, str(path))
+    params = node_parameters(read_yaml(path, 'the params file'), str(path))
     fields = {f.name for f in dataclasses.fields(MpcConfig)}
     values = {k: v for k, v in params.items() if k in fields}
     try:

@@ -37,10 +37,9 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
-import yaml
 
 from mpc_follower.core.sim import SimParams
-from mpc_follower.tools.tune.inputs import InputError
+from mpc_follower.tools.tune.inputs import InputError, read_yaml_mapping
 
 # The controller's drive-train parameters that are also the plant's (same names), those of
 # them that this version of core.sim has.
@@ -132,15 +131,7 @@ def plant_spec(told: Mapping[str, Any], plant_file: Optional[Path] = None,
     values: dict[str, Any] = {k: v for k, v in told.items() if k in DRIVE_TRAIN_NAMES}
     intervals: dict[str, tuple[float, float]] = {}
     if plant_file is not None:
-        try:
-            doc = yaml.safe_load(Path(plant_file).read_text(encoding='utf-8')) or {}
-        except OSError as exc:
-            raise InputError(f'{plant_file}: cannot read: {exc.strerror or exc}') from None
-        except yaml.YAMLError as exc:
-            raise InputError(f'{plant_file}: not valid YAML: {exc}') from None
-        if not isinstance(doc, Mapping):
-            raise InputError(f'{plant_file}: expected a mapping of plant fields')
-        for name, value in doc.items():
+        for name, value in read_yaml_mapping(plant_file, 'plant fields').items():
             _entry(str(name), value, str(plant_file), values, intervals)
     for text in flags:
         name, value = parse_plant_value(text)

@@ -42,10 +42,9 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-import yaml
 
 from mpc_follower.core.config import MpcConfig
-from mpc_follower.tools.tune.inputs import InputError
+from mpc_follower.tools.tune.inputs import InputError, read_yaml_mapping
 
 
 @dataclass(frozen=True)
@@ -144,15 +143,7 @@ def load_space(path: Optional[Path], base: MpcConfig) -> SearchSpace:
     fixed: dict[str, float] = {}
     source = str(path)
     if path is not None:
-        try:
-            doc = yaml.safe_load(Path(path).read_text(encoding='utf-8')) or {}
-        except OSError as exc:
-            raise InputError(f'{path}: cannot read: {exc.strerror or exc}') from None
-        except yaml.YAMLError as exc:
-            raise InputError(f'{path}: not valid YAML: {exc}') from None
-        if not isinstance(doc, Mapping):
-            raise InputError(f'{path}: expected a mapping of dimensions')
-        for name, entry in doc.items():
+        for name, entry in read_yaml_mapping(path, 'dimensions').items():
             if name not in NAMES:
                 raise InputError(f'{path}: {name}: not a dimension; choose among '
                                  f'{", ".join(NAMES)}')
