@@ -61,6 +61,7 @@ setup(
     entry_points={
         'console_scripts': [
             'controller = mpc_follower.nodes:controller_script',
+            'lifecycle_controller = mpc_follower.nodes:lifecycle_controller_script',
             'sim = mpc_follower.nodes:sim_script',
             'path_publisher = mpc_follower.nodes:path_publisher_script',
             'recorder = mpc_follower.nodes:recorder_script',

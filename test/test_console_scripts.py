@@ -103,7 +103,7 @@ def test_domains_in_range_and_unset_pass(domain):
 
 
 # The node modules that still import rclpy at their top (their --help imports it, 3-4 s).
-RCLPY_AT_IMPORT = {'controller', 'sim', 'excite'}
+RCLPY_AT_IMPORT = {'controller', 'sim', 'excite', 'lifecycle_controller'}
 
 
 @pytest.mark.parametrize('script', sorted(set(SCRIPTS) - RCLPY_AT_IMPORT))

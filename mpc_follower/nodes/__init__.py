@@ -19,11 +19,12 @@ A node process ends on SIGINT (Ctrl-C) or SIGTERM with exit code 0 and no traceb
 any moment of its life:
 
 * The console scripts (setup.py) enter here, at ``controller_script()``, ``sim_script()``,
-  ``path_publisher_script()``, ``recorder_script()`` and ``excite_script()`` (not named as
-  the modules, which they would hide): this package imports no ROS module, so the first
-  thing that runs installs handlers that only record the signal (``StartupSignals``; raising
-  there would break the import of a C extension half-way), then the node module is imported
-  (rclpy, numpy, scipy, osqp: about 0.3 s) and its ``main`` runs. A signal recorded so far
+  ``path_publisher_script()``, ``recorder_script()``, ``excite_script()`` and
+  ``lifecycle_controller_script()`` (not named as the modules, which they would hide): this
+  package imports no ROS module, so the first thing that runs installs handlers that only
+  record the signal (``StartupSignals``; raising there would break the import of a C
+  extension half-way), then the node module is imported (rclpy, numpy, scipy, osqp: about
+  0.3 s) and its ``main`` runs. A signal recorded so far
   makes ``main`` return 0 at once, before ``rclpy.init``. Importing a node module (tests,
   tools, ``python -c``) changes no signal handling.
 * From the first line of a node's ``main`` on (``runner.run_node``): ``StopSignals`` records
@@ -137,6 +138,11 @@ def console_script(module: str) -> int:
 def controller_script() -> int:
     """Console script ``controller``."""
     return console_script('controller')
+
+
+def lifecycle_controller_script() -> int:
+    """Console script ``lifecycle_controller``: the controller as a managed lifecycle node."""
+    return console_script('lifecycle_controller')
 
 
 def sim_script() -> int:

@@ -115,9 +115,19 @@ INFO = NodeInfo(
 class ControllerNode(Node):
     """Follow the latest path with MPC, driving ``cmd_vel`` from ``odom``."""
 
+    # False in the lifecycle node (nodes/lifecycle_controller.py): it configures on request.
+    CONFIGURE_AT_START = True
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = ControllerParameters(self)
+        self.add_pre_set_parameters_callback(coerce_to_declared(self))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if self.CONFIGURE_AT_START:
+            self._configure()
+
+    def _configure(self) -> None:
+        """Create the inputs, the outputs, the follow_path server and the tick's timer."""
         tf = None if TF_MISSING else TransformBuffer(self._settings.transform_timeout)
         self._inputs = ControllerInputs(PathFollower(self._cfg), self._settings,
                                         self.get_logger(), tf, TF_MISSING)
@@ -175,8 +185,6 @@ class ControllerNode(Node):
         self._follow_path = FollowPathServer(self, self._inputs, lambda: self._cfg,
                                              lambda: self.publish_command(0.0, 0.0),
                                              self._settings.speed_limit_topic)
-        self.add_pre_set_parameters_callback(coerce_to_declared(self))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(self._cfg.dt, self._on_tick)
         self.get_logger().info(
             f'ready: {self._cfg.controller_frequency:g} Hz, horizon {self._cfg.horizon}, '

@@ -127,6 +127,7 @@ class FollowPathServer:
         # ((configuration, limit), the configuration limited): the last one worked out.
         self._limited: tuple[Any, MpcConfig | None] = (None, None)
         self.action_mode = False               # a goal came last (not a topic path)
+        self.accepting = True                  # False: goals rejected (a lifecycle: inactive)
         self.enabled = not NAV2_MISSING
         if not self.enabled:
             self._log.info(NAV2_MISSING)
@@ -162,7 +163,10 @@ class FollowPathServer:
     # ------------------------------------------------------------------ executor threads
 
     def _on_goal(self, goal: Any) -> GoalResponse:
-        """Accept every goal at once (as Nav2's): a bad one ends with its code."""
+        """Accept every goal at once (as Nav2's: a bad one ends with its code) unless inactive."""
+        if not self.accepting:
+            self._log.info('follow_path: the controller is inactive: rejecting the goal')
+            return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
     def _on_cancel(self, handle: Any) -> CancelResponse:
@@ -205,10 +209,12 @@ class FollowPathServer:
         if goal.refused is None:
             goal.prepared, goal.refused = self._prepare(request.path)
         with self._lock:
-            closed = self._closed
-            older, self._pending = (None, None) if closed else (self._pending, goal)
+            closed, inactive = self._closed, not self.accepting
+            older, self._pending = (None, None) if closed or inactive else (self._pending, goal)
         if closed:
             self._end(goal, ABORTED, rules.Outcome(rules.UNKNOWN, 'the controller stopped'))
+        elif inactive:   # deactivated while the goal was prepared
+            self._end(goal, ABORTED, rules.Outcome(rules.NONE, 'the controller is inactive'))
         if older is not None:
             self._end(older, ABORTED, rules.Outcome(rules.NONE, 'preempted by a newer goal'))
         goal.done.wait()
@@ -354,6 +360,25 @@ class FollowPathServer:
         if forget:
             self._inputs.forget_path()
         self._end(goal, how, outcome)
+
+    def deactivate(self, message: str) -> None:
+        """
+        Reject goals from now on; end the running and the waiting one (on the tick's thread).
+
+        As Nav2's SimpleActionServer deactivates: ABORTED with code 0 (CANCELED where a
+        cancel was requested); the controller stops following the goal's path.
+        """
+        with self._lock:
+            self.accepting = False
+            pending, self._pending = self._pending, None
+        outcome = rules.Outcome(rules.NONE, message)
+        for goal in (pending, self._active):
+            if goal is not None:
+                self._end(goal, CANCELED if goal.handle.is_cancel_requested else ABORTED,
+                          outcome)
+        if self._active is not None:
+            self._active = None
+            self._inputs.forget_path()
 
     def close(self) -> None:
         """End every goal (ABORTED, UNKNOWN), stop the side node's thread, destroy it."""
