@@ -133,6 +133,11 @@ class Manager:
         """Return the (v, w) commands received so far."""
         return np.array([conversions.twist_to_cmd(m) for m in self.cmds.messages]).reshape(-1, 2)
 
+    def ours(self, peer: 'BondPeer', since: int = 0) -> list[Any]:
+        """Return the controller's bond messages among those received from ``since`` on."""
+        return [m for m in self.bond_msgs.messages[since:]
+                if m.id == NAME and m.instance_id != peer.bond.instance_id]
+
     def controller_topics(self) -> tuple[set[str], set[str]]:
         """Return the topics the controller node publishes and subscribes to (the graph)."""
         graph = self.probe.node
@@ -257,15 +262,15 @@ def test_the_bond_forms_at_activate_beats_breaks_at_deactivate(manager):
         beats = len(manager.bond_msgs)
         probe.spin_for(BOND_TIMEOUT + 1.0)
         assert not peer.broken.is_set(), manager.processes.describe()
-        ours = [m for m in manager.bond_msgs.messages[beats:]
-                if m.id == NAME and m.instance_id != peer.bond.instance_id]
+        ours = manager.ours(peer, beats)
         assert ours and all(m.active for m in ours)
         assert {(round(m.heartbeat_period, 3), round(m.heartbeat_timeout, 3))
                 for m in ours} == {(0.1, 4.0)}
         manager.transition(Transition.TRANSITION_DEACTIVATE)
         assert probe.wait_for(peer.broken.is_set, WAIT), manager.processes.describe()
-        assert any(not m.active for m in manager.bond_msgs.messages
-                   if m.id == NAME and m.instance_id != peer.bond.instance_id)
+        assert not manager.ours(peer)[-1].active, 'no break message'
+        assert manager.probe.wait_for(lambda: manager.bond_msgs.subscription
+                                      .get_publisher_count() == 1, WAIT), 'the bond stays'
 
 
 def test_the_bond_is_lost_when_the_node_is_killed(manager):
@@ -275,8 +280,10 @@ def test_the_bond_is_lost_when_the_node_is_killed(manager):
     manager.transition(Transition.TRANSITION_ACTIVATE)
     with BondPeer(probe) as peer:
         assert probe.wait_for(peer.formed.is_set, WAIT), manager.processes.describe()
+        # bondpy (as bondcpp) arms its heartbeat timeout at the sister's second heartbeat.
+        formed_at = len(manager.bond_msgs)
+        assert probe.wait_for(lambda: len(manager.ours(peer, formed_at)) >= 5, WAIT)
         manager.controller.send_signal(signal.SIGKILL)
         assert manager.controller.wait() == -signal.SIGKILL
         assert probe.wait_for(peer.broken.is_set, WAIT), 'the peer never saw the bond broken'
-        assert all(m.active for m in manager.bond_msgs.messages
-                   if m.id == NAME and m.instance_id != peer.bond.instance_id)
+        assert all(m.active for m in manager.ours(peer)), 'a break message from a killed node'
