@@ -29,6 +29,9 @@ publishes its Status (``id`` the bond's, ``instance_id`` its own, ``active``) ev
 - awaiting the sister's death: her inactive Status, or ``disconnect_timeout`` s, is death;
 - dead: final; the timers stop.
 
+One difference: the heartbeat timeout is armed when the bond forms (bondcpp and bondpy arm it
+at the sister's second heartbeat, so a sister that dies after one is never timed out).
+
 As nav2_util::LifecycleNode (navigation2 1.3.13) uses it: the bond id is the node's name, the
 period is ``bond_heartbeat_period`` (0.1 s), the timeout it announces 4.0 s, and the server
 end never times out on the manager (``disable_heartbeat_timeout``): the manager watches the
