@@ -287,3 +287,22 @@ def test_the_bond_is_lost_when_the_node_is_killed(manager):
         assert manager.controller.wait() == -signal.SIGKILL
         assert probe.wait_for(peer.broken.is_set, WAIT), 'the peer never saw the bond broken'
         assert all(m.active for m in manager.ours(peer)), 'a break message from a killed node'
+
+
+def test_sigint_while_following_deactivates_first(manager):
+    """SIGINT while a goal runs: a zero last on cmd_vel, the bond broken by a message, exit 0."""
+    probe = manager.probe
+    manager.transition(Transition.TRANSITION_CONFIGURE)
+    manager.transition(Transition.TRANSITION_ACTIVATE)
+    with BondPeer(probe) as peer:
+        assert probe.wait_for(peer.formed.is_set, WAIT), manager.processes.describe()
+        handle = manager.send(line(6.0))
+        assert handle.accepted
+        result = handle.get_result_async()   # asked now: the server ends with the process
+        assert probe.wait_for(lambda: manager.commands()[:, 0].max(initial=0.0) > 0.3, WAIT)
+        assert manager.controller.stop(sig=signal.SIGINT) == 0, manager.controller.describe()
+        assert probe.wait_for(result.done, WAIT), manager.controller.describe()
+        assert result.result().status == GoalStatus.STATUS_ABORTED, result.result()
+        assert probe.wait_for(lambda: np.all(manager.commands()[-1] == 0.0), WAIT)
+        assert probe.wait_for(peer.broken.is_set, WAIT)
+        assert not manager.ours(peer)[-1].active, 'broken by a message, not by the timeout'
