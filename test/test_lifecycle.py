@@ -76,7 +76,7 @@ def line(length: float, start: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
 class Manager:
     """The lifecycle manager's side of the controller: transitions, goals, commands, bond."""
 
-    def __init__(self, probe: TestNode, node_processes: Any) -> None:
+    def __init__(self, probe: TestNode, node_processes: Any, **params: Any) -> None:
         self.probe = probe
         self.processes = node_processes
         self.odom = probe.subscribe(Odometry, 'odom', 10_000)
@@ -89,7 +89,8 @@ class Manager:
             (0.0, 0.0, 0.0), DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD))
         assert probe.wait_for(lambda: len(self.odom) > 0, WAIT), node_processes.describe()
         self.controller = node_processes.start(
-            'lifecycle_controller', params=CONTROLLER, ros_args=('-r', f'__node:={NAME}'))
+            'lifecycle_controller', params={**CONTROLLER, **params},
+            ros_args=('-r', f'__node:={NAME}'))
         assert probe.wait_for(lambda: self.change.service_is_ready() and
                               self.get.service_is_ready(), WAIT), node_processes.describe()
 
@@ -306,3 +307,15 @@ def test_sigint_while_following_deactivates_first(manager):
         assert probe.wait_for(lambda: np.all(manager.commands()[-1] == 0.0), WAIT)
         assert probe.wait_for(peer.broken.is_set, WAIT)
         assert not manager.ours(peer)[-1].active, 'broken by a message, not by the timeout'
+
+
+def test_autostart_node_activates_without_a_manager(domain_id, node_processes):
+    """autostart_node (as nav2_util's): active on its own, goals followed to SUCCEEDED."""
+    with TestNode(domain_id, name='lifecycle_manager_probe') as probe:
+        manager = Manager(probe, node_processes, autostart_node=True)
+        assert probe.wait_for(lambda: manager.state() == State.PRIMARY_STATE_ACTIVE, WAIT)
+        assert probe.wait_for(manager.client.server_is_ready, WAIT)
+        handle = manager.send(line(1.0))
+        assert handle.accepted
+        result = manager.result(handle)
+        assert result.status == GoalStatus.STATUS_SUCCEEDED, result

@@ -35,6 +35,9 @@ services) is fixed when the node is built, before its parameters are read. The p
 - shutdown (from any state), SIGINT/SIGTERM, or the node destroyed: deactivate and clean up
   first where needed, as nav2_util::LifecycleNode's pre-shutdown does.
 
+With ``autostart_node`` (read-only, default false, as nav2_util's) it configures and
+activates itself at the start, for a robot without a lifecycle manager.
+
 The bond (``nodes/bond.py``): id the node's name, on topic ``bond``, a heartbeat every
 ``bond_heartbeat_period`` s (read-only, Nav2's default 0.1; 0 turns it off), announced timeout
 4.0 s; this end never times out on the manager, as nav2_util's.
@@ -49,6 +52,7 @@ from typing import Any
 from lifecycle_msgs.msg import State
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -91,8 +95,25 @@ class LifecycleControllerNode(ControllerNode, LifecycleNode):
             'bond_heartbeat_period', BOND_HEARTBEAT_PERIOD, ParameterDescriptor(
                 description='s between two bond heartbeats to the lifecycle manager '
                             '(0: no bond)', read_only=True)).value)
-        self.get_logger().info('lifecycle node: unconfigured, waiting for its transitions '
-                               '(configure, activate) from a lifecycle manager')
+        autostart = bool(self.declare_parameter('autostart_node', False, ParameterDescriptor(
+            description='configure and activate on its own at the start, without a '
+                        'lifecycle manager', read_only=True)).value)
+        if autostart:   # once spinning: the transitions' callbacks need the node built
+            self._autostart = self.create_timer(0.0, self._start_on_its_own,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            'lifecycle node: unconfigured, ' + ('configuring and activating on its own '
+                                                '(autostart_node)' if autostart else
+                                                'waiting for its transitions (configure, '
+                                                'activate) from a lifecycle manager'))
+
+    def _start_on_its_own(self) -> None:
+        """Configure and activate (``autostart_node``), as nav2_util::LifecycleNode does."""
+        self.destroy_timer(self._autostart)
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart_node: configure failed')
+        elif self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart_node: activate failed')
 
     # ------------------------------------------------------------------ transitions
 
