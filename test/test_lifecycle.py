@@ -43,6 +43,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.action import ActionClient
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
@@ -319,3 +320,35 @@ def test_autostart_node_activates_without_a_manager(domain_id, node_processes):
         assert handle.accepted
         result = manager.result(handle)
         assert result.status == GoalStatus.STATUS_SUCCEEDED, result
+
+
+def test_cleanup_and_shutdown_leave_nothing_behind(domain_id):
+    """In one process: after cleanup, and after shutdown, the node has what it started with."""
+    from mpc_follower.nodes.lifecycle_controller import LifecycleControllerNode
+
+    def entities(node: Any) -> tuple[int, ...]:
+        return tuple(len(list(getattr(node, kind))) for kind in
+                     ('publishers', 'subscriptions', 'timers', 'clients', 'services', 'guards'))
+
+    def threads() -> set[str]:
+        return {t.name for t in threading.enumerate()}
+
+    with TestNode(domain_id) as probe:
+        node = LifecycleControllerNode(context=probe.context)
+        try:
+            start, start_threads = entities(node), threads()
+            for _ in range(2):   # configure and activate again after a cleanup
+                assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+                assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+                assert entities(node) != start and 'follow_path' in threads()
+                assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+                assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+                assert entities(node) == start
+                assert threads() <= start_threads, threads() - start_threads
+            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+            assert node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+            assert entities(node) == start
+            assert threads() <= start_threads, threads() - start_threads
+        finally:
+            node.destroy_node()
