@@ -184,7 +184,8 @@ class ControllerNode(Node):
         # follow_path (nav2_msgs/action/FollowPath) and speed_limit, answered off the tick.
         self._follow_path = FollowPathServer(self, self._inputs, lambda: self._cfg,
                                              lambda: self.publish_command(0.0, 0.0),
-                                             self._settings.speed_limit_topic)
+                                             self._settings.speed_limit_topic,
+                                             accepting=self.CONFIGURE_AT_START)
         self._timer = self.create_timer(self._cfg.dt, self._on_tick)
         self.get_logger().info(
             f'ready: {self._cfg.controller_frequency:g} Hz, horizon {self._cfg.horizon}, '

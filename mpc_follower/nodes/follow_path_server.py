@@ -104,14 +104,16 @@ class FollowPathServer:
 
     ``inputs``: the node's ControllerInputs (the follower and path in use); ``config()``:
     the configuration in use (the declared one); ``publish_zero()``: publish one zero
-    command now.
+    command now; ``accepting``: whether goals are accepted from the start (a lifecycle node
+    accepts them only while active).
     """
 
     def __init__(self, node: Node, inputs: ControllerInputs, config: Callable[[], MpcConfig],
                  publish_zero: Callable[[], None], speed_limit_topic: str,
                  controllers: tuple[str, ...] = (rules.CONTROLLER_ID,),
                  goal_checkers: tuple[str, ...] = (rules.GOAL_CHECKER_ID,),
-                 progress_checkers: tuple[str, ...] = (rules.PROGRESS_CHECKER_ID,)) -> None:
+                 progress_checkers: tuple[str, ...] = (rules.PROGRESS_CHECKER_ID,),
+                 accepting: bool = True) -> None:
         self._node = node
         self._log = node.get_logger()
         self._inputs = inputs
@@ -127,7 +129,7 @@ class FollowPathServer:
         # ((configuration, limit), the configuration limited): the last one worked out.
         self._limited: tuple[Any, MpcConfig | None] = (None, None)
         self.action_mode = False               # a goal came last (not a topic path)
-        self.accepting = True                  # False: goals rejected (a lifecycle: inactive)
+        self.accepting = accepting             # False: goals rejected (a lifecycle: inactive)
         self.enabled = not NAV2_MISSING
         if not self.enabled:
             self._log.info(NAV2_MISSING)

@@ -128,7 +128,6 @@ class LifecycleControllerNode(ControllerNode, LifecycleNode):
             self._destroy_made()
             return TransitionCallbackReturn.FAILURE
         self._timer.cancel()
-        self._follow_path.accepting = False
         self._made = self._created_since(before)
         self._configured = True
         return TransitionCallbackReturn.SUCCESS
