@@ -25,6 +25,14 @@ the way put hundreds of points in the checked region. The clear-scan baseline is
 robot in a room whose walls are 6 m away. Cases: disc and polygon footprints, with and
 without the unseen-area check. ``run()`` returns the rows (for tools/benchmark.py).
 
+The costmap cases check the same world as Nav2's local costmap would hold it: a rolling
+window of 200 x 200 cells of 5 cm about the robot (10 m x 10 m), 100 in the obstacles and
+50 out to 0.5 m (an inflation below the threshold: with Nav2's inscribed band at 99 the
+corridor is blocked, see docs/obstacles.md); the cells at or above 99 are checked through
+their centres (``core.costmap``), in the same run as the scan. The
+costmap row's 'points' is its occupied cells; the cost of taking them from a new grid
+(``Grid.occupied``, once per costmap, not per tick) is printed below the table.
+
 The target is on the tick: at N = 20 the check adds at most 0.1 ms to the tick's p50. Each
 case times, in the same loop (so under the same machine load), three things per tick: the
 check alone; the tick with the check (the check, then ``PathFollower.compute`` at N = 20 on
@@ -40,7 +48,7 @@ from dataclasses import dataclass
 import gc
 import math
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +56,7 @@ from numpy.typing import NDArray
 from mpc_follower.core.collision import CollisionChecker, CollisionConfig, CollisionResult
 from mpc_follower.core.collision import ScanCoverage
 from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.costmap import cell_config, Grid, GridCells, INSCRIBED
 from mpc_follower.core.follower import PathFollower
 from mpc_follower.core.raycast import parse_obstacles, simulate_scan
 from mpc_follower.core.scan import compose, scan_points, transform_points
@@ -61,6 +70,8 @@ RECT = '[[0.3, 0.2], [0.3, -0.2], [-0.3, -0.2], [-0.3, 0.2]]'
 ACCEL = 0.5                            # braking (m/s^2)
 TARGET_MS = 0.1                        # the check adds at most this to the tick's p50
 TARGET_CASE = 'disc, obstacles near the way'
+CELLS = 200                            # costmap cells per side
+CELL = 0.05                            # m
 
 
 @dataclass(frozen=True)
@@ -122,19 +133,40 @@ def odom_points(items: list[dict], pose: FloatArray, seed: int = 0) -> FloatArra
         scan_points(ranges, -0.5 * FIELD, inc, 0.05, 12.0), SENSOR), pose)
 
 
+def costmap_grid(items: list[dict], pose: FloatArray, band: float = 0.0) -> Grid:
+    """Return the world as a rolling costmap about ``pose``: 100 in, 99 within ``band``."""
+    world = parse_obstacles(items)
+    half = 0.5 * CELLS * CELL
+    ticks = (np.arange(CELLS) + 0.5) * CELL
+    gx, gy = np.meshgrid(ticks + pose[0] - half, ticks + pose[1] - half)
+    d = np.full(gx.shape, np.inf)
+    for x, y, r in world.circles:
+        d = np.minimum(d, np.hypot(gx - x, gy - y) - r)
+    for x, y, w, h, yaw in world.boxes:
+        c, sn = math.cos(yaw), math.sin(yaw)
+        lx, ly = c * (gx - x) + sn * (gy - y), -sn * (gx - x) + c * (gy - y)
+        d = np.minimum(d, np.hypot(np.maximum(np.abs(lx) - 0.5 * w, 0.0),
+                                   np.maximum(np.abs(ly) - 0.5 * h, 0.0)))
+    values = np.where(d <= 0.0, 100, np.where(d <= band, INSCRIBED,
+                                              np.where(d <= 0.5, 50, 0)))
+    return Grid(values.astype(np.int8), CELL, (pose[0] - half, pose[1] - half, 0.0))
+
+
 def time_check(checker: CollisionChecker, points: FloatArray, predicted: FloatArray,
                reference: FloatArray, coverage: ScanCoverage | None, speed: float,
-               ticks: int) -> tuple[FloatArray, FloatArray, FloatArray, CollisionResult]:
+               ticks: int, check: Callable[[], CollisionResult] | None = None
+               ) -> tuple[FloatArray, FloatArray, FloatArray, CollisionResult]:
     """
     Time ``ticks`` checks and ticks with and without the check (after 100 untimed ones).
 
     Returns the times (ms) of the check alone, of the tick with it and of the tick without
-    it, and the check's result.
+    it, and the check's result. ``check``: another check to time (the costmap's) instead.
     """
-    def check() -> CollisionResult:
+    def scan_check() -> CollisionResult:
         return checker.check(points, predicted, reference, speed=speed, max_linear_accel=ACCEL,
                              scan_period=0.1, tick_period=0.05, coverage=coverage)
 
+    check = check or scan_check
     pose = predicted[0]
     limit = check().allowed_speed
     with_check, without = _follower(reference), _follower(reference)
@@ -200,7 +232,34 @@ def run(ticks: int = 2000, speed: float = 1.0) -> list[Row]:
                                                  cov, speed, ticks)
         rows.append(Row(name, len(pts), *_p50_p99(alone), *_p50_p99(ticked), *_p50_p99(bare),
                         result))
+    grid = costmap_grid(corridor_world(path), pose)
+    cells = grid.occupied(INSCRIBED)
+    for name, cfg in ((f'disc, costmap {CELLS} x {CELLS}', CollisionConfig()),
+                      (f'polygon, costmap {CELLS} x {CELLS}', CollisionConfig(footprint=RECT))):
+        checker = CollisionChecker(cell_config(cfg, CELL))
+
+        def check(checker: CollisionChecker = checker) -> CollisionResult:
+            return checker.check_sources([GridCells(cells)], predicted, path, speed=speed,
+                                         max_linear_accel=ACCEL, scan_period=0.1,
+                                         tick_period=0.05)
+        alone, ticked, bare, result = time_check(checker, cells, predicted, path, None, speed,
+                                                 ticks, check)
+        rows.append(Row(name, len(cells), *_p50_p99(alone), *_p50_p99(ticked),
+                        *_p50_p99(bare), result))
     return rows
+
+
+def time_cells(ticks: int = 2000, speed: float = 1.0) -> tuple[float, float, int]:
+    """Return p50, p99 (ms) of taking the occupied cells from a new grid, and their count."""
+    path = bend()
+    grid = costmap_grid(corridor_world(path), _horizon(path, speed)[0])
+    times = np.empty(ticks)
+    clock = time.perf_counter_ns
+    for i in range(ticks):
+        t0 = clock()
+        cells = grid.occupied(INSCRIBED)
+        times[i] = clock() - t0
+    return (*_p50_p99(times / 1e6), len(cells))
 
 
 def _p50_p99(ms: FloatArray) -> tuple[float, float]:
@@ -251,6 +310,9 @@ def main(args: Sequence[str] | None = None) -> int:
     opts = parser.parse_args(args)
     rows = run(opts.ticks, opts.speed)
     print(table(rows))
+    p50, p99, count = time_cells(max(opts.ticks // 4, 100), opts.speed)
+    print(f'\ncostmap {CELLS} x {CELLS}: its {count} occupied cells taken from a new grid '
+          f'(once per costmap) in p50 {p50:.4f} ms, p99 {p99:.4f} ms')
     print(f'\n{verdict(rows)}')
     return 0
 
