@@ -132,6 +132,18 @@
     # The topic of nav2_msgs/SpeedLimit messages (Nav2's speed limits): a cap on
     # desired_linear_vel, in percent of it or in m/s, 0 for none (read-only; docs/nav2.md).
     speed_limit_topic: speed_limit
+    # The obstacle sources: 'scan', 'costmap' (Nav2's local costmap) or 'scan costmap'
+    # (read-only; docs/obstacles.md).
+    observation_sources: scan
+    # The costmap's topic (nav_msgs/OccupancyGrid; read-only).
+    local_costmap_topic: local_costmap/costmap
+    # A costmap older than this [s] stops the robot (Nav2: set always_send_full_costmap).
+    costmap_timeout: 1.0
+    # Costmap values (0-100) at or above this are obstacles: 99 inscribed, 100 lethal (use
+    # 100 on a costmap with an inflation layer: docs/obstacles.md).
+    lethal_cost_threshold: 99
+    # Unknown costmap cells (-1) are free (true) or obstacles (false).
+    allow_unknown: true
     # The robot's shape: a disc of robot_radius [m] (0.001 to 10) ...
     robot_radius: 0.2
     # ... or a polygon in the base frame, Nav2's string form, e.g.

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -54,6 +54,7 @@ from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
+from mpc_follower.nodes.costmap_input import CostmapInput
 from mpc_follower.nodes.follow_path_server import FollowPathServer
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
@@ -61,7 +62,8 @@ from mpc_follower.nodes.path_intake import PathIntake
 from mpc_follower.nodes.polled import PolledSubscription, QosWatch, received_time
 from mpc_follower.nodes.polled import TakenByTheTick
 from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
-from mpc_follower.nodes.scan_input import NO_SCAN, ScanCheck, ScanInput, STALE_SCAN
+from mpc_follower.nodes.scan_input import (NO_COSTMAP, NO_SCAN, ScanCheck, ScanInput,
+                                           STALE_COSTMAP, STALE_SCAN, tighter)
 from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
 
 __all__ = ['ControllerNode', 'INFO', 'main', 'predict_pose', 'stamp_nanoseconds']
@@ -76,6 +78,10 @@ OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
+# The costmap: reliable, the latest only; volatile matches Nav2's transient-local publisher.
+COSTMAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 
 INFO = NodeInfo(
     prog='controller',
@@ -92,6 +98,9 @@ INFO = NodeInfo(
         Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
               'best effort, taken at each tick; with use_collision_detection the speed is '
               'limited so that the robot stops before what it sees'),
+        Topic('in', 'local_costmap/costmap', 'nav_msgs/msg/OccupancyGrid',
+              "reliable, depth 1, taken at each tick; with 'costmap' in observation_sources "
+              'an obstacle source as the scan (the topic is local_costmap_topic)'),
         Topic('in', 'path', 'nav_msgs/msg/Path',
               'reliable, depth 1, durability from path_durability; in any frame TF links '
               "to odometry's"),
@@ -159,6 +168,15 @@ class ControllerNode(Node):
             PolledSubscription(self, LaserScan, 'scan', qos_profile_sensor_data, polled))
         self._take_odom = self._guarded(self._on_odom)
         self._take_scan = self._guarded(self._on_scan)
+        # Nav2's local costmap as an obstacle source beside the scan (observation_sources).
+        self._costmap: CostmapInput | None = None
+        self._polled = [(self._odom_sub, self._take_odom), (self._scan_sub, self._take_scan)]
+        if self._settings.uses('costmap'):
+            self._costmap = CostmapInput(self._params.collision, self.get_logger(), tf,
+                                         TF_MISSING)
+            costmap_sub = self._qos_watch.add(PolledSubscription(
+                self, OccupancyGrid, self._settings.local_costmap_topic, COSTMAP_QOS, polled))
+            self._polled.append((costmap_sub, self._guarded(self._costmap.on_costmap)))
         durability = (DurabilityPolicy.TRANSIENT_LOCAL
                       if self._settings.path_durability == 'transient_local'
                       else DurabilityPolicy.VOLATILE)
@@ -224,6 +242,8 @@ class ControllerNode(Node):
         if collision is not None:
             self._params.collision = collision
             self._scan.set_config(collision)
+            if self._costmap is not None:
+                self._costmap.set_config(collision)
             self.get_logger().info(f'applied the robot shape: {collision}')
         if settings is not None:
             self._params.settings = self._inputs.settings = settings
@@ -270,8 +290,7 @@ class ControllerNode(Node):
         """Take the transforms, odometry and scans that came since the last tick, in order."""
         sim_time = self.get_clock().ros_time_is_active
         self._take_tf()
-        for polled, take in ((self._odom_sub, self._take_odom),
-                             (self._scan_sub, self._take_scan)):
+        for polled, take in self._polled:
             taken, error = polled.take()
             for msg, received in taken:
                 take(msg, received_time(received, now, sim_time))
@@ -398,9 +417,13 @@ class ControllerNode(Node):
         """Return this tick's obstacle check (kept for the diagnostics)."""
         follower = self._follower
         inputs = self._inputs
-        self._scan_check = self._scan.check(
-            now.nanoseconds * 1e-9, pose, follower, self._cfg, self._settings,
-            self._last_command[0], inputs.odom_frame(), inputs.path_frame or '')
+        args = (now.nanoseconds * 1e-9, pose, follower, self._cfg, self._settings,
+                self._last_command[0], inputs.odom_frame(), inputs.path_frame or '')
+        # The sources of observation_sources; the one that binds is kept.
+        checks = [self._scan.check(*args)] if self._settings.uses('scan') else []
+        if self._costmap is not None:
+            checks.append(self._costmap.check(*args))
+        self._scan_check = tighter(checks)
         if follower.reference_path is None or follower.goal_reached:
             return ScanCheck('')     # not driving: the follower's own status says why
         return self._scan_check
@@ -408,11 +431,12 @@ class ControllerNode(Node):
     def _scan_problem(self, check: ScanCheck) -> tuple[int, str, str]:
         """Log (throttled) why there is no usable scan; return level, message, status."""
         log = self.get_logger()
-        if check.status == NO_SCAN:
+        if check.status in (NO_SCAN, NO_COSTMAP):
             log.warning(f'{check.message}: not moving', throttle_duration_sec=10.0)
             return WARN, check.message, check.status
         log.error(f'{check.message}: stopping', throttle_duration_sec=1.0)
-        return ERROR if check.status != STALE_SCAN else WARN, check.message, check.status
+        return ERROR if check.status not in (STALE_SCAN, STALE_COSTMAP) else WARN, \
+            check.message, check.status
 
     def _compute(self, pose: Any, given: ControlInput, now: Time,
                  speed_limit: float | None = None) -> tuple[Command | None, int, str, str]:
@@ -583,12 +607,23 @@ class ControllerNode(Node):
             'free_distance': result.free_distance if result is not None else nan,
             'allowed_speed': result.allowed_speed if result is not None else nan,
             'unseen': result.unseen if result is not None else False,
-            'scan_age': check.scan_age if check.scan_age is not None else nan,
+            'scan_age': check.scan_age if check.scan_age is not None and
+            check.source == 'scan' else nan,
             'scan_period': self._scan.period,
             'robot_radius': shape.radius,
             'footprint': shape.footprint,
             'collision_margin': shape.collision_margin,
+            **self._costmap_values(),
         }
+
+    def _costmap_values(self) -> dict[str, Any]:
+        """Return the costmap source's diagnostics (with 'costmap' in observation_sources)."""
+        if self._costmap is None:
+            return {}
+        age = self._costmap.age(self.get_clock().now().nanoseconds * 1e-9)
+        return {'collision_source': self._scan_check.source,
+                'costmap_age': age if age is not None else math.nan,
+                'costmap_period': self._costmap.period}
 
 
 def main(args: list[str] | None = None) -> int:

@@ -48,6 +48,7 @@ from mpc_follower.core import MpcConfig
 from mpc_follower.core.collision import CollisionConfig
 
 PATH_DURABILITIES = ('transient_local', 'volatile')
+OBSERVATION_SOURCES = ('scan', 'costmap')
 
 # ROS parameter type of each MpcConfig field type name (MpcConfig.describe()['type']).
 _ROS_TYPES = {
@@ -74,9 +75,16 @@ class NodeSettings:
     use_collision_detection: bool = True
     scan_timeout: float = 0.5
     speed_limit_topic: str = 'speed_limit'
+    # The obstacle sources (docs/obstacles.md): the laser scan, Nav2's local costmap, both.
+    observation_sources: str = 'scan'
+    local_costmap_topic: str = 'local_costmap/costmap'
+    costmap_timeout: float = 1.0
+    lethal_cost_threshold: int = 99
+    allow_unknown: bool = True
 
     def __post_init__(self) -> None:
-        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout'):
+        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout',
+                     'costmap_timeout'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)
                     and math.isfinite(value) and value > 0.0):
@@ -87,6 +95,23 @@ class NodeSettings:
         if not isinstance(self.speed_limit_topic, str) or not self.speed_limit_topic:
             raise ValueError(f'speed_limit_topic: must be a topic name, got '
                              f'{self.speed_limit_topic!r}')
+        sources = self.observation_sources.split() \
+            if isinstance(self.observation_sources, str) else None
+        if not sources or not set(sources) <= set(OBSERVATION_SOURCES):
+            raise ValueError(f"observation_sources: must name 'scan', 'costmap' or both "
+                             f"('scan costmap'), got {self.observation_sources!r}")
+        if not isinstance(self.local_costmap_topic, str) or not self.local_costmap_topic:
+            raise ValueError(f'local_costmap_topic: must be a topic name, got '
+                             f'{self.local_costmap_topic!r}')
+        threshold = self.lethal_cost_threshold
+        if isinstance(threshold, bool) or not isinstance(threshold, int) or \
+                not 1 <= threshold <= 100:
+            raise ValueError(f'lethal_cost_threshold: must be an integer in [1, 100], got '
+                             f'{threshold!r}')
+
+    def uses(self, source: str) -> bool:
+        """Return whether ``source`` ('scan' or 'costmap') is in observation_sources."""
+        return source in self.observation_sources.split()
 
     @staticmethod
     def describe() -> list[dict[str, Any]]:
@@ -138,6 +163,30 @@ class NodeSettings:
              'description': 'the topic of nav2_msgs/SpeedLimit messages (as in Nav2 '
                             'controller_server): a cap on desired_linear_vel, in percent of '
                             'it or in m/s, 0 for none (see docs/nav2.md)'},
+            {'name': 'observation_sources', 'default': 'scan', 'read_only': True,
+             'description': "what the obstacle check uses: 'scan' (the laser on 'scan'), "
+                            "'costmap' (Nav2's local costmap, nav_msgs/OccupancyGrid on "
+                            "local_costmap_topic) or 'scan costmap' (both; the tighter "
+                            'limit wins), separated by spaces as in Nav2 (see '
+                            'docs/obstacles.md)'},
+            {'name': 'local_costmap_topic', 'default': 'local_costmap/costmap',
+             'read_only': True,
+             'description': 'the topic of the costmap (nav_msgs/OccupancyGrid, reliable) when '
+                            "observation_sources has 'costmap'; in any frame TF links to the "
+                            "path's"},
+            {'name': 'costmap_timeout', 'default': 1.0, 'read_only': False,
+             'description': 'a costmap received longer ago than this (node clock) is stale: '
+                            "zero velocity until a fresh one arrives (with 'costmap' in "
+                            'observation_sources; Nav2 publishes the full costmap only while '
+                            'its window moves unless always_send_full_costmap) [s], > 0'},
+            {'name': 'lethal_cost_threshold', 'default': 99, 'read_only': False,
+             'description': 'costmap cells whose value (0-100) is at or above this are '
+                            "obstacles; 99 is Nav2's inscribed cost (253 published as 99), 100 "
+                            'its lethal (254); 1 to 100 (the name of the parameter of Nav2 '
+                            'static_layer on the same scale)'},
+            {'name': 'allow_unknown', 'default': True, 'read_only': False,
+             'description': 'costmap cells of unknown value (-1) are free (as in the collision '
+                            'check of Nav2 RPP); false: they are obstacles'},
         ]
 
 

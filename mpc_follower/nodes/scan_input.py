@@ -63,6 +63,13 @@ NO_SCAN = 'no_scan'          # no scan has come yet: stopped
 STALE_SCAN = 'stale_scan'    # the latest scan is older than scan_timeout: stopped
 INVALID_SCAN = 'invalid_scan'  # the latest scan was malformed: stopped
 SCAN_ERROR = 'scan_error'    # the scan cannot be placed (TF, odometry at its stamp): stopped
+# The costmap's (nodes/costmap_input.py), as the scan's.
+NO_COSTMAP = 'no_costmap'
+STALE_COSTMAP = 'stale_costmap'
+INVALID_COSTMAP = 'invalid_costmap'
+COSTMAP_ERROR = 'costmap_error'
+STOPPING = (NO_SCAN, STALE_SCAN, INVALID_SCAN, SCAN_ERROR, NO_COSTMAP, STALE_COSTMAP,
+            INVALID_COSTMAP, COSTMAP_ERROR)
 
 
 @dataclass(frozen=True)
@@ -87,12 +94,21 @@ class ScanCheck:
     message: str = ''                   # why the robot stops ('' when it may drive)
     speed_limit: float | None = None    # the bound on |v| for compute (None: none)
     result: CollisionResult | None = None
-    scan_age: float | None = None       # s since the latest scan came (node clock)
+    scan_age: float | None = None       # s since the latest scan (or costmap) came
+    source: str = 'scan'                # the obstacle source checked: 'scan' or 'costmap'
 
     @property
     def stop(self) -> bool:
         """Whether the robot must stop without asking the follower (no usable scan)."""
-        return self.status in (NO_SCAN, STALE_SCAN, INVALID_SCAN, SCAN_ERROR)
+        return self.status in STOPPING
+
+
+def tighter(checks: list[ScanCheck]) -> ScanCheck:
+    """Return the check that binds: the first that stops, else the least speed limit."""
+    stopping = [c for c in checks if c.stop]
+    if stopping:
+        return stopping[0]
+    return min(checks, key=lambda c: math.inf if c.speed_limit is None else c.speed_limit)
 
 
 class ScanInput:
@@ -183,20 +199,11 @@ class ScanInput:
             points = self._into_path_frame(points, odom_frame, path_frame, now_s)
         except LookupError as exc:
             return ScanCheck(SCAN_ERROR, f'cannot place the scan: {exc}', scan_age=age)
-        t_react = reaction_time(min(self.period, settings.scan_timeout), cfg.dt,
-                                cfg.input_delay + max(cfg.time_constants))
-        reach = abs(speed) + cfg.max_linear_accel * cfg.dt
-        stop = stopping_distance(reach, t_react, cfg.max_linear_accel)
-        way = _predicted_way(pose, follower.predicted)
-        arc = float(np.hypot(*np.diff(way[:, :2], axis=0).T).sum()) if len(way) > 1 else 0.0
-        ahead = _from_nearest(pose, follower.reference_ahead(arc + stop + self.config.radius))
-        if len(way) == 1:
-            # No plan (the first tick, or stopped): a unicycle sets off along its heading.
-            way, ahead = _heading_way(way[0], ahead, stop + self.config.inflation), ahead[:0]
+        period = min(self.period, settings.scan_timeout)
+        way, ahead = way_ahead(pose, follower, cfg, speed, period, self.config)
         result = self.checker.check(
-            points, way, ahead if len(ahead) else None, speed=speed,
-            max_linear_accel=cfg.max_linear_accel,
-            scan_period=min(self.period, settings.scan_timeout), tick_period=cfg.dt,
+            points, way, ahead, speed=speed, max_linear_accel=cfg.max_linear_accel,
+            scan_period=period, tick_period=cfg.dt,
             extra_delay=cfg.input_delay + max(cfg.time_constants), coverage=coverage)
         if result.clear:
             return ScanCheck(CLEAR, result=result, scan_age=age)
@@ -257,6 +264,26 @@ class ScanInput:
         if not result.ok:
             raise LookupError(result.error)
         return result.transform.apply_2d(points) if len(points) else points
+
+
+def way_ahead(pose: FloatArray, follower: PathFollower, cfg: MpcConfig, speed: float,
+              period: float, config: CollisionConfig) -> tuple[FloatArray, FloatArray | None]:
+    """
+    Return the way to check (the predicted poses from the robot on) and the path beyond.
+
+    The path is taken out to the stopping distance (from ``speed``, with the reaction time of
+    an obstacle source of ``period``) past the plan's end; None when there is none. Without a
+    plan (the first tick, or stopped) a unicycle sets off along its heading.
+    """
+    t_react = reaction_time(period, cfg.dt, cfg.input_delay + max(cfg.time_constants))
+    reach = abs(speed) + cfg.max_linear_accel * cfg.dt
+    stop = stopping_distance(reach, t_react, cfg.max_linear_accel)
+    way = _predicted_way(pose, follower.predicted)
+    arc = float(np.hypot(*np.diff(way[:, :2], axis=0).T).sum()) if len(way) > 1 else 0.0
+    ahead = _from_nearest(pose, follower.reference_ahead(arc + stop + config.radius))
+    if len(way) == 1:
+        way, ahead = _heading_way(way[0], ahead, stop + config.inflation), ahead[:0]
+    return way, ahead if len(ahead) else None
 
 
 def _from_nearest(pose: FloatArray, poses: FloatArray) -> FloatArray:
