@@ -41,10 +41,11 @@ from test_controller_node import (cmd, commands_after, controller_params, diagno
                                   TICK_NS, WAIT, wait_reaction, wait_steady)
 
 from mpc_follower.conversions import yaw_to_quaternion
+from mpc_follower.core.collision import reaction_time, stopping_distance
 from mpc_follower.core.costmap import half_diagonal
 from mpc_follower.core.paths import straight_line
 from mpc_follower.core.scan import inverse_transform_points, transform_points
-from mpc_follower.grid_conversions import grid_to_occupancy_grid
+from mpc_follower.grid_conversions import grid_to_occupancy_grid, occupancy_grid_to_grid
 
 tf2_msgs = pytest.importorskip('tf2_msgs.msg')
 
@@ -89,6 +90,7 @@ class Costmap:
         self.on = True
         self.malformed = False
         self.last_ns: int | None = None
+        self.after: Any = None      # called with the sim time after each costmap
         self.clearances: list[tuple[int, float]] = []
         self.pub = rig.probe.create_publisher(OccupancyGrid, 'local_costmap/costmap', NATIVE)
         self.tf_pub = rig.probe.create_publisher(tf2_msgs.TFMessage, '/tf_static', NATIVE)
@@ -124,6 +126,8 @@ class Costmap:
             self.malformed = False
         self.pub.publish(msg)
         self.last_ns = t_ns
+        if self.after is not None:
+            self.after(t_ns)
 
     def min_clearance(self, after_ns: int = 0) -> float:
         return min((c for t, c in self.clearances if t > after_ns), default=math.inf)
@@ -242,3 +246,51 @@ def test_a_dead_costmap_stops_within_costmap_timeout_and_a_malformed_one_is_refu
     resume = wait_reaction(probe, rig.cmds, t_bad, is_moving)
     assert resume is not None and resume <= PERIOD + 2 * TICK + EPS, resume
     assert rig.proc.running()
+
+
+def test_a_costmap_obstacle_appearing_at_the_stopping_distance_is_not_touched(
+        node_processes, probe):
+    """
+    At full speed a lethal circle appears just after a costmap, as close as braking allows.
+
+    Its nearest lethal cell's square comes at least stopping distance + margin + half a
+    diagonal ahead of the disc (the reaction time with the costmap's 0.1 s period): no
+    contact.
+    """
+    # Lethal cells only (100): the inscribed band (99) in front of the circle is free.
+    rig = make_rig(node_processes, probe, observation_sources='costmap',
+                   lethal_cost_threshold=100)
+    costmap = Costmap(rig)
+    assert rig.sim.wait_ticks(3), rig.proc.output()
+    rig.publish_path(straight_line(length=12.0, points=600))
+    assert probe.wait_for(lambda: rig.cmds.last is not None and
+                          cmd(rig.cmds.last)[0] >= SPEED - 0.01, WAIT), rig.log()
+    brake = stopping_distance(SPEED + 1.0 * TICK, reaction_time(PERIOD, TICK), 1.0)
+    placed: list[int] = []
+
+    def appear(t_ns: int) -> None:
+        if not placed:
+            ahead = RADIUS + MARGIN + half_diagonal(RES) + brake + RES + 1e-3
+            costmap.place((rig.sim.pose[0] + ahead + 0.1, 0.0, 0.1))
+            placed.append(t_ns)
+    costmap.after = appear
+    assert probe.wait_for(lambda: bool(placed), WAIT)
+    assert wait_steady(probe, rig.cmds, is_zero, count=20), rig.log()
+    closest = costmap.min_clearance(placed[0])
+    report(f'costmap obstacle appeared {brake + MARGIN:.3f} m (+ a cell) ahead of the disc '
+           f'at {SPEED} m/s: closest approach', closest, 'm')
+    assert closest > 0.0, closest
+    assert rig.wait_diagnostics(lambda v: v['status'] == 'blocked'), rig.log()
+    assert rig.proc.running()
+
+
+def test_an_occupancy_grid_message_reads_back_and_a_malformed_one_is_refused():
+    """grid_conversions: values, cell size, origin with its yaw; a short grid is refused."""
+    values = rasterize(np.array([[1.0, 0.5, 0.2]]))
+    msg = grid_to_occupancy_grid(values, RES, (1.0, -2.0, 0.4), 'local_map', 3.5)
+    grid = occupancy_grid_to_grid(msg)
+    assert np.array_equal(grid.data, values) and grid.resolution == pytest.approx(RES)
+    assert grid.origin == pytest.approx((1.0, -2.0, 0.4))
+    msg.info.height += 1
+    with pytest.raises(ValueError, match='values for a grid of'):
+        occupancy_grid_to_grid(msg)
