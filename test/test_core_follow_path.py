@@ -39,6 +39,7 @@ def test_statuses_that_end_a_goal_and_those_that_do_not():
     assert rules.failure('tf_error', 'no map').code == rules.TF_ERROR
     assert 'no map' in rules.failure('tf_error', 'no map').message
     assert rules.failure('stale_scan').code == rules.CONTROLLER_TIMED_OUT
+    assert rules.failure('stale_costmap').code == rules.CONTROLLER_TIMED_OUT
     assert rules.failure('no_progress').code == rules.FAILED_TO_MAKE_PROGRESS
     for going_on in (Status.OK, Status.FALLBACK, Status.ROTATING_TO_GOAL, Status.BLOCKED,
                      Status.GOAL_REACHED):

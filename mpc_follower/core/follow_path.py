@@ -59,6 +59,8 @@ _FAILURES: dict[str, tuple[int, str]] = {
     'no_path': (UNKNOWN, 'the controller lost the path'),
     'controller_error': (UNKNOWN, 'the controller raised an error'),
     'stale_scan': (CONTROLLER_TIMED_OUT, 'the laser scan is stale (scan_timeout)'),
+    # As controller_server when its costmap is not current within costmap_update_timeout.
+    'stale_costmap': (CONTROLLER_TIMED_OUT, 'the local costmap is stale (costmap_timeout)'),
     'no_progress': (FAILED_TO_MAKE_PROGRESS, 'the robot made no progress'),
 }
 
