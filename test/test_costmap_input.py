@@ -137,3 +137,17 @@ def test_the_tighter_of_scan_and_costmap_binds_and_either_stopping_stops():
     stale = ScanCheck(STALE_SCAN, 'old')
     assert tighter([stale, costmap]) is stale
     assert tighter([scan, ScanCheck(STALE_COSTMAP, source='costmap')]).status == STALE_COSTMAP
+
+
+def test_the_costmap_parameters_are_validated():
+    """observation_sources names scan and/or costmap; the threshold is an integer 1-100."""
+    assert NodeSettings(observation_sources='costmap scan').uses('costmap')
+    assert not NodeSettings().uses('costmap') and NodeSettings().uses('scan')
+    for bad in ('', 'laser', 'scan laser'):
+        with pytest.raises(ValueError, match='observation_sources'):
+            NodeSettings(observation_sources=bad)
+    for bad in (0, 101, True, 99.0):
+        with pytest.raises(ValueError, match='lethal_cost_threshold'):
+            NodeSettings(lethal_cost_threshold=bad)
+    with pytest.raises(ValueError, match='costmap_timeout'):
+        NodeSettings(costmap_timeout=0.0)
