@@ -19,8 +19,9 @@ What the way is checked against: obstacle sources, each giving points near the r
 one call, ``about(origin, yaw, radius)``, returning the source's points about the robot's
 position (``ObstaclePoints``). Two sources are here: ``ScanPoints`` (a scan's points in the
 odometry frame) and ``Unseen`` (the area a scan's angular range does not cover, filled with
-virtual points by ``UnseenArea``). A costmap's occupied cells join beside them as one more
-source, without a change to the checker.
+virtual points by ``UnseenArea``). A costmap's occupied cells (``costmap.GridCells``) are
+one more source, checked with the margin grown by half a cell's diagonal
+(``costmap.cell_config``).
 
 Unseen area (``unseen_is_obstacle`` true): the part of the plane around the robot that the
 scan's angular range does not cover counts as occupied: it is filled with virtual points on a
