@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import signal
 from typing import Any
 
 from action_msgs.msg import GoalStatus
@@ -96,7 +97,8 @@ class Nav2Probe:
     """The probe: a FollowPath action client, odometry, commands, a SpeedLimit publisher."""
 
     def __init__(self, probe: TestNode, node_processes: Any, controller: dict | None = None,
-                 start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 sim: dict | None = None) -> None:
         self.probe = probe
         self.processes = node_processes
         self.odom = probe.subscribe(Odometry, 'odom', 10_000)
@@ -106,7 +108,7 @@ class Nav2Probe:
                                    feedback_sub_qos_profile=DEEP)
         self._feedback: dict[bytes, list[Any]] = {}
         self.sim = node_processes.start('sim', params=lockstep_sim(
-            start, DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD))
+            start, DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD, **(sim or {})))
         assert probe.wait_for(lambda: len(self.odom) > 0, WAIT), node_processes.describe()
         self.controller = node_processes.start('controller',
                                                params={**CONTROLLER, **(controller or {})})
@@ -177,10 +179,34 @@ def moving_span(u: np.ndarray) -> tuple[int, int]:
     return int(moving[0]), len(u) - 1
 
 
+def looped(step: float = 0.05) -> np.ndarray:
+    """
+    Return (M, 2) points of a path that crosses itself, from the origin heading along +x.
+
+    A prolate cycloid (x = a t - b sin t, y = -b cos t, a = 0.9, b = 1.8 m) for t in
+    [-2.2, 2.2]: it crosses itself at t = -1.9 and t = 1.9 (a t = b sin t), about 5 m of
+    loop apart, 7 m long in all.
+    """
+    t = np.linspace(-2.2, 2.2, 2001)
+    a, b = 0.9, 1.8
+    xy = np.column_stack([a * t - b * np.sin(t), -b * np.cos(t)])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    even = np.linspace(0.0, s[-1], int(round(s[-1] / step)) + 1)
+    xy = np.column_stack([np.interp(even, s, xy[:, 0]), np.interp(even, s, xy[:, 1])])
+    heading = math.atan2(*(xy[1] - xy[0])[::-1])
+    c, n = math.cos(-heading), math.sin(-heading)
+    return (xy - xy[0]) @ np.array([[c, n], [-n, c]])
+
+
 def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2):
-    """SUCCEEDED code 0; feedback every tick (distance falling); the zero; then silence."""
-    x = np.linspace(0.0, 3.0, 61)
-    points = np.column_stack([x, 0.3 * np.sin(x)])
+    """
+    SUCCEEDED code 0; feedback every tick; the zero; then silence.
+
+    The path crosses itself: ``distance_to_goal`` is the follower's progress along it, so it
+    falls at each tick by no more than the distance driven, and never jumps at the crossing
+    (the pose nearest the robot there is on the other pass, 5 m of path away).
+    """
+    points = looped()
     length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
     goal = nav2.wait_result(nav2.send(points))
     assert goal.status == SUCCEEDED, goal.result
@@ -199,6 +225,8 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     np.testing.assert_allclose(speeds, np.abs(u[first:last, 0]), atol=1e-6)
     assert abs(distances[0] - length) < 0.05, (distances[0], length)
     assert np.all(np.diff(distances) <= 1e-4), 'distance_to_goal rose'
+    drop = CONTROLLER['max_linear_vel'] * DT + 0.02
+    assert np.all(np.diff(distances) >= -drop), 'distance_to_goal jumped'
     assert distances[-1] < 0.06
     # Idle in action mode: nothing on cmd_vel (a second of simulated time and more).
     assert nav2.now() >= t[last] + 1.0
@@ -245,19 +273,42 @@ def test_a_different_path_preempts_without_a_stop(nav2):
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
 
 
-def test_cancel_is_a_zero_at_the_next_tick_and_canceled(nav2):
-    """Cancel: the first tick without feedback is a zero, the last command; then CANCELED."""
+def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
+    """
+    Cancel: the next tick's command is a zero, the last one; then CANCELED.
+
+    The sim is frozen (SIGSTOP: no clock, so no tick) while the cancel is requested and
+    answered, so the tick it must act on is known: the first command stamped after the
+    latest one (T) is a zero, stamped T + DT at the latest.
+    """
+    def caught_up() -> bool:
+        """Return whether the probe has the command of the latest odometry it has."""
+        return stamp_s(nav2.cmds.last) >= nav2.now()
+
     goal = nav2.send(line(4.0))
     nav2.wait_sim(1.5)
-    cancel = goal.handle.cancel_goal_async()
-    assert nav2.probe.wait_for(cancel.done, WAIT)
-    assert len(cancel.result().goals_canceling) == 1
+    nav2.sim.send_signal(signal.SIGSTOP)
+    try:
+        assert nav2.probe.wait_for(caught_up, WAIT)
+        cancel = goal.handle.cancel_goal_async()
+        assert nav2.probe.wait_for(cancel.done, WAIT)
+        assert len(cancel.result().goals_canceling) == 1
+        assert nav2.probe.wait_for(caught_up, WAIT)
+        t_cancel = stamp_s(nav2.cmds.last)
+        assert not goal.done
+    finally:
+        nav2.sim.send_signal(signal.SIGCONT)
     nav2.wait_result(goal)
     assert goal.status == CANCELED, goal.result
+    assert goal.result.error_code == 0
     nav2.wait_sim(1.0)
     t, u = nav2.commands()
+    after = np.nonzero(t > t_cancel)[0]
+    assert after.size == 1, (t[after], u[after])     # one zero, then nothing (action mode)
+    assert np.all(u[after[0]] == 0.0), u[after[0]]
+    assert t[after[0]] <= t_cancel + DT + 1e-6, (t_cancel, t[after[0]])
     first, last = moving_span(u)
-    assert np.all(u[last] == 0.0)
+    assert last == after[0]
     assert np.all(np.any(u[first:last] != 0.0, axis=1))
     assert len(goal.feedback) == last - first      # every tick before the zero fed back
     assert nav2.now() >= t[last] + 1.0             # and nothing since
@@ -364,3 +415,27 @@ def test_a_topic_path_and_a_goal_supersede_each_other(nav2):
     _, u = nav2.commands()
     moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
     assert np.all(np.any(u[moving[0]:moving[-1]] != 0.0, axis=1)), 'a stop on the way'
+
+
+def test_a_robot_held_in_place_ends_with_105_when_the_allowance_runs_out(
+        domain_id, node_processes):
+    """A base that hardly moves (1 mm/s): ABORTED, FAILED_TO_MAKE_PROGRESS, at the allowance."""
+    allowance = 3.0
+    with TestNode(domain_id) as probe:
+        nav2 = Nav2Probe(probe, node_processes,
+                         controller={'movement_time_allowance': allowance},
+                         sim={'max_linear_vel': 1e-3, 'max_angular_vel': 1e-3})
+        goal = nav2.wait_result(nav2.send(line(4.0)))
+        assert goal.status == ABORTED, goal.result
+        assert goal.result.error_code == FollowPath.Result.FAILED_TO_MAKE_PROGRESS, goal.result
+        assert 'movement_time_allowance' in goal.result.error_msg, goal.result
+        nav2.wait_sim(0.5)
+        t, u = nav2.commands()
+        first, last = moving_span(u)
+        assert np.all(u[last] == 0.0)
+        assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero before the end'
+        # The goal ended at the tick the allowance ran out, not before, nor much after.
+        assert allowance - DT - 1e-6 <= t[last] - t[first] <= allowance + 2.0 * DT + 1e-6, \
+            (t[first], t[last])
+        assert np.hypot(*nav2.pose()[:2]) < 0.01
+        assert len(nav2.commands(after=t[last])[0]) == 0
