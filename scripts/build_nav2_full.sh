@@ -7,7 +7,8 @@
 # Only test/test_simple_commander.py uses it (nav2_simple_commander's robot_navigator.py
 # imports about twenty nav2_msgs types); the controller uses the two-interface subset that
 # scripts/setup.sh builds into the venv. About 10 CPU-minutes; a no-op when the cache is
-# complete. Run scripts/setup.sh first (it installs the rosidl generators).
+# complete. Run scripts/setup.sh first (it installs the rosidl generators). Built without
+# optimisation (no CMAKE_BUILD_TYPE, so -O0): only one test uses it, -O3 would add compile time.
 #   bash scripts/build_nav2_full.sh              # build (make -j${JOBS:-2})
 #   bash scripts/build_nav2_full.sh --prefix     # print the cache's path only
 set -euo pipefail
@@ -47,7 +48,7 @@ for name in geographic_msgs nav2_msgs; do
     "(nav2_msgs: about 10 CPU-minutes)"
   PATH="$venv/bin:$PATH" AMENT_PREFIX_PATH="$prefix:$venv" CMAKE_PREFIX_PATH="$prefix:$venv" \
     cmake -S "$src/$name" -B "$build/$name" -DCMAKE_INSTALL_PREFIX="$prefix" \
-      -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+      -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE= \
       > "$build/$name.log" 2>&1 \
     && cmake --build "$build/$name" -j "${JOBS:-2}" >> "$build/$name.log" 2>&1 \
     && cmake --install "$build/$name" >> "$build/$name.log" 2>&1 \
