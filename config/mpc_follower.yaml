@@ -77,6 +77,18 @@
     required_movement_radius: 0.5
     # Progress watch: the time allowed [s], 0..3600; 0 = no watch.
     movement_time_allowance: 10.0
+    # ---------------------------------------------------------------- turning in place first
+    # At the start of a path, turn in place to the path's heading (the one it is driven with;
+    # backwards on a reversed section) when the heading error exceeds
+    # rotate_to_heading_min_angle, then follow it (Nav2 RPP's names).
+    use_rotate_to_heading: false
+    # The fastest turn in place to the path [rad/s], 0.001..100 (max_angular_vel bounds it too).
+    rotate_to_heading_angular_vel: 1.8
+    # The heading error to the path above which it turns in place first [rad], 0..pi.
+    rotate_to_heading_min_angle: 0.785
+    # Bound on |v| as a multiple of the window's fastest reference speed, 0 or >= 1; 0 = none
+    # (a robot off the path does not race to it at max_linear_vel).
+    reference_speed_ratio: 0.0
     # ---------------------------------------------------------------- drive train
     # Dead time between a command and its effect [s], 0..2: the controller predicts the state
     # when its command takes effect and plans from there (measure it with `identify`).

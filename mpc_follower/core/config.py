@@ -102,6 +102,24 @@ class MpcConfig:
     movement_time_allowance: float = field(default=10.0, metadata=_desc(
         'progress watch: the time allowed to move required_movement_radius (0: no watch)',
         's', 0.0, 3600.0))
+    # --- Turning in place to the path first (issue 16 §2; RPP's names and defaults) ---
+    use_rotate_to_heading: bool = field(default=False, metadata=_desc(
+        'at the start of a path, turn in place to the heading the path is driven with when '
+        'the heading error exceeds rotate_to_heading_min_angle, then follow it; with '
+        'allow_reversing too, a section driven backwards is turned to with the back first '
+        '(false: the MPC turns while it drives)'))
+    rotate_to_heading_angular_vel: float = field(default=1.8, metadata=_desc(
+        'the fastest turn in place to the path (also bounded by max_angular_vel and the '
+        'wheel-speed limit)', 'rad/s', 1e-3, 100.0))
+    rotate_to_heading_min_angle: float = field(default=0.785, metadata=_desc(
+        'use_rotate_to_heading: the heading error to the path above which the robot turns '
+        'in place first', 'rad', 0.0, math.pi))
+    # --- A smooth start (issue 16 §2): no cutting to the path far above the path's speed ---
+    reference_speed_ratio: float = field(default=0.0, metadata=_desc(
+        "bound on |v| as a multiple of the fastest reference speed in the tick's window "
+        '(at least min_approach_linear_velocity; never asking more than max_linear_accel to '
+        'brake): a robot off the path does not race to it at max_linear_vel and arrive at '
+        'the wrong heading (0: no bound)', '', 0.0, 100.0))
     # The drive train's dynamics (all 0: the controller as without them, bit for bit).
     input_delay: float = field(default=0.0, metadata=_desc(
         'dead time between a command and its effect on the robot: the controller predicts '
@@ -169,6 +187,9 @@ class MpcConfig:
             raise ValueError('state_weights: the x and y weights must not both be 0')
         if any(w <= 0.0 for w in self.input_weights):
             raise ValueError(f'input_weights: must all be > 0, got {self.input_weights}')
+        if 0.0 < self.reference_speed_ratio < 1.0:
+            raise ValueError('reference_speed_ratio: must be 0 (no bound) or >= 1, got '
+                             f'{self.reference_speed_ratio!r}')
         if self.max_wheel_speed > 0.0 and self.wheel_separation <= 0.0:
             raise ValueError('wheel_separation: must be > 0 when max_wheel_speed is set')
 

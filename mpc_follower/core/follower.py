@@ -28,7 +28,7 @@ the last command, and the steps that read and write it; the phases' decision
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time
 
@@ -169,6 +169,8 @@ class PathFollower:
         # The distance to the goal is worked out within this of the path's end (m).
         self._goal_reach = max(cfg.xy_goal_tolerance, cfg.required_movement_radius)
         self._turn = turn_limits(cfg)
+        self._turn_to_path = replace(
+            self._turn, top=min(self._turn.top, cfg.rotate_to_heading_angular_vel))
         self._phases.configure(cfg)
 
     @property
@@ -394,6 +396,10 @@ class PathFollower:
         if last and proj.s >= ref.length - self._goal_reach:
             to_goal = _distance(px, py, goal)
         moving, turning = self._moving(twist)
+        path_e = None
+        if cfg.use_rotate_to_heading:
+            path_yaw = float(np.interp(proj.s, ref.s, ref.heading))
+            path_e = heading_error(path_yaw, float(x0[2]), pw)
         situation = Situation(
             blocked=limit is not None and limit < BLOCKED_SPEED, near_end=near_end,
             to_goal=to_goal if near_end else math.inf,
@@ -401,8 +407,8 @@ class PathFollower:
             slow=abs(pv) <= dv + 1e-9 and abs(pw) <= dw + 1e-9,
             heading_error=None if self._goal_yaw is None else
             heading_error(self._goal_yaw, float(x0[2]), pw),
-            moving=moving, turning=turning, t=t_now, x=px, y=py, yaw=float(x0[2]),
-            goal_near=to_goal)
+            path_heading_error=path_e, moving=moving, turning=turning, t=t_now, x=px, y=py,
+            yaw=float(x0[2]), goal_near=to_goal)
         return _Tick(situation, x0, in_flight, proj, ref, limit)
 
     def _run(self, decision: Decision, tick: _Tick, start: float) -> Command:
@@ -412,6 +418,8 @@ class PathFollower:
             return self._track(tick, phase, start)
         if phase is Phase.ROTATE_TO_GOAL:
             return self._turn_to_goal(tick, start)
+        if phase is Phase.ROTATE_TO_PATH:
+            return self._turn_to_goal(tick, start, to_path=True)
         if phase is Phase.RE_APPROACH:
             return self._re_approach(tick, start)
         return self._stop(decision.status, start, tick.proj, tick.ref, phase, decision.reason)
@@ -433,6 +441,8 @@ class PathFollower:
         win = ref.window(s_ref, cfg.horizon, cfg.dt, float(x0[2]), speed=speed,
                          segment=proj.segment if s_ref == proj.s else None, limit=limit)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
+        if cfg.reference_speed_ratio > 0.0:
+            limit = self._reference_bound(win.u_ref, limit)
         sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy(), v_limit=limit))
         # One sum is finite exactly when every entry is (NaN and inf propagate).
@@ -460,6 +470,20 @@ class PathFollower:
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations,
                        predicted_twist=twist_plan, in_flight=tick.in_flight, phase=phase)
+
+    def _reference_bound(self, u_ref: FloatArray, limit: float | None) -> float:
+        """
+        Return the bound on |v| of ``reference_speed_ratio`` (m/s), within ``limit``.
+
+        The ratio times the window's fastest reference speed (at least
+        min_approach_linear_velocity), never below what braking one step from the last
+        command reaches (the QP stays feasible).
+        """
+        cfg = self._cfg
+        fastest = max(float(np.max(np.abs(u_ref[:, 0]))), cfg.min_approach_linear_velocity)
+        bound = max(cfg.reference_speed_ratio * fastest,
+                    abs(float(self._u_prev[0])) - self._limits[0])
+        return bound if limit is None else min(bound, limit)
 
     def _speed_bound(self, speed_limit: float | None) -> float | None:
         """Return this tick's bound on |v| (m/s), or None when ``speed_limit`` binds nothing."""
@@ -497,23 +521,34 @@ class PathFollower:
         wrap_angle(poses[:, 2], out=poses[:, 2])
         return poses
 
-    def _turn_to_goal(self, tick: _Tick, start: float) -> Command:
-        """Run the ROTATE_TO_GOAL step: turn in place to the goal heading (``rotate_to_goal``)."""
+    def _turn_to_goal(self, tick: _Tick, start: float, to_path: bool = False) -> Command:
+        """
+        Run the ROTATE_TO_GOAL step: turn in place to the goal heading (``rotate_to_goal``).
+
+        ``to_path``: the ROTATE_TO_PATH step instead, to the path's heading at the robot's
+        progress, at most rotate_to_heading_angular_vel (status ``ok``). With an angular lag
+        either turn stops commanding early by the turn the lag still has in it.
+        """
         cfg, x0, proj, ref = self._cfg, tick.x0, tick.proj, tick.ref
         pv, pw = (float(c) for c in self._u_prev.tolist())
-        e = tick.situation.heading_error
-        v, w, predicted = rotate_to_goal(x0, e, pv, pw, self._turn, cfg.horizon)
-        goal = ref.points[-1]
-        reference = np.tile([float(goal[0]), float(goal[1]), float(x0[2]) + e],
+        lag = cfg.angular_time_constant * float(x0[4]) if cfg.lag_states else 0.0
+        if to_path:
+            e, lim, status = tick.situation.path_heading_error, self._turn_to_path, Status.OK
+            phase, centre = Phase.ROTATE_TO_PATH, x0
+        else:
+            e, lim, status = tick.situation.heading_error, self._turn, Status.ROTATING_TO_GOAL
+            phase, centre = Phase.ROTATE_TO_GOAL, ref.points[-1]
+        v, w, predicted = rotate_to_goal(x0, e, pv, pw, lim, cfg.horizon, lag)
+        reference = np.tile([float(centre[0]), float(centre[1]), float(x0[2]) + e],
                             (cfg.horizon + 1, 1))
         self._u_prev = np.array([v, w])
         self._answer = (v, w)
         self._state.commanded(self._now, v, w)
         self._predicted = predicted
-        return Command(v=v, w=w, status=Status.ROTATING_TO_GOAL, predicted=predicted,
+        return Command(v=v, w=w, status=status, predicted=predicted,
                        reference=reference, solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
-                       path_length=ref.length, phase=Phase.ROTATE_TO_GOAL)
+                       path_length=ref.length, phase=phase)
 
     def _re_approach(self, tick: _Tick, start: float) -> Command:
         """Run the RE_APPROACH step: stop, turn to the goal, drive to it (``re_approach``)."""

@@ -30,6 +30,9 @@ GOAL_REACHED       the goal was reached (latched until a new path); also on the 
 STOPPED            no progress (``no_progress``, latched until a new path; with its reason)
 STOPPED            the speed limit is ~0 (``blocked``)
 ROTATE_TO_GOAL     the goal position is reached (latched) and there is a goal heading
+ROTATE_TO_PATH     ``use_rotate_to_heading``: from the path's first tick not stopped, off its
+                   last section's tolerance, whose heading error to the path exceeds
+                   ``rotate_to_heading_min_angle``, until it is within 0.1 rad (latched)
 STOPPED            the progress watch fires away from the goal or during a re-approach
                    (``no_progress``, latched from then on)
 RE_APPROACH        latched from ``should_re_approach`` (level with the path's end, outside
@@ -43,8 +46,12 @@ TRACKING and APPROACH run the same step (the MPC along the path; the window slow
 goal): APPROACH is where the goal may be declared. A failed solve stops from either of them
 (STOPPED, ``solver_failed``). ROTATE_TO_GOAL turns in place with ``turn_step``'s profile;
 RE_APPROACH brakes to a stop, turns in place to the goal and drives to it
-(``re_approach_step``). The progress watch (``ProgressWatch``) runs in TRACKING, APPROACH
-and RE_APPROACH and starts over in the other phases.
+(``re_approach_step``). ROTATE_TO_PATH turns in place with the same profile, at most
+``rotate_to_heading_angular_vel``, to the heading the path is driven with at the robot's
+progress (status ``ok``), then hands over to TRACKING. Both turns stop commanding early by
+the turn the lagging actual rate still has in it (``turn_step``'s ``lag``). The progress
+watch (``ProgressWatch``) runs in TRACKING, APPROACH and RE_APPROACH and starts over in the
+other phases.
 """
 
 from __future__ import annotations
@@ -102,6 +109,7 @@ class Phase(str, enum.Enum):
     TRACKING = 'tracking'                # the MPC along the path
     APPROACH = 'approach'                # the MPC, within xy_goal_tolerance of the goal
     ROTATE_TO_GOAL = 'rotate_to_goal'    # at the goal position: turning in place to its heading
+    ROTATE_TO_PATH = 'rotate_to_path'    # at the start: turning in place to the path's heading
     RE_APPROACH = 're_approach'          # the goal passed or missed: turn to it, drive to it
     GOAL_REACHED = 'goal_reached'        # stopped at the goal until a new path
     STOPPED = 'stopped'                  # stopped this tick; the status says why
@@ -123,6 +131,9 @@ class Situation:
     level_with_goal: bool = False  # progress at the path's end (within 1e-6 m)
     slow: bool = False             # a zero command is within the acceleration bounds
     heading_error: float | None = None   # the goal heading less the yaw (rad); None: none
+    # use_rotate_to_heading: the path's heading at the robot's progress (the one it is driven
+    # with) less the yaw (rad); None: not asked.
+    path_heading_error: float | None = None
     # Measured (odometry's twist): |v| above trans_stopped_velocity, |w| above
     # rot_stopped_velocity. False where not measured (the last command decides, as before).
     moving: bool = False
@@ -152,6 +163,8 @@ _WATCH_GAP = 1.0
 # Away from the goal, turning by more than this (rad) is progress too (a slow turn in place at
 # a sharp corner).
 _TURNED = 0.5
+# The turn in place to the path hands over to the MPC within this of the path's heading (rad).
+_ON_PATH_HEADING = 0.1
 
 
 class ProgressWatch:
@@ -235,6 +248,7 @@ class PhaseMachine:
         self._xy_tol = cfg.xy_goal_tolerance
         self._yaw_tol = cfg.yaw_goal_tolerance
         self._patience = 2.0 * cfg.controller_frequency     # two seconds of ticks
+        self._rotate_min = cfg.rotate_to_heading_min_angle
         self.watch.configure(cfg)
 
     def reset(self) -> None:
@@ -245,6 +259,8 @@ class PhaseMachine:
         self.no_progress = ''          # why there was no progress (latched; '' none)
         self._near_goal = 0            # ticks within the goal position's tolerance
         self._near_heading = 0         # ticks within the goal heading's tolerance
+        self.started = False           # the path's first tick not stopped has been decided
+        self.to_path = False           # turning in place to the path's heading (latched)
         self.watch.reset()
 
     def step(self, s: Situation) -> Decision:
@@ -271,6 +287,9 @@ class PhaseMachine:
                 self.goal = True
                 return Decision(Phase.GOAL_REACHED, Status.GOAL_REACHED)
             return Decision(Phase.ROTATE_TO_GOAL, Status.ROTATING_TO_GOAL)
+        if self.rotates_to_path(s):
+            self.watch.reset()
+            return Decision(Phase.ROTATE_TO_PATH, Status.OK)
         if not self.re_approach and self.should_re_approach(s):
             self._start_re_approach()
         why = self.watch.check(s)
@@ -290,6 +309,16 @@ class PhaseMachine:
         self.re_approach = True
         self._near_goal = 0
         self.watch.reset()
+
+    def rotates_to_path(self, s: Situation) -> bool:
+        """Whether the robot turns in place to the path's heading this tick (at the start)."""
+        e = s.path_heading_error
+        if not self.started:
+            self.started = True
+            self.to_path = e is not None and not s.near_end and abs(e) > self._rotate_min
+        if self.to_path and (e is None or abs(e) <= _ON_PATH_HEADING):
+            self.to_path = False
+        return self.to_path
 
     def should_re_approach(self, s: Situation) -> bool:
         """Whether the goal is passed: level with the path's end, outside the tolerance."""
@@ -351,17 +380,22 @@ def turn_limits(cfg: MpcConfig) -> TurnLimits:
                       cfg.dt)
 
 
-def turn_step(e: float, pv: float, pw: float, lim: TurnLimits) -> tuple[float, float]:
+def turn_step(e: float, pv: float, pw: float, lim: TurnLimits,
+              lag: float = 0.0) -> tuple[float, float]:
     """
     Return the next (v, w) turning in place by ``e`` (rad) from the command (pv, pw).
 
     v brakes to zero within the acceleration bound; w follows the profile
-    sign(e) * min(top, sqrt(2 a |e|), |e| / dt) (a = TURN_ACCEL * max_angular_accel, so
-    that it stops at the heading), within max_angular_accel of ``pw``, max_angular_vel and
-    the wheel-speed limit.
+    sign(e) * min(top, sqrt(2 a r), r / dt) of what is left to turn, r = max(0, |e| - lag
+    towards e) (a = TURN_ACCEL * max_angular_accel, so that it stops at the heading), within
+    max_angular_accel of ``pw``, max_angular_vel and the wheel-speed limit. ``lag`` (rad,
+    signed): the turn the actual rate still makes once commanded to zero (the angular time
+    constant times the actual w predicted for when this command takes effect; RPP subtracts
+    the same); ``e`` is already the heading error then (the dead time is predicted).
     """
     v = min(max(0.0, pv - lim.dv), pv + lim.dv)
-    mag = min(lim.top, math.sqrt(lim.brake * abs(e)), abs(e) / lim.dt)
+    r = max(0.0, abs(e) - math.copysign(1.0, e) * lag) if lag else abs(e)
+    mag = min(lim.top, math.sqrt(lim.brake * r), r / lim.dt)
     w = min(max(math.copysign(mag, e), pw - lim.dw), pw + lim.dw)
     w = min(max(w, -lim.w_max), lim.w_max)
     if lim.wheel_max > 0.0 and abs(v) + abs(w) * lim.half_b > lim.wheel_max:
@@ -370,15 +404,16 @@ def turn_step(e: float, pv: float, pw: float, lim: TurnLimits) -> tuple[float, f
 
 
 def rotate_to_goal(x0: FloatArray, e: float, pv: float, pw: float, lim: TurnLimits,
-                   horizon: int) -> tuple[float, float, FloatArray]:
+                   horizon: int, lag: float = 0.0) -> tuple[float, float, FloatArray]:
     """
-    Return the ROTATE_TO_GOAL step: the command turning in place by ``e`` and its plan.
+    Return the ROTATE_TO_GOAL (and ROTATE_TO_PATH) step: turning in place by ``e``, its plan.
 
     Returns (v, w) from the last command (pv, pw) and the predicted poses (N+1, 3) of the
-    profile continued over the horizon from the pose ``x0``.
+    profile continued over the horizon from the pose ``x0``; ``lag``: ``turn_step``'s, for
+    the first step.
     """
     yaw = float(x0[2])
-    v, w = turn_step(e, pv, pw, lim)
+    v, w = turn_step(e, pv, pw, lim, lag)
     predicted = np.empty((horizon + 1, 3))
     predicted[0] = x0[:3]
     vk, wk = v, w
