@@ -89,6 +89,9 @@
     # Bound on |v| as a multiple of the window's fastest reference speed, 0 or >= 1; 0 = none
     # (a robot off the path does not race to it at max_linear_vel).
     reference_speed_ratio: 0.0
+    # Off the path, the reference closes the offset across it exponentially with this time
+    # constant [s], 0..100, instead of at once; 0 = the path itself.
+    path_approach_time: 0.0
     # ---------------------------------------------------------------- drive train
     # Dead time between a command and its effect [s], 0..2: the controller predicts the state
     # when its command takes effect and plans from there (measure it with `identify`).

@@ -120,6 +120,10 @@ class MpcConfig:
         '(at least min_approach_linear_velocity; never asking more than max_linear_accel to '
         'brake): a robot off the path does not race to it at max_linear_vel and arrive at '
         'the wrong heading (0: no bound)', '', 0.0, 100.0))
+    path_approach_time: float = field(default=0.0, metadata=_desc(
+        "off the path, each window's reference closes the robot's offset across it "
+        'exponentially with this time constant, heading included, instead of at once (0: '
+        'the reference is the path itself)', 's', 0.0, 100.0))
     # The drive train's dynamics (all 0: the controller as without them, bit for bit).
     input_delay: float = field(default=0.0, metadata=_desc(
         'dead time between a command and its effect on the robot: the controller predicts '

@@ -441,9 +441,12 @@ class PathFollower:
         win = ref.window(s_ref, cfg.horizon, cfg.dt, float(x0[2]), speed=speed,
                          segment=proj.segment if s_ref == proj.s else None, limit=limit)
         self._ref_speed = abs(float(win.u_ref[0, 0]))
+        x_ref = win.x_ref
+        if cfg.path_approach_time > 0.0:
+            x_ref = self._approach(x0, x_ref, win.u_ref)
         if cfg.reference_speed_ratio > 0.0:
             limit = self._reference_bound(win.u_ref, limit)
-        sol = self._solver.solve(MpcProblem(x0=x0, x_ref=win.x_ref, u_ref=win.u_ref,
+        sol = self._solver.solve(MpcProblem(x0=x0, x_ref=x_ref, u_ref=win.u_ref,
                                             u_prev=self._u_prev.copy(), v_limit=limit))
         # One sum is finite exactly when every entry is (NaN and inf propagate).
         if sol.ok and math.isfinite(float(sol.u.sum())):
@@ -465,11 +468,38 @@ class PathFollower:
         if cfg.lag_states:
             predicted, twist_plan = predicted[:, :3], predicted[:, 3:]
         self._predicted = predicted
-        return Command(v=v, w=w, status=status, predicted=predicted, reference=win.x_ref,
+        return Command(v=v, w=w, status=status, predicted=predicted, reference=x_ref,
                        solve_time=time.perf_counter() - start,
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations,
                        predicted_twist=twist_plan, in_flight=tick.in_flight, phase=phase)
+
+    def _approach(self, x0: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> FloatArray:
+        """
+        Return the window's reference (N+1, 3) closing the robot's offset gradually.
+
+        The robot's offset d across the path at the window's start is carried into the
+        reference, decaying as d exp(-t / path_approach_time) along the horizon (t = k dt),
+        the heading turned by the approach's own angle atan(d'(t) / v_ref): the reference
+        converges on the path instead of asking to be on it at once (a short horizon with
+        heavy position weights otherwise races straight at the path and arrives across it).
+        """
+        cfg = self._cfg
+        yaw = x_ref[:, 2]
+        nx, ny = -np.sin(yaw), np.cos(yaw)
+        d0 = float(nx[0] * (x0[0] - x_ref[0, 0]) + ny[0] * (x0[1] - x_ref[0, 1]))
+        t = cfg.dt * np.arange(len(x_ref))
+        d = d0 * np.exp(-t / cfg.path_approach_time)
+        out = x_ref.copy()
+        out[:, 0] += d * nx
+        out[:, 1] += d * ny
+        # The approach angle: the offset's rate against the reference's speed along the path
+        # (forwards or backwards), at least min_approach_linear_velocity.
+        v = np.abs(np.append(u_ref[:, 0], u_ref[-1, 0]))
+        v = np.maximum(v, cfg.min_approach_linear_velocity)
+        sign = np.where(np.append(u_ref[:, 0], u_ref[-1, 0]) < 0.0, -1.0, 1.0)
+        out[:, 2] += sign * np.arctan(-d / cfg.path_approach_time / v)
+        return out
 
     def _reference_bound(self, u_ref: FloatArray, limit: float | None) -> float:
         """

@@ -1,0 +1,177 @@
+# Copyright 2026 mpc_follower developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+Turning in place to the path first, the lag-aware final turn, and a smooth start (issue 16 §2).
+
+use_rotate_to_heading, rotate_to_heading_min_angle and rotate_to_heading_angular_vel (RPP's
+names), the final turn that stops commanding early by the turn the lag still has in it, and
+path_approach_time / reference_speed_ratio on the seed scenario's start; all in-process, on
+sim time.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_follower.core import MpcConfig, PathFollower, paths, Phase, Status
+from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
+from mpc_follower.core.model import exact_step, wrap_angle
+from mpc_follower.core.scenarios import make_scenario
+from mpc_follower.core.sim import SimParams
+
+SEED = make_scenario('seed')
+ROTATE = {'use_rotate_to_heading': True}
+
+
+def _phases(cfg, path, start, ticks):
+    """Return the follower's commands, phases and poses over ``ticks`` on the ideal plant."""
+    f = PathFollower(cfg)
+    f.set_path(path)
+    x = np.asarray(start, dtype=float)
+    cmds, phases, poses = [], [], [x]
+    for _ in range(ticks):
+        cmd = f.compute(x)
+        x = exact_step(x, cmd.u, cfg.dt)
+        cmds.append(cmd)
+        phases.append(cmd.phase)
+        poses.append(x)
+    return cmds, phases, np.array(poses)
+
+
+def test_the_seed_start_45_degrees_off_turns_in_place_first_deliberately():
+    # The seed starts at (0, 0.25, pi/2) on y = sin(x): 45 degrees (0.78540 rad) off the
+    # path's first pose, just above RPP's default threshold 0.785. The error is taken at the
+    # robot's nearest point (x = 0.12, heading 0.78): 0.789 rad, above it too, deliberately:
+    # it turns in place first.
+    xs = np.linspace(0.0, 0.5, 50001)
+    nearest = xs[np.argmin(xs ** 2 + (np.sin(xs) - 0.25) ** 2)]
+    heading = math.atan(math.cos(nearest))
+    error = math.pi / 2 - heading
+    assert 0.785 < error < 0.795
+    assert math.pi / 2 - math.pi / 4 > MpcConfig().rotate_to_heading_min_angle
+    cfg = SEED.config.replace(**ROTATE)
+    cmds, phases, poses = _phases(cfg, SEED.path, SEED.start, 200)
+    turning = [k for k, p in enumerate(phases) if p is Phase.ROTATE_TO_PATH]
+    assert turning == list(range(len(turning))) and len(turning) > 10
+    assert all(cmds[k].v == 0.0 and cmds[k].w < 0.0 for k in turning)
+    assert all(cmds[k].status is Status.OK for k in turning)
+    # It hands over to the MPC within 0.1 rad of the path's heading and never turns in place
+    # again on this path.
+    assert abs(float(wrap_angle(poses[len(turning), 2] - heading))) <= 0.1
+    assert phases[len(turning)] is Phase.TRACKING
+    assert Phase.ROTATE_TO_PATH not in phases[len(turning):]
+    # A threshold just above the error: the MPC turns while it drives from the first tick.
+    above = cfg.replace(rotate_to_heading_min_angle=0.80)
+    assert _phases(above, SEED.path, SEED.start, 5)[1] == [Phase.TRACKING] * 5
+    # Off (this release's default): never.
+    assert Phase.ROTATE_TO_PATH not in _phases(SEED.config, SEED.path, SEED.start, 100)[1]
+
+
+def test_the_turn_in_place_is_bounded_by_rotate_to_heading_angular_vel():
+    cfg = MpcConfig(**ROTATE, rotate_to_heading_angular_vel=0.6)
+    cmds, phases, _ = _phases(cfg, paths.straight_line(), (0.0, 0.0, 2.0), 200)
+    turning = [c for c, p in zip(cmds, phases) if p is Phase.ROTATE_TO_PATH]
+    assert turning and max(abs(c.w) for c in turning) == pytest.approx(0.6)
+    steps = np.diff([0.0] + [c.w for c in turning])
+    assert np.all(np.abs(steps) <= cfg.max_angular_accel * cfg.dt + 1e-9)
+
+
+def test_a_far_start_facing_backwards_turns_in_place_then_converges():
+    # 2.5 m off a straight line, facing against it: it turns in place by pi to the path's
+    # heading (standing: v = 0), then the MPC drives it onto the path.
+    sc = make_scenario('far_start')
+    cfg = sc.config.replace(**ROTATE)
+    result = run_scenario(sc, config=cfg)
+    cmds, phases, poses = _phases(cfg, sc.path, sc.start, 60)
+    turning = [k for k, p in enumerate(phases) if p is Phase.ROTATE_TO_PATH]
+    assert turning == list(range(len(turning)))
+    assert all(cmds[k].v == 0.0 for k in turning)
+    assert np.allclose(poses[:len(turning) + 1, :2], [sc.start[:2]])
+    assert abs(float(wrap_angle(poses[len(turning), 2]))) <= 0.1
+    # Converged (< 5 cm for good) within 4 s of the 3.6 s without the turn in place.
+    m = result.metrics
+    assert m.convergence_time is not None and m.convergence_time <= 3.6 + 4.0
+    assert result.goal_reached
+
+
+def test_with_reversing_a_section_driven_backwards_is_turned_to_back_first():
+    # allow_reversing with use_rotate_to_heading (RPP refuses the pair): a path along +x whose
+    # poses face -x is driven backwards, so a robot facing +x turns round to face -x first.
+    x = np.linspace(0.0, 3.0, 61)
+    path = np.column_stack([x, np.zeros_like(x), np.full_like(x, math.pi)])
+    cfg = MpcConfig(allow_reversing=True, **ROTATE)
+    cmds, phases, poses = _phases(cfg, path, (0.0, 0.0, 0.0), 120)
+    n = phases.index(Phase.TRACKING)
+    assert n > 10 and set(phases[:n]) == {Phase.ROTATE_TO_PATH}
+    assert abs(float(wrap_angle(poses[n, 2] - math.pi))) <= 0.1
+    assert min(c.v for c in cmds[n:]) < -0.1 and max(c.v for c in cmds) <= 1e-9
+    # Facing -x already: no turn, backwards at once.
+    assert _phases(cfg, path, (0.0, 0.0, math.pi), 3)[1] == [Phase.TRACKING] * 3
+
+
+def _final_turn():
+    """
+    Run a 2 m row ending 90 deg left, on a base with 0.4 s dead time and 0.4 s lags, told.
+
+    Before the turn allowed for the lag (main at 7f7cfd1) this overshot by 16 deg.
+    """
+    plant = SimParams(input_delay=0.4, linear_time_constant=0.4, angular_time_constant=0.4)
+    cfg = MpcConfig(xy_goal_tolerance=0.1, input_delay=0.4, linear_time_constant=0.4,
+                    angular_time_constant=0.4)
+    result = run_closed_loop(cfg, paths.straight_line(length=2.0), (0.0, 0.0, 0.0), 40.0,
+                             sim=plant, substeps=5, goal_yaw=math.pi / 2,
+                             stop_at_goal=False)
+    turn = np.array([s is Status.ROTATING_TO_GOAL for s in result.statuses])
+    assert turn.any()
+    first = int(np.argmax(turn))
+    yaw = np.unwrap(result.states[first:, 2])
+    return result, first, float(np.max(yaw) - math.pi / 2)
+
+
+def test_the_final_turn_lands_on_the_goal_heading_with_the_lag_told():
+    result, first, overshoot = _final_turn()
+    assert result.goal_reached
+    assert math.degrees(overshoot) <= 0.1
+    # The final turn started once the robot had stopped on the path (no turning while moving).
+    assert abs(result.commands[first - 1, 0]) <= 0.05
+
+
+def _start_figures(cfg):
+    """Return the seed start's largest v and, once v first passed half the desired, its least."""
+    result = run_scenario(SEED, config=cfg)
+    v = result.commands[:int(SEED.settle_time / cfg.dt), 0]
+    first = int(np.argmax(v > 0.5 * cfg.desired_linear_vel))
+    return result, float(v.max()), float(v[first:].min())
+
+
+def test_the_seed_start_is_smooth_with_path_approach_time_and_reference_speed_ratio():
+    vd = SEED.config.desired_linear_vel
+    cfg = SEED.config.replace(path_approach_time=1.0, reference_speed_ratio=1.5)
+    result, top, least = _start_figures(cfg)
+    # No spike above 1.5x the desired speed, no stop and creep once moving.
+    assert top <= 1.5 * vd + 1e-9
+    assert least >= 0.5 * vd
+    assert result.goal_reached and result.metrics.convergence_time <= 10.0
+    # Without them: 2.2x the desired speed, then down to 0.2x (the dead stop at 3.7 s).
+    _, top, least = _start_figures(SEED.config)
+    assert top > 2.0 * vd and least < 0.25 * vd
+
+
+def test_reference_speed_ratio_below_one_is_refused():
+    with pytest.raises(ValueError, match='reference_speed_ratio'):
+        MpcConfig(reference_speed_ratio=0.5)
+    assert MpcConfig(reference_speed_ratio=1.0).reference_speed_ratio == 1.0
