@@ -23,6 +23,7 @@ sim time.
 """
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -175,3 +176,60 @@ def test_reference_speed_ratio_below_one_is_refused():
     with pytest.raises(ValueError, match='reference_speed_ratio'):
         MpcConfig(reference_speed_ratio=0.5)
     assert MpcConfig(reference_speed_ratio=1.0).reference_speed_ratio == 1.0
+
+
+def rpp_swath() -> None:
+    """Print the swath of RPP's latency benchmark: RMS, first 5 s RMS, final-turn overshoot."""
+    from mpc_follower.core.latency_benchmark import LEGGED, run, scenarios
+    from mpc_follower.tools.rpp_benchmark import (FollowerController, OVERSHOOT_PLANT,
+                                                  project_config, rpp)
+    from mpc_follower.tools.rpp_baseline import COMP_TIGHT
+
+    swath = {s.name: s for s in scenarios()}['swath']
+    runs = [('RPP comp_L0.3', LEGGED, rpp(LEGGED, COMP_TIGHT))]
+    for plant in (LEGGED, OVERSHOOT_PLANT):
+        for label, changes in (('told', {}), ('told, turning in place first', ROTATE)):
+            cfg = project_config(plant).replace(**changes)
+            runs.append((label, plant, FollowerController(cfg, label)))
+    for label, plant, controller in runs:
+        r = run(swath, plant, controller)
+        trace = r.trace
+        first = trace[:, 0] <= trace[0, 0] + 5.0
+        rms5 = math.sqrt(float(np.mean(trace[first, 8] ** 2)))
+        print(f'swath {plant.name:14s} {label:30s} finished {r.success}, RMS '
+              f'{r.rms_cte * 100:.2f} cm, first 5 s {rms5 * 100:.2f} cm, final-turn overshoot '
+              f'{math.degrees(r.goal_overshoot):.2f} deg, {r.final_xy_error * 100:.1f} cm from '
+              'the goal')
+
+
+def main() -> None:
+    """Print the figures of docs/method.md: the seed's start, the far start, the figure-eight."""
+    if '--rpp' in sys.argv[1:]:
+        rpp_swath()
+        return
+    rows = [('seed', {}), ('seed', {'reference_speed_ratio': 1.5}),
+            ('seed', {'path_approach_time': 1.0}),
+            ('seed', {'path_approach_time': 1.0, 'reference_speed_ratio': 1.5}),
+            ('seed', ROTATE), ('far_start', {}), ('far_start', ROTATE),
+            ('far_start', {'path_approach_time': 1.0, 'reference_speed_ratio': 1.5}),
+            ('far_start', {**ROTATE, 'path_approach_time': 1.0, 'reference_speed_ratio': 1.5}),
+            ('figure_eight', {}),
+            ('figure_eight', {'path_approach_time': 1.0, 'reference_speed_ratio': 1.5})]
+    for name, changes in rows:
+        sc = make_scenario(name)
+        cfg = sc.config.replace(**changes)
+        result = run_scenario(sc, config=cfg)
+        vd = cfg.desired_linear_vel
+        v = result.commands[:int(sc.settle_time / cfg.dt), 0]
+        first = int(np.argmax(v > 0.5 * vd))
+        least = first + int(np.argmin(v[first:]))
+        m = result.metrics
+        print(f'{name:12s} {str(changes):75s} v max {v.max() / vd:.2f}x, least once moving '
+              f'{v[least] / vd:.2f}x at {least * cfg.dt:.2f} s, converged after '
+              f'{m.convergence_time:.2f} s, RMS converged {m.cross_track_rms_converged * 1e3:.3f}'
+              f' mm, after {sc.settle_time:g} s '
+              f'{result.cross_track_rms_after(sc.settle_time) * 1e3:.3f} mm')
+
+
+if __name__ == '__main__':
+    main()
