@@ -31,6 +31,7 @@ import pytest
 from mpc_follower.core import MpcConfig, PathFollower, paths, Phase, Status
 from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
 from mpc_follower.core.model import exact_step, wrap_angle
+from mpc_follower.core.phases import PhaseMachine, Situation
 from mpc_follower.core.scenarios import make_scenario
 from mpc_follower.core.sim import SimParams
 
@@ -80,6 +81,25 @@ def test_the_seed_start_45_degrees_off_turns_in_place_first_deliberately():
     assert _phases(above, SEED.path, SEED.start, 5)[1] == [Phase.TRACKING] * 5
     # Off (this release's default): never.
     assert Phase.ROTATE_TO_PATH not in _phases(SEED.config, SEED.path, SEED.start, 100)[1]
+
+
+def test_the_phase_machine_turns_to_the_path_once_per_path():
+    m = PhaseMachine(MpcConfig(**ROTATE))
+    # A stop first (blocked) does not use up the start.
+    assert m.step(Situation(blocked=True, path_heading_error=2.0)).status is Status.BLOCKED
+    d = m.step(Situation(path_heading_error=2.0))
+    assert (d.phase, d.status) == (Phase.ROTATE_TO_PATH, Status.OK)
+    assert m.step(Situation(path_heading_error=0.5)).phase is Phase.ROTATE_TO_PATH
+    assert m.step(Situation(path_heading_error=0.05)).phase is Phase.TRACKING
+    # Handed over: a large error later is the MPC's (a cut-in to the path), until a new path.
+    assert m.step(Situation(path_heading_error=2.0)).phase is Phase.TRACKING
+    m.reset()
+    assert m.step(Situation(path_heading_error=-2.0)).phase is Phase.ROTATE_TO_PATH
+    # Not within the goal's tolerance, not below the threshold, not when not asked (None).
+    for s in (Situation(near_end=True, to_goal=0.01, path_heading_error=2.0),
+              Situation(path_heading_error=0.7), Situation()):
+        m.reset()
+        assert m.step(s).phase in (Phase.APPROACH, Phase.TRACKING)
 
 
 def test_the_turn_in_place_is_bounded_by_rotate_to_heading_angular_vel():
