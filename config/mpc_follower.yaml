@@ -85,6 +85,10 @@
     linear_time_constant: 0.0
     # First-order lag from the commanded to the actual w [s], 0..10; 0 = none.
     angular_time_constant: 0.0
+    # Put the drive-train monitor's identified dead time and lags in place of the three above
+    # as the robot drives (false: the configured ones stay; the monitor still reports them on
+    # /diagnostics and warns where they differ).
+    apply_drive_train_estimate: true
 
     # ---------------------------------------------------------------- node
     # Odometry received longer ago than this (by the node clock) is stale: zero velocity until

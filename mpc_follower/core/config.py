@@ -112,6 +112,12 @@ class MpcConfig:
     angular_time_constant: float = field(default=0.0, metadata=_desc(
         'first-order lag from the commanded to the actual w (0: none); when set, the '
         'prediction model carries the actual w as a state', 's', 0.0, 10.0))
+    # --- The drive-train monitor (issue 16, section 3) ---
+    apply_drive_train_estimate: bool = field(default=True, metadata=_desc(
+        "put the drive-train monitor's identified dead time and lags "
+        '(core.drivetrain_monitor, from the commands sent and the odometry twist) in place of '
+        'input_delay and the time constants as the robot drives; false: the configured ones '
+        'stay (the monitor still reports on /diagnostics)'))
 
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.

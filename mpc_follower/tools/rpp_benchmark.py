@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Sequence
 
 from mpc_follower.core.config import MpcConfig
+from mpc_follower.core.drivetrain_monitor import MonitoredDriveTrain
 from mpc_follower.core.follower import PathFollower
 from mpc_follower.core.latency_benchmark import (BenchmarkScenario, LEGGED, plant, PlantModel,
                                                  plants, run, RunResult, scenarios, SEED, Tick)
@@ -57,35 +58,45 @@ def project_config(plant_model: PlantModel | None = None) -> MpcConfig:
     Return this project's controller with the issue's settings, told ``plant_model`` or not.
 
     desired_linear_vel 0.5, max_angular_vel 2.5, max_angular_accel 3.2, tolerances 0.25 m and
-    0.25 rad, the rest default; told: ``input_delay`` (the angular dead time, the one this
-    model has for both axes) and the two lags.
+    0.25 rad, the rest default (the drive-train monitor applied); told: ``input_delay`` (the
+    angular dead time, the one this model has for both axes) and the two lags, the monitor's
+    estimate not applied.
     """
     cfg = MpcConfig(desired_linear_vel=0.5, max_angular_vel=2.5, max_angular_accel=3.2,
                     xy_goal_tolerance=0.25, yaw_goal_tolerance=0.25)
     if plant_model is None:
         return cfg
-    return replace(cfg, input_delay=plant_model.angular_delay,
+    return replace(cfg, apply_drive_train_estimate=False,
+                   input_delay=plant_model.angular_delay,
                    linear_time_constant=plant_model.linear_time_constant,
                    angular_time_constant=plant_model.angular_time_constant)
 
 
 class FollowerController:
-    """This project's ``PathFollower`` in the benchmark's loop, on its clock."""
+    """
+    This project's ``PathFollower`` in the benchmark's loop, on its clock, as the node runs it.
+
+    The drive-train monitor (``core.drivetrain_monitor``) takes every tick, and its estimate
+    is applied where ``cfg.apply_drive_train_estimate`` is (the default), as in the node.
+    """
 
     def __init__(self, cfg: MpcConfig, name: str) -> None:
         """Take the configuration; ``name`` labels the row."""
         self.cfg = cfg
         self.name = name
         self._follower = PathFollower(cfg)
+        self.monitor = MonitoredDriveTrain(cfg)
 
     def reset(self, scenario: BenchmarkScenario) -> None:
         """Start over on ``scenario``'s plan, its goal heading the last pose's."""
         self._follower = PathFollower(self.cfg)
+        self.monitor = MonitoredDriveTrain(self.cfg)
         self._follower.set_path(scenario.plan[:, :2], goal_yaw=float(scenario.goal[2]))
 
     def compute(self, tick: Tick) -> tuple[float, float]:
         """Return the follower's command for the measured pose and twist at ``tick.t``."""
         cmd = self._follower.compute(tick.pose, twist=tick.twist, stamp=tick.t, now=tick.t)
+        self.monitor.step(self._follower, tick.t, cmd.u, tick.twist, tick.t)
         return float(cmd.u[0]), float(cmd.u[1])
 
 
@@ -120,10 +131,16 @@ def run_grid(full: bool = False, csv_dir: Path | None = None, seed: int = SEED,
 
 def run_project(csv_dir: Path | None = None, seed: int = SEED,
                 upstream_plant: bool = False) -> list[Row]:
-    """Run this project on the legged plant (told, told nothing) and the overshoot case (told)."""
+    """
+    Run this project on the legged plant and the overshoot case (told).
+
+    On the legged plant: told, told nothing (the defaults: the monitor applied) and told
+    nothing with the monitor off (``apply_drive_train_estimate`` false, the legacy set).
+    """
     rows = []
     cases = [(LEGGED, 'told delay + lags', project_config(LEGGED)),
              (LEGGED, 'told nothing', project_config()),
+             (LEGGED, 'monitor off', replace(project_config(), apply_drive_train_estimate=False)),
              (OVERSHOOT_PLANT, 'told delay + lags', project_config(OVERSHOOT_PLANT))]
     by_name = {s.name: s for s in scenarios()}
     for p, label, cfg in cases:
@@ -184,23 +201,25 @@ def summary_table(rpp_rows: Sequence[Row], project_rows: Sequence[Row]) -> str:
         return f'{value:g} cm' if what == 'rms' else f'{value:g} deg'
 
     lines = ['| | RPP uncompensated (README / here) | RPP compensated (README / here) '
-             '| this project, told delay + lags | this project, told nothing |',
-             '|---|---|---|---|---|']
+             '| this project, told delay + lags | this project, told nothing (defaults: the '
+             'monitor applied) | this project, told nothing, monitor off |',
+             '|---|---|---|---|---|---|']
     for path, label in (('swath', 'swath RMS'), ('s_curve', 'S-curve RMS')):
         base = _find(rpp_rows, path, LEGGED.name, BASELINE.name)
         comp = _find(rpp_rows, path, LEGGED.name, COMP_TIGHT.name)
         told = _find(project_rows, path, LEGGED.name, 'told delay + lags')
         blind = _find(project_rows, path, LEGGED.name, 'told nothing')
+        off = _find(project_rows, path, LEGGED.name, 'monitor off')
         lines.append(f'| {label} | {readme(path, "rms", "uncompensated")} / {_cm(base)} '
                      f'| {readme(path, "rms", "compensated")} / {_cm(comp)} '
-                     f'| {_cm(told)} | {_cm(blind)} |')
+                     f'| {_cm(told)} | {_cm(blind)} | {_cm(off)} |')
     base = _find(rpp_rows, 'swath', OVERSHOOT_PLANT.name, BASELINE.name)
     comp = _find(rpp_rows, 'swath', OVERSHOOT_PLANT.name, COMP.name)
     told = _find(project_rows, 'swath', OVERSHOOT_PLANT.name, 'told delay + lags')
     lines.append(f'| final-turn overshoot (0.4 s + 0.4 s) '
                  f'| {readme("swath", "overshoot", "uncompensated")} / {_deg(base)} '
                  f'| {readme("swath", "overshoot", "compensated")} / {_deg(comp)} '
-                 f'| {_deg(told)} | - |')
+                 f'| {_deg(told)} | - | - |')
     return '\n'.join(lines)
 
 
