@@ -32,9 +32,10 @@ from mpc_follower.core.drivetrain_monitor import (applied_config, AxisEstimate,
                                                   mismatches, MonitoredDriveTrain,
                                                   MonitorSettings)
 from mpc_follower.core.follower import PathFollower
-from mpc_follower.core.latency_benchmark import (CONTROL_DT, LEGGED, PLANT_SUBSTEPS,
-                                                 s_curve_path)
+from mpc_follower.core.latency_benchmark import (CONTROL_DT, LEGGED, PLANT_SUBSTEPS, run,
+                                                 s_curve_path, scenarios)
 from mpc_follower.core.sim import SimParams, UnicycleSim
+from mpc_follower.tools.rpp_benchmark import FollowerController, project_config, README
 
 # The stated distance: from here on (m driven), every estimate is within 20 % of the truth.
 CONVERGED_AFTER = 3.0
@@ -162,3 +163,13 @@ def test_applied_config_hysteresis_and_floor():
     tiny = AxisEstimate(0.02, 0.01, 1.0, True, 100.0)
     assert applied_config(cfg, DriveTrainEstimate(tiny, tiny)) == cfg
     assert math.isnan(AxisEstimate().delay)
+
+
+def test_told_nothing_the_s_curve_finishes_ahead_of_uncompensated_rpp():
+    """The defaults on the RPP benchmark's legged robot: 1.64 cm RMS against RPP's 5.9 cm."""
+    s_curve = next(s for s in scenarios() if s.name == 's_curve')
+    cfg = project_config()
+    assert cfg.apply_drive_train_estimate and cfg.input_delay == 0.0
+    result = run(s_curve, LEGGED, FollowerController(cfg, 'told nothing'))
+    assert result.success
+    assert result.rms_cte <= 0.01 * README[('s_curve', 'rms', 'uncompensated')]
