@@ -173,3 +173,13 @@ def test_told_nothing_the_s_curve_finishes_ahead_of_uncompensated_rpp():
     result = run(s_curve, LEGGED, FollowerController(cfg, 'told nothing'))
     assert result.success
     assert result.rms_cte <= 0.01 * README[('s_curve', 'rms', 'uncompensated')]
+
+
+def test_a_twist_that_does_not_follow_the_commands_identifies_nothing():
+    monitor = DriveTrainMonitor()
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        t = k * 0.05
+        command = (0.5 + 0.3 * math.sin(t), math.cos(2.0 * t))
+        estimate = monitor.step(t, command, (0.4 + 0.01 * rng.normal(), 0.0), t)
+    assert not estimate.known, estimate

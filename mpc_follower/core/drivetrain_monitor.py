@@ -33,9 +33,11 @@ sums also keep the excitation of a step as long as the window lasts, not as long
 When an estimate counts (``AxisEstimate.identified``): the data must tell the lattice apart,
 i.e. the median lattice cost is at least ``min_contrast`` times the best one's share per
 sample above it (an F-like ratio), the model's output has carried at least ``min_level`` RMS,
-and the best delay is not the lattice's last. Otherwise the last identified values are held
-(driving at a constant speed excites nothing: the window forgets the last step, and the
-estimate stays what that step told).
+the best delay and tau are not the lattice's last, the fit explains at least
+``min_explained`` of the twist's variance about its mean (a twist that does not follow the
+commands looks like a long lag), and the gain is within ``gain_range``. Otherwise the last
+identified values are held (driving at a constant speed excites nothing: the window forgets
+the last step, and the estimate stays what that step told).
 
 Not modelled: the deadband and the clamp (commands inside a deadband read as a slightly
 lower gain), acceleration limits (read as extra lag). ``applied_config`` puts the estimates
@@ -73,6 +75,8 @@ class MonitorSettings:
     min_contrast: float = 30.0          # median cost over the best, in best-cost-per-sample
     min_level: tuple[float, float] = (0.05, 0.1)   # RMS of the model's output at least
     max_gap: float = 0.5                # s: a longer odometry interval restarts the sums
+    gain_range: tuple[float, float] = (0.25, 4.0)  # a gain outside: not a drive train's
+    min_explained: float = 0.5          # share of the twist's variance the fit must explain
 
     def __post_init__(self) -> None:
         """Refuse settings the monitor cannot use."""
@@ -141,6 +145,7 @@ class DriveTrainMonitor:
         self._sxx = np.zeros(shape)
         self._sxy = np.zeros(shape)
         self._syy = np.zeros(2)
+        self._sy = np.zeros(2)
         self._n = 0.0                     # forgetting-weighted number of samples
         self._stamp: float | None = None
         self._cmd_t.clear()
@@ -211,6 +216,7 @@ class DriveTrainMonitor:
         self._sxx = lam * self._sxx + x * x
         self._sxy = lam * self._sxy + x * y[:, None, None]
         self._syy = lam * self._syy + y * y
+        self._sy = lam * self._sy + y
         self._n = lam * self._n + 1.0
         self._samples += 1
         self._distance += abs(float(y[0])) * dt
@@ -223,6 +229,7 @@ class DriveTrainMonitor:
         self._sxx[:] = 0.0
         self._sxy[:] = 0.0
         self._syy[:] = 0.0
+        self._sy[:] = 0.0
         self._n = 0.0
 
     def _fit(self, axis: int, held: AxisEstimate) -> AxisEstimate:
@@ -238,8 +245,14 @@ class DriveTrainMonitor:
         floor = 1e-12 * max(syy, 1e-12)
         contrast = (float(np.median(cost)) - best) / (best / n + floor)
         level = math.sqrt(float(sxx[i, j]) / n)
+        # Against the twist's own mean (a model that knows nothing of the commands).
+        spread = max(syy - float(self._sy[axis]) ** 2 / n, 0.0)
+        explained = 1.0 - best / spread if spread > floor else 0.0
+        gain = float(sxy[i, j] / sxx[i, j]) if sxx[i, j] > 1e-12 else 0.0
         identified = (self._samples >= 10 and contrast >= s.min_contrast
-                      and level >= s.min_level[axis] and i < len(self._delays) - 1)
+                      and level >= s.min_level[axis] and i < len(self._delays) - 1
+                      and j < len(self._taus) - 1 and explained >= s.min_explained
+                      and s.gain_range[0] <= gain <= s.gain_range[1])
         if not identified:
             return AxisEstimate(held.delay, held.time_constant, held.gain, False, contrast)
         delay = float(self._delays[i]) + s.period * _vertex(cost[:, j], i)
@@ -249,7 +262,6 @@ class DriveTrainMonitor:
             # The geometric lattice is uniform in log tau; tau 0 counts as one step below.
             k = _vertex(cost[i, 1:], j - 1) if j >= 1 else 0.0
             tau = float(self._taus[j]) * (self._taus[2] / self._taus[1]) ** k
-        gain = float(sxy[i, j] / sxx[i, j])
         return AxisEstimate(max(delay, 0.0), float(tau), gain, True, contrast)
 
 
