@@ -24,7 +24,7 @@ reports ``goal_reached`` and DDS has delivered everything up to then.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -74,6 +74,8 @@ class LockstepRun:
     statuses: list[tuple[float, str]]   # (stamp s, status) of every diagnostics message
     t_goal: float | None             # s: the first diagnostics with goal_reached; None: never
     sim_output: str
+    last_diagnostics: dict[str, str] = field(default_factory=dict)   # the last one's values
+    controller_output: str = ''
 
     @property
     def t_start(self) -> float:
@@ -138,6 +140,7 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
             node_processes.describe()
         odom_msgs, cmd_msgs = list(odom.messages), list(cmds.messages)
         statuses = [(stamp_s(m), status_of(m)) for m in diag.messages]
+        last_diagnostics = conversions.diagnostic_status_values(diag.last.status[0])
     assert sim_proc.stop() == 0, sim_proc.describe()
     return LockstepRun(
         path=points,
@@ -146,4 +149,5 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
         twists=np.array([conversions.odometry_to_twist(m) for m in odom_msgs]),
         cmd_t=np.array([stamp_s(m) for m in cmd_msgs]),
         cmds=np.array([conversions.twist_to_cmd(m) for m in cmd_msgs]),
-        statuses=statuses, t_goal=t_goal, sim_output=sim_proc.output())
+        statuses=statuses, t_goal=t_goal, sim_output=sim_proc.output(),
+        last_diagnostics=last_diagnostics, controller_output=procs[1].output())

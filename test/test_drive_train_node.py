@@ -65,7 +65,9 @@ def settled_rms(run: LockstepRun, settle_time: float) -> float:
 def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     """Told the drive train, the node tracks the lagging base about as well as an ideal one."""
     scenario = make_scenario('figure_eight')
-    base = config_params(scenario.config)
+    # The configured drive train alone (the monitor's estimate not applied): told against
+    # not told (test_drive_train_monitor_node.py runs the default, the estimate applied).
+    base = config_params(scenario.config.replace(apply_drive_train_estimate=False))
     lagging = drive_train(DELAY, LAG)
     # The values identify finds for this base from an excitation run (in process: the
     # excitation plan on a noisy UnicycleSim with the same dead time and lags).

@@ -54,6 +54,7 @@ from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
+from mpc_follower.nodes.drive_train_watch import DriveTrainWatch
 from mpc_follower.nodes.follow_path_server import FollowPathServer
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
@@ -140,6 +141,8 @@ class ControllerNode(Node):
         self._predictions_cleared = True
         self._ticks = 0
         self._last_command: tuple[float, float] = (0.0, 0.0)
+        # The drive-train monitor (issue 16, section 3): estimates, applies, warns.
+        self._drive_train = DriveTrainWatch(self._cfg, self.get_logger())
 
         stamped = self._settings.enable_stamped_cmd_vel
         self._cmd_pub = self.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel', 10)
@@ -242,6 +245,7 @@ class ControllerNode(Node):
         if cfg.controller_frequency != self._cfg.controller_frequency:
             self._timer.timer_period_ns = int(round(cfg.dt * 1e9))
         self._params.cfg = cfg
+        self._drive_train.configure(cfg)
         if changed:
             self.get_logger().info(f'applied parameters: {changed}')
 
@@ -390,6 +394,8 @@ class ControllerNode(Node):
             # that are not its own answer of this tick (a stop for stale odometry, TF error).
             self._inputs.sent(now.nanoseconds * 1e-9, v, w,
                               answer=cmd is not None and (v, w) == (cmd.v, cmd.w))
+            self._drive_train.step(self._follower, now.nanoseconds * 1e-9, v, w,
+                                   self._inputs.odom if fresh else None)
         self._follow_path.after_publish(cmd, idle, message, (v, w) if publish else None)
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)
@@ -566,6 +572,7 @@ class ControllerNode(Node):
             'max_linear_accel': self._cfg.max_linear_accel,
             'max_angular_accel': self._cfg.max_angular_accel,
             **self._collision_values(),
+            **self._drive_train.values(self._follower),
         }
         self._diagnostics_pub.publish(conversions.diagnostic_array_bytes(
             level, f'{self.get_name()}: path follower', message, values, now.nanoseconds))
