@@ -19,16 +19,17 @@ From the commands sent and the odometry twist, per axis (v, w), the model of
 ``core.drivetrain`` with a gain: ``measured(t) = gain * lag_tau(cmd(t - delay))``.
 
 How (``DriveTrainMonitor.step``, one call a tick): an output-error fit on a lattice, windowed
-by exponential forgetting. For every lattice point (delay, tau) the unit-gain model is
-simulated recursively from the commands sent (the command in effect at the middle of each
-odometry interval, ``delay`` earlier; the lag's exact factor over the interval), and three
-forgetting sums are kept: x^2, x y and y^2 (x the model, y the measured twist). The gain is
-then in closed form, ``Sxy / Sxx``, and the cost ``Syy - Sxy^2 / Sxx``; the best lattice point
-is refined by a parabola through its neighbours (the delay on its grid of one sample period,
-tau on its geometric grid). Why not the offline fit (``core.identification``) on a sliding
-window: that one searches a 5 ms grid with Nelder-Mead per call (tens of milliseconds and
-more), where this is a few vectorized updates of about 1300 numbers a tick; the recursive
-sums also keep the excitation of a step as long as the window lasts, not as long as a buffer.
+by exponential forgetting (the sums take every sample, the fit runs every ``fit_every``).
+For every lattice point (delay, tau) the unit-gain model is simulated recursively from the
+commands sent (the command in effect at the middle of each odometry interval, ``delay``
+earlier; the lag's exact factor over the interval), and three forgetting sums are kept: x^2,
+x y and y^2 (x the model, y the measured twist). The gain is then in closed form,
+``Sxy / Sxx``, and the cost ``Syy - Sxy^2 / Sxx``; the best lattice point is refined by a
+parabola through its neighbours (the delay on its grid of one sample period, tau on its
+geometric grid). Why not the offline fit (``core.identification``) on a sliding window: that
+one searches a 5 ms grid with Nelder-Mead per call (tens of milliseconds and more), where
+this is a few vectorized updates of about 1300 numbers a sample; the recursive sums also
+keep the excitation of a step as long as the window lasts, not as long as a buffer.
 
 When an estimate counts (``AxisEstimate.identified``): the data must tell the lattice apart,
 i.e. the median lattice cost is at least ``min_contrast`` times the best one's share per
@@ -76,6 +77,7 @@ class MonitorSettings:
     min_level: tuple[float, float] = (0.05, 0.1)   # RMS of the model's output at least
     max_gap: float = 0.5                # s: a longer odometry interval restarts the sums
     gain_range: tuple[float, float] = (0.25, 4.0)  # a gain outside: not a drive train's
+    fit_every: int = 4                  # samples between fits (the sums take every one)
     min_explained: float = 0.5          # share of the twist's variance the fit must explain
 
     def __post_init__(self) -> None:
@@ -89,6 +91,8 @@ class MonitorSettings:
             raise ValueError('max_time_constant: must be > min_time_constant')
         if self.time_constants < 2:
             raise ValueError(f'time_constants: must be >= 2, got {self.time_constants}')
+        if self.fit_every < 1:
+            raise ValueError(f'fit_every: must be >= 1, got {self.fit_every}')
 
 
 @dataclass(frozen=True)
@@ -220,7 +224,8 @@ class DriveTrainMonitor:
         self._n = lam * self._n + 1.0
         self._samples += 1
         self._distance += abs(float(y[0])) * dt
-        self._held = tuple(self._fit(i, held) for i, held in enumerate(self._held))
+        if self._samples % s.fit_every == 0:
+            self._held = tuple(self._fit(i, held) for i, held in enumerate(self._held))
         self.estimate = DriveTrainEstimate(self._held[0], self._held[1], self._samples,
                                            self._distance)
 
@@ -243,13 +248,15 @@ class DriveTrainMonitor:
         best = float(cost[i, j])
         n = max(self._n, 1.0)
         floor = 1e-12 * max(syy, 1e-12)
-        contrast = (float(np.median(cost)) - best) / (best / n + floor)
+        flat = cost.ravel()
+        median = float(np.partition(flat, len(flat) // 2)[len(flat) // 2])
+        contrast = (median - best) / (best / n + floor)
         level = math.sqrt(float(sxx[i, j]) / n)
         # Against the twist's own mean (a model that knows nothing of the commands).
         spread = max(syy - float(self._sy[axis]) ** 2 / n, 0.0)
         explained = 1.0 - best / spread if spread > floor else 0.0
         gain = float(sxy[i, j] / sxx[i, j]) if sxx[i, j] > 1e-12 else 0.0
-        identified = (self._samples >= 10 and contrast >= s.min_contrast
+        identified = (self._samples >= 8 and contrast >= s.min_contrast
                       and level >= s.min_level[axis] and i < len(self._delays) - 1
                       and j < len(self._taus) - 1 and explained >= s.min_explained
                       and s.gain_range[0] <= gain <= s.gain_range[1])
@@ -303,7 +310,13 @@ def applied_config(cfg: MpcConfig, estimate: DriveTrainEstimate,
     The gains are estimated but not applied: the configuration has no gain yet (where it
     gains ``linear_gain`` / ``angular_gain``, they go in here the same way).
     """
-    current = cfg if current is None else current
+    changes = _applied_values(cfg, estimate, cfg if current is None else current)
+    return cfg.replace(**changes) if changes else cfg
+
+
+def _applied_values(cfg: MpcConfig, estimate: DriveTrainEstimate, current: MpcConfig
+                    ) -> dict[str, float]:
+    """Return the drive-train fields ``applied_config`` sets (those of identified axes)."""
     lin, ang = estimate.linear, estimate.angular
     changes = {}
     source = ang if math.isfinite(ang.delay) else lin
@@ -315,7 +328,7 @@ def applied_config(cfg: MpcConfig, estimate: DriveTrainEstimate,
     if math.isfinite(ang.time_constant):
         changes['angular_time_constant'] = _settled(ang.time_constant,
                                                     current.angular_time_constant)
-    return cfg.replace(**changes) if changes else cfg
+    return changes
 
 
 # A difference from the configured drive train is worth a warning beyond these (s and a
@@ -362,10 +375,12 @@ class MonitoredDriveTrain:
         self.cfg = cfg
         self.monitor = DriveTrainMonitor(
             settings if settings is not None else MonitorSettings(period=cfg.dt))
+        self._given: MpcConfig | None = None     # the configuration last applied
 
     def configure(self, cfg: MpcConfig) -> None:
         """Take a new configured ``cfg`` (the estimate is kept)."""
         self.cfg = cfg
+        self._given = None
 
     def step(self, follower: object, t: float, command: ArrayLike,
              twist: ArrayLike | None = None, stamp: float | None = None) -> DriveTrainEstimate:
@@ -373,6 +388,11 @@ class MonitoredDriveTrain:
         estimate = self.monitor.step(t, command, twist, stamp)
         if self.cfg.apply_drive_train_estimate and estimate.known:
             current = follower.config                        # type: ignore[attr-defined]
-            follower.update_config(                          # type: ignore[attr-defined]
-                applied_config(self.cfg, estimate, current))
+            values = _applied_values(self.cfg, estimate, current)
+            same = all(getattr(current, k) == v for k, v in values.items())
+            if current is self._given and same:
+                return estimate          # nothing changes (and no validation a tick)
+            self._given = self.cfg.replace(**values) if values else self.cfg
+            follower.update_config(self._given)              # type: ignore[attr-defined]
+            self._given = follower.config                    # type: ignore[attr-defined]
         return estimate

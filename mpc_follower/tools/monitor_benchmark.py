@@ -20,12 +20,14 @@ distance driven on the RPP benchmark's legged plant (``core.latency_benchmark.LE
 its S-curve, told nothing (the monitor applied, the default); (2) the figure-eight and the far
 start on the ideal ``core.sim`` plant (its twist measured, noise off) with the monitor applied
 and with it off: RMS cross-track after convergence, the convergence time, and whether the
-commands are bit-identical. All on sim time. See docs/rpp_benchmark.md.
+commands are bit-identical; (3) the monitor's cost a tick beside the follower's (wall time,
+median and p99 of one run). All else on sim time. See docs/rpp_benchmark.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -113,6 +115,40 @@ def ideal_rows() -> list[str]:
     return lines
 
 
+def tick_cost() -> list[str]:
+    """Return the monitor's step cost beside the follower's tick (the baseline), one run."""
+    sc = make_scenario('figure_eight')
+    cfg = sc.config
+    sim = UnicycleSim(SimParams(input_delay=0.15, linear_time_constant=0.25,
+                                angular_time_constant=0.25))
+    sim.reset(sc.start)
+    follower = PathFollower(cfg)
+    follower.set_path(sc.path)
+    monitor = MonitoredDriveTrain(cfg)
+    ticks, steps = [], []
+    for k in range(int(round(sc.duration / cfg.dt))):
+        t = k * cfg.dt
+        state = sim.state
+        start = time.perf_counter()
+        cmd = follower.compute(np.array(state.pose), twist=np.array(state.twist), stamp=t,
+                               now=t)
+        middle = time.perf_counter()
+        monitor.step(follower, t, cmd.u, state.twist, t)
+        ticks.append(middle - start)
+        steps.append(time.perf_counter() - middle)
+        if cmd.status is Status.GOAL_REACHED:
+            break
+        for _ in range(10):
+            sim.step(cmd.u, cfg.dt / 10)
+    lines = [f'{"per tick (figure-eight, 0.15 s + 0.25 s base)":<46} {"median us":>9} '
+             f'{"p99 us":>8}']
+    for label, values in (('follower.compute (baseline)', ticks),
+                          ('monitor step (+ applied_config)', steps)):
+        v = 1e6 * np.array(values)
+        lines.append(f'{label:<46} {np.median(v):9.0f} {np.percentile(v, 99):8.0f}')
+    return lines
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Print the estimates against the truth, then the ideal plant's runs."""
     parser = argparse.ArgumentParser(prog='monitor_benchmark',
@@ -122,6 +158,8 @@ def main(args: Sequence[str] | None = None) -> int:
     print('\n'.join(estimate_rows(opts.seed)))
     print()
     print('\n'.join(ideal_rows()))
+    print()
+    print('\n'.join(tick_cost()))
     return 0
 
 
