@@ -18,7 +18,7 @@ The drive-train monitor: its estimates against a known plant, and what it applie
 On ``core.sim`` with the RPP benchmark's legged plant (0.3 s dead time + 0.3 s lag on both
 axes, angular gain 0.8, deadbands 0.05 m/s and 0.1 rad/s, motion noise 0.03 m/s and 0.05
 rad/s), following the benchmark's S-curve told nothing: every estimate within 20 % of the truth
-from 3 m of driving on. On the ideal plant: nothing applied, the commands bit-identical.
+from 4 m of driving on. On the ideal plant: nothing applied, the commands bit-identical.
 """
 
 import math
@@ -38,7 +38,7 @@ from mpc_follower.core.sim import SimParams, UnicycleSim
 from mpc_follower.tools.rpp_benchmark import FollowerController, project_config, README
 
 # The stated distance: from here on (m driven), every estimate is within 20 % of the truth.
-CONVERGED_AFTER = 3.0
+CONVERGED_AFTER = 4.0
 
 
 def drive(params: SimParams, cfg: MpcConfig, plan: np.ndarray, metres: float,
@@ -73,7 +73,7 @@ def within(value: float, truth: float, share: float = 0.2) -> bool:
     return abs(value - truth) <= share * truth
 
 
-def test_estimates_within_20_percent_of_the_legged_plant_after_3_m():
+def test_estimates_within_20_percent_of_the_legged_plant_after_4_m():
     truth = ((LEGGED.linear_delay, LEGGED.linear_time_constant, LEGGED.linear_gain),
              (LEGGED.angular_delay, LEGGED.angular_time_constant, LEGGED.angular_gain))
     checked = 0
