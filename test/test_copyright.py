@@ -19,7 +19,7 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-SKIP = {'.venv', 'build', 'install', 'log', 'bags', '.git', 'vendor'}   # vendor: upstream's own
+SKIP = {'.venv', 'build', 'install', 'log', 'bags', '.git', 'third_party'}   # upstream's own files
 
 
 def _sources():

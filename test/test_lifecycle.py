@@ -20,7 +20,7 @@ The lifecycle controller over DDS, driven as nav2_lifecycle_manager drives contr
 probe is the lifecycle manager's side: ``change_state`` / ``get_state``
 (lifecycle_msgs/srv/ChangeState, GetState), a FollowPath ActionClient on the nav2_msgs built
 here, and the other end of the bond: upstream's ``bondpy`` run from its source
-(``test/vendor/bond_core``, unmodified), with the manager's settings (heartbeat period 0.1 s,
+(``test/third_party/bond_core``, unmodified), with the manager's settings (heartbeat period 0.1 s,
 timeout ``bond_timeout`` 4.0 s). Asserted: states, goal answers, results, what reaches
 ``cmd_vel`` and in which order, what the graph holds, the bond's events; never a wall-clock
 duration.
@@ -52,7 +52,7 @@ from mpc_follower import conversions
 
 FollowPath = pytest.importorskip('nav2_msgs.action').FollowPath
 Status = pytest.importorskip('bond.msg').Status
-sys.path[:0] = [os.path.join(os.path.dirname(__file__), 'vendor', 'bond_core', name)
+sys.path[:0] = [os.path.join(os.path.dirname(__file__), 'third_party', 'bond_core', name)
                 for name in ('bondpy', 'smclib')]
 bondpy = pytest.importorskip('bondpy.bondpy')
 

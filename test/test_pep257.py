@@ -21,5 +21,5 @@ import pytest
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257():
-    rc = main(argv=['--exclude', 'test/vendor', '--', '.'])
+    rc = main(argv=['--exclude', 'test/third_party', '--', '.'])
     assert rc == 0, 'Found code style errors / warnings'
