@@ -65,8 +65,9 @@ def test_config_takes_the_drive_train_and_validates_it():
 
 
 def test_timed_calls_with_nothing_to_predict_give_the_same_commands():
-    # All three at 0 and the odometry stamped at the tick: exactly the untimed controller.
-    plain, timed = PathFollower(), PathFollower()
+    # All three at 0 and the odometry stamped at the tick: exactly the untimed controller
+    # (the twist unused: odom_twist_blend 0; its use, test_core_drive_model).
+    plain, timed = PathFollower(), PathFollower(MpcConfig(odom_twist_blend=0.0))
     path = paths.figure_eight()
     plain.set_path(path)
     timed.set_path(path)

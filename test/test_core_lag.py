@@ -81,7 +81,8 @@ def test_the_measured_twist_is_used():
     # and steers against it; predicting the twist from its commands alone, it sees only the
     # heading the turn has built up, a tick later and more, and strays further.
     tau = 0.25
-    cfg = MpcConfig(linear_time_constant=tau, angular_time_constant=tau)
+    # The measurement taken outright (odom_twist_blend 1; the filter: test_core_drive_model).
+    cfg = MpcConfig(linear_time_constant=tau, angular_time_constant=tau, odom_twist_blend=1.0)
     path = paths.figure_eight()
 
     def run(measured):

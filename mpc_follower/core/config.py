@@ -113,10 +113,50 @@ class MpcConfig:
         'first-order lag from the commanded to the actual w (0: none); when set, the '
         'prediction model carries the actual w as a state', 's', 0.0, 10.0))
 
+    # --- Plan from what the base does (issue 16 section 2): the measured twist, braking, and
+    # the drive train per axis (each at its off value: the controller as before, bit for bit).
+    odom_twist_blend: float = field(default=0.5, metadata=_desc(
+        "the filter gain of odometry's twist at the start of each plan: the start twist is the "
+        'prediction + this * (measured - prediction) (0: the prediction alone, as without '
+        'odometry; 1: the measurement alone); the lag states start from it, and without a lag '
+        'the acceleration bounds do (a base that brakes slower than planned is seen at the '
+        'next tick); 0.5 passes a third of the noise variance and halves a disturbance a tick',
+        '', 0.0, 1.0))
+    max_linear_decel: float = field(default=0.0, metadata=_desc(
+        'bound on the braking rate of v (|v| shrinking), a positive magnitude (0: '
+        'max_linear_accel)', 'm/s^2', 0.0))
+    max_angular_decel: float = field(default=0.0, metadata=_desc(
+        'bound on the braking rate of w (|w| shrinking), a positive magnitude (0: '
+        'max_angular_accel)', 'rad/s^2', 0.0))
+    linear_gain: float = field(default=1.0, metadata=_desc(
+        "the base's actual over commanded v at steady state: the command sent is the planned "
+        'v / linear_gain', '', 0.05, 20.0))
+    angular_gain: float = field(default=1.0, metadata=_desc(
+        "the base's actual over commanded w at steady state: the command sent is the planned "
+        'w / angular_gain', '', 0.05, 20.0))
+    linear_deadband: float = field(default=0.0, metadata=_desc(
+        'commands |v| under it do not move the base: a planned command inside it is sent as '
+        'the nearer of 0 and the edge (the prediction keeps what the base does)', 'm/s', 0.0,
+        1.0))
+    angular_deadband: float = field(default=0.0, metadata=_desc(
+        'commands |w| under it do not turn the base: a planned command inside it is sent as '
+        'the nearer of 0 and the edge', 'rad/s', 0.0, 2.0))
+    linear_delay: float = field(default=-1.0, metadata=_desc(
+        'dead time of v (s); < 0: input_delay', 's', None, 2.0))
+    angular_delay: float = field(default=-1.0, metadata=_desc(
+        'dead time of w (s); < 0: input_delay', 's', None, 2.0))
+
     def __post_init__(self) -> None:
         # Coerce sequences (ROS parameters arrive as lists) and ints given as floats.
         object.__setattr__(self, 'state_weights', _tuple(self, 'state_weights', 3))
         object.__setattr__(self, 'input_weights', _tuple(self, 'input_weights', 2))
+        for name in ('max_linear_decel', 'max_angular_decel'):
+            value = getattr(self, name)
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0.0:
+                raise ValueError(
+                    f'{name}: must be a positive magnitude (0: the acceleration), got {value!r}; '
+                    "RPP's and velocity_smoother's files give decelerations as negative "
+                    'numbers: drop the sign')
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.type == 'int':
@@ -181,6 +221,55 @@ class MpcConfig:
     def input_steps(self) -> tuple[float, float]:
         """Return the largest change of (v, w) in one step: the accelerations times dt."""
         return (self.max_linear_accel * self.dt, self.max_angular_accel * self.dt)
+
+    @property
+    def decel_steps(self) -> tuple[float, float]:
+        """Return the largest braking change of (v, w) in one step: the decelerations times dt."""
+        return (self.linear_decel * self.dt, self.angular_decel * self.dt)
+
+    @property
+    def linear_decel(self) -> float:
+        """Return the braking bound of v in force (m/s^2): max_linear_decel, 0: the accel."""
+        return self.max_linear_decel or self.max_linear_accel
+
+    @property
+    def angular_decel(self) -> float:
+        """Return the braking bound of w in force (rad/s^2): max_angular_decel, 0: the accel."""
+        return self.max_angular_decel or self.max_angular_accel
+
+    @property
+    def asymmetric_rates(self) -> bool:
+        """Whether braking is bounded otherwise than speeding up on either axis."""
+        return (self.linear_decel != self.max_linear_accel or
+                self.angular_decel != self.max_angular_accel)
+
+    @property
+    def delays(self) -> tuple[float, float]:
+        """Return the dead times (s) of v and w: linear_delay, angular_delay (< 0: input_delay)."""
+        d = self.input_delay
+        return (d if self.linear_delay < 0.0 else self.linear_delay,
+                d if self.angular_delay < 0.0 else self.angular_delay)
+
+    @property
+    def plan_delay(self) -> float:
+        """Return the dead time the plan starts after (s): the longer of the two axes'."""
+        return max(self.delays)
+
+    @property
+    def gains(self) -> tuple[float, float]:
+        """Return the base's steady-state gains of v and w (actual over commanded)."""
+        return (self.linear_gain, self.angular_gain)
+
+    @property
+    def deadbands(self) -> tuple[float, float]:
+        """Return the deadbands of v and w (m/s, rad/s): commands under them do not move."""
+        return (self.linear_deadband, self.angular_deadband)
+
+    @property
+    def shapes_commands(self) -> bool:
+        """Whether a gain or a deadband is set: the command sent differs from the plan."""
+        return (self.linear_gain != 1.0 or self.angular_gain != 1.0 or
+                self.linear_deadband > 0.0 or self.angular_deadband > 0.0)
 
     @property
     def time_constants(self) -> tuple[float, float]:

@@ -15,7 +15,8 @@
 """
 The drive train between a command and the wheels: a dead time, then a first-order lag.
 
-A command (v, w) sent at t takes effect at t + ``input_delay``; from then on the actual
+A command (v, w) sent at t takes effect at t + ``input_delay`` (or per axis: v after
+``linear_delay``, w after ``angular_delay``, ``InFlight.axis_segments``); from then on the actual
 twist follows it with a first-order lag per axis, time constant tau (0: none, the actual
 twist is the command). Over a step of h s with the effective command u held, the lag is
 exact: actual' = a actual + (1 - a) u, a = exp(-h / tau); the pose moves with the mean
@@ -160,6 +161,53 @@ class InFlight:
             u = self._u[j]
         out.append((t1 - start, u))
         return out
+
+    def axis_segments(self, t0: float, t1: float, delays: tuple[float, float]
+                      ) -> list[tuple[float, tuple[float, float]]]:
+        """
+        Return ``segments`` with a dead time per axis: v after ``delays[0]``, w after ``[1]``.
+
+        Beyond the last command sent, an axis holds it (the one about to be sent is not known
+        yet: the shorter dead time's axis is taken to keep its last command until then).
+        """
+        dv, dw = delays
+        if dv == dw:
+            return self.segments(t0, t1, dv)
+        if not t1 > t0:
+            return []
+        return merged_segments(self.segments(t0, t1, dv), self.segments(t0, t1, dw))
+
+    def axis_effective(self, t: float, delays: tuple[float, float]) -> tuple[float, float]:
+        """Return ``effective`` with a dead time per axis (v after ``delays[0]``, w ``[1]``)."""
+        dv, dw = delays
+        if dv == dw:
+            return self.effective(t, dv)
+        return self.effective(t, dv)[0], self.effective(t, dw)[1]
+
+
+def merged_segments(linear: list[tuple[float, tuple[float, float]]],
+                    angular: list[tuple[float, tuple[float, float]]]
+                    ) -> list[tuple[float, tuple[float, float]]]:
+    """
+    Merge two axes' ``InFlight.segments`` over one span into (duration, (v, w)) pieces.
+
+    v comes from ``linear``'s command in effect, w from ``angular``'s; a piece ends wherever
+    either changes.
+    """
+    ends_v = np.cumsum([h for h, _ in linear])
+    ends_w = np.cumsum([h for h, _ in angular])
+    total = float(ends_v[-1])
+    cuts = sorted({float(c) for c in np.concatenate((ends_v[:-1], ends_w[:-1])) if c < total})
+    out: list[tuple[float, tuple[float, float]]] = []
+    start = 0.0
+    for end in cuts + [total]:
+        if end > start:
+            mid = 0.5 * (start + end)
+            i = min(int(np.searchsorted(ends_v, mid)), len(linear) - 1)
+            j = min(int(np.searchsorted(ends_w, mid)), len(angular) - 1)
+            out.append((end - start, (linear[i][1][0], angular[j][1][1])))
+            start = end
+    return out
 
 
 def predict(pose: ArrayLike, actual: ArrayLike, segments: list[tuple[float, tuple[float, float]]],

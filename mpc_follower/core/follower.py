@@ -158,6 +158,9 @@ class PathFollower:
         dv, dw = cfg.input_steps
         self._limits = (dv, dw, cfg.v_lower, cfg.max_linear_vel, cfg.max_angular_vel,
                         cfg.wheel_separation / 2.0, cfg.max_wheel_speed)
+        # Braking (|v| or |w| shrinking) is bounded by the decelerations (issue 16).
+        self._brake = cfg.decel_steps if cfg.asymmetric_rates else None
+        self._shape = cfg.shapes_commands
         # The robot moves at most max_linear_vel * dt a tick: the progress search looks ten
         # ticks of that ahead, at least 1 m, and never the horizon (a long one would reach
         # the far side of a crossing).
@@ -265,7 +268,47 @@ class PathFollower:
         t, v, w = float(t), float(v), float(w)
         if not (math.isfinite(t) and math.isfinite(v) and math.isfinite(w)):
             raise ValueError(f'commanded: time and command must be finite, got {(t, v, w)}')
-        self._state.commanded(t, v, w)
+        self._state.commanded(t, *self._motion(v, w))
+
+    def _motion(self, v: float, w: float) -> tuple[float, float]:
+        """Return the motion a sent command (v, w) produces: the deadband cut, times the gain."""
+        if not self._shape:
+            return v, w
+        cfg = self._cfg
+        out = []
+        for u, gain, band in ((v, cfg.linear_gain, cfg.linear_deadband),
+                              (w, cfg.angular_gain, cfg.angular_deadband)):
+            out.append(0.0 if abs(u) < band else u * gain)
+        return out[0], out[1]
+
+    def _command(self, v: float, w: float) -> tuple[float, float, float, float]:
+        """
+        Return the command that produces the planned motion (v, w), and the motion it does.
+
+        The command is the motion over the gain; one inside the deadband is sent as the
+        nearer of 0 and the edge (the motion the base can do that is closest to the plan: no
+        chatter of a small correction at the edge, no stall of a slow approach). Returns
+        (command v, w, motion v, w); without a gain or deadband both are (v, w).
+        """
+        if not self._shape:
+            return v, w, v, w
+        cfg = self._cfg
+        out = []
+        for u, gain, band in ((v, cfg.linear_gain, cfg.linear_deadband),
+                              (w, cfg.angular_gain, cfg.angular_deadband)):
+            c = u / gain
+            if abs(c) < band:
+                c = math.copysign(band, c) if abs(c) >= 0.5 * band else 0.0
+            out.append(c)
+        return out[0], out[1], *self._motion(out[0], out[1])
+
+    def _sent(self, v: float, w: float) -> tuple[float, float]:
+        """Keep the planned motion (v, w) as this tick's answer; return the command to send."""
+        cv, cw, mv, mw = self._command(v, w)
+        self._u_prev = np.array([mv, mw])
+        self._answer = (mv, mw)
+        self._state.commanded(self._now, mv, mw)
+        return cv, cw
 
     def update_config(self, cfg: MpcConfig) -> None:
         """Apply a new configuration; the path and the progress along it are kept."""
@@ -351,6 +394,8 @@ class PathFollower:
         if last_command is not None:
             lc = np.asarray(last_command, dtype=float).reshape(-1)
             if lc.shape == (2,) and np.all(np.isfinite(lc)):
+                if self._shape:
+                    lc = np.array(self._motion(float(lc[0]), float(lc[1])))
                 told = abs(float(lc[0]))
                 if self._ref_speed is not None and told < abs(float(self._u_prev[0])) - 1e-9:
                     # Someone else slowed the robot (a node's stop): the reference restarts
@@ -376,16 +421,23 @@ class PathFollower:
         t_pose = t_now if stamp is None else _time(stamp)
         t_pose = t_now if t_pose is None else t_pose
         in_flight = _empty()
-        if cfg.input_delay > 0.0 or cfg.lag_states or t_pose != t_now:
+        if cfg.plan_delay > 0.0 or cfg.lag_states or t_pose != t_now:
             x0, in_flight = self._state.predict(cfg, np.array([px, py, yaw]), twist, t_pose,
                                                 t_now)
             px, py = float(x0[0]), float(x0[1])
             x0[2] = yaw = wrap_angle(float(x0[2]))
         else:
             x0 = np.array([px, py, yaw])
+        if twist is not None and not cfg.lag_states:
+            # The acceleration bounds start from the blend of the measured twist and the
+            # command in effect (the lag states do so themselves, in the prediction).
+            correction = self._state.twist_correction(cfg, twist, t_pose)
+            if correction is not None:
+                lo, hi = input_bounds(cfg)
+                self._u_prev = np.minimum(np.maximum(self._u_prev + correction, lo), hi)
         proj = self._advance(ref, px, py)
         limit = self._speed_bound(speed_limit)
-        dv, dw = self._limits[:2]
+        dv, dw = self._limits[:2] if self._brake is None else self._brake
         pv, pw = (float(c) for c in self._u_prev.tolist())
         last = self._section == len(ref.sections) - 2
         near_end = last and proj.s >= ref.length - cfg.xy_goal_tolerance
@@ -420,10 +472,11 @@ class PathFollower:
         """Run the TRACKING and APPROACH step: the MPC along the path, its fallback, the guard."""
         cfg = self._cfg
         x0, proj, ref, limit = tick.x0, tick.proj, tick.ref, tick.limit
-        if limit is not None and abs(float(self._u_prev[0])) > limit + self._limits[0]:
-            # Emergency braking: the limit wins over the acceleration bound (the QP and the
+        brake = self._limits[0] if self._brake is None else self._brake[0]
+        if limit is not None and abs(float(self._u_prev[0])) > limit + brake:
+            # Emergency braking: the limit wins over the deceleration bound (the QP and the
             # guard start from the last command brought within one step of the limit).
-            self._u_prev[0] = math.copysign(limit + self._limits[0], float(self._u_prev[0]))
+            self._u_prev[0] = math.copysign(limit + brake, float(self._u_prev[0]))
 
         # The window speeds up from the reference's own speed, not the robot's: a robot that
         # lags (turning in place at a corner) must not hold its reference back, or the two
@@ -448,9 +501,7 @@ class PathFollower:
         v, w = self._guard(u)
         if limit is not None:
             v = min(max(v, -limit), limit)
-        self._u_prev = np.array([v, w])
-        self._answer = (v, w)
-        self._state.commanded(self._now, v, w)
+        v, w = self._sent(v, w)
         twist_plan = _no_twist()
         if cfg.lag_states:
             predicted, twist_plan = predicted[:, :3], predicted[:, 3:]
@@ -506,9 +557,7 @@ class PathFollower:
         goal = ref.points[-1]
         reference = np.tile([float(goal[0]), float(goal[1]), float(x0[2]) + e],
                             (cfg.horizon + 1, 1))
-        self._u_prev = np.array([v, w])
-        self._answer = (v, w)
-        self._state.commanded(self._now, v, w)
+        v, w = self._sent(v, w)
         self._predicted = predicted
         return Command(v=v, w=w, status=Status.ROTATING_TO_GOAL, predicted=predicted,
                        reference=reference, solve_time=time.perf_counter() - start,
@@ -529,9 +578,7 @@ class PathFollower:
             x0, g, pv, pw, self._turn, (v_cap, cfg.max_linear_accel, cfg.allow_reversing),
             _REACH_SHARE * cfg.xy_goal_tolerance, moving, cfg.horizon)
         reference = np.tile([g[0], g[1], float(x0[2])], (cfg.horizon + 1, 1))
-        self._u_prev = np.array([v, w])
-        self._answer = (v, w)
-        self._state.commanded(self._now, v, w)
+        v, w = self._sent(v, w)
         self._predicted = predicted
         return Command(v=v, w=w, status=Status.RE_APPROACHING, predicted=predicted,
                        reference=reference, solve_time=time.perf_counter() - start,
@@ -604,8 +651,16 @@ class PathFollower:
         pv, pw = self._u_prev.tolist()
         v, w = u.tolist()                                # Python numbers: cheap to compare
         v, w = float(v), float(w)
-        v = min(max(v if math.isfinite(v) else 0.0, pv - dv), pv + dv)
-        w = min(max(w if math.isfinite(w) else 0.0, pw - dw), pw + dw)
+        if self._brake is None:
+            v = min(max(v if math.isfinite(v) else 0.0, pv - dv), pv + dv)
+            w = min(max(w if math.isfinite(w) else 0.0, pw - dw), pw + dw)
+        else:
+            # Braking towards zero at the deceleration, speeding up at the acceleration.
+            bv, bw = self._brake
+            v = min(max(v if math.isfinite(v) else 0.0, pv - (bv if pv > 0.0 else dv)),
+                    pv + (bv if pv < 0.0 else dv))
+            w = min(max(w if math.isfinite(w) else 0.0, pw - (bw if pw > 0.0 else dw)),
+                    pw + (bw if pw < 0.0 else dw))
         v = min(max(v, v_lo), v_hi)
         w = min(max(w, -w_max), w_max)
         if wheel_max > 0.0:

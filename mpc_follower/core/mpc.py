@@ -95,6 +95,9 @@ class LinearMpc:
         self._u_lo, self._u_hi = input_bounds(cfg)
         self._rate = np.array(cfg.input_steps)
         self._reach = self._rate * np.arange(1, n + 1)[:, None]
+        # Braking bounded otherwise than speeding up: the rate rows' bounds are per tick.
+        self._asym = cfg.asymmetric_rates
+        self._brake = np.array(cfg.decel_steps)
         self._wheel = cfg.max_wheel_speed > 0.0
         self._forward = cfg.v_lower >= 0.0            # no v < 0 in any nominal
         self._shift = np.minimum(np.arange(1, n + 1), n - 1)   # plan rows shifted by one
@@ -107,7 +110,7 @@ class LinearMpc:
         if self._lag:
             self._lag_map = _lag_map(lag_a, lag_c, n)
             self._lag_in = np.empty(2 * (n + 1))       # [actual_0, u_0 .. u_{n-1}]
-        lay = QpLayout(n, nx=nx, wheel=self._wheel)
+        lay = QpLayout(n, nx=nx, wheel=self._wheel, rate_bounds=self._asym)
         self._layout = lay
         self._nz, self._nc = lay.z.size, lay.rows.size
         self._box_v = lay.rows['box'].index()[:, 0]     # the box rows of v (speed limit)
@@ -244,6 +247,8 @@ class LinearMpc:
         self._w_pairs = w[ws['pairs'].span].view(complex).reshape(3, self._n)
         self._w_ex, self._w_eu = ws['e_x'].view(w), ws['e_u'].view(w)
         self._w_u, self._w_prev = ws['u_nom'].view(w), ws['u_prev'].view(w)
+        if self._asym:
+            self._w_rate_lo, self._w_rate_hi = ws['rate_lo'].view(w), ws['rate_hi'].view(w)
         out = lay.output(self._a_template.nnz)
         self._out_len = out.size
         self._out_q, self._out_lo = out['q'].span, out['lower'].span
@@ -285,7 +290,11 @@ class LinearMpc:
             add(base + box, u_nom, -1.0, e[box])
             # Rate: +-rate - (u_nom[k] - u_nom[k-1]), the first against the last command.
             rate = lay.rows['rate'].index()
-            add(base + rate, one, sign * self._rate[None, :], e[rate])
+            if self._asym:
+                bounds = ws['rate_lo' if sign < 0 else 'rate_hi'].index()
+                add(base + rate, bounds, 1.0, e[rate])
+            else:
+                add(base + rate, one, sign * self._rate[None, :], e[rate])
             add(base + rate, u_nom, -1.0, e[rate])
             add(base + rate, u_before, 1.0, e[rate])
             if self._wheel:
@@ -340,8 +349,11 @@ class LinearMpc:
         # that the QP starts from a feasible point (dx = 0, du = 0): one clamp to the
         # intersection of the reach and the box (both contain the clamped last command).
         u_prev = self._clamped_prev(problem)
-        np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
-        np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
+        if self._asym:
+            self._rate_bounds(u, u_prev)
+        else:
+            np.maximum(u, np.maximum(u_prev - self._reach, self._u_lo), out=u)
+            np.minimum(u, np.minimum(u_prev + self._reach, self._u_hi), out=u)
         if problem.v_limit is not None:
             v_lo, v_hi = self._v_box(problem.v_limit)
             np.minimum(np.maximum(u[:, 0], v_lo, out=u[:, 0]), v_hi, out=u[:, 0])
@@ -377,6 +389,29 @@ class LinearMpc:
         rollout_exact_pairs(x0[:NX], mean, self._dt, self.cfg.min_approach_linear_velocity,
                             x_nom[:, :NX], self._w_pairs, forward)
         return x_nom
+
+    def _rate_bounds(self, u: FloatArray, u_prev: FloatArray) -> None:
+        """
+        Clamp the nominal ``u`` to its reach and write the rate rows' bounds, with braking.
+
+        The rate bound of step k depends on the sign of the change relative to the speed's:
+        linearized about the nominal, the speed before the step (u_nom[k-1]; u_prev for k = 0)
+        decides. Moving forward (> 0) a fall is braking, bounded by the deceleration, a rise
+        by the acceleration; moving backwards the other way round; at rest both rise and fall
+        start a motion (the acceleration). Both bounds keep 0 inside, so holding the last
+        command stays feasible; a plan that crosses zero is bounded by the nominal's signs,
+        which the real-time iteration renews every tick. The nominal is first clamped to its
+        reach from u_prev in the same way (braking before speeding up the other way ignored).
+        """
+        acc, brake = self._rate, self._brake
+        k = np.arange(1, self._n + 1)[:, None]
+        up = np.where(u_prev < 0.0, brake, acc) * k
+        down = np.where(u_prev > 0.0, brake, acc) * k
+        np.maximum(u, np.maximum(u_prev - down, self._u_lo), out=u)
+        np.minimum(u, np.minimum(u_prev + up, self._u_hi), out=u)
+        before = np.vstack([u_prev[None, :], u[:-1]])
+        self._w_rate_hi[...] = np.where(before < 0.0, brake, acc)
+        self._w_rate_lo[...] = -np.where(before > 0.0, brake, acc)
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:

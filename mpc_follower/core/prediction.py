@@ -15,11 +15,19 @@
 """
 The robot's state when a command takes effect: the pose driven through the commands in flight.
 
-With a dead time (``input_delay``), a drive-train lag (``cfg.lag_states``) or an odometry
-stamp before the tick, the follower plans from the state predicted at ``now + input_delay``:
-the measured pose (and actual twist) at its stamp, driven through every command sent since
-(``drivetrain.predict``). ``StatePredictor`` keeps those commands and the last estimate of
-the actual twist between ticks.
+With a dead time (``input_delay``, or per axis ``linear_delay`` / ``angular_delay``: the plan
+starts after the longer, ``cfg.plan_delay``), a drive-train lag (``cfg.lag_states``) or an
+odometry stamp before the tick, the follower plans from the state predicted at ``now +
+plan_delay``: the measured pose (and actual twist) at its stamp, driven through every command
+sent since (``drivetrain.predict``; the axis of the shorter dead time holds its last command
+beyond it). ``StatePredictor`` keeps those commands, as the motion they produce (after the
+deadband and the gain), and the last estimate of the actual twist between ticks.
+
+The actual twist at the stamp is a filter of measurement and prediction: the prediction (the
+last estimate driven through the commands since) plus ``odom_twist_blend`` times the
+measured twist's difference from it, per axis where the measurement is finite (1: the
+measurement outright; 0: the prediction alone). ``twist_correction`` gives the same
+correction without a lag, for the acceleration bounds' start.
 """
 
 from __future__ import annotations
@@ -60,12 +68,13 @@ class StatePredictor:
         the commands in flight to ``t_now + input_delay``: a (3,) pose, or with lag states
         (5,) [pose, actual v, w]; the poses at the end of each integration step (K, 3).
         """
-        delay, taus = cfg.input_delay, cfg.time_constants
+        delays, taus = cfg.delays, cfg.time_constants
+        delay = max(delays)
         flight = self.in_flight
         estimate = self._twist_estimate
         flight.prune(t_pose if estimate is None else min(t_pose, estimate[0]), delay)
         actual = self._actual_twist(cfg, twist, t_pose) if cfg.lag_states else np.zeros(2)
-        segments = flight.segments(t_pose, t_now + delay, delay)
+        segments = flight.axis_segments(t_pose, t_now + delay, delays)
         if not segments:                        # the pose is of now and no dead time: as is
             x, actual_end, poses = pose, actual, _empty()
         else:
@@ -92,20 +101,46 @@ class StatePredictor:
             except (TypeError, ValueError):
                 pass
         mv, mw = measured.tolist()
-        if math.isfinite(mv) and math.isfinite(mw):
-            # Measured in full: no prediction needed (the usual tick with odometry's twist).
+        blend = cfg.odom_twist_blend
+        if blend == 1.0 and math.isfinite(mv) and math.isfinite(mw):
+            # Measured in full and trusted outright: no prediction needed.
             actual = np.array([mv, mw])
             self._twist_estimate = (t_pose, actual)
             return actual
-        delay, taus = cfg.input_delay, cfg.time_constants
+        delays, taus = cfg.delays, cfg.time_constants
         estimate = self._twist_estimate
         if estimate is None:
-            guess = np.array(self.in_flight.effective(t_pose, delay), dtype=float)
+            guess = np.array(self.in_flight.axis_effective(t_pose, delays), dtype=float)
         elif estimate[0] < t_pose:
-            segments = self.in_flight.segments(estimate[0], t_pose, delay)
+            segments = self.in_flight.axis_segments(estimate[0], t_pose, delays)
             guess = predict(np.zeros(3), estimate[1], segments, taus, cfg.dt)[1]
         else:
             guess = estimate[1]
-        actual = np.where(np.isfinite(measured), measured, guess)
+        finite = np.isfinite(measured)
+        actual = np.where(finite, guess + blend * (np.where(finite, measured, 0.0) - guess),
+                          guess)
         self._twist_estimate = (t_pose, actual)
         return actual
+
+    def twist_correction(self, cfg: MpcConfig, twist: ArrayLike | None,
+                         t_pose: float) -> FloatArray | None:
+        """
+        Return ``odom_twist_blend`` times (measured - the command in effect at ``t_pose``).
+
+        Without a lag, the base's twist is the command in effect (after the dead time): a
+        measured twist that differs from it (a base braking slower than planned, a smoother
+        or a collision monitor in between) moves the acceleration bounds' start by this. None
+        where nothing is measured (or the blend is 0); 0 per axis where not finite.
+        """
+        if twist is None or cfg.odom_twist_blend == 0.0:
+            return None
+        try:
+            measured = np.asarray(twist, dtype=float).reshape(2)
+        except (TypeError, ValueError):
+            return None
+        finite = np.isfinite(measured)
+        if not finite.any():
+            return None
+        effective = np.array(self.in_flight.axis_effective(t_pose, cfg.delays))
+        return np.where(finite, cfg.odom_twist_blend * (np.where(finite, measured, 0.0)
+                                                        - effective), 0.0)

@@ -49,11 +49,13 @@ class QpLayout:
     ``pairs`` (3, N, 2) the Jacobian pairs of ``model.exact_jacobian_pairs`` as (real, imag)
     floats (first: viewed as complex), ``e_x`` (N, nx) the nominal's state errors, ``e_u``
     (N, nu) its input errors, ``u_nom`` (N, nu), ``u_prev`` (nu,) the clamped last command,
-    ``one`` (1,) the constant 1.
+    ``one`` (1,) the constant 1; with ``rate_bounds`` (braking bounded apart, issue 16) then
+    ``rate_lo``, ``rate_hi`` (N, nu), the rate rows' bounds of the tick.
     """
 
     def __init__(self, horizon: int, nx: int = NX, nu: int = NU, wheel: bool = False,
-                 extra_rows: tuple[tuple[str, int], ...] = ()) -> None:
+                 extra_rows: tuple[tuple[str, int], ...] = (), rate_bounds: bool = False
+                 ) -> None:
         """Lay the QP out for ``horizon`` steps; ``extra_rows``: (name, rows per step)."""
         n = horizon
         self.horizon, self.nx, self.nu = n, nx, nu
@@ -62,7 +64,9 @@ class QpLayout:
                            + ([('wheel', (n, 2))] if wheel else [])
                            + [(name, (n, width)) for name, width in extra_rows])
         self.workspace = Layout([('pairs', (3, n, 2)), ('e_x', (n, nx)), ('e_u', (n, nu)),
-                                 ('u_nom', (n, nu)), ('u_prev', nu), ('one', 1)])
+                                 ('u_nom', (n, nu)), ('u_prev', nu), ('one', 1)]
+                                + ([('rate_lo', (n, nu)), ('rate_hi', (n, nu))]
+                                   if rate_bounds else []))
 
     def output(self, a_nnz: int) -> Layout:
         """Return the affine map's output: ``q`` (nz), ``lower``, ``upper`` (nc), ``a`` values."""

@@ -20,11 +20,11 @@ reference headings of docs/method.md's first statement are all zeros), finds cus
 (direction changes) when reversing is allowed, and plans a speed profile: the desired
 speed, limited by curvature (so that ``v * curvature`` stays within ``max_angular_vel`` and
 ``v**2 * curvature`` within ``max_lateral_accel``), ramped down to zero at the path's end
-and at cusps with ``max_linear_accel``. A window can also be made drivable from a given
-current speed: from rest, it speeds up within the same planning acceleration. Its path data
-are fixed when it is made (a small cache of per-horizon constants aside): per-tick queries
-(``project``, ``window``) take the follower's progress as arguments and cost the same for a
-path of 1,000 or 100,000 points.
+and at cusps with ``max_linear_decel`` (up from them with ``max_linear_accel``). A window
+can also be made drivable from a given current speed: from rest, it speeds up within the
+same planning acceleration. Its path data are fixed when it is made (a small cache of
+per-horizon constants aside): per-tick queries (``project``, ``window``) take the
+follower's progress as arguments and cost the same for a path of 1,000 or 100,000 points.
 """
 
 from __future__ import annotations
@@ -154,7 +154,8 @@ class PathReference:
             v = np.minimum(v, cfg.max_wheel_speed / (1.0 + abs_k * cfg.wheel_separation / 2.0))
         stops = np.isin(s, cusp_s) | (s >= length)
         v[stops] = 0.0
-        v = _limit_acceleration(s, v, _ACCEL_MARGIN * cfg.max_linear_accel)
+        v = _limit_acceleration(s, v, _ACCEL_MARGIN * cfg.max_linear_accel,
+                                _ACCEL_MARGIN * cfg.linear_decel)
 
         self._cfg = cfg
         self.resolution = resolution                # arc-length spacing of the points (m)
@@ -481,16 +482,19 @@ def _segment_directions(seg: FloatArray, given_yaw: FloatArray | None,
     return np.concatenate(([1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)))
 
 
-def _limit_acceleration(s: FloatArray, v: FloatArray, accel: float) -> FloatArray:
+def _limit_acceleration(s: FloatArray, v: FloatArray, accel: float, decel: float
+                        ) -> FloatArray:
     """
-    Limit a speed profile so that it changes at most at ``accel`` along the path.
+    Limit a speed profile so that it speeds up at most at ``accel``, brakes at ``decel``.
 
-    The backward pass (slow down in time for the stops ahead), v_i^2 <= v_j^2 + 2 a (s_j - s_i)
-    for j >= i, and the forward pass (speed up from the stops), are each one cumulative minimum.
+    The backward pass (slow down in time for the stops ahead, at ``decel``), v_i^2 <= v_j^2 +
+    2 d (s_j - s_i) for j >= i, and the forward pass (speed up from the stops, at ``accel``),
+    are each one cumulative minimum.
     """
     two_a = 2.0 * accel
+    two_d = 2.0 * decel
     v2 = v * v
-    back = np.minimum.accumulate((v2 + two_a * s)[::-1])[::-1] - two_a * s
+    back = np.minimum.accumulate((v2 + two_d * s)[::-1])[::-1] - two_d * s
     # The forward pass starts after the first point: the robot may already be moving there.
     fwd = np.full(len(v), np.inf)
     fwd[1:] = np.minimum.accumulate((v2 - two_a * s)[1:]) + two_a * s[1:]

@@ -30,7 +30,8 @@ the order of a Hammerstein drive train (as Nav2's RPP latency benchmark models o
    exact discretization ``alpha = 1 - exp(-h / tau)`` (``tau = 0``: no lag, ``alpha = 1``;
    tau of v and w: ``linear_time_constant``, ``angular_time_constant``, each by default
    ``actuator_time_constant``);
-6. limit the change of the applied twist to ``max_*_accel * h``;
+6. limit the change of the applied twist to ``max_*_accel * h`` (its shrinking towards zero
+   to ``max_*_decel * h``, by default the acceleration's: a heavy base that brakes slower);
 7. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``).
 
 (Stages 1-3 hold no state, so they act on the command in effect after the dead time, which is
@@ -55,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_follower.core.drivetrain import InFlight
+from mpc_follower.core.drivetrain import InFlight, merged_segments
 from mpc_follower.core.model import exact_step, wrap_angle
 
 FloatArray = NDArray[np.float64]
@@ -111,13 +112,15 @@ class SimParams:
     linear_delay: float | None = None              # s; None: input_delay
     angular_delay: float | None = None             # s; None: input_delay
     motion_noise_std: tuple[float, float] = (0.0, 0.0)   # on the motion of v, w while moving
+    max_linear_decel: float = 0.0                  # m/s^2 braking |v|; 0: max_linear_accel
+    max_angular_decel: float = 0.0                 # rad/s^2 braking |w|; 0: max_angular_accel
 
     def __post_init__(self) -> None:
         for name in ('max_linear_vel', 'max_angular_vel', 'max_linear_accel',
                      'max_angular_accel', 'actuator_time_constant', 'input_delay',
                      'linear_time_constant', 'angular_time_constant', 'linear_gain',
                      'angular_gain', 'linear_deadband', 'angular_deadband', 'linear_delay',
-                     'angular_delay'):
+                     'angular_delay', 'max_linear_decel', 'max_angular_decel'):
             value = getattr(self, name)
             if value is None and name in _OPTIONAL:
                 continue
@@ -192,6 +195,12 @@ class SimParams:
         return np.array([_limit(self.max_linear_accel), _limit(self.max_angular_accel)])
 
     @property
+    def decel_limits(self) -> FloatArray:
+        """``(max braking of |v|, of |w|)``: the decelerations, else the accelerations' limits."""
+        return np.array([_limit(self.max_linear_decel or self.max_linear_accel),
+                         _limit(self.max_angular_decel or self.max_angular_accel)])
+
+    @property
     def pose_covariance(self) -> FloatArray:
         """Diagonal of the 6x6 odometry pose covariance (x, y, z, roll, pitch, yaw)."""
         sx, sy, syaw = self.pose_noise_std
@@ -208,7 +217,8 @@ class SimParams:
         return dataclasses.replace(self, **changes)
 
 
-_LIMITS = ('max_linear_vel', 'max_angular_vel', 'max_linear_accel', 'max_angular_accel')
+_LIMITS = ('max_linear_vel', 'max_angular_vel', 'max_linear_accel', 'max_angular_accel',
+           'max_linear_decel', 'max_angular_decel')
 _OPTIONAL = ('linear_time_constant', 'angular_time_constant', 'linear_delay', 'angular_delay')
 _GAINS = ('linear_gain', 'angular_gain')
 
@@ -225,31 +235,6 @@ def _stds(value: Any, name: str, n: int) -> tuple[float, ...]:
     if not np.all(np.isfinite(a)) or np.any(a < 0.0):
         raise ValueError(f'{name}: must be finite and >= 0, got {value!r}')
     return tuple(float(v) for v in a)
-
-
-def _merged(linear: list[tuple[float, tuple[float, float]]],
-            angular: list[tuple[float, tuple[float, float]]]
-            ) -> list[tuple[float, tuple[float, float]]]:
-    """
-    Merge two axes' ``InFlight.segments`` over one span into (duration, (v, w)) pieces.
-
-    v comes from ``linear``'s command in effect, w from ``angular``'s; a piece ends wherever
-    either changes.
-    """
-    ends_v = np.cumsum([h for h, _ in linear])
-    ends_w = np.cumsum([h for h, _ in angular])
-    total = float(ends_v[-1])
-    cuts = sorted({float(c) for c in np.concatenate((ends_v[:-1], ends_w[:-1])) if c < total})
-    out: list[tuple[float, tuple[float, float]]] = []
-    start = 0.0
-    for end in cuts + [total]:
-        if end > start:
-            mid = 0.5 * (start + end)
-            i = min(int(np.searchsorted(ends_v, mid)), len(linear) - 1)
-            j = min(int(np.searchsorted(ends_w, mid)), len(angular) - 1)
-            out.append((end - start, (linear[i][1][0], angular[j][1][1])))
-            start = end
-    return out
 
 
 class UnicycleSim:
@@ -317,8 +302,8 @@ class UnicycleSim:
             pieces = self._sent.segments(t, t + dt, delay_v)
         else:
             self._sent.prune(t, max(delay_v, delay_w))
-            pieces = _merged(self._sent.segments(t, t + dt, delay_v),
-                             self._sent.segments(t, t + dt, delay_w))
+            pieces = merged_segments(self._sent.segments(t, t + dt, delay_v),
+                                     self._sent.segments(t, t + dt, delay_w))
         for h, u in pieces:
             self._hold(np.array(u), h, noise)
         return self._moved(self._state, t, dt)
@@ -361,7 +346,12 @@ class UnicycleSim:
             u = u_prev + alpha * (target - u_prev)
             u[~lag] = target[~lag]
         max_change = p.accel_limits * dt
-        u = np.clip(u, u_prev - max_change, u_prev + max_change)
+        if p.max_linear_decel == 0.0 and p.max_angular_decel == 0.0:
+            u = np.clip(u, u_prev - max_change, u_prev + max_change)
+        else:
+            brake = p.decel_limits * dt          # a change towards zero is braking
+            u = np.clip(u, u_prev - np.where(u_prev > 0.0, brake, max_change),
+                        u_prev + np.where(u_prev < 0.0, brake, max_change))
         u = np.clip(u, -vel_lim, vel_lim)
         self._lag = u
         if noise is not None and np.any(np.abs(u) > MOVING):

@@ -21,9 +21,13 @@ integrates the exact unicycle (``core.sim.UnicycleSim``) at ``rate`` Hz and publ
 from the noise std) every step, plus TF ``odom -> base_link`` on ``/tf`` when tf2_msgs is
 installed (it is not on PyPI) and ``publish_tf`` is true.
 
-Actuators (``core.sim.SimParams``): a dead time ``input_delay`` (s) before a command acts,
-then a first-order lag per axis (``linear_time_constant`` / ``angular_time_constant``; < 0:
-``actuator_time_constant``, the default of both), then the acceleration and velocity limits.
+Actuators (``core.sim.SimParams``): per axis a deadband (``linear_deadband`` /
+``angular_deadband``) and a gain (``linear_gain`` / ``angular_gain``), a dead time
+(``linear_delay`` / ``angular_delay``; < 0: ``input_delay``, the default of both) before a
+command acts, then a first-order lag per axis (``linear_time_constant`` /
+``angular_time_constant``; < 0: ``actuator_time_constant``, the default of both), then the
+acceleration (braking: ``max_*_decel``) and velocity limits; ``motion_noise_std`` is noise
+on the motion itself while moving.
 
 The world (``nodes.sim_world``): obstacles (circles and boxes, the ``obstacles`` parameter
 and ``obstacles_file``, movable at run time) published latched on ``~/obstacles``, a
@@ -134,6 +138,18 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
      'actuator_time_constant'),
     ('input_delay', 0.0, 'dead time from a command to its effect (s, simulated time; before '
      'the lag); 0 = none'),
+    ('max_linear_decel', 0.0, 'actuator limit on braking |v| (m/s^2); 0 = max_linear_accel'),
+    ('max_angular_decel', 0.0, 'actuator limit on braking |w| (rad/s^2); 0 = '
+     'max_angular_accel'),
+    ('linear_gain', 1.0, 'actual over commanded v at steady state; > 0'),
+    ('angular_gain', 1.0, 'actual over commanded w at steady state; > 0'),
+    ('linear_deadband', 0.0, 'commands |v| under this do not move the robot (m/s); 0 = none'),
+    ('angular_deadband', 0.0, 'commands |w| under this do not turn the robot (rad/s); 0 = '
+     'none'),
+    ('linear_delay', -1.0, 'dead time of v (s, simulated time); < 0 = input_delay'),
+    ('angular_delay', -1.0, 'dead time of w (s, simulated time); < 0 = input_delay'),
+    ('motion_noise_std', [0.0, 0.0], 'noise on the motion itself while moving [v (m/s), w '
+     '(rad/s)] or one number for both (moves the pose and shows in the odometry twist)'),
     ('odom_noise_std', [0.0, 0.0, 0.0], 'odometry pose noise std [x (m), y (m), yaw (rad)] '
      'or one number for all three'),
     ('odom_twist_noise_std', [0.0, 0.0], 'odometry twist noise std [v (m/s), w (rad/s)] '
@@ -184,7 +200,7 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
 
 
 def _axis_tau(value: float) -> float | None:
-    """Return a per-axis time constant parameter for SimParams (< 0: the common one)."""
+    """Return a per-axis time constant or delay parameter for SimParams (< 0: the common one)."""
     return None if float(value) < 0.0 else float(value)
 
 
@@ -195,7 +211,7 @@ class UnicycleSimNode(Node):
         super().__init__('unicycle_sim', **kwargs)
         float_overrides(self, {name: default for name, default, _ in PARAMETERS})
         for name, default, text in PARAMETERS:
-            dynamic = name in ('odom_noise_std', 'odom_twist_noise_std')
+            dynamic = name in ('odom_noise_std', 'odom_twist_noise_std', 'motion_noise_std')
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=text, dynamic_typing=dynamic))
         p = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
@@ -237,6 +253,12 @@ class UnicycleSimNode(Node):
             linear_time_constant=_axis_tau(p['linear_time_constant']),
             angular_time_constant=_axis_tau(p['angular_time_constant']),
             input_delay=p['input_delay'],
+            max_linear_decel=p['max_linear_decel'], max_angular_decel=p['max_angular_decel'],
+            linear_gain=p['linear_gain'], angular_gain=p['angular_gain'],
+            linear_deadband=p['linear_deadband'], angular_deadband=p['angular_deadband'],
+            linear_delay=_axis_tau(p['linear_delay']),
+            angular_delay=_axis_tau(p['angular_delay']),
+            motion_noise_std=p['motion_noise_std'],
             pose_noise_std=p['odom_noise_std'], twist_noise_std=p['odom_twist_noise_std'],
             seed=seed if seed >= 0 else None)
         self._sim = UnicycleSim(params, (p['initial_x'], p['initial_y'], p['initial_yaw']))

@@ -52,21 +52,30 @@ README = {
 }
 
 
-def project_config(plant_model: PlantModel | None = None) -> MpcConfig:
+def project_config(plant_model: PlantModel | None = None,
+                   drive_train: bool = False) -> MpcConfig:
     """
     Return this project's controller with the issue's settings, told ``plant_model`` or not.
 
     desired_linear_vel 0.5, max_angular_vel 2.5, max_angular_accel 3.2, tolerances 0.25 m and
     0.25 rad, the rest default; told: ``input_delay`` (the angular dead time, the one this
-    model has for both axes) and the two lags.
+    model has for both axes) and the two lags; with ``drive_train`` also the per-axis dead
+    times, the gains and the deadbands.
     """
     cfg = MpcConfig(desired_linear_vel=0.5, max_angular_vel=2.5, max_angular_accel=3.2,
                     xy_goal_tolerance=0.25, yaw_goal_tolerance=0.25)
     if plant_model is None:
         return cfg
-    return replace(cfg, input_delay=plant_model.angular_delay,
-                   linear_time_constant=plant_model.linear_time_constant,
-                   angular_time_constant=plant_model.angular_time_constant)
+    cfg = replace(cfg, input_delay=plant_model.angular_delay,
+                  linear_time_constant=plant_model.linear_time_constant,
+                  angular_time_constant=plant_model.angular_time_constant)
+    if not drive_train:
+        return cfg
+    return replace(cfg, linear_delay=plant_model.linear_delay,
+                   angular_delay=plant_model.angular_delay,
+                   linear_gain=plant_model.linear_gain, angular_gain=plant_model.angular_gain,
+                   linear_deadband=plant_model.linear_deadband,
+                   angular_deadband=plant_model.angular_deadband)
 
 
 class FollowerController:
@@ -123,6 +132,7 @@ def run_project(csv_dir: Path | None = None, seed: int = SEED,
     """Run this project on the legged plant (told, told nothing) and the overshoot case (told)."""
     rows = []
     cases = [(LEGGED, 'told delay + lags', project_config(LEGGED)),
+             (LEGGED, TOLD_ALL, project_config(LEGGED, drive_train=True)),
              (LEGGED, 'told nothing', project_config()),
              (OVERSHOOT_PLANT, 'told delay + lags', project_config(OVERSHOOT_PLANT))]
     by_name = {s.name: s for s in scenarios()}
@@ -134,6 +144,10 @@ def run_project(csv_dir: Path | None = None, seed: int = SEED,
             rows.append(Row(name, p.name, label, result))
             _csv(csv_dir, rows[-1])
     return rows
+
+
+#: The row told the whole drive train: per-axis dead time, lags, gains and deadbands.
+TOLD_ALL = 'told delay + lags + gain + deadband'
 
 
 def _csv(csv_dir: Path | None, row: Row) -> None:
@@ -184,23 +198,25 @@ def summary_table(rpp_rows: Sequence[Row], project_rows: Sequence[Row]) -> str:
         return f'{value:g} cm' if what == 'rms' else f'{value:g} deg'
 
     lines = ['| | RPP uncompensated (README / here) | RPP compensated (README / here) '
-             '| this project, told delay + lags | this project, told nothing |',
-             '|---|---|---|---|---|']
+             '| this project, told delay + lags | this project, told delay + lags + gain + '
+             'deadband | this project, told nothing |',
+             '|---|---|---|---|---|---|']
     for path, label in (('swath', 'swath RMS'), ('s_curve', 'S-curve RMS')):
         base = _find(rpp_rows, path, LEGGED.name, BASELINE.name)
         comp = _find(rpp_rows, path, LEGGED.name, COMP_TIGHT.name)
         told = _find(project_rows, path, LEGGED.name, 'told delay + lags')
         blind = _find(project_rows, path, LEGGED.name, 'told nothing')
+        told_all = _find(project_rows, path, LEGGED.name, TOLD_ALL)
         lines.append(f'| {label} | {readme(path, "rms", "uncompensated")} / {_cm(base)} '
                      f'| {readme(path, "rms", "compensated")} / {_cm(comp)} '
-                     f'| {_cm(told)} | {_cm(blind)} |')
+                     f'| {_cm(told)} | {_cm(told_all)} | {_cm(blind)} |')
     base = _find(rpp_rows, 'swath', OVERSHOOT_PLANT.name, BASELINE.name)
     comp = _find(rpp_rows, 'swath', OVERSHOOT_PLANT.name, COMP.name)
     told = _find(project_rows, 'swath', OVERSHOOT_PLANT.name, 'told delay + lags')
     lines.append(f'| final-turn overshoot (0.4 s + 0.4 s) '
                  f'| {readme("swath", "overshoot", "uncompensated")} / {_deg(base)} '
                  f'| {readme("swath", "overshoot", "compensated")} / {_deg(comp)} '
-                 f'| {_deg(told)} | - |')
+                 f'| {_deg(told)} | - | - |')
     return '\n'.join(lines)
 
 
