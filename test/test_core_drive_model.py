@@ -12,10 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
-Planning from what the base does (issue 16 section 2): the measured twist, braking, the drive
-train per axis (gain, deadband, dead time) in the controller, and the sim's braking limit.
-"""
+"""Planning from what the base does (issue 16 section 2): twist, braking, drive train."""
 
 import math
 
