@@ -85,6 +85,28 @@
     linear_time_constant: 0.0
     # First-order lag from the commanded to the actual w [s], 0..10; 0 = none.
     angular_time_constant: 0.0
+    # Dead time of v [s], ..2; < 0 = input_delay (the plan starts after the longer axis').
+    linear_delay: -1.0
+    # Dead time of w [s], ..2; < 0 = input_delay.
+    angular_delay: -1.0
+    # The base's actual over commanded v at steady state, 0.05..20: the command sent is the
+    # planned motion over the gain.
+    linear_gain: 1.0
+    # The same for w, 0.05..20.
+    angular_gain: 1.0
+    # Commands |v| under this do not move the base [m/s], 0..1: a planned command inside is
+    # sent as the nearer of 0 and the edge; 0 = none.
+    linear_deadband: 0.0
+    # Commands |w| under this do not turn the base [rad/s], 0..2; 0 = none.
+    angular_deadband: 0.0
+    # Braking bound on |v| shrinking [m/s^2], positive (RPP's and velocity_smoother's
+    # negative decelerations: drop the sign); 0 = max_linear_accel.
+    max_linear_decel: 0.0
+    # Braking bound on |w| shrinking [rad/s^2], positive; 0 = max_angular_accel.
+    max_angular_decel: 0.0
+    # Filter gain of odometry's twist at the start of each plan, 0..1: 0 = the prediction
+    # alone, 1 = the measurement alone.
+    odom_twist_blend: 0.5
 
     # ---------------------------------------------------------------- node
     # Odometry received longer ago than this (by the node clock) is stale: zero velocity until

@@ -192,21 +192,23 @@ def merged_segments(linear: list[tuple[float, tuple[float, float]]],
     Merge two axes' ``InFlight.segments`` over one span into (duration, (v, w)) pieces.
 
     v comes from ``linear``'s command in effect, w from ``angular``'s; a piece ends wherever
-    either changes.
+    either changes. (Plain Python: a few pieces a tick.)
     """
-    ends_v = np.cumsum([h for h, _ in linear])
-    ends_w = np.cumsum([h for h, _ in angular])
-    total = float(ends_v[-1])
-    cuts = sorted({float(c) for c in np.concatenate((ends_v[:-1], ends_w[:-1])) if c < total})
     out: list[tuple[float, tuple[float, float]]] = []
-    start = 0.0
-    for end in cuts + [total]:
-        if end > start:
-            mid = 0.5 * (start + end)
-            i = min(int(np.searchsorted(ends_v, mid)), len(linear) - 1)
-            j = min(int(np.searchsorted(ends_w, mid)), len(angular) - 1)
-            out.append((end - start, (linear[i][1][0], angular[j][1][1])))
-            start = end
+    i = j = 0
+    left_v, left_w = linear[0][0], angular[0][0]
+    while i < len(linear) and j < len(angular):
+        h = min(left_v, left_w)
+        if h > 0.0:
+            out.append((h, (linear[i][1][0], angular[j][1][1])))
+        left_v -= h
+        left_w -= h
+        if left_v <= 0.0:
+            i += 1
+            left_v = linear[i][0] if i < len(linear) else 0.0
+        if left_w <= 0.0:
+            j += 1
+            left_w = angular[j][0] if j < len(angular) else 0.0
     return out
 
 

@@ -98,6 +98,12 @@ class LinearMpc:
         # Braking bounded otherwise than speeding up: the rate rows' bounds are per tick.
         self._asym = cfg.asymmetric_rates
         self._brake = np.array(cfg.decel_steps)
+        reach_brake = self._brake * np.arange(1, n + 1)[:, None]
+        # The nominal's reach from u_prev, by which axes brake: (v brakes, w brakes) -> (N, 2).
+        self._reaches = {(bv, bw): np.column_stack([(reach_brake if bv else self._reach)[:, 0],
+                                                    (reach_brake if bw else self._reach)[:, 1]])
+                         for bv in (False, True) for bw in (False, True)}
+        self._brake_extra = self._brake - self._rate
         self._wheel = cfg.max_wheel_speed > 0.0
         self._forward = cfg.v_lower >= 0.0            # no v < 0 in any nominal
         self._shift = np.minimum(np.arange(1, n + 1), n - 1)   # plan rows shifted by one
@@ -403,15 +409,20 @@ class LinearMpc:
         which the real-time iteration renews every tick. The nominal is first clamped to its
         reach from u_prev in the same way (braking before speeding up the other way ignored).
         """
-        acc, brake = self._rate, self._brake
-        k = np.arange(1, self._n + 1)[:, None]
-        up = np.where(u_prev < 0.0, brake, acc) * k
-        down = np.where(u_prev > 0.0, brake, acc) * k
+        pv, pw = u_prev.tolist()
+        up = self._reaches[(pv < 0.0, pw < 0.0)]        # braking where moving backwards
+        down = self._reaches[(pv > 0.0, pw > 0.0)]      # braking where moving forwards
         np.maximum(u, np.maximum(u_prev - down, self._u_lo), out=u)
         np.minimum(u, np.minimum(u_prev + up, self._u_hi), out=u)
-        before = np.vstack([u_prev[None, :], u[:-1]])
-        self._w_rate_hi[...] = np.where(before < 0.0, brake, acc)
-        self._w_rate_lo[...] = -np.where(before > 0.0, brake, acc)
+        # The bounds: acc + (brake - acc) where braking, as masks (cheaper than np.where).
+        hi, lo = self._w_rate_hi, self._w_rate_lo
+        np.multiply(u[:-1] < 0.0, self._brake_extra, out=hi[1:])
+        np.multiply(u[:-1] > 0.0, self._brake_extra, out=lo[1:])
+        hi[0] = (pv < 0.0) * self._brake_extra[0], (pw < 0.0) * self._brake_extra[1]
+        lo[0] = (pv > 0.0) * self._brake_extra[0], (pw > 0.0) * self._brake_extra[1]
+        hi += self._rate
+        lo += self._rate
+        np.negative(lo, out=lo)
 
     def qp(self, problem: MpcProblem) -> tuple[sparse.csc_matrix, FloatArray, sparse.csc_matrix,
                                                FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -90,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--no-lag', action='store_true',
                         help='skip the N = 20 rows with the drive-train lag states on '
                         f'(time constants {LAG_TAU:g} s; with and without a {LAG_DELAY:g} s '
-                        'dead time; the plant has them too)')
+                        'dead time; then every drive-train option on: per-axis dead times, '
+                        'gains, deadbands, decelerations; the plant has them too)')
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--strict', action='store_true',
                         help='exit with status 1 when a check fails')

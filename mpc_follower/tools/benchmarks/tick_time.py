@@ -197,6 +197,18 @@ def lag_rows(cfg: MpcConfig, path: FloatArray, start: FloatArray, repeats: int
                              angular_time_constant=LAG_TAU)
         sim = SimParams(input_delay=delay, actuator_time_constant=LAG_TAU)
         rows.append(time_config(name, LinearMpc, lagged, path, start, repeats, sim=sim))
+    # Every drive-train option on (issue 16): per-axis dead times, lags, gains, deadbands,
+    # braking bounded apart, the measured twist blended; the plant alike.
+    full = cfg.replace(input_delay=LAG_DELAY, linear_delay=0.1, linear_time_constant=LAG_TAU,
+                       angular_time_constant=LAG_TAU, linear_gain=0.9, angular_gain=0.8,
+                       linear_deadband=0.02, angular_deadband=0.05,
+                       max_linear_decel=0.5 * cfg.max_linear_accel,
+                       max_angular_decel=0.5 * cfg.max_angular_accel)
+    sim = SimParams(input_delay=LAG_DELAY, linear_delay=0.1, actuator_time_constant=LAG_TAU,
+                    linear_gain=0.9, angular_gain=0.8, linear_deadband=0.02,
+                    angular_deadband=0.05)
+    rows.append(time_config('linear+drive-train', LinearMpc, full, path, start, repeats,
+                            sim=sim))
     return rows
 
 
