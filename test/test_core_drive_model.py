@@ -237,3 +237,18 @@ def test_per_axis_dead_times_are_predicted_each_on_its_own():
     common = run_closed_loop(MpcConfig(input_delay=0.05), paths.figure_eight(), start, 15.0,
                              sim=sim)
     assert per_axis.cross_track_rms_after(4.0) < 0.7 * common.cross_track_rms_after(4.0)
+
+
+def test_told_the_whole_drive_train_it_beats_rpp_compensated_on_the_s_curve():
+    # RPP's latency benchmark (core.latency_benchmark): the legged plant, gain 0.8 on w,
+    # deadbands, dead time and lags, motion noise. Told it all, under RPP's compensated
+    # 0.9 cm RMS (0.25 cm measured, seed 42); told the dead time and lags alone, 1.54 cm.
+    from mpc_follower.core.latency_benchmark import LEGGED, run, scenarios
+    from mpc_follower.tools.rpp_benchmark import FollowerController, project_config, TOLD_ALL
+
+    s_curve = next(s for s in scenarios() if s.name == 's_curve')
+    told_all = run(s_curve, LEGGED, FollowerController(project_config(LEGGED, True), TOLD_ALL))
+    lags = run(s_curve, LEGGED, FollowerController(project_config(LEGGED), 'told'))
+    assert told_all.success and lags.success
+    assert told_all.rms_cte < 0.009
+    assert told_all.rms_cte < 0.5 * lags.rms_cte
