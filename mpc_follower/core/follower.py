@@ -259,11 +259,12 @@ class PathFollower:
         """
         Record that (v, w) was sent to the robot at ``t`` (s, the clock of ``compute``'s ``now``).
 
-        Every command sent is in flight for ``input_delay`` s, and the prediction of the
-        robot's state runs through them. ``compute`` records its own answer at its ``now``;
-        a caller that sends something else (a zero for stale odometry, a blocked way) says
-        so here; a command at the same ``t`` replaces the one recorded. Raises
-        ``ValueError`` for a non-finite time or command.
+        Every command sent is in flight for ``input_delay`` s (per axis: ``linear_delay``,
+        ``angular_delay``), as the motion it produces (deadband and gain applied), and the
+        prediction of the robot's state runs through them. ``compute`` records its own
+        answer at its ``now``; a caller that sends something else (a zero for stale
+        odometry, a blocked way) says so here; a command at the same ``t`` replaces the one
+        recorded. Raises ``ValueError`` for a non-finite time or command.
         """
         t, v, w = float(t), float(v), float(w)
         if not (math.isfinite(t) and math.isfinite(v) and math.isfinite(w)):
@@ -338,8 +339,8 @@ class PathFollower:
         last_command : array_like, shape (2,), optional
             (v, w) in m/s, rad/s: what the robot was last told, when that is not this
             follower's previous answer (a node that published zero while odometry was stale):
-            the acceleration bounds start from it. By default they start from the previous
-            answer.
+            the acceleration bounds start from the motion it produces (deadband and gain
+            applied). By default they start from the previous answer.
         speed_limit : float, optional
             A bound on |v| for this tick (m/s; the obstacle check's allowed speed; inf or
             None: none). It bounds v at every step of the horizon and caps the window's
@@ -348,12 +349,13 @@ class PathFollower:
             braking: the obstacle check's limit normally leaves room to brake). Below 1e-3
             m/s (or NaN): a stop, status ``blocked``.
         twist : array_like, shape (2,), optional
-            The measured actual (v, w) at ``stamp`` (m/s, rad/s; odometry's twist): the
-            start of the lag states where an entry is finite; elsewhere (and without it) the
-            follower predicts it from the commands sent. The goal counts as reached only
-            while it is within ``trans_stopped_velocity`` / ``rot_stopped_velocity``, and a
-            re-approach turns only once |v| is; without it (or NaN), the last command
-            decides, as before.
+            The measured actual (v, w) at ``stamp`` (m/s, rad/s; odometry's twist), blended
+            with the prediction by ``odom_twist_blend`` where an entry is finite: the start
+            of the lag states, or without a lag of the acceleration bounds; elsewhere (and
+            without it) the follower predicts it from the commands sent. The goal counts as
+            reached only while it is within ``trans_stopped_velocity`` /
+            ``rot_stopped_velocity``, and a re-approach turns only once |v| is; without it
+            (or NaN), the last command decides, as before.
         stamp : float, optional
             When ``pose`` (and ``twist``) was true (s); default ``now``.
         now : float, optional
@@ -366,7 +368,8 @@ class PathFollower:
         Returns
         -------
         Command
-            The command (m/s, rad/s) and what the controller saw and planned; a zero command
+            The command to send (m/s, rad/s: the planned motion over the gains, deadbands
+            applied) and what the controller saw and planned; a zero command
             with a stop status for an invalid pose, no path, the goal, a failed solver or a
             blocked way (``speed_limit`` ~0) or no progress (``no_progress``, latched until a
             new path, ``reason`` says why); ``rotating_to_goal`` while turning in place to
