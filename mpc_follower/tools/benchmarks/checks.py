@@ -107,6 +107,13 @@ def make_checks(rows: Sequence[TimingRow], track: Sequence[TrackingRow],
             ratio = row.p50_ms / plain.p50_ms
             add(f'N=20, {few} pts: {name} tick p50 / linear tick p50 <= {LAG_RATIO:g}', ratio,
                 LAG_RATIO, f'{row.p50_ms:.3f} / {plain.p50_ms:.3f} = {ratio:.2f}')
+    # Every drive-train option on (issue 16) against the same dead time and lags without them.
+    off, on = find(rows, 'linear+delay+lag', 20, few), find(rows, 'linear+drive-train', 20, few)
+    if off is not None and on is not None:
+        ratio = on.p50_ms / off.p50_ms
+        add(f'N=20, {few} pts: linear+drive-train tick p50 / linear+delay+lag tick p50 <= '
+            f'{LAG_RATIO:g}', ratio, LAG_RATIO, f'{on.p50_ms:.3f} / {off.p50_ms:.3f} = '
+            f'{ratio:.2f}')
     by = {(t.scenario, t.solver): t for t in track}
     for scenario in sorted({t.scenario for t in track}):
         lin, nl = by.get((scenario, 'linear')), by.get((scenario, 'nmpc'))
