@@ -159,12 +159,15 @@ class ProbeRobot:
     def _step(self) -> None:
         now = self._time()
         dt, self._last = min(now - self._last, 0.1), now
+        twist = (0.0, 0.0)      # odometry's twist: the command applied (honest)
         if self.cmds.last is not None:
-            self.pose = self._step_pose(self.pose, np.array(
-                conversions.twist_to_cmd(self.cmds.last)), dt)
+            u = np.array(conversions.twist_to_cmd(self.cmds.last))
+            self.pose = self._step_pose(self.pose, u, dt)
+            if np.all(np.isfinite(u)):
+                twist = (float(u[0]), float(u[1]))
         if self.mode == 'silent':
             return
         pose = self.pose if self.mode == 'ok' else np.full(3, np.nan)
         self.odom_pub.publish(conversions.pose_twist_to_odometry(
-            pose, (0.0, 0.0), self.probe.node.get_clock().now()))
+            pose, twist, self.probe.node.get_clock().now()))
         self.sent += 1

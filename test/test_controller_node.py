@@ -157,16 +157,18 @@ class ProbeSim:
 
     def _step(self) -> None:
         dt = self.period_ns * 1e-9
+        twist = (0.0, 0.0)      # odometry's twist: the one applied over the step (honest)
         if self.cmds.last is not None and self.mode != 'stuck':
             u = np.array(conversions.twist_to_cmd(self.cmds.last))
             if np.all(np.isfinite(u)):
                 self.pose = exact_step(self.pose, u, dt)
+                twist = (float(u[0]), float(u[1]))
         self.t_ns += self.period_ns
         self.poses.append(self.pose.copy())
         stamp = Time(nanoseconds=self.t_ns).to_msg()
         if self.mode != 'silent':
             pose = self.pose if self.mode in ('ok', 'stuck') else np.full(3, math.nan)
-            msg = conversions.pose_twist_to_odometry(pose, (0.0, 0.0), stamp,
+            msg = conversions.pose_twist_to_odometry(pose, twist, stamp,
                                                      frame_id=self.frame_id)
             if self.stamp is not None:
                 msg.header.stamp = self.stamp(self.t_ns)
