@@ -102,11 +102,7 @@ def test_domains_in_range_and_unset_pass(domain):
     assert domain_problem({}) == ''
 
 
-# The node modules that still import rclpy at their top (their --help imports it, 3-4 s).
-RCLPY_AT_IMPORT = {'controller', 'sim', 'excite'}
-
-
-@pytest.mark.parametrize('script', sorted(set(SCRIPTS) - RCLPY_AT_IMPORT))
+@pytest.mark.parametrize('script', SCRIPTS)
 def test_help_answers_without_importing_rclpy(script, poisoned_path, tmp_path):
     result = run_script(script, '', poisoned_path, tmp_path, ('--help',))
     assert result.returncode == 0, result

@@ -87,6 +87,8 @@ def test_other_importers_keep_their_sigint_handling() -> None:
     code = ('import signal\n'
             'import mpc_follower.nodes.controller, mpc_follower.nodes.sim\n'
             'import mpc_follower.nodes.path_publisher, mpc_follower.nodes.recorder\n'
+            'import mpc_follower.nodes.controller_node, mpc_follower.nodes.sim_node\n'
+            'import mpc_follower.nodes.excite_node, mpc_follower.nodes.recorder_node\n'
             'print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=60)

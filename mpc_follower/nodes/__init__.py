@@ -22,10 +22,12 @@ any moment of its life:
   ``path_publisher_script()``, ``recorder_script()`` and ``excite_script()`` (not named as
   the modules, which they would hide): this package imports no ROS module, so the first
   thing that runs installs handlers that only record the signal (``StartupSignals``; raising
-  there would break the import of a C extension half-way), then the node module is imported
-  (rclpy, numpy, scipy, osqp: about 0.3 s) and its ``main`` runs. A signal recorded so far
-  makes ``main`` return 0 at once, before ``rclpy.init``. Importing a node module (tests,
-  tools, ``python -c``) changes no signal handling.
+  there would break the import of a C extension half-way), then the script's module is
+  imported and its ``main`` runs. That module imports no rclpy (``--help`` answers without
+  it); the node's module (``controller_node``, ``sim_node``...: rclpy, numpy, scipy, osqp,
+  about 0.3 s) is imported when the node is built. A signal recorded so far makes ``main``
+  return 0 at once, before ``rclpy.init``. Importing a node module (tests, tools,
+  ``python -c``) changes no signal handling.
 * From the first line of a node's ``main`` on (``runner.run_node``): ``StopSignals`` records
   the signals (taking over those recorded during the imports), and the node stops between two
   callbacks (the controller publishes zero, the recorder finishes the bag), also when the

@@ -23,13 +23,13 @@ off the executor's thread by ``nodes/path_intake.py`` and TF comes in through
 (``nodes/polled.py``): the executor wakes for the timer, not for every message. The MPC runs
 in the path's frame: odometry's pose is brought into it through TF at every tick. Topics,
 parameters and what the node does in each failure case (status, zero velocity, log):
-``docs/controller.md`` and ``controller --help``.
+``docs/controller.md`` and ``controller --help``. The console script's module, which imports
+no rclpy (the help, ``main``), is ``controller``.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, Callable
 
@@ -38,10 +38,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
@@ -52,19 +50,19 @@ from sensor_msgs.msg import LaserScan
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
+from mpc_follower.nodes.controller import ODOM_DEPTH
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
 from mpc_follower.nodes.follow_path_server import FollowPathServer
-from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
-                                           ControllerParameters, NodeSettings)
+from mpc_follower.nodes.parameters import (coerce_to_declared, ControllerParameters,
+                                           NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
 from mpc_follower.nodes.polled import PolledSubscription, QosWatch, received_time
 from mpc_follower.nodes.polled import TakenByTheTick
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 from mpc_follower.nodes.scan_input import NO_SCAN, ScanCheck, ScanInput, STALE_SCAN
 from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
 
-__all__ = ['ControllerNode', 'INFO', 'main', 'predict_pose', 'stamp_nanoseconds']
+__all__ = ['ControllerNode', 'predict_pose', 'stamp_nanoseconds']
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
@@ -73,43 +71,9 @@ QOS_LOG_PERIOD = 5.0      # s: an incompatible-QoS warning (per policy) at most 
 STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 # Odometry waits for the tick in the reader's queue: deep enough for 200 Hz odometry at 4 Hz.
-ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=ODOM_DEPTH,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-
-INFO = NodeInfo(
-    prog='controller',
-    summary='The mpc_follower controller node (node name mpc_follower): follows the latest '
-            'path on `path` with linearized MPC, from the odometry on `odom`, and publishes '
-            'one velocity command on `cmd_vel` per tick at controller_frequency (zero '
-            'velocity whenever it is not following: no or stale odometry, no or refused '
-            'path, goal reached, solver failure). SIGINT/SIGTERM publish a zero command and '
-            'exit 0. See docs/controller.md.',
-    topics=(
-        Topic('in', 'odom', 'nav_msgs/msg/Odometry',
-              f'best effort (matches any publisher), depth {ODOM_QOS.depth}, taken at each '
-              'tick'),
-        Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
-              'best effort, taken at each tick; with use_collision_detection the speed is '
-              'limited so that the robot stops before what it sees'),
-        Topic('in', 'path', 'nav_msgs/msg/Path',
-              'reliable, depth 1, durability from path_durability; in any frame TF links '
-              "to odometry's"),
-        Topic('in', '/tf', 'tf2_msgs/msg/TFMessage',
-              'reliable, depth 100 (as tf2_ros), taken at each tick'),
-        Topic('in', '/tf_static', 'tf2_msgs/msg/TFMessage',
-              'reliable, transient local, depth 100 (as tf2_ros), taken at each tick'),
-        Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
-              'or TwistStamped with enable_stamped_cmd_vel'),
-        Topic('out', '~/predicted_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
-        Topic('out', '~/reference_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
-        Topic('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'about 10 Hz'),
-        Topic('in', 'follow_path', 'nav2_msgs/action/FollowPath',
-              "action server, as Nav2's controller_server (docs/nav2.md); needs nav2_msgs"),
-        Topic('in', 'speed_limit', 'nav2_msgs/msg/SpeedLimit',
-              'reliable; the topic is speed_limit_topic; caps desired_linear_vel'),
-    ),
-    parameters=controller_parameter_rows())
 
 
 class ControllerNode(Node):
@@ -589,23 +553,3 @@ class ControllerNode(Node):
             'footprint': shape.footprint,
             'collision_margin': shape.collision_margin,
         }
-
-
-def main(args: list[str] | None = None) -> int:
-    """Run the controller node until SIGINT/SIGTERM; publish a zero command on the way out."""
-    def stop(node: ControllerNode, signum: int | None) -> None:
-        if not rclpy.ok():
-            return
-        acked = node.stop()
-        node.get_logger().info(
-            'shutting down' + (f' on signal {signum}' if signum is not None else '')
-            + ': published zero velocity'
-            + (' (acknowledged by every subscriber)' if acked else ''))
-
-    return run_node(ControllerNode, args, info=INFO,
-                    errors=(ValueError, TypeError, ParameterException),
-                    on_stop=stop)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -46,12 +46,13 @@ aborted). Two senders would make the run tell nothing about the base.
 
 Timing is on the steady clock (a stalled /clock cannot hide stale odometry). When it ends,
 it prints how to record and identify: run ``recorder`` alongside, then ``identify BAG``.
+
+Its parameters, ``--help`` and ``main`` (no rclpy): the console script's module ``excite``.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, Optional
 
@@ -60,7 +61,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
@@ -69,54 +69,10 @@ from mpc_follower.conversions import cmd_to_twist, cmd_to_twist_stamped, odometr
 from mpc_follower.core.excitation import (blocked_by_scan, excitation_plan, leaves_area,
                                           plan_command, plan_duration, plan_segment,
                                           stopping_distance)
+from mpc_follower.nodes.excite import HINT, PARAMETERS
 from mpc_follower.nodes.parameters import float_overrides
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 
 STOP_TICKS = 5          # zero commands sent before the node ends on its own
-STOP_ACK_TIMEOUT = 0.5  # s to wait for subscribers to acknowledge the final zero command
-
-PARAMETERS: tuple[tuple[str, Any, str], ...] = (
-    ('rate', 20.0, 'command rate (Hz)'),
-    ('enable_stamped_cmd_vel', False, 'publish cmd_vel as TwistStamped instead of Twist'),
-    ('cmd_frame_id', 'base_link', 'header.frame_id of a stamped cmd_vel'),
-    ('max_linear_vel', 0.3, 'top linear speed of the steps (m/s, > 0)'),
-    ('max_angular_vel', 1.0, 'top turn rate of the turns (rad/s, > 0)'),
-    ('max_linear_accel', 0.0, 'ramp linear steps at this (m/s^2); 0 = steps'),
-    ('max_angular_accel', 0.0, 'ramp turns at this (rad/s^2); 0 = steps'),
-    ('step_duration', 2.0, 'duration of each step (s)'),
-    ('rest_duration', 1.5, 'duration of each rest (s)'),
-    ('area_radius', 1.0, 'stay within this distance of the start pose (m)'),
-    ('odom_timeout', 0.5, 'stop when odometry is older than this (s)'),
-    ('min_clearance', 0.3, 'stop for a scan point this close plus the stopping distance (m)'),
-    ('scan_half_angle', math.pi / 4.0, 'half-width of the scan sector checked ahead (rad)'),
-    ('stop_latency', 0.5, 'assumed time the base drives on after a zero command (s): dead '
-     'time and lag before they are known'),
-)
-
-HINT = ('to identify the drive train, record this run with the recorder, e.g.\n'
-        '  recorder --ros-args -p topics:="[cmd_vel, odom]" -p bag_name:=excite\n'
-        'started before excite, stop it (Ctrl-C) after, then\n'
-        '  identify bags/excite')
-
-
-INFO = NodeInfo(
-    prog='excite',
-    summary=('Drives a short excitation run (speed steps and turns in place within the given '
-             'limits and area) to record for `identify`. It stops with a zero command on '
-             'Ctrl-C, on stale odometry, at the edge of the area and for near scan points; it '
-             'does not drive while another node publishes on cmd_vel. '
-             'Record it with `recorder --ros-args -p topics:="[cmd_vel, odom]" -p '
-             'bag_name:=excite`, then run `identify bags/excite`.'),
-    topics=(Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
-                  'or TwistStamped with enable_stamped_cmd_vel'),
-            Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'stops when stale'),
-            Topic('in', 'scan', 'sensor_msgs/msg/LaserScan', 'optional: stops for near points')),
-    parameters=PARAMETERS)
-
-
-def help_text() -> str:
-    """Return the --help text: what the node does, its topics and parameters."""
-    return INFO.help_text()
 
 
 class ExciteNode(Node):
@@ -284,21 +240,3 @@ class ExciteNode(Node):
                 self._skipped.add(index)
                 v, w = 0.0, 0.0
         self.publish(v, w)
-
-
-def main(args: Optional[list[str]] = None) -> int:
-    """Run the excitation (exit 0 when it stopped; bad parameters 1); --help prints help."""
-    def on_stop(node: ExciteNode, signum: Optional[int]) -> None:
-        if signum is not None and node.context.ok():
-            node.outcome = node.outcome or 'interrupted'
-            node.publish(0.0, 0.0)
-            # Wait (briefly) until every subscriber has the zero command: the process ends next.
-            node.wait_for_acked(STOP_ACK_TIMEOUT)
-            node.get_logger().info(f'stopped by signal {signum}: zero command sent\n{HINT}')
-
-    return run_node(ExciteNode, args, info=INFO, errors=(ValueError, ParameterException),
-                    on_stop=on_stop)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

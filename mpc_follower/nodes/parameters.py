@@ -13,10 +13,11 @@
 # limitations under the License.
 
 """
-The nodes' ROS parameters: schema, descriptors, declaration and integer-to-double coercion.
+The nodes' ROS parameters: descriptors, declaration and integer-to-double coercion.
 
-* ``NodeSettings``: the controller node's own parameters (those that are not MpcConfig
-  fields), a frozen dataclass that validates itself, as MpcConfig does.
+The controller's schema without rclpy (``NodeSettings``, ``controller_parameter_rows``,
+what ``--help`` needs) is ``parameter_schema``; its names are imported here as well.
+
 * ``mpc_parameter_descriptor``: the ParameterDescriptor of an ``MpcConfig.describe()`` entry.
 * ``as_declared_type`` (used by ``float_overrides`` for start-up overrides and by
   ``coerce_to_declared`` for later updates): ``1`` where a double is declared becomes ``1.0``.
@@ -24,8 +25,6 @@ The nodes' ROS parameters: schema, descriptors, declaration and integer-to-doubl
   ``ValueError`` naming the parameter, its value and the range or type expected.
 * ``ControllerParameters``: the controller's configuration (MpcConfig, NodeSettings), the
   validation of a parameter update as a whole, and the updates waiting for the next tick.
-* ``controller_parameter_rows``: (name, default, meaning) per controller parameter, for
-  ``--help`` (the other nodes' (name, default, description) tuples serve as they are).
 * ``warn_unknown_parameters`` (every node, from ``runner.run_node``): a start-up parameter
   the node did not declare (a typo in a params file or a ``-p``) is a warning naming it
   and the closest name the node knows, instead of being ignored in silence.
@@ -33,9 +32,8 @@ The nodes' ROS parameters: schema, descriptors, declaration and integer-to-doubl
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 import difflib
-import math
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -46,8 +44,8 @@ from rclpy.parameter import Parameter
 
 from mpc_follower.core import MpcConfig
 from mpc_follower.core.collision import CollisionConfig
-
-PATH_DURABILITIES = ('transient_local', 'volatile')
+from mpc_follower.nodes.parameter_schema import (controller_parameter_rows,  # noqa: F401
+                                                 NodeSettings, PATH_DURABILITIES)
 
 # ROS parameter type of each MpcConfig field type name (MpcConfig.describe()['type']).
 _ROS_TYPES = {
@@ -56,89 +54,6 @@ _ROS_TYPES = {
     'bool': ParameterType.PARAMETER_BOOL,
     'str': ParameterType.PARAMETER_STRING,
 }
-
-
-@dataclass(frozen=True)
-class NodeSettings:
-    """The controller node's own parameters (everything that is not an MpcConfig field)."""
-
-    odom_timeout: float = 0.5
-    enable_stamped_cmd_vel: bool = False
-    path_durability: str = 'transient_local'
-    odom_frame_id: str = ''
-    robot_base_frame: str = 'base_link'
-    publish_predictions: bool = True
-    latency_compensation: bool = True
-    max_odom_latency: float = 0.1
-    transform_timeout: float = 1.0
-    use_collision_detection: bool = True
-    scan_timeout: float = 0.5
-    speed_limit_topic: str = 'speed_limit'
-
-    def __post_init__(self) -> None:
-        for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                    and math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name}: must be a finite number > 0 s, got {value!r}')
-        if self.path_durability not in PATH_DURABILITIES:
-            raise ValueError(f'path_durability: must be one of {list(PATH_DURABILITIES)}, '
-                             f'got {self.path_durability!r}')
-        if not isinstance(self.speed_limit_topic, str) or not self.speed_limit_topic:
-            raise ValueError(f'speed_limit_topic: must be a topic name, got '
-                             f'{self.speed_limit_topic!r}')
-
-    @staticmethod
-    def describe() -> list[dict[str, Any]]:
-        """Per node parameter: name, default, description, read_only (for declaration/docs)."""
-        return [
-            {'name': 'odom_timeout', 'default': 0.5, 'read_only': False,
-             'description': 'odometry received longer ago than this (node clock) is stale: '
-                            'zero velocity until fresh odometry arrives [s], > 0'},
-            {'name': 'enable_stamped_cmd_vel', 'default': False, 'read_only': True,
-             'description': 'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'},
-            {'name': 'path_durability', 'default': 'transient_local', 'read_only': True,
-             'description': "durability of the path subscription: 'transient_local' receives "
-                            'a latched path but does not match volatile publishers; '
-                            "'volatile' matches every publisher but misses latched paths"},
-            {'name': 'odom_frame_id', 'default': '', 'read_only': False,
-             'description': 'if set, odometry in another frame is ignored; if empty, the '
-                            "frame is odometry's header.frame_id. A path in another frame is "
-                            'followed through TF (/tf, /tf_static)'},
-            {'name': 'robot_base_frame', 'default': 'base_link', 'read_only': False,
-             'description': 'the robot base frame: header.frame_id of stamped cmd_vel '
-                            '(enable_stamped_cmd_vel), and the frame the scan frame is '
-                            'mounted in (TF base <- scan frame)'},
-            {'name': 'publish_predictions', 'default': True, 'read_only': False,
-             'description': 'publish ~/predicted_path and ~/reference_path every tick'},
-            {'name': 'latency_compensation', 'default': True, 'read_only': False,
-             'description': 'predict the odometry pose forward to the tick time (by its '
-                            'header.stamp age, when that is between 0 and max_odom_latency) '
-                            'with the last command, before computing the next one'},
-            {'name': 'max_odom_latency', 'default': 0.1, 'read_only': False,
-             'description': 'latency compensation only for odometry stamps at most this old '
-                            '(node clock); an older or future stamp is not extrapolated and '
-                            'is reported as clock skew [s], > 0'},
-            {'name': 'transform_timeout', 'default': 1.0, 'read_only': False,
-             'description': "for a path in another frame than odometry's: a dynamic TF edge "
-                            'between the two not updated for this long (node clock) is a TF '
-                            'error, zero velocity until it is updated; static transforms '
-                            'never go stale, future stamps are fine (Nav2 calls it '
-                            'transform_tolerance) [s], > 0'},
-            {'name': 'use_collision_detection', 'default': True, 'read_only': False,
-             'description': "check the way ahead against the laser scan on 'scan' and limit "
-                            'the speed so that the robot stops before any point (see '
-                            'docs/obstacles.md); while true the robot does not move until a '
-                            'first scan has come. Set it false on a robot without a laser'},
-            {'name': 'scan_timeout', 'default': 0.5, 'read_only': False,
-             'description': 'a scan received longer ago than this (node clock) is stale: zero '
-                            'velocity until a fresh one arrives (with '
-                            'use_collision_detection) [s], > 0'},
-            {'name': 'speed_limit_topic', 'default': 'speed_limit', 'read_only': True,
-             'description': 'the topic of nav2_msgs/SpeedLimit messages (as in Nav2 '
-                            'controller_server): a cap on desired_linear_vel, in percent of '
-                            'it or in m/s, 0 for none (see docs/nav2.md)'},
-        ]
 
 
 # --------------------------------------------------------------------------- descriptors
@@ -151,15 +66,6 @@ def _ros_type(type_name: str) -> int:
     if type_name.startswith('tuple[float'):
         return ParameterType.PARAMETER_DOUBLE_ARRAY
     raise TypeError(f'no ROS parameter type for MpcConfig field type {type_name!r}')
-
-
-def _range_text(lo: Any, hi: Any) -> str:
-    """Return 'lo to hi', '>= lo' or '<= hi' ('' without bounds)."""
-    if lo is not None and hi is not None:
-        return f'{lo:g} to {hi:g}'
-    if lo is not None:
-        return f'>= {lo:g}'
-    return f'<= {hi:g}' if hi is not None else ''
 
 
 def mpc_parameter_descriptor(field: Mapping[str, Any],
@@ -435,19 +341,3 @@ class ControllerParameters:
         """Return the pending CollisionConfig update (None: none) and forget it."""
         pending, self.pending_collision = self.pending_collision, None
         return pending
-
-
-# --------------------------------------------------------------------------- documentation
-
-
-def controller_parameter_rows() -> list[tuple[str, Any, str]]:
-    """Return (name, default, meaning) of every controller parameter, from the schema."""
-    rows = []
-    for d in MpcConfig.describe() + CollisionConfig.describe():
-        text = d['description'] + (f" [{d['unit']}]" if d['unit'] else '')
-        bounds = _range_text(d['min'], d['max'])
-        rows.append((d['name'], d['default'], text + (f'; {bounds}' if bounds else '')))
-    for d in NodeSettings.describe():
-        rows.append((d['name'], d['default'], d['description']
-                     + ('; read-only: set at start-up' if d['read_only'] else '')))
-    return rows

@@ -191,7 +191,8 @@ def profiled(environ: Mapping[str, str] | None = None) -> Iterator[None]:
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
              info: NodeInfo, errors: tuple[type[BaseException], ...] = (),
              error_prefix: str = '',
-             on_stop: Callable[[Any, int | None], None] | None = None) -> int:
+             on_stop: Callable[[Any, int | None], None] | None = None,
+             before_init: Callable[[], Any] | None = None) -> int:
     """
     Run the node ``make_node()`` builds until SIGINT or SIGTERM; return the exit code.
 
@@ -203,6 +204,11 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     None)`` runs (zero command, finish the bag), the node is destroyed, rclpy shut down, and
     the code is 0. A signal during the module imports returns 0 before ``rclpy.init``, one
     during ``rclpy.init`` before the node is built.
+
+    ``before_init()`` runs past the help and the params-file check, before ``rclpy.init``:
+    the node module's imports (a console-script module that imports no rclpy). Imported
+    after ``rclpy.init`` instead, they delay the node's discovery of the other participants:
+    ``excite`` then missed a publisher that was already there (test_excite.py).
     """
     argv = list(sys.argv if args is None else args)
 
@@ -219,6 +225,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         problem = params_file_problem(argv)
         if problem:
             return fail(problem)
+        if before_init is not None:
+            before_init()
+            if stop.requested is not None:
+                return 0    # stopped while the node module was imported
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy

@@ -146,7 +146,7 @@ def run_floor_node(argv: Sequence[str]) -> int:
     horizon = int(node.declare_parameter('horizon', 20).value)
     predictions = bool(node.declare_parameter('publish_predictions', True).value)
     tf = bool(node.declare_parameter('subscribe_tf', False).value)
-    # The controller's interface, QoS for QoS (nodes/controller.py).
+    # The controller's interface, QoS for QoS (nodes/controller_node.py).
     cmd = node.create_publisher(Twist, 'cmd_vel', 10)
     latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE,
@@ -380,14 +380,16 @@ TAKE = 'rclpy: taking messages (deserialization)'
 TAKEN_AT_TICK = 'odometry, scans, TF: taken by the tick (deserialization)'
 CATEGORIES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ('tick: MPC compute (core)', (('core/follower.py', 'compute'),)),
-    ('odometry in (conversion, checks)', (('nodes/controller.py', '_on_odom'),)),
-    ('scan in (conversion, checks)', (('nodes/controller.py', '_on_scan'),)),
-    ('cmd_vel out (conversion, publish)', (('nodes/controller.py', 'publish_command'),)),
+    ('odometry in (conversion, checks)', (('nodes/controller_node.py', '_on_odom'),)),
+    ('scan in (conversion, checks)', (('nodes/controller_node.py', '_on_scan'),)),
+    ('cmd_vel out (conversion, publish)',
+     (('nodes/controller_node.py', 'publish_command'),)),
     ('predicted paths (conversion, publish)',
-     (('nodes/controller.py', '_publish_predictions'),)),
-    ('diagnostics (conversion, publish)', (('nodes/controller.py', '_publish_diagnostics'),)),
+     (('nodes/controller_node.py', '_publish_predictions'),)),
+    ('diagnostics (conversion, publish)',
+     (('nodes/controller_node.py', '_publish_diagnostics'),)),
     ('path intake (submit, swap in)', (('nodes/path_intake.py', 'submit'),
-                                       ('nodes/controller.py', '_take_path'))),
+                                       ('nodes/controller_node.py', '_take_path'))),
     ('TF ingestion', (('nodes/tf_listener.py', '_take'),)),
     ('QoS watch (graph queries)', (('nodes/polled.py', 'check_next'),)),
     (TAKEN_AT_TICK, (('nodes/polled.py', 'take'),)),
@@ -398,7 +400,7 @@ TICK_NESTED = ('tick: MPC compute (core)', 'odometry in (conversion, checks)',
                'scan in (conversion, checks)', 'cmd_vel out (conversion, publish)',
                'predicted paths (conversion, publish)', 'diagnostics (conversion, publish)',
                'TF ingestion', 'QoS watch (graph queries)', TAKEN_AT_TICK)
-TICK = ('nodes/controller.py', '_on_tick')
+TICK = ('nodes/controller_node.py', '_on_tick')
 REST = 'rclpy: executor and the rest'
 TICK_REST = 'tick: the rest (TF lookup, latency compensation, checks)'
 
@@ -428,7 +430,7 @@ def profile_breakdown(path: str) -> tuple[float, dict[str, float]]:
                         for caller, timing in entry[4].items()
                         if _match(caller, ('nodes/polled.py', 'take')))
     shares[TAKE] = max(0.0, shares[TAKE] - taken_by_tick)
-    tick = cumulative(TICK) - cumulative(('nodes/controller.py', '_take_path'))
+    tick = cumulative(TICK) - cumulative(('nodes/controller_node.py', '_take_path'))
     shares[TICK_REST] = max(0.0, tick - sum(shares[n] for n in TICK_NESTED))
     shares[REST] = max(0.0, total - sum(shares.values()))
     return total, shares

@@ -16,8 +16,8 @@
 Print a node's parameters as a markdown table (the controller's is in README.md, a test checks).
 
 ``python -m mpc_follower.tools.params_doc [--node NODE] [--output FILE]``: the controller's
-table (MpcConfig's fields and the node's own, ``nodes/parameters.py``) or that of ``sim``,
-``path_publisher``, ``recorder`` (their ``PARAMETERS``), on stdout or written to FILE.
+table (MpcConfig's fields and the node's own, ``nodes/parameter_schema.py``) or that of
+``sim``, ``path_publisher``, ``recorder`` (their ``PARAMETERS``), on stdout or written to FILE.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def described_unit(description: str) -> str:
 
 def parameter_table() -> str:
     """Return every controller parameter (MpcConfig's, the node's, the robot's shape)."""
-    from mpc_follower.nodes.parameters import NodeSettings
+    from mpc_follower.nodes.parameter_schema import NodeSettings
 
     lines = ['| parameter | default | unit | meaning |', '|---|---|---|---|']
     for d in MpcConfig.describe() + CollisionConfig.describe():
