@@ -132,6 +132,8 @@
     # The topic of nav2_msgs/SpeedLimit messages (Nav2's speed limits): a cap on
     # desired_linear_vel, in percent of it or in m/s, 0 for none (read-only; docs/nav2.md).
     speed_limit_topic: speed_limit
+    # The odometry topic (nav_msgs/Odometry), as Nav2 controller_server's (read-only).
+    odom_topic: odom
     # The robot's shape: a disc of robot_radius [m] (0.001 to 10) ...
     robot_radius: 0.2
     # ... or a polygon in the base frame, Nav2's string form, e.g.

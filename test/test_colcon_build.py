@@ -43,7 +43,8 @@ from mpc_follower.conversions import odometry_to_pose
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGE = 'mpc_follower'
 EXECUTABLES = ('controller', 'sim', 'path_publisher', 'recorder')
-SHARE_FILES = ('package.xml', 'config/mpc_follower.yaml', 'launch/follow_path.launch.py')
+SHARE_FILES = ('package.xml', 'config/mpc_follower.yaml', 'config/nav2_params.yaml',
+               'launch/follow_path.launch.py')
 EXCLUDE = ('.venv', '.venv*', 'build', 'install', 'log', 'bags', '.git', '__pycache__',
            '*.egg-info', '.pytest_cache', '.hypothesis', 'out')
 BUILD_TIMEOUT = 120.0

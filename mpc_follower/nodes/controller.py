@@ -37,11 +37,13 @@ INFO = NodeInfo(
             'one velocity command on `cmd_vel` per tick at controller_frequency (zero '
             'velocity whenever it is not following: no or stale odometry, no or refused '
             'path, goal reached, solver failure). SIGINT/SIGTERM publish a zero command and '
-            'exit 0. See docs/controller.md.',
+            'exit 0. See docs/controller.md. Started as controller_server (-r '
+            '__node:=controller_server) it reads a Nav2 params file (config/nav2_params.yaml, '
+            'docs/nav2.md).',
     topics=(
         Topic('in', 'odom', 'nav_msgs/msg/Odometry',
               f'best effort (matches any publisher), depth {ODOM_DEPTH}, taken at each '
-              'tick'),
+              'tick; the topic is odom_topic'),
         Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
               'best effort, taken at each tick; with use_collision_detection the speed is '
               'limited so that the robot stops before what it sees'),

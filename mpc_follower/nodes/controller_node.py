@@ -118,7 +118,8 @@ class ControllerNode(Node):
         self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
         # Odometry raw, read with struct (conversions.odometry_cdr_reading): ~4 us, not ~40.
         self._odom_sub = self._qos_watch.add(
-            PolledSubscription(self, Odometry, 'odom', ODOM_QOS, polled, raw=True))
+            PolledSubscription(self, Odometry, self._settings.odom_topic, ODOM_QOS, polled,
+                               raw=True))
         self._scan_sub = self._qos_watch.add(
             PolledSubscription(self, LaserScan, 'scan', qos_profile_sensor_data, polled))
         self._take_odom = self._guarded(self._on_odom)
@@ -136,9 +137,12 @@ class ControllerNode(Node):
                 incompatible_qos=self._guarded(self._on_path_qos)))
 
         # follow_path (nav2_msgs/action/FollowPath) and speed_limit, answered off the tick.
+        nav2 = self._params.nav2   # the plugin names of Nav2's layout, or its defaults
         self._follow_path = FollowPathServer(self, self._inputs, lambda: self._cfg,
                                              lambda: self.publish_command(0.0, 0.0),
-                                             self._settings.speed_limit_topic)
+                                             self._settings.speed_limit_topic,
+                                             nav2.controllers, nav2.goal_checkers,
+                                             nav2.progress_checkers)
         self.add_pre_set_parameters_callback(coerce_to_declared(self))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(self._cfg.dt, self._on_tick)
@@ -398,7 +402,7 @@ class ControllerNode(Node):
         """Log and describe why there is no usable odometry."""
         if odom_age is None:
             self.get_logger().info('waiting for odometry on '
-                                   f"'{self.resolve_topic_name('odom')}'",
+                                   f"'{self.resolve_topic_name(self._settings.odom_topic)}'",
                                    throttle_duration_sec=10.0)
             return WARN, 'waiting for odometry'
         if odom_age < 0.0:

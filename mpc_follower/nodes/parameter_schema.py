@@ -52,6 +52,7 @@ class NodeSettings:
     use_collision_detection: bool = True
     scan_timeout: float = 0.5
     speed_limit_topic: str = 'speed_limit'
+    odom_topic: str = 'odom'
 
     def __post_init__(self) -> None:
         for name in ('odom_timeout', 'max_odom_latency', 'transform_timeout', 'scan_timeout'):
@@ -62,9 +63,10 @@ class NodeSettings:
         if self.path_durability not in PATH_DURABILITIES:
             raise ValueError(f'path_durability: must be one of {list(PATH_DURABILITIES)}, '
                              f'got {self.path_durability!r}')
-        if not isinstance(self.speed_limit_topic, str) or not self.speed_limit_topic:
-            raise ValueError(f'speed_limit_topic: must be a topic name, got '
-                             f'{self.speed_limit_topic!r}')
+        for name in ('speed_limit_topic', 'odom_topic'):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value:
+                raise ValueError(f'{name}: must be a topic name, got {value!r}')
 
     @staticmethod
     def describe() -> list[dict[str, Any]]:
@@ -116,6 +118,9 @@ class NodeSettings:
              'description': 'the topic of nav2_msgs/SpeedLimit messages (as in Nav2 '
                             'controller_server): a cap on desired_linear_vel, in percent of '
                             'it or in m/s, 0 for none (see docs/nav2.md)'},
+            {'name': 'odom_topic', 'default': 'odom', 'read_only': True,
+             'description': 'the odometry topic (nav_msgs/Odometry; as in Nav2 '
+                            'controller_server)'},
         ]
 
 

@@ -28,6 +28,8 @@ what ``--help`` needs) is ``parameter_schema``; its names are imported here as w
 * ``warn_unknown_parameters`` (every node, from ``runner.run_node``): a start-up parameter
   the node did not declare (a typo in a params file or a ``-p``) is a warning naming it
   and the closest name the node knows, instead of being ignored in silence.
+* ``apply_nav2_layout`` (the controller): Nav2 controller_server's parameter layout
+  (``nav2_layout``) onto the flat parameters, before they are declared.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from rclpy.parameter import Parameter
 
 from mpc_follower.core import MpcConfig
 from mpc_follower.core.collision import CollisionConfig
+from mpc_follower.nodes.nav2_layout import Nav2Layout, read_nav2_layout
 from mpc_follower.nodes.parameter_schema import (controller_parameter_rows,  # noqa: F401
                                                  NodeSettings, PATH_DURABILITIES)
 
@@ -193,16 +196,57 @@ def unknown_parameters(node: Node) -> list[tuple[str, str]]:
     return unknown
 
 
+def _unknown_text(node: Node, name: str, close: str) -> str:
+    """Return the warning for an unknown start-up parameter ``name`` (``close``: or '')."""
+    return (f"unknown parameter '{name}' ignored: node {node.get_fully_qualified_name()} has "
+            'no parameter of that name' + (f" (did you mean '{close}'?)" if close else '')
+            + '; its default stays in use')
+
+
 def warn_unknown_parameters(node: Node) -> list[str]:
     """Log a warning for each of ``unknown_parameters(node)``; return the warnings."""
     warnings = []
     for name, close in unknown_parameters(node):
-        warnings.append(
-            f"unknown parameter '{name}' ignored: node {node.get_fully_qualified_name()} has "
-            'no parameter of that name' + (f" (did you mean '{close}'?)" if close else '')
-            + '; its default stays in use')
+        warnings.append(_unknown_text(node, name, close))
         node.get_logger().warning(warnings[-1])
     return warnings
+
+
+# --------------------------------------------------------------------------- Nav2's layout
+
+
+def apply_nav2_layout(node: Node, flat_names: Sequence[str]) -> Nav2Layout:
+    """
+    Read Nav2 controller_server's layout out of the start-up parameters; call before declaring.
+
+    What it maps (``nav2_layout.read_nav2_layout``) becomes the start-up value of the flat
+    parameter; the Nav2 names it read leave the overrides (they are not declared, so not
+    unknown either), and its unknown ones are warned about here, with the closest Nav2 name,
+    in the words of ``warn_unknown_parameters``. Its warnings are logged as warnings, what
+    it takes without effect as one info line.
+    """
+    overrides = _overrides(node)
+    if overrides is None:
+        return read_nav2_layout({}, flat_names)
+    layout = read_nav2_layout({n: p.value for n, p in overrides.items()}, flat_names)
+    log = node.get_logger()
+    for name in layout.taken:
+        overrides.pop(name, None)
+    for name, close in layout.unknown:
+        overrides.pop(name, None)
+        log.warning(_unknown_text(node, name, close))
+    for name, value in layout.flat.items():
+        overrides[name] = Parameter(name, value=value)
+    for warning in layout.warnings:
+        log.warning(f"Nav2's parameters: {warning}")
+    if layout.notes:
+        log.info("Nav2's parameters taken without effect: " + '; '.join(layout.notes))
+    if layout.used:
+        log.info(f"Nav2's parameter layout read: controller {list(layout.controllers)}, goal "
+                 f'checker {list(layout.goal_checkers)}, progress checker '
+                 f'{list(layout.progress_checkers)}; {len(layout.flat)} parameters set from '
+                 'it (docs/nav2.md, "Using it with Nav2")')
+    return layout
 
 
 # --------------------------------------------------------------------------- declaration
@@ -280,6 +324,8 @@ class ControllerParameters:
 
     def __init__(self, node: Node) -> None:
         """Declare the parameters on ``node``; a refused value raises ``ValueError``."""
+        # Nav2's layout (FollowPath.<name>, the checkers): the plugin names a goal may give.
+        self.nav2 = apply_nav2_layout(node, MPC_FIELDS + NODE_FIELDS + COLLISION_FIELDS)
         float_overrides(node, {f['name']: f['default']
                                for f in MpcConfig.describe() + NodeSettings.describe()
                                + CollisionConfig.describe()})
