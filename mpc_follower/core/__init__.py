@@ -12,12 +12,34 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""numpy + osqp core of mpc_follower: no ROS imports here (a test enforces it)."""
+"""
+numpy + osqp core of mpc_follower: no ROS imports here (a test enforces it).
 
-from mpc_follower.core.config import MpcConfig
-from mpc_follower.core.follower import Command, PathFollower, Status
-from mpc_follower.core.mpc import LinearMpc, MpcProblem, MpcSolution, MpcSolver
-from mpc_follower.core.phases import Phase
+The names below are imported from their modules when first asked for (``from
+mpc_follower.core import MpcConfig`` imports ``core.config`` only): a module of the core,
+``core.config`` for ``controller --help``, comes without the MPC's scipy and osqp.
+"""
 
-__all__ = ['Command', 'LinearMpc', 'MpcConfig', 'MpcProblem', 'MpcSolution', 'MpcSolver',
-           'PathFollower', 'Phase', 'Status']
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Name -> the core module it comes from.
+_MODULES = {
+    'MpcConfig': 'config',
+    'Command': 'follower', 'PathFollower': 'follower', 'Status': 'follower',
+    'LinearMpc': 'mpc', 'MpcProblem': 'mpc', 'MpcSolution': 'mpc', 'MpcSolver': 'mpc',
+    'Phase': 'phases',
+}
+
+__all__ = sorted(_MODULES)
+
+
+def __getattr__(name: str) -> Any:
+    """Return one of ``__all__``, importing its module."""
+    if name not in _MODULES:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(f'{__name__}.{_MODULES[name]}'), name)
+    globals()[name] = value
+    return value

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
-from mpc_follower.core import MpcConfig
-from mpc_follower.core.collision import CollisionConfig
+from mpc_follower.core.collision_config import CollisionConfig
+from mpc_follower.core.config import MpcConfig
 
 PATH_DURABILITIES = ('transient_local', 'volatile')
 
