@@ -185,6 +185,8 @@
     lethal_cost_threshold: 99
     # Unknown costmap cells (-1) are free (true) or obstacles (false).
     allow_unknown: true
+    # The odometry topic (nav_msgs/Odometry), as Nav2 controller_server's (read-only).
+    odom_topic: odom
     # The robot's shape: a disc of robot_radius [m] (0.001 to 10) ...
     robot_radius: 0.2
     # ... or a polygon in the base frame, Nav2's string form, e.g.

@@ -62,13 +62,13 @@ def test_the_monitor_reports_warns_and_applies(domain_id, node_processes):
         assert abs(float(d[f'{axis}_gain_estimate']) - 1.0) < 0.1, d
     assert 'base lags 0.2' in d['drive_train_mismatch'], d
     assert 'configured 0' in d['drive_train_mismatch'], d
-    assert within(d['input_delay_applied'], DELAY), d
+    assert within(d['angular_delay_applied'], DELAY), d
     assert within(d['angular_time_constant_applied'], LAG), d
     assert 'the drive train is not the configured one: ' in lagging.controller_output
-    assert '(applied: input_delay 0.1' in lagging.controller_output
+    assert '(applied: dead times 0.1' in lagging.controller_output
     d = ideal.last_diagnostics
     assert d['drive_train_mismatch'] == '', d
-    assert float(d['input_delay_applied']) == 0.0, d
+    assert float(d['angular_delay_applied']) == 0.0, d
     assert float(d['linear_time_constant_applied']) == 0.0, d
     assert float(d['angular_time_constant_applied']) == 0.0, d
     assert 'the drive train is not the configured one' not in ideal.controller_output

@@ -307,8 +307,10 @@ def applied_config(cfg: MpcConfig, estimate: DriveTrainEstimate,
     linear axis's where the angular one is unknown); each time constant its axis's. Values
     within ``APPLY_TOLERANCE`` of ``current`` (the configuration in force, default ``cfg``)
     keep it; values under ``APPLY_MIN`` count as 0. An axis never identified keeps ``cfg``'s.
-    The gains are estimated but not applied: the configuration has no gain yet (where it
-    gains ``linear_gain`` / ``angular_gain``, they go in here the same way).
+    Configured per-axis dead times (``linear_delay`` / ``angular_delay`` >= 0) give way to
+    the applied ``input_delay``. The gains are estimated and reported, not applied (applied
+    with the per-axis dead times, they made the untold S-curve of the RPP benchmark worse:
+    10.9 cm against 1.5).
     """
     changes = _applied_values(cfg, estimate, cfg if current is None else current)
     return cfg.replace(**changes) if changes else cfg
@@ -322,6 +324,9 @@ def _applied_values(cfg: MpcConfig, estimate: DriveTrainEstimate, current: MpcCo
     source = ang if math.isfinite(ang.delay) else lin
     if math.isfinite(source.delay):
         changes['input_delay'] = _settled(min(source.delay, 2.0), current.input_delay)
+        # The one dead time applied to both axes: per-axis ones configured give way to it.
+        changes.update({f'{axis}_delay': -1.0 for axis in ('linear', 'angular')
+                        if getattr(current, f'{axis}_delay') >= 0.0})
     if math.isfinite(lin.time_constant):
         changes['linear_time_constant'] = _settled(lin.time_constant,
                                                    current.linear_time_constant)
@@ -345,11 +350,11 @@ def mismatches(estimate: DriveTrainEstimate, cfg: MpcConfig) -> list[str]:
     is identified yet.
     """
     out = []
-    told_gain = (1.0, 1.0)
+    told_gain = cfg.gains
     for k, (axis, e) in enumerate(zip(('v', 'w'), estimate.axes)):
         if not math.isfinite(e.delay):
             continue
-        checks = (('a dead time of', e.delay, cfg.input_delay),
+        checks = (('a dead time of', e.delay, cfg.delays[k]),
                   ('lags', e.time_constant, cfg.time_constants[k]))
         for what, found, told in checks:
             if abs(found - told) > max(WARN_TOLERANCE[0], WARN_TOLERANCE[1] * told):

@@ -23,13 +23,13 @@ off the executor's thread by ``nodes/path_intake.py`` and TF comes in through
 (``nodes/polled.py``): the executor wakes for the timer, not for every message. The MPC runs
 in the path's frame: odometry's pose is brought into it through TF at every tick. Topics,
 parameters and what the node does in each failure case (status, zero velocity, log):
-``docs/controller.md`` and ``controller --help``.
+``docs/controller.md`` and ``controller --help``. The console script's module, which imports
+no rclpy (the help, ``main``), is ``controller``.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, Callable
 
@@ -38,10 +38,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
@@ -52,22 +50,22 @@ from sensor_msgs.msg import LaserScan
 from mpc_follower import conversions
 from mpc_follower.core import Command, MpcConfig, PathFollower, Status
 from mpc_follower.core.transforms import TransformBuffer
+from mpc_follower.nodes.controller import ODOM_DEPTH
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
 from mpc_follower.nodes.costmap_input import CostmapInput
 from mpc_follower.nodes.drive_train_watch import DriveTrainWatch
 from mpc_follower.nodes.follow_path_server import FollowPathServer
-from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
-                                           ControllerParameters, NodeSettings)
+from mpc_follower.nodes.parameters import (coerce_to_declared, ControllerParameters,
+                                           NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
 from mpc_follower.nodes.polled import PolledSubscription, QosWatch, received_time
 from mpc_follower.nodes.polled import TakenByTheTick
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
 from mpc_follower.nodes.scan_input import (NO_COSTMAP, NO_SCAN, ScanCheck, ScanInput,
                                            STALE_COSTMAP, STALE_SCAN, tighter)
 from mpc_follower.nodes.tf_listener import TF_MISSING, TfListener
 
-__all__ = ['ControllerNode', 'INFO', 'main', 'predict_pose', 'stamp_nanoseconds']
+__all__ = ['ControllerNode', 'predict_pose', 'stamp_nanoseconds']
 
 NODE_NAME = 'mpc_follower'
 DIAGNOSTICS_PERIOD = 0.1  # s: /diagnostics every this long (every tick below 10 Hz)
@@ -76,50 +74,13 @@ QOS_LOG_PERIOD = 5.0      # s: an incompatible-QoS warning (per policy) at most 
 STOP_ACK_TIMEOUT = 0.5    # s to wait for subscribers to acknowledge the final zero command
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 # Odometry waits for the tick in the reader's queue: deep enough for 200 Hz odometry at 4 Hz.
-ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=ODOM_DEPTH,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
 # The costmap: reliable, the latest only; volatile matches Nav2's transient-local publisher.
 COSTMAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-
-INFO = NodeInfo(
-    prog='controller',
-    summary='The mpc_follower controller node (node name mpc_follower): follows the latest '
-            'path on `path` with linearized MPC, from the odometry on `odom`, and publishes '
-            'one velocity command on `cmd_vel` per tick at controller_frequency (zero '
-            'velocity whenever it is not following: no or stale odometry, no or refused '
-            'path, goal reached, solver failure). SIGINT/SIGTERM publish a zero command and '
-            'exit 0. See docs/controller.md.',
-    topics=(
-        Topic('in', 'odom', 'nav_msgs/msg/Odometry',
-              f'best effort (matches any publisher), depth {ODOM_QOS.depth}, taken at each '
-              'tick'),
-        Topic('in', 'scan', 'sensor_msgs/msg/LaserScan',
-              'best effort, taken at each tick; with use_collision_detection the speed is '
-              'limited so that the robot stops before what it sees'),
-        Topic('in', 'local_costmap/costmap', 'nav_msgs/msg/OccupancyGrid',
-              "reliable, depth 1, taken at each tick; with 'costmap' in observation_sources "
-              'an obstacle source as the scan (the topic is local_costmap_topic)'),
-        Topic('in', 'path', 'nav_msgs/msg/Path',
-              'reliable, depth 1, durability from path_durability; in any frame TF links '
-              "to odometry's"),
-        Topic('in', '/tf', 'tf2_msgs/msg/TFMessage',
-              'reliable, depth 100 (as tf2_ros), taken at each tick'),
-        Topic('in', '/tf_static', 'tf2_msgs/msg/TFMessage',
-              'reliable, transient local, depth 100 (as tf2_ros), taken at each tick'),
-        Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
-              'or TwistStamped with enable_stamped_cmd_vel'),
-        Topic('out', '~/predicted_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
-        Topic('out', '~/reference_path', 'nav_msgs/msg/Path', 'with publish_predictions'),
-        Topic('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'about 10 Hz'),
-        Topic('in', 'follow_path', 'nav2_msgs/action/FollowPath',
-              "action server, as Nav2's controller_server (docs/nav2.md); needs nav2_msgs"),
-        Topic('in', 'speed_limit', 'nav2_msgs/msg/SpeedLimit',
-              'reliable; the topic is speed_limit_topic; caps desired_linear_vel'),
-    ),
-    parameters=controller_parameter_rows())
 
 
 class ControllerNode(Node):
@@ -176,7 +137,8 @@ class ControllerNode(Node):
         self._qos_logged: dict[Any, float] = {}        # QoS policy kind -> monotonic time logged
         # Odometry raw, read with struct (conversions.odometry_cdr_reading): ~4 us, not ~40.
         self._odom_sub = self._qos_watch.add(
-            PolledSubscription(self, Odometry, 'odom', ODOM_QOS, polled, raw=True))
+            PolledSubscription(self, Odometry, self._settings.odom_topic, ODOM_QOS, polled,
+                               raw=True))
         self._scan_sub = self._qos_watch.add(
             PolledSubscription(self, LaserScan, 'scan', qos_profile_sensor_data, polled))
         self._take_odom = self._guarded(self._on_odom)
@@ -203,9 +165,12 @@ class ControllerNode(Node):
                 incompatible_qos=self._guarded(self._on_path_qos)))
 
         # follow_path (nav2_msgs/action/FollowPath) and speed_limit, answered off the tick.
+        nav2 = self._params.nav2   # the plugin names of Nav2's layout, or its defaults
         self._follow_path = FollowPathServer(self, self._inputs, lambda: self._cfg,
                                              lambda: self.publish_command(0.0, 0.0),
                                              self._settings.speed_limit_topic,
+                                             nav2.controllers, nav2.goal_checkers,
+                                             nav2.progress_checkers,
                                              accepting=self.CONFIGURE_AT_START)
         self._timer = self.create_timer(self._cfg.dt, self._on_tick)
         self.get_logger().info(
@@ -473,7 +438,7 @@ class ControllerNode(Node):
         """Log and describe why there is no usable odometry."""
         if odom_age is None:
             self.get_logger().info('waiting for odometry on '
-                                   f"'{self.resolve_topic_name('odom')}'",
+                                   f"'{self.resolve_topic_name(self._settings.odom_topic)}'",
                                    throttle_duration_sec=10.0)
             return WARN, 'waiting for odometry'
         if odom_age < 0.0:
@@ -640,23 +605,3 @@ class ControllerNode(Node):
         return {'collision_source': self._scan_check.source,
                 'costmap_age': age if age is not None else math.nan,
                 'costmap_period': self._costmap.period}
-
-
-def main(args: list[str] | None = None) -> int:
-    """Run the controller node until SIGINT/SIGTERM; publish a zero command on the way out."""
-    def stop(node: ControllerNode, signum: int | None) -> None:
-        if not rclpy.ok():
-            return
-        acked = node.stop()
-        node.get_logger().info(
-            'shutting down' + (f' on signal {signum}' if signum is not None else '')
-            + ': published zero velocity'
-            + (' (acknowledged by every subscriber)' if acked else ''))
-
-    return run_node(ControllerNode, args, info=INFO,
-                    errors=(ValueError, TypeError, ParameterException),
-                    on_stop=stop)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

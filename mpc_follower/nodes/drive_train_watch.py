@@ -71,8 +71,9 @@ class DriveTrainWatch:
         if self.mismatch and now - self._warned >= WARN_PERIOD:
             self._warned = now
             applied = follower.config
-            what = (f'applied: input_delay {applied.input_delay:g} s, time constants '
-                    f'{applied.linear_time_constant:g} / {applied.angular_time_constant:g} s'
+            what = (f'applied: dead times {applied.delays[0]:g} / {applied.delays[1]:g} s, '
+                    f'time constants {applied.linear_time_constant:g} / '
+                    f'{applied.angular_time_constant:g} s'
                     if cfg.apply_drive_train_estimate else
                     'not applied (apply_drive_train_estimate is false)')
             joined = '; '.join(self.mismatch)
@@ -89,7 +90,7 @@ class DriveTrainWatch:
         applied = follower.config
         out['drive_train_distance'] = self.estimate.distance
         out['drive_train_mismatch'] = '; '.join(self.mismatch)
-        out['input_delay_applied'] = applied.input_delay
-        out['linear_time_constant_applied'] = applied.linear_time_constant
-        out['angular_time_constant_applied'] = applied.angular_time_constant
+        for k, name in enumerate(('linear', 'angular')):
+            out[f'{name}_delay_applied'] = applied.delays[k]
+            out[f'{name}_time_constant_applied'] = applied.time_constants[k]
         return out

@@ -13,34 +13,11 @@
 # limitations under the License.
 
 """
-The controller as a managed lifecycle node, as nav2_lifecycle_manager drives controller_server.
+The lifecycle controller's console script (``lifecycle_controller``): ``--help`` and ``main``.
 
-Console script ``lifecycle_controller``: the controller node of ``nodes/controller.py``
-(same parameters, topics and action) as an ``rclpy.lifecycle`` node, with Nav2's bond. An
-entry point, not a parameter: the kind of node (its ``change_state`` / ``get_state``
-services) is fixed when the node is built, before its parameters are read. The plain
-``controller`` stays as it is for users without Nav2. The states, as controller_server's
-(navigation2 1.3.13):
-
-- unconfigured (the start): the parameters are declared (and can be set); nothing else
-  exists: no subscriptions, no ``cmd_vel``, no ``follow_path`` server;
-- configure: everything of the plain node is created, the tick's timer stopped: inactive;
-- inactive: ``follow_path`` goals are rejected, nothing is published on ``cmd_vel``;
-- activate: goals accepted, the tick runs, and the bond with the lifecycle manager is
-  created (``bond_heartbeat_period`` > 0);
-- deactivate: the running goal ends ABORTED with code 0 (CANCELED where a cancel was
-  asked), a zero on ``cmd_vel``, the tick stops, the bond is broken;
-- cleanup: what configure created is destroyed (subscriptions, publishers, timers, the
-  ``follow_path`` server and its thread, the path intake's worker): unconfigured again;
-- shutdown (from any state), SIGINT/SIGTERM, or the node destroyed: deactivate and clean up
-  first where needed, as nav2_util::LifecycleNode's pre-shutdown does.
-
-With ``autostart_node`` (read-only, default false, as nav2_util's) it configures and
-activates itself at the start, for a robot without a lifecycle manager.
-
-The bond (``nodes/bond.py``): id the node's name, on topic ``bond``, a heartbeat every
-``bond_heartbeat_period`` s (read-only, Nav2's default 0.1; 0 turns it off), announced timeout
-4.0 s; this end never times out on the manager, as nav2_util's.
+The node (``LifecycleControllerNode``: the controller as a managed lifecycle node with Nav2's
+bond; its states are described in ``lifecycle_controller_node``) is imported when the node
+starts, as ``controller`` does; the names of that module are also answered here.
 """
 
 from __future__ import annotations
@@ -49,24 +26,8 @@ from dataclasses import replace
 import sys
 from typing import Any
 
-from lifecycle_msgs.msg import State
-from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-
-from mpc_follower.nodes.bond import Bond, BOND_MISSING
-from mpc_follower.nodes.controller import ControllerNode, INFO as CONTROLLER_INFO
-from mpc_follower.nodes.controller import STOP_ACK_TIMEOUT
+from mpc_follower.nodes.controller import INFO as CONTROLLER_INFO
 from mpc_follower.nodes.runner import run_node
-
-__all__ = ['INFO', 'LifecycleControllerNode', 'main']
-
-BOND_TOPIC = 'bond'
-BOND_HEARTBEAT_PERIOD = 0.1   # s: nav2_util::LifecycleNode's default bond_heartbeat_period
-BOND_HEARTBEAT_TIMEOUT = 4.0  # s: what nav2_util::LifecycleNode sets (the manager's own rules)
 
 INFO = replace(
     CONTROLLER_INFO, prog='lifecycle_controller',
@@ -80,180 +41,39 @@ INFO = replace(
             'deactivate aborts the goal and publishes a zero. See docs/nav2.md.')
 
 
-class LifecycleControllerNode(ControllerNode, LifecycleNode):
-    """The controller node, configured and activated through its lifecycle transitions."""
+def _import_node() -> Any:
+    """Import the node module (rclpy with it): past the help, before rclpy.init."""
+    from mpc_follower.nodes import lifecycle_controller_node
+    return lifecycle_controller_node
 
-    CONFIGURE_AT_START = False
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._configured = False
-        self._active = False
-        self._bond: Bond | None = None
-        self._made: dict[str, list[Any]] = {}   # what configure created, by kind
-        self.bond_heartbeat_period = float(self.declare_parameter(
-            'bond_heartbeat_period', BOND_HEARTBEAT_PERIOD, ParameterDescriptor(
-                description='s between two bond heartbeats to the lifecycle manager '
-                            '(0: no bond)', read_only=True)).value)
-        autostart = bool(self.declare_parameter('autostart_node', False, ParameterDescriptor(
-            description='configure and activate on its own at the start, without a '
-                        'lifecycle manager', read_only=True)).value)
-        if autostart:   # once spinning: the transitions' callbacks need the node built
-            self._autostart = self.create_timer(0.0, self._start_on_its_own,
-                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(
-            'lifecycle node: unconfigured, ' + ('configuring and activating on its own '
-                                                '(autostart_node)' if autostart else
-                                                'waiting for its transitions (configure, '
-                                                'activate) from a lifecycle manager'))
+def _make_node() -> Any:
+    """Build the node; rclpy's refusals of a parameter become a ValueError."""
+    from rclpy.exceptions import ParameterException
 
-    def _start_on_its_own(self) -> None:
-        """Configure and activate (``autostart_node``), as nav2_util::LifecycleNode does."""
-        self.destroy_timer(self._autostart)
-        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            self.get_logger().error('autostart_node: configure failed')
-        elif self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-            self.get_logger().error('autostart_node: activate failed')
+    try:
+        return _import_node().LifecycleControllerNode()
+    except ParameterException as exc:
+        raise ValueError(str(exc)) from None
 
-    # ------------------------------------------------------------------ transitions
 
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Create what the plain node has, the tick stopped: inactive."""
-        before = self._entities()
-        try:
-            self._configure()
-        except Exception as exc:   # bad parameters, a bug: stay unconfigured, say why
-            self.get_logger().error(f'configure failed: {type(exc).__name__}: {exc}')
-            self._made = self._created_since(before)
-            self._destroy_made()
-            return TransitionCallbackReturn.FAILURE
-        self._timer.cancel()
-        self._made = self._created_since(before)
-        self._configured = True
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Accept goals, start the tick, create the bond."""
-        self._follow_path.accepting = True
-        self._timer.reset()
-        self._active = True
-        self._create_bond()
-        return super().on_activate(state)
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """End the goal (ABORTED, code 0), publish a zero, stop the tick, break the bond."""
-        self._deactivate()
-        return super().on_deactivate(state)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Destroy what configure created: unconfigured."""
-        self._cleanup()
-        return super().on_cleanup(state)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Deactivate and clean up first where needed."""
-        self._deactivate()
-        self._cleanup()
-        return super().on_shutdown(state)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Stop and destroy everything; unconfigured again (a transition raised)."""
-        self._deactivate()
-        self._cleanup()
-        return TransitionCallbackReturn.SUCCESS
-
-    # ------------------------------------------------------------------ the work
-
-    def _deactivate(self) -> None:
-        if not self._active:
-            return
-        self._active = False
-        self._follow_path.deactivate('the controller was deactivated')
-        self.publish_command(0.0, 0.0)
-        self._timer.cancel()
-        self._destroy_bond()
-
-    def _cleanup(self) -> None:
-        if not self._configured:
-            return
-        self._configured = False
-        self._follow_path.close()
-        self._intake.close()
-        self._destroy_made()
-
-    def _create_bond(self) -> None:
-        if self.bond_heartbeat_period <= 0.0:
-            return
-        if BOND_MISSING:
-            self.get_logger().warning(f'{BOND_MISSING}: set bond_timeout: 0.0 in the '
-                                      "lifecycle manager's parameters")
-            return
-        self.get_logger().info(f'creating bond ({self.get_name()}) to the lifecycle manager')
-        self._bond = Bond(self, BOND_TOPIC, self.get_name(),
-                          heartbeat_period=self.bond_heartbeat_period,
-                          heartbeat_timeout=BOND_HEARTBEAT_TIMEOUT,
-                          disable_heartbeat_timeout=True)
-        self._bond.start()
-
-    def _destroy_bond(self) -> None:
-        if self._bond is not None:
-            self.get_logger().info(f'destroying bond ({self.get_name()}) to the lifecycle '
-                                   'manager')
-            self._bond.destroy()
-            self._bond = None
-
-    # What configure creates, destroyed by cleanup: found as the difference of the node's
-    # entities, so that a publisher or subscription added to the controller later is too.
-    _KINDS = {'subscriptions': 'destroy_subscription', 'publishers': 'destroy_publisher',
-              'timers': 'destroy_timer', 'clients': 'destroy_client',
-              'services': 'destroy_service', 'guards': 'destroy_guard_condition'}
-
-    def _entities(self) -> dict[str, list[Any]]:
-        return {kind: list(getattr(self, kind)) for kind in self._KINDS}
-
-    def _created_since(self, before: dict[str, list[Any]]) -> dict[str, list[Any]]:
-        now = self._entities()
-        return {kind: [e for e in now[kind] if not any(e is b for b in before[kind])]
-                for kind in self._KINDS}
-
-    def _destroy_made(self) -> None:
-        for kind, entities in self._made.items():
-            for entity in entities:
-                getattr(self, self._KINDS[kind])(entity)
-        self._made = {}
-
-    # ------------------------------------------------------------------ the end
-
-    def stop(self, timeout: float = STOP_ACK_TIMEOUT) -> bool:
-        """Deactivate (a zero, acknowledged within ``timeout`` s) and clean up, as Nav2's."""
-        acked = True
-        if self._active:
-            self.trigger_deactivate()
-            acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
-        if self._configured:
-            self.trigger_cleanup()
-        return acked
-
-    def destroy_node(self) -> None:
-        """Deactivate and clean up where needed, then destroy the node."""
-        self._deactivate()
-        self._cleanup()
-        LifecycleNode.destroy_node(self)
-
-    @property
-    def lifecycle_state(self) -> int:
-        """Return the primary state's id (lifecycle_msgs/State), from the node's own flags."""
-        if self._active:
-            return State.PRIMARY_STATE_ACTIVE
-        return State.PRIMARY_STATE_INACTIVE if self._configured \
-            else State.PRIMARY_STATE_UNCONFIGURED
+def __getattr__(name: str) -> Any:
+    """Return a name of ``lifecycle_controller_node`` (importing it, rclpy with it)."""
+    if name.startswith('__'):
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    try:
+        return getattr(_import_node(), name)
+    except AttributeError:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the lifecycle controller until SIGINT/SIGTERM (deactivated and cleaned up then)."""
-    def stop(node: LifecycleControllerNode, signum: int | None) -> None:
-        if not rclpy.ok():
+    def stop(node: Any, signum: int | None) -> None:
+        if not node.context.ok():
             return
+        from lifecycle_msgs.msg import State
+
         active = node.lifecycle_state == State.PRIMARY_STATE_ACTIVE
         acked = node.stop()
         node.get_logger().info(
@@ -261,8 +81,8 @@ def main(args: list[str] | None = None) -> int:
             + (': deactivated, published zero velocity' if active else '')
             + (' (acknowledged by every subscriber)' if active and acked else ''))
 
-    return run_node(LifecycleControllerNode, args, info=INFO,
-                    errors=(ValueError, TypeError, ParameterException), on_stop=stop)
+    return run_node(_make_node, args, info=INFO, errors=(ValueError, TypeError),
+                    on_stop=stop, before_init=_import_node)
 
 
 if __name__ == '__main__':
