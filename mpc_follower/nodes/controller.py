@@ -55,6 +55,7 @@ from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.controller_inputs import (ControlInput, ControllerInputs, PathPose,
                                                   predict_pose, stamp_nanoseconds)
 from mpc_follower.nodes.follow_path_server import FollowPathServer
+from mpc_follower.nodes.log_gate import GatedLogger
 from mpc_follower.nodes.parameters import (coerce_to_declared, controller_parameter_rows,
                                            ControllerParameters, NodeSettings)
 from mpc_follower.nodes.path_intake import PathIntake
@@ -185,6 +186,13 @@ class ControllerNode(Node):
             f'{"TwistStamped" if stamped else "Twist"}; '
             + (f'{TF_MISSING}; ' if TF_MISSING else 'paths in any frame through TF; ')
             + 'publishing zero until a path and odometry arrive')
+
+    def get_logger(self) -> GatedLogger:
+        """Return the node's logger, its throttled calls dropped before rclpy's caller lookup."""
+        gated = self.__dict__.get('_gated_logger')
+        if gated is None:   # the idle tick logs throttled: rclpy's lookup was 70 % of it
+            gated = self._gated_logger = GatedLogger(super().get_logger())
+        return gated
 
     def destroy_node(self) -> None:
         """End the goals, stop the path intake's worker, then destroy the node."""
