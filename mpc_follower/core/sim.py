@@ -142,6 +142,13 @@ class SimParams:
                     or self.seed < 0:
                 raise ValueError(f'seed: must be an integer >= 0 or None, got {self.seed!r}')
             object.__setattr__(self, 'seed', int(self.seed))
+        # What steady_state applies, made once (the sim calls it at every step): read-only.
+        object.__setattr__(self, '_steady_stages', (
+            _frozen(self.deadbands, 2) if self.linear_deadband > 0.0
+            or self.angular_deadband > 0.0 else None,
+            _frozen(self.gains, 2) if self.linear_gain != 1.0 or self.angular_gain != 1.0
+            else None,
+            _frozen(self.velocity_limits, 2)))
 
     @property
     def time_constants(self) -> FloatArray:
@@ -174,12 +181,12 @@ class SimParams:
         (Before the accelerations limit it; without lag the twist it takes at once.)
         """
         u = np.array(cmd, dtype=float).reshape(2)
-        if self.linear_deadband > 0.0 or self.angular_deadband > 0.0:
-            u[np.abs(u) < self.deadbands] = 0.0
-        if self.linear_gain != 1.0 or self.angular_gain != 1.0:
-            u = u * self.gains
-        vel_lim = self.velocity_limits
-        return np.clip(u, -vel_lim, vel_lim)
+        deadbands, gains, vel_lim = self._steady_stages
+        if deadbands is not None:
+            u[np.abs(u) < deadbands] = 0.0
+        if gains is not None:
+            u = u * gains
+        return u.clip(-vel_lim, vel_lim)
 
     @property
     def velocity_limits(self) -> FloatArray:
@@ -259,6 +266,16 @@ class UnicycleSim:
                  initial_pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         self._params = params if params is not None else SimParams()
         self._rng = np.random.default_rng(self._params.seed)
+        # The stages' constants, made once (read-only): a step is called ten times a tick.
+        p = self._params
+        self._delays = tuple(float(d) for d in p.delays)
+        self._tau = _frozen(p.time_constants, 2)
+        self._lagging = self._tau > 0.0
+        self._lagging.setflags(write=False)
+        self._any_lag = bool(np.any(self._lagging))
+        self._all_lag = bool(np.all(self._lagging))
+        self._accel_lim = _frozen(p.accel_limits, 2)
+        self._vel_lim = _frozen(p.velocity_limits, 2)
         self.reset(initial_pose)
 
     @property
@@ -279,6 +296,7 @@ class UnicycleSim:
         p[2] = wrap_angle(p[2])
         self._state = SimState(t=float(t), pose=p, twist=np.zeros(2))
         self._lag = self._state.twist             # the lag's state: the twist without noise
+        self._pose = self._state.pose             # the pose a step moves (_hold, _moved)
         self._noise: FloatArray | None = None     # the last step's motion noise, if any
         self._sent = InFlight()                   # the commands sent, for the dead time
         return self._state
@@ -305,12 +323,13 @@ class UnicycleSim:
             raise ValueError(f'cmd: must be finite, got {u_cmd}')
         if not math.isfinite(dt) or dt <= 0.0:
             raise ValueError(f'dt: must be finite and > 0, got {dt!r}')
-        p = self._params
         t = self._state.t
         noise = self._motion_noise()
-        delay_v, delay_w = (float(d) for d in p.delays)
+        delay_v, delay_w = self._delays
+        self._pose = self._state.pose
         if delay_v == 0.0 and delay_w == 0.0:
-            return self._moved(self._hold(u_cmd, dt, noise), t, dt)
+            self._hold(u_cmd, dt, noise)
+            return self._moved(t, dt)
         self._sent.add(t, float(u_cmd[0]), float(u_cmd[1]))
         if delay_v == delay_w:
             self._sent.prune(t, delay_v)
@@ -321,15 +340,15 @@ class UnicycleSim:
                              self._sent.segments(t, t + dt, delay_w))
         for h, u in pieces:
             self._hold(np.array(u), h, noise)
-        return self._moved(self._state, t, dt)
+        return self._moved(t, dt)
 
-    def _moved(self, state: SimState, t: float, dt: float) -> SimState:
+    def _moved(self, t: float, dt: float) -> SimState:
         """End a step: the clock at ``t + dt`` exactly, the reported twist with motion noise."""
         # The pieces' times add up to dt up to rounding: the clock moves by dt exactly.
-        twist = state.twist
+        twist = self._lag
         if self._noise is not None and np.any(np.abs(twist) > MOVING):
             twist = twist + self._noise
-        self._state = SimState(t=t + dt, pose=state.pose, twist=twist)
+        self._state = SimState(t=t + dt, pose=self._pose, twist=twist)
         return self._state
 
     def _motion_noise(self) -> FloatArray | None:
@@ -340,36 +359,35 @@ class UnicycleSim:
             self._noise = self._rng.normal(0.0, 1.0, 2) * np.asarray(std)
         return self._noise
 
-    def _hold(self, u_cmd: FloatArray, dt: float, noise: FloatArray | None = None) -> SimState:
+    def _hold(self, u_cmd: FloatArray, dt: float, noise: FloatArray | None = None) -> None:
         """
         Apply the command in effect ``u_cmd`` for ``dt`` s (stages 1-3, lag, accel, step).
 
-        ``noise``: the step's motion noise, added to the twist the pose moves with while the
-        robot moves; the twist kept (the lag's state) is without it.
+        Moves ``_pose`` and the lag's state ``_lag``; ``_moved`` makes the step's state of
+        them. ``noise``: the step's motion noise, added to the twist the pose moves with
+        while the robot moves; the twist kept (the lag's state) is without it.
         """
-        p = self._params
-        vel_lim = p.velocity_limits
-        target = p.steady_state(u_cmd)
+        target = self._params.steady_state(u_cmd)
         u_prev = self._lag
-        tau = p.time_constants
-        if not np.any(tau):
+        if not self._any_lag:
             u = target  # exactly the command, no rounding through the lag update
+        elif self._all_lag:
+            u = u_prev - np.expm1(-dt / self._tau) * (target - u_prev)
         else:
+            lag = self._lagging
             alpha = np.ones(2)
-            lag = tau > 0.0
-            alpha[lag] = -np.expm1(-dt / tau[lag])
+            alpha[lag] = -np.expm1(-dt / self._tau[lag])
             u = u_prev + alpha * (target - u_prev)
             u[~lag] = target[~lag]
-        max_change = p.accel_limits * dt
-        u = np.clip(u, u_prev - max_change, u_prev + max_change)
-        u = np.clip(u, -vel_lim, vel_lim)
+        max_change = self._accel_lim * dt
+        u = u.clip(u_prev - max_change, u_prev + max_change)
+        u = u.clip(-self._vel_lim, self._vel_lim)
         self._lag = u
         if noise is not None and np.any(np.abs(u) > MOVING):
             u = u + noise          # the motion's noise moves the pose, the lag's state is kept
-        pose = exact_step(self._state.pose, u, dt)
+        pose = exact_step(self._pose, u, dt)
         pose[2] = wrap_angle(pose[2])
-        self._state = SimState(t=self._state.t + dt, pose=pose, twist=self._lag)
-        return self._state
+        self._pose = pose
 
     def measure(self) -> SimState:
         """Return the state as odometry sees it: pose and twist plus gaussian noise."""
