@@ -13,16 +13,17 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out"' EXIT
 
-# The stages and what they take on 2 cores (stage 1 measured 2026-12-23: 570 s on an idle
-# machine, 1,172 s beside two CPU hogs).
+# The stages and what they take on 2 cores (stage 1 measured 2026-12-23 with 806 tests:
+# 850 s at a load of 2-10, 911 s beside two CPU hogs; 612 tests took 570 s idle, 1,172 s
+# beside the hogs before issue 15).
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 10 min on" \
-    "2 idle cores, 20 min on a loaded machine"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 15 min on" \
+    "2 cores (14 min at a load of 2-10, 15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
     echo "[test] stage 2: Python 3.12, the core tests on one core: a few minutes (plus" \
       "about 1.5 min the first time, to make .venv312)"
