@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mpc_follower</name>
-  <version>0.3.0</version>
+  <version>0.4.0</version>
   <description>
     Path following for differential-drive robots with linearized model predictive control
     (OSQP), with a simulated unicycle, MCAP recording and run analysis tools.

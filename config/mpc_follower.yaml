@@ -81,7 +81,7 @@
     # At the start of a path, turn in place to the path's heading (the one it is driven with;
     # backwards on a reversed section) when the heading error exceeds
     # rotate_to_heading_min_angle, then follow it (Nav2 RPP's names).
-    use_rotate_to_heading: false
+    use_rotate_to_heading: true
     # The fastest turn in place to the path [rad/s], 0.001..100 (max_angular_vel bounds it too).
     rotate_to_heading_angular_vel: 1.8
     # The heading error to the path above which it turns in place first [rad], 0..pi.

@@ -15,15 +15,22 @@
 """
 The controller's commands on every named scenario, against a recorded golden trace.
 
-``test/data/golden_commands.npz`` holds, per scenario of ``core.scenarios``, every tick's
-command (v, w), status and solver iterations of ``closed_loop.run_scenario``, recorded from
-commit 95c6e37 (before the core's restructuring). A change that is meant to leave the
-controller's behaviour alone must reproduce it. Regenerate it (only when the behaviour is
-meant to change, and say so in the commit) with::
+Two traces, per scenario of ``core.scenarios``, of every tick's command (v, w), status and
+solver iterations of ``closed_loop.run_scenario``:
+
+- ``test/data/golden_commands.npz``, recorded from commit 95c6e37 (before the core's
+  restructuring): the controller of 0.3.0. The present code with ``config.LEGACY_0_3`` (the
+  parameters added since, at their off values) must reproduce it, on 0.3.0's scenarios.
+- ``test/data/golden_commands_defaults.npz``: the present defaults and scenarios, recorded
+  when a default changed on purpose (use_rotate_to_heading on; the seed's smooth start).
+
+A change that is meant to leave the controller's behaviour alone must reproduce both.
+Regenerate the second (only when the behaviour is meant to change, and say so in the commit)
+with::
 
     python test/test_core_golden.py --write
 
-and compare the present code to it without pytest with ``python test/test_core_golden.py``.
+and compare the present code to both without pytest with ``python test/test_core_golden.py``.
 """
 
 import argparse
@@ -34,9 +41,13 @@ import numpy as np
 import pytest
 
 from mpc_follower.core.closed_loop import ClosedLoopResult, run_scenario
+from mpc_follower.core.config import LEGACY_0_3
 from mpc_follower.core.scenarios import make_scenario, SCENARIO_NAMES
 
-GOLDEN = pathlib.Path(__file__).resolve().parent / 'data' / 'golden_commands.npz'
+DATA = pathlib.Path(__file__).resolve().parent / 'data'
+GOLDEN = DATA / 'golden_commands.npz'                  # 0.3.0's, with LEGACY_0_3
+GOLDEN_DEFAULTS = DATA / 'golden_commands_defaults.npz'   # today's defaults
+TRACES = {'legacy': (GOLDEN, True), 'defaults': (GOLDEN_DEFAULTS, False)}
 
 
 def as_trace(result: ClosedLoopResult) -> dict[str, np.ndarray]:
@@ -46,13 +57,15 @@ def as_trace(result: ClosedLoopResult) -> dict[str, np.ndarray]:
             'iterations': result.iterations.astype(np.int32)}
 
 
-def trace(name: str) -> dict[str, np.ndarray]:
-    """Run the named scenario; return its commands, statuses and iterations (``as_trace``)."""
-    return as_trace(run_scenario(make_scenario(name)))
+def trace(name: str, legacy: bool = False) -> dict[str, np.ndarray]:
+    """Return the commands, statuses and iterations of a scenario (LEGACY_0_3 if asked)."""
+    sc = make_scenario(name)
+    return as_trace(run_scenario(sc, config=sc.config.replace(**LEGACY_0_3) if legacy
+                                 else sc.config))
 
 
-def record(path: pathlib.Path = GOLDEN) -> None:
-    """Write every scenario's trace to ``path`` (keys '<scenario>/<field>')."""
+def record(path: pathlib.Path = GOLDEN_DEFAULTS) -> None:
+    """Write every scenario's trace with today's defaults to ``path`` ('<scenario>/<field>')."""
     data = {f'{name}/{key}': value for name in SCENARIO_NAMES
             for key, value in trace(name).items()}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -99,9 +112,20 @@ def compare(name: str, got: dict[str, np.ndarray], want: dict[str, np.ndarray]) 
     return problems
 
 
+@pytest.mark.parametrize('which', sorted(TRACES))
 @pytest.mark.parametrize('name', SCENARIO_NAMES)
-def test_commands_match_the_golden_trace(name):
-    assert compare(name, trace(name), load(name)) == []
+def test_commands_match_the_golden_trace(name, which):
+    path, legacy = TRACES[which]
+    assert compare(name, trace(name, legacy), load(name, path)) == []
+
+
+def test_the_new_defaults_change_what_they_should():
+    # use_rotate_to_heading turns the far start (facing backwards) and the seed (45 degrees
+    # off) in place first, and the seed's smooth start changes it further; the other
+    # scenarios start on their path's heading: the same commands as 0.3.0's.
+    for name in SCENARIO_NAMES:
+        same = compare(name, load(name, GOLDEN_DEFAULTS), load(name, GOLDEN)) == []
+        assert same == (name not in ('seed', 'far_start')), name
 
 
 def test_the_comparison_accepts_rounding_and_rejects_a_changed_controller():
@@ -111,13 +135,14 @@ def test_the_comparison_accepts_rounding_and_rejects_a_changed_controller():
         return np.nextafter(exact_step(x, u, dt), np.inf)       # every state 1 ulp up
 
     want = load('far_start')
-    got = as_trace(run_scenario(make_scenario('far_start'), plant=plant))
+    sc = make_scenario('far_start')
+    got = as_trace(run_scenario(sc, config=sc.config.replace(**LEGACY_0_3), plant=plant))
     assert np.abs(got['commands'] - want['commands']).max() > 1e-6      # it is sensitive
     assert compare('far_start', got, want) == []
     # A controller 1 % different in one weight is caught.
     sc = make_scenario('square')
-    changed = sc.config.replace(
-        input_weights=(sc.config.input_weights[0] * 1.01, sc.config.input_weights[1]))
+    base = sc.config.replace(**LEGACY_0_3)
+    changed = base.replace(input_weights=(base.input_weights[0] * 1.01, base.input_weights[1]))
     assert compare('square', as_trace(run_scenario(sc, config=changed)), load('square')) != []
 
 
@@ -125,13 +150,15 @@ def main() -> int:
     """Command line: compare the present code to the golden trace, or rewrite it."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--write', action='store_true',
-                        help=f"record the present code's trace to {GOLDEN}")
+                        help=f"record the present code's trace to {GOLDEN_DEFAULTS}")
     if parser.parse_args().write:
         record()
-        print(f'wrote {GOLDEN}')
+        print(f'wrote {GOLDEN_DEFAULTS}')
         return 0
-    problems = [p for name in SCENARIO_NAMES for p in compare(name, trace(name), load(name))]
-    print('\n'.join(problems) or 'all scenarios match the golden trace')
+    problems = [f'{which}: {p}' for which, (path, legacy) in sorted(TRACES.items())
+                for name in SCENARIO_NAMES
+                for p in compare(name, trace(name, legacy), load(name, path))]
+    print('\n'.join(problems) or 'all scenarios match both golden traces')
     return 1 if problems else 0
 
 

@@ -30,6 +30,7 @@ import pytest
 
 from mpc_follower.core import MpcConfig, PathFollower, paths, Phase, Status
 from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
+from mpc_follower.core.config import LEGACY_0_3
 from mpc_follower.core.model import exact_step, wrap_angle
 from mpc_follower.core.phases import PhaseMachine, Situation
 from mpc_follower.core.scenarios import make_scenario
@@ -37,6 +38,8 @@ from mpc_follower.core.sim import SimParams
 
 SEED = make_scenario('seed')
 ROTATE = {'use_rotate_to_heading': True}
+# The seed's controller as in 0.3.0: no turn in place, no smooth start (config.LEGACY_0_3).
+SEED_0_3 = SEED.config.replace(**LEGACY_0_3)
 
 
 def _phases(cfg, path, start, ticks):
@@ -65,7 +68,7 @@ def test_the_seed_start_45_degrees_off_turns_in_place_first_deliberately():
     error = math.pi / 2 - heading
     assert 0.785 < error < 0.795
     assert math.pi / 2 - math.pi / 4 > MpcConfig().rotate_to_heading_min_angle
-    cfg = SEED.config.replace(**ROTATE)
+    cfg = SEED_0_3.replace(**ROTATE)
     cmds, phases, poses = _phases(cfg, SEED.path, SEED.start, 200)
     turning = [k for k, p in enumerate(phases) if p is Phase.ROTATE_TO_PATH]
     assert turning == list(range(len(turning))) and len(turning) > 10
@@ -79,8 +82,10 @@ def test_the_seed_start_45_degrees_off_turns_in_place_first_deliberately():
     # A threshold just above the error: the MPC turns while it drives from the first tick.
     above = cfg.replace(rotate_to_heading_min_angle=0.80)
     assert _phases(above, SEED.path, SEED.start, 5)[1] == [Phase.TRACKING] * 5
-    # Off (this release's default): never.
-    assert Phase.ROTATE_TO_PATH not in _phases(SEED.config, SEED.path, SEED.start, 100)[1]
+    # Off: never. On by default: the seed scenario turns first.
+    assert Phase.ROTATE_TO_PATH not in _phases(SEED_0_3, SEED.path, SEED.start, 100)[1]
+    assert SEED.config.use_rotate_to_heading
+    assert _phases(SEED.config, SEED.path, SEED.start, 1)[1] == [Phase.ROTATE_TO_PATH]
 
 
 def test_the_phase_machine_turns_to_the_path_once_per_path():
@@ -181,14 +186,16 @@ def _start_figures(cfg):
 
 def test_the_seed_start_is_smooth_with_path_approach_time_and_reference_speed_ratio():
     vd = SEED.config.desired_linear_vel
-    cfg = SEED.config.replace(path_approach_time=1.0, reference_speed_ratio=1.5)
-    result, top, least = _start_figures(cfg)
-    # No spike above 1.5x the desired speed, no stop and creep once moving.
-    assert top <= 1.5 * vd + 1e-9
-    assert least >= 0.5 * vd
-    assert result.goal_reached and result.metrics.convergence_time <= 10.0
+    cfg = SEED_0_3.replace(path_approach_time=1.0, reference_speed_ratio=1.5)
+    assert (SEED.config.path_approach_time, SEED.config.reference_speed_ratio) == (1.0, 1.5)
+    for cfg in (cfg, SEED.config):
+        result, top, least = _start_figures(cfg)
+        # No spike above 1.5x the desired speed, no stop and creep once moving.
+        assert top <= 1.5 * vd + 1e-9
+        assert least >= 0.5 * vd
+        assert result.goal_reached and result.metrics.convergence_time <= 10.0
     # Without them: 2.2x the desired speed, then down to 0.2x (the dead stop at 3.7 s).
-    _, top, least = _start_figures(SEED.config)
+    _, top, least = _start_figures(SEED_0_3)
     assert top > 2.0 * vd and least < 0.25 * vd
 
 

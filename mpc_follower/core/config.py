@@ -103,7 +103,7 @@ class MpcConfig:
         'progress watch: the time allowed to move required_movement_radius (0: no watch)',
         's', 0.0, 3600.0))
     # --- Turning in place to the path first (issue 16 §2; RPP's names and defaults) ---
-    use_rotate_to_heading: bool = field(default=False, metadata=_desc(
+    use_rotate_to_heading: bool = field(default=True, metadata=_desc(
         'at the start of a path, turn in place to the heading the path is driven with when '
         'the heading error exceeds rotate_to_heading_min_angle, then follow it; with '
         'allow_reversing too, a section driven backwards is turned to with the back first '
@@ -353,3 +353,17 @@ def _tuple(cfg: MpcConfig, name: str, n: int) -> tuple:
     if not all(math.isfinite(v) for v in items):
         raise ValueError(f'{name}: must be finite, got {items}')
     return items
+
+
+# The values of the parameters added since 0.3.0 that give back 0.3.0's controller, bit for
+# bit on the scenarios of ``core.scenarios`` (test/test_core_golden.py against
+# test/data/golden_commands.npz, recorded before them); ``MpcConfig(**LEGACY_0_3)`` or
+# ``cfg.replace(**LEGACY_0_3)``. The other new parameters are off by default already
+# (max_*_decel 0, gains 1, deadbands 0, per-axis delays -1, reference_speed_ratio 0,
+# path_approach_time 0); they are listed too, so that a scenario setting them is put back.
+LEGACY_0_3: Mapping[str, Any] = {
+    'use_rotate_to_heading': False, 'apply_drive_train_estimate': False,
+    'odom_twist_blend': 0.0, 'max_linear_decel': 0.0, 'max_angular_decel': 0.0,
+    'linear_gain': 1.0, 'angular_gain': 1.0, 'linear_deadband': 0.0, 'angular_deadband': 0.0,
+    'linear_delay': -1.0, 'angular_delay': -1.0, 'reference_speed_ratio': 0.0,
+    'path_approach_time': 0.0}

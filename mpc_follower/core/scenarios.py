@@ -64,10 +64,18 @@ FULL_CIRCLE_LASER = (('scan_angle_min', -math.pi), ('scan_angle_max', math.pi * 
 
 
 def seed_config() -> MpcConfig:
-    """Return the controller of docs/method.md's sine run: N = 6, Q = diag(1e3, 1e3, 1), R = I."""
+    """
+    Return the controller of docs/method.md's sine run: N = 6, Q = diag(1e3, 1e3, 1), R = I.
+
+    With a smooth start (issue 16): the reference closes the 0.25 m offset in about 1 s
+    (``path_approach_time``) and |v| stays within 1.5x the reference speed
+    (``reference_speed_ratio``); without them these weights cut to the path at 2.2x the
+    desired speed, arrive 0.7 rad off its heading and stop dead (docs/method.md).
+    """
     return MpcConfig(horizon=6, controller_frequency=20.0, desired_linear_vel=0.09,
                      min_linear_vel=0.0, max_linear_vel=0.2, max_angular_vel=math.pi / 6.0,
-                     state_weights=(1e3, 1e3, 1.0), input_weights=(1.0, 1.0))
+                     state_weights=(1e3, 1e3, 1.0), input_weights=(1.0, 1.0),
+                     path_approach_time=1.0, reference_speed_ratio=1.5)
 
 
 def make_scenario(name: str) -> Scenario:
