@@ -8,6 +8,7 @@ python="${PYTHON:-python3.11}"
 command -v "$python" >/dev/null 2>&1 || python=python3
 stamp="$venv/.mpc_follower_setup"
 inputs="$(cat "$here/requirements-ros.txt" "$here/requirements-test.txt" "$here/setup.py" \
+  "$here/package.xml" \
   "$here/requirements-build.txt" "$here/scripts/build_interfaces.sh" \
   $(find "$here/interfaces" -type f | sort) | sha1sum)"
 
