@@ -24,6 +24,7 @@ import pytest
 
 from mpc_follower.core import MpcConfig, paths, Status
 from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
+from mpc_follower.core.config import LEGACY_0_3
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.scenarios import make_scenario, seed_config
 
@@ -172,7 +173,9 @@ def test_linearization_about_the_reference_fails_where_ours_converges():
     from mpc_follower.core.reference_linearized import ReferenceLinearizedMpc
     sc = make_scenario('far_start')
     ours = run_scenario(sc)
-    seed = run_scenario(sc, solver=ReferenceLinearizedMpc(sc.config))
+    # The seed's method as it was: no turn in place first (that alone rescues it here).
+    legacy = sc.config.replace(**LEGACY_0_3)
+    seed = run_scenario(sc, config=legacy, solver=ReferenceLinearizedMpc(legacy))
     assert ours.goal_reached and ours.metrics.convergence_time < 8.0
     # Linearized about the reference only, the robot stays metres away for good.
     assert not seed.goal_reached

@@ -347,6 +347,14 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     cancel = goal.handle.cancel_goal_async()
     assert nav2.probe.wait_for(cancel.done, WAIT)
     nav2.wait_result(goal)
+    # The zero and the result travel on two topics: the zero may come second. Then nothing
+    # more on cmd_vel (the action mode's idle).
+    assert nav2.probe.wait_for(
+        lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT), \
+        [(stamp_s(m), conversions.twist_to_cmd(m)) for m in list(nav2.cmds.messages)[-5:]]
+    count = len(nav2.cmds.messages)
+    nav2.wait_sim(0.5)
+    assert len(nav2.cmds.messages) == count
     t, u = nav2.commands()
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0)      # the cancel: a zero at once (as Nav2's)

@@ -335,6 +335,9 @@ class FollowPathServer:
         if goal is None:
             return
         if goal.handle.is_cancel_requested:
+            # A cancel that came between this tick's command and now: the zero first still.
+            if published is not None and published != (0.0, 0.0):
+                self._publish_zero()
             self._finish(CANCELED, rules.Outcome(rules.NONE))
             return
         status = cmd.status.value if cmd is not None else idle
@@ -343,9 +346,9 @@ class FollowPathServer:
             return
         outcome = rules.failure(status, message)
         if outcome is not None:
-            self._finish(ABORTED, outcome)
             if published is not None and published != (0.0, 0.0):
                 self._publish_zero()
+            self._finish(ABORTED, outcome)
             return
         if cmd is not None and cmd.path_length > 0.0:
             goal.distance = max(cmd.path_length - cmd.progress, 0.0)
