@@ -26,7 +26,7 @@ import sys
 from typing import Any
 
 from mpc_follower.nodes.parameter_schema import controller_parameter_rows
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.runner import NodeInfo, NodeModule, run_node, Topic
 
 ODOM_DEPTH = 50   # odometry waits for the tick in the reader's queue: 200 Hz odometry at 4 Hz
 
@@ -70,30 +70,12 @@ INFO = NodeInfo(
     parameters=controller_parameter_rows())
 
 
-def _import_node() -> Any:
-    """Import the node module ``controller_node`` (rclpy with it): ``run_node``, before init."""
-    from mpc_follower.nodes import controller_node
-    return controller_node
-
-
-def _make_controller() -> Any:
-    """Build the node; rclpy's refusals of a parameter become a ValueError."""
-    from rclpy.exceptions import ParameterException
-
-    try:
-        return _import_node().ControllerNode()
-    except ParameterException as exc:
-        raise ValueError(str(exc)) from None
+NODE = NodeModule('mpc_follower.nodes.controller_node', 'ControllerNode')
 
 
 def __getattr__(name: str) -> Any:
     """Return a name of the node module ``controller_node`` (importing it, rclpy with it)."""
-    if name.startswith('__'):
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
-    try:
-        return getattr(_import_node(), name)
-    except AttributeError:
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
+    return NODE.attribute(__name__, name)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -107,8 +89,8 @@ def main(args: list[str] | None = None) -> int:
             + ': published zero velocity'
             + (' (acknowledged by every subscriber)' if acked else ''))
 
-    return run_node(_make_controller, args, info=INFO, errors=(ValueError, TypeError),
-                    on_stop=stop, before_init=_import_node)
+    return run_node(NODE.build, args, info=INFO, errors=(ValueError, TypeError),
+                    on_stop=stop, before_init=NODE.load)
 
 
 if __name__ == '__main__':

@@ -26,7 +26,7 @@ import math
 import sys
 from typing import Any
 
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.runner import NodeInfo, NodeModule, run_node, Topic
 
 STOP_ACK_TIMEOUT = 0.5  # s to wait for subscribers to acknowledge the final zero command
 
@@ -74,30 +74,12 @@ def help_text() -> str:
     return INFO.help_text()
 
 
-def _import_node() -> Any:
-    """Import the node module ``excite_node`` (rclpy with it): ``run_node``, before init."""
-    from mpc_follower.nodes import excite_node
-    return excite_node
-
-
-def _make_excite() -> Any:
-    """Build the node; rclpy's refusals of a parameter become a ValueError."""
-    from rclpy.exceptions import ParameterException
-
-    try:
-        return _import_node().ExciteNode()
-    except ParameterException as exc:
-        raise ValueError(str(exc)) from None
+NODE = NodeModule('mpc_follower.nodes.excite_node', 'ExciteNode')
 
 
 def __getattr__(name: str) -> Any:
     """Return a name of the node module ``excite_node`` (importing it, rclpy with it)."""
-    if name.startswith('__'):
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
-    try:
-        return getattr(_import_node(), name)
-    except AttributeError:
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
+    return NODE.attribute(__name__, name)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -110,8 +92,8 @@ def main(args: list[str] | None = None) -> int:
             node.wait_for_acked(STOP_ACK_TIMEOUT)
             node.get_logger().info(f'stopped by signal {signum}: zero command sent\n{HINT}')
 
-    return run_node(_make_excite, args, info=INFO, errors=(ValueError,),
-                    on_stop=on_stop, before_init=_import_node)
+    return run_node(NODE.build, args, info=INFO, errors=(ValueError,),
+                    on_stop=on_stop, before_init=NODE.load)
 
 
 if __name__ == '__main__':

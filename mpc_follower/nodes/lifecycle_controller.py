@@ -27,7 +27,7 @@ import sys
 from typing import Any
 
 from mpc_follower.nodes.controller import INFO as CONTROLLER_INFO
-from mpc_follower.nodes.runner import run_node
+from mpc_follower.nodes.runner import NodeModule, run_node
 
 INFO = replace(
     CONTROLLER_INFO, prog='lifecycle_controller',
@@ -41,30 +41,12 @@ INFO = replace(
             'deactivate aborts the goal and publishes a zero. See docs/nav2.md.')
 
 
-def _import_node() -> Any:
-    """Import the node module (rclpy with it): past the help, before rclpy.init."""
-    from mpc_follower.nodes import lifecycle_controller_node
-    return lifecycle_controller_node
-
-
-def _make_node() -> Any:
-    """Build the node; rclpy's refusals of a parameter become a ValueError."""
-    from rclpy.exceptions import ParameterException
-
-    try:
-        return _import_node().LifecycleControllerNode()
-    except ParameterException as exc:
-        raise ValueError(str(exc)) from None
+NODE = NodeModule('mpc_follower.nodes.lifecycle_controller_node', 'LifecycleControllerNode')
 
 
 def __getattr__(name: str) -> Any:
     """Return a name of ``lifecycle_controller_node`` (importing it, rclpy with it)."""
-    if name.startswith('__'):
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
-    try:
-        return getattr(_import_node(), name)
-    except AttributeError:
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
+    return NODE.attribute(__name__, name)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -81,8 +63,8 @@ def main(args: list[str] | None = None) -> int:
             + (': deactivated, published zero velocity' if active else '')
             + (' (acknowledged by every subscriber)' if active and acked else ''))
 
-    return run_node(_make_node, args, info=INFO, errors=(ValueError, TypeError),
-                    on_stop=stop, before_init=_import_node)
+    return run_node(NODE.build, args, info=INFO, errors=(ValueError, TypeError),
+                    on_stop=stop, before_init=NODE.load)
 
 
 if __name__ == '__main__':

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+import importlib
 import os
 import re
 import sys
@@ -103,6 +104,41 @@ class NodeInfo:
         if self.epilog:
             lines += ['', self.epilog.rstrip('\n')]
         return '\n'.join(lines) + '\n'
+
+
+class NodeModule:
+    """
+    A node's module, imported when first needed (rclpy with it), and its node built.
+
+    A console-script module (``controller``, ``sim``...) answers ``--help`` without rclpy:
+    ``run_node(NODE.build, ..., before_init=NODE.load)``, and forwards the node module's names
+    with ``def __getattr__(name): return NODE.attribute(__name__, name)``.
+    """
+
+    def __init__(self, module: str, node_class: str) -> None:
+        self.module, self.node_class = module, node_class
+
+    def load(self) -> Any:
+        """Import the node module (rclpy with it): past the help, before ``rclpy.init``."""
+        return importlib.import_module(self.module)
+
+    def build(self) -> Any:
+        """Build the node; rclpy's refusals of a parameter become a ValueError."""
+        from rclpy.exceptions import ParameterException
+
+        try:
+            return getattr(self.load(), self.node_class)()
+        except ParameterException as exc:
+            raise ValueError(str(exc)) from None
+
+    def attribute(self, owner: str, name: str) -> Any:
+        """Return ``name`` of the node module, for the module ``owner``'s ``__getattr__``."""
+        if name.startswith('__'):
+            raise AttributeError(f'module {owner!r} has no attribute {name!r}')
+        try:
+            return getattr(self.load(), name)
+        except AttributeError:
+            raise AttributeError(f'module {owner!r} has no attribute {name!r}') from None
 
 
 def wants_help(argv: Sequence[str]) -> bool:

@@ -26,7 +26,7 @@ import math
 import sys
 from typing import Any
 
-from mpc_follower.nodes.runner import NodeInfo, run_node, Topic
+from mpc_follower.nodes.runner import NodeInfo, NodeModule, run_node, Topic
 
 PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('rate', 50.0, 'integration and odometry rate (Hz, simulated time)'),
@@ -137,30 +137,12 @@ INFO = NodeInfo(
     parameters=PARAMETERS)
 
 
-def _import_node() -> Any:
-    """Import the node module ``sim_node`` (rclpy with it): ``run_node``, before init."""
-    from mpc_follower.nodes import sim_node
-    return sim_node
-
-
-def _make_sim() -> Any:
-    """Build the node; rclpy's refusals of a parameter become a ValueError."""
-    from rclpy.exceptions import ParameterException
-
-    try:
-        return _import_node().UnicycleSimNode()
-    except ParameterException as exc:
-        raise ValueError(str(exc)) from None
+NODE = NodeModule('mpc_follower.nodes.sim_node', 'UnicycleSimNode')
 
 
 def __getattr__(name: str) -> Any:
     """Return a name of the node module ``sim_node`` (importing it, rclpy with it)."""
-    if name.startswith('__'):
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
-    try:
-        return getattr(_import_node(), name)
-    except AttributeError:
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
+    return NODE.attribute(__name__, name)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -173,9 +155,9 @@ def main(args: list[str] | None = None) -> int:
         if node.world.contacts:
             node.get_logger().info(f'contacts: {node.world.contacts}')
 
-    return run_node(_make_sim, args, info=INFO, errors=(ValueError,),
+    return run_node(NODE.build, args, info=INFO, errors=(ValueError,),
                     error_prefix='invalid parameter: ', on_stop=stopped,
-                    before_init=_import_node)
+                    before_init=NODE.load)
 
 
 if __name__ == '__main__':
