@@ -28,7 +28,6 @@ stale or malformed one, one that cannot be placed). The rules are in ``docs/obst
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-import math
 from typing import Any
 
 import numpy as np
@@ -44,11 +43,10 @@ from mpc_follower.nodes.controller_inputs import stamp_nanoseconds
 from mpc_follower.nodes.parameters import NodeSettings
 from mpc_follower.nodes.scan_input import (BLOCKED, CLEAR, COSTMAP_ERROR, DISABLED,
                                            INVALID_COSTMAP, LIMITED, NO_COSTMAP, ScanCheck,
-                                           STALE_COSTMAP, way_ahead)
+                                           SensorIntake, STALE_COSTMAP, way_ahead)
 
 FloatArray = NDArray[np.float64]
 
-REFUSAL_LOG_PERIOD = 1.0        # s: a refused costmap is logged at most this often
 DEFAULT_COSTMAP_PERIOD = 0.5    # s: assumed until two have come (Nav2's publish_frequency 2 Hz)
 SOURCE = 'costmap'
 
@@ -63,21 +61,18 @@ class Costmap:
     received: float         # node clock (s)
 
 
-class CostmapInput:
+class CostmapInput(SensorIntake):
     """The latest costmap and the obstacle check against its occupied cells."""
 
     def __init__(self, config: CollisionConfig, logger: Any,
                  tf: TransformBuffer | None = None, tf_missing: str = '') -> None:
-        self._log = logger
+        super().__init__(logger, 'costmap', DEFAULT_COSTMAP_PERIOD)
         self.tf = tf
         self.tf_missing = tf_missing
         self.config = config
         self._checkers: dict[float, CollisionChecker] = {}   # by cell size
         self.costmap: Costmap | None = None
-        self.invalid = ''                       # why the latest costmap was refused
-        self.period = DEFAULT_COSTMAP_PERIOD    # s between the last two costmaps' stamps
         self._cells: tuple[Costmap, int, bool, FloatArray] | None = None   # grid-frame cache
-        self._last_refusal = -math.inf
 
     def set_config(self, config: CollisionConfig) -> None:
         """Check with a new shape or margin from the next tick on."""
@@ -91,20 +86,11 @@ class CostmapInput:
         try:
             grid = occupancy_grid_to_grid(msg)
         except ValueError as exc:
-            self.invalid = f'malformed costmap refused: {exc}'
-            if t - self._last_refusal >= REFUSAL_LOG_PERIOD or t < self._last_refusal:
-                self._last_refusal = t
-                self._log.error(f'{self.invalid}: stopping until a valid costmap arrives')
+            self.refuse(f'malformed costmap refused: {exc}', t)
             return
-        if self.invalid:
-            self._log.info('a valid costmap again', throttle_duration_sec=1.0)
-            self.invalid = ''
         stamp_ns = stamp_nanoseconds(msg.header.stamp)
         stamp = None if stamp_ns is None else stamp_ns * 1e-9
-        previous = self.costmap
-        if previous is not None and stamp is not None and previous.stamp is not None and \
-                stamp > previous.stamp:
-            self.period = stamp - previous.stamp
+        self.accept(stamp, self.costmap.stamp if self.costmap is not None else None)
         self.costmap = Costmap(grid, msg.header.frame_id, stamp, t)
 
     def age(self, now_s: float) -> float | None:

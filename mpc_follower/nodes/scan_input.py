@@ -111,21 +111,49 @@ def tighter(checks: list[ScanCheck]) -> ScanCheck:
     return min(checks, key=lambda c: math.inf if c.speed_limit is None else c.speed_limit)
 
 
-class ScanInput:
+class SensorIntake:
+    """
+    What the scan's and the costmap's intakes share.
+
+    Why the latest message was refused (logged at most every ``REFUSAL_LOG_PERIOD`` s), and
+    the period between the stamps of the last two.
+    """
+
+    def __init__(self, logger: Any, what: str, period: float) -> None:
+        self._log = logger
+        self._what = what
+        self.invalid = ''          # why the latest message was refused ('' = none)
+        self.period = period       # s between the last two messages' stamps
+        self._last_refusal = -math.inf
+
+    def refuse(self, why: str, t: float) -> None:
+        """Refuse the latest message for ``why`` at ``t`` (s, node clock), until a good one."""
+        self.invalid = why
+        if t - self._last_refusal >= REFUSAL_LOG_PERIOD or t < self._last_refusal:
+            self._last_refusal = t
+            self._log.error(f'{why}: stopping until a valid {self._what} arrives')
+
+    def accept(self, stamp: float | None, previous: float | None) -> None:
+        """Take a good message stamped ``stamp`` after one stamped ``previous`` (s or None)."""
+        if self.invalid:
+            self._log.info(f'a valid {self._what} again', throttle_duration_sec=1.0)
+            self.invalid = ''
+        if previous is not None and stamp is not None and stamp > previous:
+            self.period = stamp - previous
+
+
+class ScanInput(SensorIntake):
     """The latest laser scan, the odometry history to place it, and the obstacle check."""
 
     def __init__(self, config: CollisionConfig, logger: Any,
                  tf: TransformBuffer | None = None, tf_missing: str = '') -> None:
+        super().__init__(logger, 'scan', DEFAULT_SCAN_PERIOD)
         self.checker = CollisionChecker(config)
-        self._log = logger
         self.tf = tf
         self.tf_missing = tf_missing
         self.history = PoseHistory(HISTORY_S, HISTORY_TOLERANCE)
         self.scan: Scan | None = None
-        self.invalid = ''                   # why the latest scan was refused ('' = none)
-        self.period = DEFAULT_SCAN_PERIOD   # s between the last two scans' stamps
         self._points: tuple[Scan, FloatArray, ScanCoverage] | None = None  # odom-frame cache
-        self._last_refusal = -math.inf
 
     @property
     def config(self) -> CollisionConfig:
@@ -151,21 +179,11 @@ class ScanInput:
                                 float(msg.range_min), float(msg.range_max),
                                 float(msg.angle_max))
         except ValueError as exc:
-            self.invalid = f'malformed scan refused: {exc}'
-            t = now.nanoseconds * 1e-9
-            if t - self._last_refusal >= REFUSAL_LOG_PERIOD or t < self._last_refusal:
-                self._last_refusal = t
-                self._log.error(f'{self.invalid}: stopping until a valid scan arrives')
+            self.refuse(f'malformed scan refused: {exc}', now.nanoseconds * 1e-9)
             return
-        if self.invalid:
-            self._log.info('a valid scan again', throttle_duration_sec=1.0)
-            self.invalid = ''
         stamp_ns = stamp_nanoseconds(msg.header.stamp)
         stamp = None if stamp_ns is None else stamp_ns * 1e-9
-        previous = self.scan
-        if previous is not None and stamp is not None and previous.stamp is not None and \
-                stamp > previous.stamp:
-            self.period = stamp - previous.stamp
+        self.accept(stamp, self.scan.stamp if self.scan is not None else None)
         self.scan = Scan(ranges, float(msg.angle_min), float(msg.angle_increment),
                          float(msg.range_min), float(msg.range_max), msg.header.frame_id,
                          stamp, now.nanoseconds * 1e-9)
