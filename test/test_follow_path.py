@@ -213,7 +213,10 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     assert goal.result.error_code == FollowPath.Result.NONE
     assert np.hypot(*(nav2.pose()[:2] - points[-1])) < 0.1
 
-    # The node starts in topic mode (zeros): the goal's ticks run from the first motion.
+    # The node starts in topic mode (zeros): the goal's ticks run from the first motion. The
+    # goal's last command, a zero, may reach the probe after the result: wait for it.
+    assert nav2.probe.wait_for(
+        lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT)
     nav2.wait_sim(1.0)
     t, u = nav2.commands()
     first, last = moving_span(u)
@@ -397,6 +400,10 @@ def test_the_configured_names_are_accepted_and_the_robot_is_quiet_when_idle(nav2
                      progress_checker_id='progress_checker')
     nav2.wait_result(goal)
     assert goal.status == SUCCEEDED, goal.result
+    # The goal's last command, a zero, may reach the probe after the result (two topics; a
+    # loaded machine delivers the commands late): wait for it, then nothing more comes.
+    assert nav2.probe.wait_for(
+        lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT)
     t, _ = nav2.commands()
     nav2.wait_sim(2.0)
     assert len(nav2.commands(after=t[-1])[0]) == 0
