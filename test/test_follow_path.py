@@ -276,6 +276,10 @@ def test_a_different_path_preempts_without_a_stop(nav2):
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
 
 
+FREEZE_TRIES = 20     # SIGSTOPs of the sim until one lands between two steps
+FREEZE_WAIT = 5.0     # s of wall time a frozen sim's last command may take to arrive
+
+
 def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
     """
     Cancel: the next tick's command is a zero, the last one; then CANCELED.
@@ -288,11 +292,27 @@ def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
         """Return whether the probe has the command of the latest odometry it has."""
         return stamp_s(nav2.cmds.last) >= nav2.now()
 
+    def freeze() -> None:
+        """
+        Stop the sim where the controller has answered the latest odometry.
+
+        The sim publishes a step's odometry before its /clock: stopped between the two, the
+        tick of that odometry cannot come. Then it runs on a step and is stopped again.
+        """
+        for _ in range(FREEZE_TRIES):
+            nav2.sim.send_signal(signal.SIGSTOP)
+            if nav2.probe.wait_for(caught_up, FREEZE_WAIT):
+                return
+            nav2.sim.send_signal(signal.SIGCONT)
+            t = nav2.now()
+            assert nav2.probe.wait_for(lambda: nav2.now() > t, WAIT)
+        raise AssertionError(f'the probe never caught up with the frozen sim in '
+                             f'{FREEZE_TRIES} tries')
+
     goal = nav2.send(line(4.0))
     nav2.wait_sim(1.5)
-    nav2.sim.send_signal(signal.SIGSTOP)
+    freeze()
     try:
-        assert nav2.probe.wait_for(caught_up, WAIT)
         cancel = goal.handle.cancel_goal_async()
         assert nav2.probe.wait_for(cancel.done, WAIT)
         assert len(cancel.result().goals_canceling) == 1
