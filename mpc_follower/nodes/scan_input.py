@@ -49,7 +49,7 @@ from mpc_follower.scan_conversions import scan_ranges
 
 FloatArray = NDArray[np.float64]
 
-REFUSAL_LOG_PERIOD = 1.0     # s: a refused scan is logged at most this often
+REFUSAL_LOG_PERIOD = 1.0     # s: a refused scan or costmap is logged at most this often
 DEFAULT_SCAN_PERIOD = 0.1    # s: the scan period assumed until two scans have come
 HISTORY_S = 2.0              # s of odometry kept to place scans
 HISTORY_TOLERANCE = 0.1      # s a scan's stamp may lie beyond the odometry history
