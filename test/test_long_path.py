@@ -169,4 +169,6 @@ def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
     assert not bad, bad[:5]
     xs = np.array([conversions.odometry_to_pose(m)[0] for m in odom.messages])
     assert np.all(np.diff(xs) > -1e-3), 'the robot went back'
-    assert xs[-1] - xs[0] > 2.0
+    # From the start pose (x = 0), not from the probe's first odometry: under load its
+    # subscription can match late (seen: first received at x = 2.1 m, 8 s into the run).
+    assert xs[-1] > 2.0
