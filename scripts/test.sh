@@ -25,7 +25,7 @@ if [ "$#" -eq 0 ]; then
   echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 15 min on" \
     "2 cores (14 min at a load of 2-10, 15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests on one core: a few minutes (plus" \
+    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): a few minutes (plus" \
       "about 1.5 min the first time, to make .venv312)"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
@@ -82,18 +82,18 @@ if [ -n "$interrupted" ]; then
 elif [ "$#" -eq 0 ]; then
   if [ -n "$py312" ]; then
     venv312="$here/.venv312"
-    if [ ! -x "$venv312/bin/pytest" ]; then
+    if ! "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
       echo "[test] stage 2: creating $venv312 with $("$py312" --version) (about 1.5 min:" \
-        "numpy, scipy, osqp, pytest, hypothesis)"
-      "$py312" -m venv "$venv312"
+        "numpy, scipy, osqp, pytest, pytest-xdist, hypothesis)"
+      [ -x "$venv312/bin/python" ] || "$py312" -m venv "$venv312"
       "$venv312/bin/python" -m pip install -q --progress-bar off \
-        numpy scipy 'osqp>=1.0' pytest hypothesis \
+        numpy scipy 'osqp>=1.0' pytest pytest-xdist hypothesis \
         2> >(grep -v "^WARNING: Location 'file://.*' is ignored" >&2)
       echo "[test] stage 2: $venv312 ready"
     fi
     echo "[test] stage 2: the core tests with $("$venv312/bin/python" --version)"
     PYTHONPATH="$here" run_stage "$("$venv312/bin/python" --version), core tests" \
-      "$venv312/bin/python" -m pytest -q -p no:cacheprovider \
+      "$venv312/bin/python" -m pytest -n 2 --dist worksteal -q -p no:cacheprovider \
       test/test_core_*.py test/test_metrics.py || status=1
   else
     echo "[test] Python 3.12 core tests: skipped (no Python 3.12 here)" >> "$summary"
