@@ -19,6 +19,8 @@ Each scenario asserts convergence, tracking RMS after convergence, the stop at t
 path, and that no bound is ever exceeded by any command.
 """
 
+from functools import cache
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,17 @@ from mpc_follower.core.closed_loop import run_closed_loop, run_scenario
 from mpc_follower.core.config import LEGACY_0_3
 from mpc_follower.core.model import wrap_angle
 from mpc_follower.core.scenarios import make_scenario, seed_config
+
+
+@cache
+def scenario_run(name):
+    """
+    Return ``run_scenario`` of the named scenario as given, run once per process.
+
+    The tests only read the result, so the tests that look at the same scenario share one
+    run instead of repeating it.
+    """
+    return run_scenario(make_scenario(name))
 
 
 def assert_within_bounds(cfg, commands):
@@ -63,7 +76,7 @@ def assert_stopped_at_goal(cfg, result, path):
 ])
 def test_scenario_converges_tracks_and_stops(name, converge_by, rms_max, max_after):
     sc = make_scenario(name)
-    result = run_scenario(sc)
+    result = scenario_run(name)
     m = result.metrics
     assert m.convergence_time is not None and m.convergence_time <= converge_by
     assert m.cross_track_rms_converged <= rms_max
@@ -77,7 +90,7 @@ def test_scenario_converges_tracks_and_stops(name, converge_by, rms_max, max_aft
 
 def test_seed_run_speed_and_figures():
     sc = make_scenario('seed')
-    result = run_scenario(sc)
+    result = scenario_run('seed')
     moving = result.commands[result.t[:-1] > sc.settle_time, 0]
     # Cruises at the desired 0.09 m/s (the sine's curvature is well within the bounds).
     assert np.median(moving) == pytest.approx(0.09, abs=0.005)
@@ -86,8 +99,7 @@ def test_seed_run_speed_and_figures():
 
 
 def test_figure_eight_goes_through_the_crossing_without_jumping():
-    sc = make_scenario('figure_eight')
-    result = run_scenario(sc)
+    result = scenario_run('figure_eight')
     # Progress along the path never jumps: the follower's cross-track stays small through the
     # crossing and the robot drives both lobes (its x goes to both +2 and -2).
     assert np.max(np.abs(result.cross_track[result.t[:-1] > 1.0])) < 0.03
@@ -96,7 +108,7 @@ def test_figure_eight_goes_through_the_crossing_without_jumping():
 
 def test_cusp_is_driven_backwards_and_ends_facing_the_given_way():
     sc = make_scenario('cusp')
-    result = run_scenario(sc)
+    result = scenario_run('cusp')
     v = result.commands[:, 0]
     assert v.max() > 0.3 and v.min() < -0.3
     # Forward first, then backward: the sign changes once.
@@ -106,8 +118,7 @@ def test_cusp_is_driven_backwards_and_ends_facing_the_given_way():
 
 
 def test_far_start_facing_away_converges():
-    sc = make_scenario('far_start')
-    result = run_scenario(sc)
+    result = scenario_run('far_start')
     # It turns around (heading toward the path) instead of driving off.
     assert result.states[:, 1].max() <= 2.5 + 0.3
     assert result.metrics.convergence_time < 8.0
@@ -172,7 +183,7 @@ def test_plant_mismatch_actuator_lag_and_noise_still_tracks():
 def test_linearization_about_the_reference_fails_where_ours_converges():
     from mpc_follower.core.reference_linearized import ReferenceLinearizedMpc
     sc = make_scenario('far_start')
-    ours = run_scenario(sc)
+    ours = scenario_run('far_start')
     # The seed's method as it was: no turn in place first (that alone rescues it here).
     legacy = sc.config.replace(**LEGACY_0_3)
     seed = run_scenario(sc, config=legacy, solver=ReferenceLinearizedMpc(legacy))
