@@ -33,6 +33,9 @@ from test_drive_train_node import settled_rms
 from mpc_follower.core.scenarios import make_scenario
 
 SIM_RATE = 200.0              # Hz of simulated time: ten steps a tick
+# s of wall time a run may take: a deadline only (on a loaded machine a run went at 0.17x
+# real time: 21 s of simulated time in the 120 s of the default budget).
+BUDGET = 600.0
 LAGS = {'linear_time_constant': 0.2, 'angular_time_constant': 0.2, 'input_delay': 0.15}
 DRIVE_TRAIN = {**LAGS, 'linear_delay': 0.05, 'linear_gain': 0.9, 'angular_gain': 0.8,
                'linear_deadband': 0.02, 'angular_deadband': 0.05, 'max_linear_decel': 0.5}
@@ -46,7 +49,8 @@ def test_the_node_told_the_drive_train_tracks_the_sim_nodes_base(domain_id, node
         run = run_lockstep(domain_id, node_processes, start=scenario.start,
                            dt=scenario.config.dt, controller={**base, **told},
                            path={'shape': scenario.path_shape}, sim=DRIVE_TRAIN,
-                           sim_rate=SIM_RATE, duration=scenario.duration)
+                           sim_rate=SIM_RATE, duration=scenario.duration,
+                           budget=BUDGET)
         node_processes.stop_all()
         results[name] = (run, settled_rms(run, scenario.settle_time))
     print('\n[drive model] figure-eight over DDS, cross-track RMS: ' + ', '.join(

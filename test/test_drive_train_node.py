@@ -21,8 +21,13 @@ both axes (``input_delay``, ``linear_time_constant``, ``angular_time_constant`` 
 The controller told the true values (the same three parameters) must track within twice the
 cross-track RMS of the same harness without delay and lag (after the scenario's settling
 time, to the goal); not told (the parameters 0) it does worse; told values 20 % too large
-it keeps most of the gain (within a fifth of the unaware run's RMS). The figures of the four
+it keeps most of the gain (within a fifth of the unaware run's RMS). The figures of the five
 runs are printed side by side (``pytest -s``).
+
+The run without delay and lag has the drive-train monitor on (the controller's default), and
+is also the monitor's ideal base of test_drive_train_monitor_node.py: no mismatch, nothing
+applied (so its commands are those of the monitor off), checked at the goal (one run instead of
+two start-ups and runs of the same nodes).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import numpy as np
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from test_controller_closed_loop import config_params
 from test_core_identified_tracking import excite_and_record
+from test_drive_train_monitor_node import assert_nothing_applied
 
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.identification import identify
@@ -48,6 +54,9 @@ DELAY, LAG = 0.15, 0.25       # s: the simulated base's dead time and lag (both 
 # runs it (one step a tick would stair-case the lag the controller models continuously:
 # there the aware run is 1.68 mm, eight times the ideal, in process and over DDS alike).
 SIM_RATE = 200.0              # Hz of simulated time
+# s of wall time a run may take: a deadline only (on a loaded machine a run went at 0.17x
+# real time: 21 s of simulated time in the 120 s of the default budget).
+BUDGET = 600.0
 PERTURBED = 1.2               # the controller's values 20 % off
 
 
@@ -68,6 +77,10 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     # The configured drive train alone (the monitor's estimate not applied): told against
     # not told (test_drive_train_monitor_node.py runs the default, the estimate applied).
     base = config_params(scenario.config.replace(apply_drive_train_estimate=False))
+    # The ideal base with the default (the estimate applied): the monitor finds nothing to
+    # apply there (asserted at the goal), so it drives as with the estimate off.
+    monitored = config_params(scenario.config)
+    assert monitored['apply_drive_train_estimate'] is True
     lagging = drive_train(DELAY, LAG)
     # The values identify finds for this base from an excitation run (in process: the
     # excitation plan on a noisy UnicycleSim with the same dead time and lags).
@@ -79,7 +92,7 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
                   'linear_time_constant': float(found.linear.time_constant),
                   'angular_time_constant': float(found.angular.time_constant)}
     runs = {
-        'no delay/lag': (base, {}),
+        'no delay/lag': (monitored, {}),
         'aware': ({**base, **lagging}, lagging),
         'identified': ({**base, **identified}, lagging),
         'aware +20 %': ({**base, **drive_train(DELAY * PERTURBED, LAG * PERTURBED)}, lagging),
@@ -90,7 +103,8 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
         run = run_lockstep(domain_id, node_processes, start=scenario.start,
                            dt=scenario.config.dt, controller=controller,
                            path={'shape': scenario.path_shape}, sim=sim,
-                           sim_rate=SIM_RATE, duration=scenario.duration)
+                           sim_rate=SIM_RATE, duration=scenario.duration,
+                           budget=BUDGET)
         node_processes.stop_all()
         results[name] = (run, settled_rms(run, scenario.settle_time))
 
@@ -101,6 +115,8 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
             else 'goal not reached'
         print(f'[drive train]   {name:13s} {value * 1e3:7.2f} mm  ({goal})')
 
+    # The monitor on the ideal base: no mismatch, nothing applied, not warned.
+    assert_nothing_applied(results['no delay/lag'][0])
     ideal = results['no delay/lag'][1]
     aware = results['aware'][1]
     assert results['no delay/lag'][0].t_goal is not None
