@@ -11,7 +11,7 @@ bash "$here/scripts/setup.sh"
 source "$here/scripts/env.sh"
 cd "$here"
 summary="$(mktemp)"
-trap 'rm -f "$summary" "$summary.out"' EXIT
+trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' EXIT
 
 # The stages and what they take on 2 cores (stage 1 measured 2026-12-23 with 806 tests:
 # 850 s at a load of 2-10, 911 s beside two CPU hogs; 612 tests took 570 s idle, 1,172 s
@@ -25,8 +25,8 @@ if [ "$#" -eq 0 ]; then
   echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 15 min on" \
     "2 cores (14 min at a load of 2-10, 15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): a few minutes (plus" \
-      "about 1.5 min the first time, to make .venv312)"
+    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min (.venv312," \
+      "the first time, is made meanwhile)"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
   fi
@@ -45,6 +45,9 @@ forward() {
   if [ -n "$pytest_pid" ]; then
     echo "[test] SIG$sig: stopping pytest (pid $pytest_pid)" >&2
     kill -s "$sig" "$pytest_pid" 2>/dev/null || true
+  fi
+  if [ -n "$venv312_pid" ]; then
+    kill -s TERM -- "-$venv312_pid" 2>/dev/null || true
   fi
   interrupted="$sig"
 }
@@ -73,6 +76,22 @@ run_stage() {
   return "$code"
 }
 
+# The 3.12 venv is made (pip: downloads and unpacking, mostly waiting) while stage 1 runs.
+venv312="$here/.venv312"
+venv312_log="$summary.venv312"
+venv312_pid=""
+if [ -n "$py312" ] && ! "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
+  echo "[test] stage 2: making $venv312 with $("$py312" --version) in the background while" \
+    "stage 1 runs (numpy, scipy, osqp, pytest, pytest-xdist, hypothesis: about 1.5 min)"
+  # Its exit code goes to a file: the bare wait for the tee below may reap it first.
+  ( code=0
+    { [ -x "$venv312/bin/python" ] || "$py312" -m venv "$venv312"; } &&
+      "$venv312/bin/python" -m pip install -q --progress-bar off \
+        numpy scipy 'osqp>=1.0' pytest pytest-xdist hypothesis || code=$?
+    echo "$code" > "$venv312_log.rc" ) > "$venv312_log" 2>&1 &
+  venv312_pid=$!
+fi
+
 status=0
 run_stage 'Python 3.11' \
   python -m pytest -n 2 --dist worksteal --timeout=600 -q -p no:cacheprovider "$@" || status=1
@@ -81,20 +100,23 @@ if [ -n "$interrupted" ]; then
   echo "[test] Python 3.12 core tests: not run (SIG$interrupted)" >> "$summary"
 elif [ "$#" -eq 0 ]; then
   if [ -n "$py312" ]; then
-    venv312="$here/.venv312"
-    if ! "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
-      echo "[test] stage 2: creating $venv312 with $("$py312" --version) (about 1.5 min:" \
-        "numpy, scipy, osqp, pytest, pytest-xdist, hypothesis)"
-      [ -x "$venv312/bin/python" ] || "$py312" -m venv "$venv312"
-      "$venv312/bin/python" -m pip install -q --progress-bar off \
-        numpy scipy 'osqp>=1.0' pytest pytest-xdist hypothesis \
-        2> >(grep -v "^WARNING: Location 'file://.*' is ignored" >&2)
-      echo "[test] stage 2: $venv312 ready"
+    if [ -n "$venv312_pid" ]; then
+      echo "[test] stage 2: waiting for $venv312 (pid $venv312_pid)"
+      wait "$venv312_pid" 2>/dev/null || true
+      venv312_pid=""
+      code="$(cat "$venv312_log.rc" 2>/dev/null || echo 'none: it was stopped')"
+      grep -v "^WARNING: Location 'file://.*' is ignored" "$venv312_log" >&2 || true
+      if [ "$code" != 0 ]; then
+        echo "[test] $py312 core tests: FAILED: making $venv312 failed (exit $code)" >> "$summary"
+        status=1
+      fi
     fi
-    echo "[test] stage 2: the core tests with $("$venv312/bin/python" --version)"
-    PYTHONPATH="$here" run_stage "$("$venv312/bin/python" --version), core tests" \
-      "$venv312/bin/python" -m pytest -n 2 --dist worksteal -q -p no:cacheprovider \
-      test/test_core_*.py test/test_metrics.py || status=1
+    if "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
+      echo "[test] stage 2: the core tests with $("$venv312/bin/python" --version)"
+      PYTHONPATH="$here" run_stage "$("$venv312/bin/python" --version), core tests" \
+        "$venv312/bin/python" -m pytest -n 2 --dist worksteal -q -p no:cacheprovider \
+        test/test_core_*.py test/test_metrics.py || status=1
+    fi
   else
     echo "[test] Python 3.12 core tests: skipped (no Python 3.12 here)" >> "$summary"
   fi
