@@ -26,18 +26,18 @@ from __future__ import annotations
 
 import importlib
 import os
-import subprocess
 from typing import Any, Sequence
 
 import pytest
-from ros_helpers import domain_id_fixture, find_executable, NodeProcess, ros_env  # noqa: F401
+from ros_helpers import domain_id_fixture, NodeProcess  # noqa: F401
 
 from mpc_follower.nodes.runner import NodeInfo
 
 WAIT = 60.0
 NODES = ('controller', 'sim', 'path_publisher', 'recorder')
-HELP_FORMS = (['--help'], ['-h'], ['--ros-args', '-h'],
-              ['--ros-args', '-p', 'horizon:=3', '--help'])
+# '--help' itself: test_console_scripts runs it for every script (rclpy poisoned there) and
+# checks these nodes' topics and parameters with the same assert_help.
+HELP_FORMS = (['-h'], ['--ros-args', '-h'], ['--ros-args', '-p', 'horizon:=3', '--help'])
 
 
 def run(script: str, domain_id: int, log_dir: Any, args: Sequence[str] = ()) -> NodeProcess:
@@ -63,25 +63,32 @@ def info(node: str) -> NodeInfo:
 
 @pytest.mark.parametrize('node', NODES)
 def test_help_names_topics_and_parameters_and_starts_nothing(node, domain_id, tmp_path):
-    expected = info(node)
-    assert expected.parameters and expected.topics
     for k, args in enumerate(HELP_FORMS):
         log_dir = tmp_path / str(k)
         proc = run(node, domain_id, log_dir, args)
         out = proc.output()
         assert proc.returncode == 0, proc.describe()
         assert 'Traceback' not in out, proc.describe()
-        assert out.startswith(f'usage: {node} '), proc.describe()
-        for topic in expected.topics:
-            assert any(topic.name in line and topic.msg_type in line
-                       for line in out.splitlines()), (topic, out)
-        for name, _default, _meaning in expected.parameters:
-            assert f'\n  {name} = ' in out, (name, out)
+        assert_help(node, out)
         assert not ros_logs(log_dir), f'rclpy was initialized: {ros_logs(log_dir)}'
+        if node == 'controller' and k == 0:
+            assert_controller_help(out)
 
 
-def test_controller_help_is_generated_from_the_schema(domain_id, tmp_path):
-    out = run('controller', domain_id, tmp_path, ['--help']).output()
+def assert_help(node: str, out: str) -> None:
+    """Assert ``out`` is the usage of ``node`` with all its topics and parameters."""
+    expected = info(node)
+    assert expected.parameters and expected.topics
+    assert out.startswith(f'usage: {node} '), out
+    for topic in expected.topics:
+        assert any(topic.name in line and topic.msg_type in line
+                   for line in out.splitlines()), (topic, out)
+    for name, _default, _meaning in expected.parameters:
+        assert f'\n  {name} = ' in out, (name, out)
+
+
+def assert_controller_help(out: str) -> None:
+    """Assert the controller's help is generated from the schema."""
     # Defaults and meanings come from MpcConfig.describe() and NodeSettings.describe().
     assert '\n  horizon = 20\n      prediction horizon N (steps) [steps]; 2 to 500\n' in out, out
     assert "\n  path_durability = 'transient_local'\n" in out, out
@@ -101,7 +108,7 @@ def one_line_error(proc: NodeProcess, node: str, *texts: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize('node', NODES)
+@pytest.mark.parametrize('node', ('controller', 'sim'))   # the others: test_console_scripts
 def test_missing_params_file_is_one_line(node, domain_id, tmp_path):
     missing = tmp_path / 'nope.yaml'
     proc = run(node, domain_id, tmp_path / 'log', ['--ros-args', '--params-file', str(missing)])
@@ -142,13 +149,3 @@ def test_out_of_range_value_in_a_params_file_is_one_line(domain_id, tmp_path):
     proc = run('controller', domain_id, tmp_path / 'log',
                ['--ros-args', '--params-file', str(params)])
     one_line_error(proc, 'controller', "parameter 'horizon' = 1 is out of range")
-
-
-@pytest.mark.parametrize('tool', ('demo', 'analyze', 'benchmark', 'recover'))
-def test_tools_answer_help(tool, domain_id, tmp_path):
-    result = subprocess.run([find_executable(tool), '--help'], capture_output=True, text=True,
-                            timeout=WAIT, env=ros_env(domain_id, {
-                                'ROS_LOG_DIR': str(tmp_path / 'ros_log')}))
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith(f'usage: {tool} '), result.stdout
-    assert 'Traceback' not in result.stderr

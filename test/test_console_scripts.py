@@ -17,7 +17,9 @@ Every console script of setup.py, before rclpy: the shell's ROS_DOMAIN_ID is che
 
 Each script runs as its own process with a poisoned ``rclpy`` first on PYTHONPATH (importing
 it raises), so a script that got as far as importing rclpy shows a traceback instead of the
-one-line refusal.
+one-line refusal. Each script is run with a domain of each kind (too high, not a number), the
+variant of the kind alternating by script, so that every variant reaches half the scripts;
+the reason of each variant is checked in process too.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from pathlib import Path
 import subprocess
 
 import pytest
+import test_cli as cli
 
 from mpc_follower.ros_domain import BAD_DOMAIN_EXIT, domain_problem, MAX_DOMAIN_ID
 from mpc_follower.tools.processes import find_executable
@@ -74,21 +77,32 @@ def test_the_poison_works(poisoned_path, tmp_path):
     assert result.returncode != 0 and 'rclpy was imported' in result.stderr, result
 
 
+BAD_DOMAINS = {
+    'too high': [(str(MAX_DOMAIN_ID + 1), f'ROS_DOMAIN_ID={MAX_DOMAIN_ID + 1} is too high'),
+                 ('1000', 'ROS_DOMAIN_ID=1000 is too high')],
+    'not an id': [('abc', "ROS_DOMAIN_ID='abc' is not a domain id"),
+                  ('-1', "ROS_DOMAIN_ID='-1' is not a domain id")],
+}
+
+
+@pytest.mark.parametrize('domain, reason', [c for cases in BAD_DOMAINS.values() for c in cases])
+def test_each_bad_domain_has_its_reason(domain, reason):
+    assert domain_problem({'ROS_DOMAIN_ID': domain}).startswith(reason)
+    assert f'0 to {MAX_DOMAIN_ID}' in domain_problem({'ROS_DOMAIN_ID': domain})
+
+
 @pytest.mark.parametrize('script', SCRIPTS)
-@pytest.mark.parametrize('domain, reason', [
-    (str(MAX_DOMAIN_ID + 1), f'ROS_DOMAIN_ID={MAX_DOMAIN_ID + 1} is too high'),
-    ('1000', 'ROS_DOMAIN_ID=1000 is too high'),
-    ('abc', "ROS_DOMAIN_ID='abc' is not a domain id"),
-    ('-1', "ROS_DOMAIN_ID='-1' is not a domain id"),
-])
-def test_a_bad_domain_is_refused_in_one_line_before_rclpy(script, domain, reason,
-                                                          poisoned_path, tmp_path):
-    result = run_script(script, domain, poisoned_path, tmp_path, ('--help',))
-    lines = [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
-    assert result.returncode == BAD_DOMAIN_EXIT, result
-    assert len(lines) == 1 and lines[0].startswith(f'{script}: {reason}'), result
-    assert f'0 to {MAX_DOMAIN_ID}' in lines[0], result
-    assert not (tmp_path / 'ros_log').exists()
+def test_a_bad_domain_is_refused_in_one_line_before_rclpy(script, poisoned_path, tmp_path):
+    """Both kinds of bad domain, as a process: the variant of each kind alternates by script."""
+    k = SCRIPTS.index(script)
+    for kind, cases in BAD_DOMAINS.items():
+        domain, reason = cases[k % len(cases)]
+        result = run_script(script, domain, poisoned_path, tmp_path, ('--help',))
+        lines = [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
+        assert result.returncode == BAD_DOMAIN_EXIT, (kind, result)
+        assert len(lines) == 1 and lines[0].startswith(f'{script}: {reason}'), result
+        assert f'0 to {MAX_DOMAIN_ID}' in lines[0], result
+        assert not (tmp_path / 'ros_log').exists()
 
 
 def test_every_script_is_checked():
@@ -108,6 +122,10 @@ def test_help_answers_without_importing_rclpy(script, poisoned_path, tmp_path):
     assert result.returncode == 0, result
     assert result.stdout.startswith(f'usage: {script} '), result
     assert 'rclpy was imported' not in result.stderr and 'Traceback' not in result.stderr
+    if script in cli.NODES:         # what test_cli checks of its other help forms
+        cli.assert_help(script, result.stdout)
+    if script == 'controller':
+        cli.assert_controller_help(result.stdout)
 
 
 @pytest.mark.parametrize('script', ['path_publisher', 'recorder'])
@@ -117,3 +135,4 @@ def test_a_missing_params_file_is_refused_without_rclpy(script, poisoned_path, t
                         ('--ros-args', '--params-file', str(missing)))
     assert result.returncode == 1, result
     assert result.stderr.strip() == f"{script}: params file '{missing}' does not exist"
+    assert result.stdout.strip() == '' and not (tmp_path / 'ros_log').exists(), result
