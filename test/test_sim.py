@@ -212,9 +212,14 @@ def moving_count(odom):
 
 
 def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
-    """One odometry message per step, stamped one period after the previous one."""
+    """
+    One odometry message per step, stamped one period after the previous one.
+
+    ``rate`` and ``initial_x`` are given as integers (float parameters take them); SIGTERM
+    ends the node as SIGINT does (exit 0, no traceback; every other test stops it by SIGINT).
+    """
     sim = node_processes.start('sim', params={
-        'rate': 50.0, 'initial_x': 1.0, 'initial_y': -2.0, 'initial_yaw': 0.5,
+        'rate': 50, 'initial_x': 1, 'initial_y': -2.0, 'initial_yaw': 0.5,
         'odom_frame_id': 'world', 'base_frame_id': 'robot',
         'odom_noise_std': [0.0, 0.0, 0.0]})
     with TestNode(domain_id) as probe:
@@ -229,7 +234,8 @@ def test_sim_node_publishes_odom_at_rate(domain_id, node_processes):
         assert (last.header.frame_id, last.child_frame_id) == ('world', 'robot')
         np.testing.assert_allclose(odometry_to_pose(last), [1.0, -2.0, 0.5], atol=1e-12)
         assert odometry_to_twist(last) == (0.0, 0.0)
-    assert sim.stop() == 0, sim.describe()
+    assert sim.stop(sig=signal.SIGTERM) == 0, sim.describe()
+    assert 'Traceback' not in sim.output()
 
 
 def test_sim_node_integrates_commands_exactly(domain_id, node_processes):
@@ -375,16 +381,7 @@ def test_sim_node_survives_non_finite_commands(domain_id, node_processes):
         assert probe.wait_for(lambda: len(odom) >= 40, 30), sim.describe()
         assert all(odometry_to_twist(m) == (-0.2, 0.3) for m in odom.messages)
     assert sim.running()
-    assert sim.stop() == 0, sim.describe()
-
-
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_sim_node_exits_cleanly_on_signal(domain_id, node_processes, sig):
-    sim = node_processes.start('sim')
-    with TestNode(domain_id) as probe:
-        odom = probe.subscribe(Odometry, 'odom')
-        assert probe.wait_for(lambda: len(odom) >= 1, 30), sim.describe()
-    assert sim.stop(sig=sig) == 0, sim.describe()
+    assert sim.stop() == 0, sim.describe()       # SIGINT
     assert 'Traceback' not in sim.output()
 
 
@@ -404,17 +401,6 @@ def test_sim_node_bad_parameter_exits_1(domain_id, node_processes):
     assert 'cmd_timeout: must be finite' in nan_timeout.output(), nan_timeout.describe()
 
 
-def test_sim_node_takes_integer_values_for_float_parameters(domain_id, node_processes):
-    sim = node_processes.start('sim', params={'rate': 100, 'initial_x': 2})
-    with TestNode(domain_id) as probe:
-        odom = probe.subscribe(Odometry, 'odom')
-        assert probe.wait_for(lambda: len(odom) >= 20, 30), sim.describe()
-        stamps = np.array([stamp_ns(m) for m in odom.messages])
-        assert_step_stamps(stamps, 10_000_000)
-        np.testing.assert_allclose(odometry_to_pose(odom.last), [2.0, 0.0, 0.0], atol=1e-12)
-    assert sim.stop() == 0, sim.describe()
-
-
 # --------------------------------------------------------------------------- lockstep
 
 PERIOD_NS = 50_000_000      # lockstep_period 0.05 s: five 10 ms steps a tick
@@ -429,6 +415,11 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
     speed: the steps after a boundary carry that boundary's command (had the sim run on,
     they would carry the previous one). An older stamp is applied but does not end the hold;
     an unanswered tick ends after lockstep_timeout, logged and counted.
+
+    Lockstep starts with the sim's first command (logged with its time): until then a hold
+    lasts one wall period, which a loaded machine can outlast while the probe still reads
+    older /clock messages. So the probe answers (warm-up) until that line is in the sim's
+    log, and the scripted ticks all come after it: every one of them is held.
     """
     sim = node_processes.start('sim', params={
         'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
@@ -439,13 +430,15 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
         pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
         assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
         answered: dict[int, float] = {}    # boundary (ns) -> speed commanded for it
+        after = [0]                          # the scripted ticks come after this (ns)
 
         def clock_ns() -> int:
             return stamp_ns_of(clock.last.clock) if clock.last is not None else -1
 
         def next_boundary() -> int:
             assert probe.wait_for(lambda: clock_ns() % PERIOD_NS == 0 and
-                                  clock_ns() > max(answered, default=0), 30), sim.describe()
+                                  clock_ns() > max(after[0], max(answered, default=0)),
+                                  30), sim.describe()
             return clock_ns()
 
         def answer(boundary: int, v: float, stamp_at: int | None = None) -> None:
@@ -455,6 +448,12 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
             if stamp_at >= boundary:
                 answered[boundary] = v
 
+        # Warm-up: answer until the sim logs its first command, where lockstep starts.
+        while 'lockstep: first command at' not in sim.output():
+            answer(next_boundary(), 0.05)
+        first = re.search(r'lockstep: first command at ([0-9.]+) s', sim.output())
+        after[0] = max(max(answered), round(float(first.group(1)) * 1e9))
+        answered.clear()
         for k in range(12):
             answer(next_boundary(), 0.1 * (k % 4 + 1))
         # An older stamp first (applied, but not the tick's command), then the tick's.
@@ -480,15 +479,9 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
     np.testing.assert_array_equal(np.diff(ticks), STEP_NS)
     odom_ns = np.array([stamp_ns(m) for m in odom.messages])
     np.testing.assert_array_equal(np.diff(odom_ns), STEP_NS)
-    # The steps of each tick carry its command, after the hold the first command ended: until
-    # then a hold lasts one period of wall time (no controller yet), which a loaded machine
-    # can outlast before the first answer comes; that answer (for the boundary before, then)
-    # ends the hold it comes in, where lockstep starts.
-    first = re.search(r'lockstep: first command at ([0-9.]+) s', sim.output())
-    assert first, sim.describe()
-    held = {b: v for b, v in answered.items() if b > round(float(first.group(1)) * 1e9)}
-    assert len(held) >= len(answered) - 2, (sorted(answered), first.group(0))
-    for boundary, v in held.items():
+    # The steps of each scripted tick (all after the first command) carry its command.
+    assert len(answered) == 17 and min(answered) > after[0], (sorted(answered), after[0])
+    for boundary, v in answered.items():
         steps = [m for m, t in zip(odom.messages, odom_ns) if boundary < t <= boundary
                  + PERIOD_NS]
         assert len(steps) == PERIOD_NS // STEP_NS, boundary
