@@ -159,12 +159,14 @@ def test_figure_eight_end_to_end(tmp_path):
 
 def test_map_frame_with_a_correction_half_way(tmp_path):
     """The path in map, map -> odom corrected half-way: the robot ends at the map's goal."""
-    with demo_process(tmp_path, '--scenario', 'map_frame') as proc:
+    # The bag is read here: the analysis (metrics, plots) is test_figure_eight_end_to_end's.
+    with demo_process(tmp_path, '--scenario', 'map_frame', '--no-analyze') as proc:
         output, _ = proc.communicate(timeout=DEADLINE)
     assert proc.returncode == 0, output
     assert 'goal reached' in output
     pids, bag, logs = run_name(output)
     assert survivors(pids, logs) == [], output
+    assert not (bag / 'metrics.json').exists()     # --no-analyze
     publisher = (logs / 'path_publisher.log').read_text()
     assert 'publishing map -> odom on /tf' in publisher, publisher
     scenario, values = demo.demo_scenario('map_frame')

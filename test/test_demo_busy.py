@@ -72,7 +72,8 @@ def test_the_demo_reaches_the_goal_beside_two_cpu_hogs(tmp_path, two_hogs):
 def test_a_status_that_waiting_cannot_change_ends_the_demo(tmp_path):
     params = tmp_path / 'wrong_base.yaml'
     params.write_text('/**:\n  ros__parameters:\n    robot_base_frame: base_footprint\n')
-    with runs.demo_process(tmp_path, '--scenario', 'figure_eight',
+    # No analysis: the outcome and its reason are the point (an error stays an error).
+    with runs.demo_process(tmp_path, '--scenario', 'figure_eight', '--no-analyze',
                            '--params-file', str(params)) as proc:
         output, _ = proc.communicate(timeout=DEADLINE)
     assert proc.returncode == demo_watch.EXIT_ERROR, output
