@@ -34,6 +34,10 @@ ends with everything it started, whichever process the signal reaches:
   as the ``preexec_fn`` of a direct ``subprocess`` call).
 
 test/test_killed_run.py kills runs and checks that nothing of theirs survives.
+
+Each test item gets ``rep_setup``, ``rep_call`` and ``rep_teardown`` (its phases' reports),
+so that a fixture shared by several tests can tell, at a test's teardown, whether it passed
+(and start its nodes afresh for the next test when it did not).
 """
 
 import os
@@ -62,6 +66,14 @@ def pytest_configure(config: pytest.Config) -> None:
         hook = die_with_parent_hook()
         if hook is not None:
             hook()
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
+    """Keep each phase's report on its item (``item.rep_call`` etc.)."""
+    report = yield
+    setattr(item, f'rep_{report.when}', report)
+    return report
 
 
 @pytest.fixture(scope='session', autouse=True)

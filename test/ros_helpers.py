@@ -31,6 +31,8 @@ Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mo
   ``/tmp/mpc_follower_domains/<id>.lock``, unlinked on release) for the test's duration, so
   that tests under pytest-xdist, demos and other people's runs on the same machine never
   share a domain; never the shell's ``ROS_DOMAIN_ID`` nor one with DDS participants.
+* ``module_domain_id`` and ``module_node_processes``: the same, held for a whole test module
+  (once per pytest-xdist worker that runs tests of it), for nodes several tests share.
 * ``ros_env(domain_id)``: the environment every ROS process must get (DDS on localhost only,
   unbuffered logs); its domain wins over the shell's and over any ``env`` given.
 * ROS log files: a node process's go to its test's ``tmp_path/ros_log``; everything else's
@@ -71,8 +73,8 @@ from mpc_follower.tools.processes import (allocate_domain_id, die_with_parent_ho
 
 __all__ = ['allocate_domain_id', 'DIE_WITH_PARENT', 'domain_id_fixture', 'DOMAIN_IDS',
            'DOMAIN_LOCK_DIR', 'find_executable', 'format_param', 'HARD_TIMEOUT',
-           'node_processes_fixture', 'NodeProcess', 'NodeProcesses', 'Received', 'ros_env',
-           'start_node', 'TestNode']
+           'module_domain_id_fixture', 'module_node_processes_fixture', 'node_processes_fixture',
+           'NodeProcess', 'NodeProcesses', 'Received', 'ros_env', 'start_node', 'TestNode']
 
 # preexec_fn of a subprocess a test starts: the kernel SIGTERMs it should the test die.
 DIE_WITH_PARENT = die_with_parent_hook()
@@ -84,6 +86,13 @@ DIE_WITH_PARENT = die_with_parent_hook()
 @pytest.fixture(name='domain_id')
 def domain_id_fixture() -> Iterator[int]:
     """Yield a ROS_DOMAIN_ID that no other test on this machine uses meanwhile."""
+    with allocate_domain_id(timeout=HARD_TIMEOUT) as domain:
+        yield domain
+
+
+@pytest.fixture(name='module_domain_id', scope='module')
+def module_domain_id_fixture() -> Iterator[int]:
+    """Yield a ROS_DOMAIN_ID held for a whole test module (per xdist worker)."""
     with allocate_domain_id(timeout=HARD_TIMEOUT) as domain:
         yield domain
 
@@ -139,6 +148,28 @@ def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProces
     printed at teardown, so a failing test shows it (with the domain the nodes really got).
     """
     procs = NodeProcesses(domain_id, str(tmp_path))
+    try:
+        yield procs
+    finally:
+        procs.stop_all()
+        if procs.processes:
+            sys.stdout.write('\n' + procs.describe() + '\n')
+
+
+@pytest.fixture(name='module_node_processes', scope='module')
+def module_node_processes_fixture(module_domain_id: int,
+                                  tmp_path_factory: pytest.TempPathFactory,
+                                  request: pytest.FixtureRequest) -> Iterator[NodeProcesses]:
+    """
+    Yield a NodeProcesses on the module's domain, shared by the tests of one module.
+
+    For nodes whose start-up several tests share (a module-scoped fixture of the test file
+    starts them once per xdist worker): each test must then reset what it relies on. Every
+    process is stopped when the module's last test on this worker is done; the output is
+    printed then.
+    """
+    folder = tmp_path_factory.mktemp(request.module.__name__.rpartition('.')[2])
+    procs = NodeProcesses(module_domain_id, str(folder))
     try:
         yield procs
     finally:

@@ -21,6 +21,13 @@ deep queues for feedback and ``cmd_vel``. A lockstep hold lasts at most ``IDLE_H
 wall time: in action mode the controller publishes nothing while idle, and the sim then
 steps on after each hold. Everything is asserted on simulated time, message counts and
 order, never on wall-clock durations.
+
+Most tests share one sim and one controller (``nav2``, started once per module and xdist
+worker): each sends its goals from where the robot stands (paths laid out ahead of it with
+``ahead``), and before each test the shared pair is reset (goals still running cancelled, the
+final zero awaited, what was received forgotten); after a failed test, or one that left a
+speed limit set, the pair is started afresh. Tests that need their own parameters, or that
+leave the controller in topic mode, start their own (``fresh_nav2``).
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import pytest
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
+from ros_helpers import module_domain_id_fixture, module_node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
 
 from mpc_follower import conversions
@@ -107,6 +115,8 @@ class Nav2Probe:
         self.client = ActionClient(probe.node, FollowPath, 'follow_path',
                                    feedback_sub_qos_profile=DEEP)
         self._feedback: dict[bytes, list[Any]] = {}
+        self.goals: list[Goal] = []
+        self.limited = False          # a speed limit is set (``limit``)
         self.sim = node_processes.start('sim', params=lockstep_sim(
             start, DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD, **(sim or {})))
         assert probe.wait_for(lambda: len(self.odom) > 0, WAIT), node_processes.describe()
@@ -143,6 +153,7 @@ class Nav2Probe:
         assert handle.accepted
         goal = Goal(handle, handle.get_result_async())
         goal.feedback = self._feedback.setdefault(bytes(handle.goal_id.uuid), [])
+        self.goals.append(goal)
         return goal
 
     def _on_feedback(self, msg: Any) -> None:
@@ -161,13 +172,95 @@ class Nav2Probe:
         return t[keep], u[keep]
 
     def limit(self, value: float, percentage: bool) -> None:
-        """Publish a speed limit."""
+        """Publish a speed limit; a zero lifts it."""
         self.limit_pub.publish(SpeedLimit(percentage=percentage, speed_limit=float(value)))
+        self.limited = value != 0.0
+
+    def ahead(self, points: Any) -> np.ndarray:
+        """Return ``points`` given in the robot's frame (x ahead) in odom, from its pose."""
+        x, y, yaw = self.pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.asarray(points, dtype=float).reshape(-1, 2) @ np.array([[c, s], [-s, c]]) \
+            + np.array([x, y])
+
+    def reset(self) -> None:
+        """
+        Make the shared pair as a test expects it: no goal, idle, nothing received kept.
+
+        Goals still running are cancelled and their results awaited; the final zero of the
+        last goal, which may come after its result, is awaited; the probe catches up with the
+        sim; then the commands and feedback received are forgotten.
+        """
+        for goal in self.goals:
+            if not goal.done:
+                cancel = goal.handle.cancel_goal_async()
+                assert self.probe.wait_for(cancel.done, WAIT), self.processes.describe()
+            self.wait_result(goal)
+        if len(self.cmds):
+            assert self.probe.wait_for(
+                lambda: conversions.twist_to_cmd(self.cmds.last) == (0.0, 0.0), WAIT), \
+                self.processes.describe()
+            assert self.probe.wait_for(lambda: self.now() >= stamp_s(self.cmds.last), WAIT)
+        self.goals.clear()
+        self._feedback.clear()
+        self.cmds.clear()
+
+
+class SharedNav2:
+    """One sim and controller for the tests of a module; started again when one failed."""
+
+    def __init__(self, domain_id: int, node_processes: Any) -> None:
+        self.domain_id = domain_id
+        self.processes = node_processes
+        self.probe: TestNode | None = None
+        self.nav2: Nav2Probe | None = None
+        self.dirty = True
+
+    def get(self) -> Nav2Probe:
+        """Return the pair, reset for a new test (started afresh when dirty)."""
+        if self.dirty or self.nav2 is None:
+            self.close()
+            self.probe = TestNode(self.domain_id)
+            self.nav2 = Nav2Probe(self.probe, self.processes)
+            self.dirty = False
+        self.nav2.reset()
+        return self.nav2
+
+    def close(self) -> None:
+        """Stop the pair and the probe."""
+        self.processes.stop_all()
+        if self.probe is not None:
+            self.probe.close()
+        self.probe = self.nav2 = None
+
+
+@pytest.fixture(name='shared_nav2', scope='module')
+def shared_nav2_fixture(module_domain_id, module_node_processes):
+    """Yield the SharedNav2 of this module (on this worker); stop it at the end."""
+    shared = SharedNav2(module_domain_id, module_node_processes)
+    try:
+        yield shared
+    finally:
+        shared.close()
 
 
 @pytest.fixture(name='nav2')
-def nav2_fixture(domain_id, node_processes):
-    """Yield a Nav2Probe with sim and controller running (default parameters)."""
+def nav2_fixture(shared_nav2, request):
+    """
+    Yield the shared Nav2Probe (default parameters), reset for this test.
+
+    After a test that failed, or left a speed limit set, the next one gets a new pair.
+    """
+    nav2 = shared_nav2.get()
+    yield nav2
+    report = getattr(request.node, 'rep_call', None)
+    if report is None or not report.passed or nav2.limited:
+        shared_nav2.dirty = True
+
+
+@pytest.fixture(name='fresh_nav2')
+def fresh_nav2_fixture(domain_id, node_processes):
+    """Yield a Nav2Probe of its own with sim and controller running (default parameters)."""
     with TestNode(domain_id) as probe:
         yield Nav2Probe(probe, node_processes)
 
@@ -206,15 +299,15 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     falls at each tick by no more than the distance driven, and never jumps at the crossing
     (the pose nearest the robot there is on the other pass, 5 m of path away).
     """
-    points = looped()
+    points = nav2.ahead(looped())
     length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
     goal = nav2.wait_result(nav2.send(points))
     assert goal.status == SUCCEEDED, goal.result
     assert goal.result.error_code == FollowPath.Result.NONE
     assert np.hypot(*(nav2.pose()[:2] - points[-1])) < 0.1
 
-    # The node starts in topic mode (zeros): the goal's ticks run from the first motion. The
-    # goal's last command, a zero, may reach the probe after the result: wait for it.
+    # A node just started is in topic mode (zeros): the goal's ticks run from the first
+    # motion. The goal's last command, a zero, may reach the probe after the result: wait for it.
     assert nav2.probe.wait_for(
         lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT)
     nav2.wait_sim(1.0)
@@ -242,7 +335,7 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
 
 def test_a_path_resent_every_second_never_stops_the_robot(nav2):
     """As bt_navigator replans at 1 Hz: each goal aborts the one before (code 0), no zero."""
-    points = line(4.0)
+    points = nav2.ahead(line(4.0))
     goals = [nav2.send(points)]
     while np.hypot(*(nav2.pose()[:2] - points[-1])) > 0.8:
         nav2.wait_sim(1.0)
@@ -261,10 +354,9 @@ def test_a_path_resent_every_second_never_stops_the_robot(nav2):
 
 def test_a_different_path_preempts_without_a_stop(nav2):
     """A new goal on another path: the old one ABORTED (code 0), the new one to its end."""
-    first_goal = nav2.send(line(4.0))
+    first_goal = nav2.send(nav2.ahead(line(4.0)))
     nav2.wait_sim(1.5)
-    start = tuple(nav2.pose()[:2])
-    other = line(2.5, heading=0.35, start=start)
+    other = nav2.ahead(line(2.5, heading=0.35))
     second = nav2.send(other)
     nav2.wait_result(first_goal)
     assert first_goal.status == ABORTED and first_goal.result.error_code == 0
@@ -278,6 +370,7 @@ def test_a_different_path_preempts_without_a_stop(nav2):
 
 FREEZE_TRIES = 20     # SIGSTOPs of the sim until one lands between two steps
 FREEZE_WAIT = 5.0     # s of wall time a frozen sim's last command may take to arrive
+FREEZE_QUIET = 0.5    # s of wall time with nothing new that confirms the freeze
 
 
 def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
@@ -297,19 +390,25 @@ def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
         Stop the sim where the controller has answered the latest odometry.
 
         The sim publishes a step's odometry before its /clock: stopped between the two, the
-        tick of that odometry cannot come. Then it runs on a step and is stopped again.
+        tick of that odometry cannot come. Then it runs on a step and is stopped again. On a
+        loaded machine the probe may judge "caught up" before a step's odometry, sent just
+        before the stop, has reached it (a tick would then still come): the freeze counts
+        only once nothing more has come for ``FREEZE_QUIET`` s; else the sim runs on a step.
         """
         for _ in range(FREEZE_TRIES):
             nav2.sim.send_signal(signal.SIGSTOP)
             if nav2.probe.wait_for(caught_up, FREEZE_WAIT):
-                return
+                counts = len(nav2.odom), len(nav2.cmds)
+                nav2.probe.spin_for(FREEZE_QUIET)
+                if (len(nav2.odom), len(nav2.cmds)) == counts:
+                    return
             nav2.sim.send_signal(signal.SIGCONT)
             t = nav2.now()
             assert nav2.probe.wait_for(lambda: nav2.now() > t, WAIT)
         raise AssertionError(f'the probe never caught up with the frozen sim in '
                              f'{FREEZE_TRIES} tries')
 
-    goal = nav2.send(line(4.0))
+    goal = nav2.send(nav2.ahead(line(4.0)))
     nav2.wait_sim(1.5)
     freeze()
     try:
@@ -339,18 +438,27 @@ def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
 
 def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     """50 % of desired_linear_vel, then 0.15 m/s, then none: reached within the accel bound."""
-    points = line(9.0)
+    points = nav2.ahead(line(9.0))
+    heading = nav2.pose()[2]
     goal = nav2.send(points)
     a_max = CONTROLLER['max_linear_accel']
 
     def settle_at(speed: float) -> float:
-        """Wait until the commands are at ``speed`` for a second; return when that began."""
+        """
+        Wait until the commands are at ``speed`` for a second; return when that began.
+
+        A second of ticks: the last 1 / DT commands (on a loaded machine a lockstep hold may
+        time out and the sim step on without a tick: a second of sim time can hold fewer).
+        """
         since = [math.nan]
+        ticks = int(round(1.0 / DT))
 
         def settled() -> bool:
-            since[0] = nav2.now() - 1.0
-            t, u = nav2.commands(after=since[0])
-            return len(u) >= 15 and bool(np.all(np.abs(u[:, 0] - speed) < 0.02))
+            t, u = nav2.commands()
+            if len(u) < ticks:
+                return False
+            since[0] = float(t[-ticks])
+            return bool(np.all(np.abs(u[-ticks:, 0] - speed) < 0.02))
         assert nav2.probe.wait_for(settled, WAIT), nav2.commands()[1][-20:]
         return since[0]
 
@@ -358,7 +466,8 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     nav2.limit(50.0, percentage=True)
     t_half = settle_at(0.25)
     # The limit holds across goals: a new goal (the rest of the way) keeps it.
-    rest = line(9.0 - nav2.pose()[0], start=tuple(nav2.pose()[:2]))
+    rest = line(9.0 - float(np.hypot(*(nav2.pose()[:2] - points[0]))), heading=heading,
+                start=tuple(nav2.pose()[:2]))
     goal = nav2.send(rest)
     nav2.wait_sim(1.0)
     t, u = nav2.commands(after=nav2.now() - 1.0)
@@ -388,7 +497,7 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
     assert t_half < t_slow < t_free
 
 
-@pytest.mark.parametrize('case, goal_kwargs, code', [
+BAD_GOALS = [
     ('empty', {'points': np.zeros((0, 2))}, FollowPath.Result.INVALID_PATH),
     ('not finite', {'points': [[0.0, 0.0], [math.nan, 1.0], [2.0, 0.0]]},
      FollowPath.Result.INVALID_PATH),
@@ -401,13 +510,21 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
      FollowPath.Result.UNKNOWN),
     ('unknown progress checker', {'points': line(2.0), 'progress_checker_id': 'slow'},
      FollowPath.Result.UNKNOWN),
-])
-def test_a_bad_goal_ends_aborted_with_nav2s_code(nav2, case, goal_kwargs, code):
-    """Each bad goal: ABORTED with its code and a message; the robot never moved."""
-    goal = nav2.wait_result(nav2.send(**goal_kwargs))
-    assert goal.status == ABORTED, case
-    assert goal.result.error_code == code, (case, goal.result)
-    assert goal.result.error_msg
+]
+
+
+def test_a_bad_goal_ends_aborted_with_nav2s_code(nav2):
+    """
+    Each bad goal: ABORTED with its code and a message; the robot never moved.
+
+    The goals one after the other, each answered before the next; then half a second of
+    simulated time: no command but zeros, for any of them.
+    """
+    for case, goal_kwargs, code in BAD_GOALS:
+        goal = nav2.wait_result(nav2.send(**goal_kwargs))
+        assert goal.status == ABORTED, case
+        assert goal.result.error_code == code, (case, goal.result)
+        assert goal.result.error_msg, case
     nav2.wait_sim(0.5)
     _, u = nav2.commands()
     assert np.all(u == 0.0)
@@ -415,7 +532,7 @@ def test_a_bad_goal_ends_aborted_with_nav2s_code(nav2, case, goal_kwargs, code):
 
 def test_the_configured_names_are_accepted_and_the_robot_is_quiet_when_idle(nav2):
     """controller_id etc. as Nav2's defaults run; after the goal nothing on cmd_vel."""
-    goal = nav2.send(line(1.0), controller_id='FollowPath',
+    goal = nav2.send(nav2.ahead(line(1.0)), controller_id='FollowPath',
                      goal_checker_id='general_goal_checker',
                      progress_checker_id='progress_checker')
     nav2.wait_result(goal)
@@ -429,8 +546,13 @@ def test_the_configured_names_are_accepted_and_the_robot_is_quiet_when_idle(nav2
     assert len(nav2.commands(after=t[-1])[0]) == 0
 
 
-def test_a_topic_path_and_a_goal_supersede_each_other(nav2):
-    """Topic path followed; a goal takes over; a topic path ends the goal (ABORTED, 0)."""
+def test_a_topic_path_and_a_goal_supersede_each_other(fresh_nav2):
+    """
+    Topic path followed; a goal takes over; a topic path ends the goal (ABORTED, 0).
+
+    A pair of its own: the controller ends in topic mode (zeros while idle).
+    """
+    nav2 = fresh_nav2
     from mpc_follower.nodes.path_publisher import PATH_QOS
     path_pub = nav2.probe.create_publisher(Path, 'path', PATH_QOS)
     assert nav2.probe.wait_for_subscribers(path_pub, timeout=WAIT)
