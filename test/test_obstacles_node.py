@@ -22,6 +22,11 @@ second step (10 Hz at 20 Hz ticks) it publishes a ``sensor_msgs/LaserScan`` of i
 step's time, in the frame 'laser' mounted 0.1 m ahead of base_link (``/tf_static``). The
 clearance is the probe's: the distance from the robot's disc to every obstacle at every step.
 Every figure is in simulated time; ``pytest -s`` prints them.
+
+The tests that need neither a controller that never had a scan nor parameters of their own
+share one controller (``collision``), started once per module and xdist worker: before each
+test the path is dropped (steady zero), the robot is put back at the origin, the laser reset
+(no obstacles, scanning, no history), and it scans a few times before the test begins.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
                        ReliabilityPolicy)
 from rclpy.time import Time
 from ros_helpers import domain_id_fixture, node_processes_fixture, TestNode  # noqa: F401
+from ros_helpers import module_domain_id_fixture, module_node_processes_fixture  # noqa: F401
 from sensor_msgs.msg import LaserScan
 from test_controller_node import (cmd, commands_after, controller_params, diagnostics_of,
                                   EPS, is_moving, is_zero, report, Rig, stamp_ns,
@@ -101,6 +107,14 @@ class Laser:
         assert rig.probe.wait_for_subscribers(self.pub, timeout=WAIT), rig.proc.describe()
         assert rig.probe.wait_for_subscribers(self.tf_pub, timeout=WAIT), rig.proc.describe()
 
+    def reset(self) -> None:
+        """Make the laser as a new one: no obstacles, scanning, no history."""
+        self.obstacles = Obstacles.empty()
+        self.on = True
+        self.malformed = False
+        self.after_scan = None
+        self.clearances.clear()
+
     def _step(self, t_ns: int) -> None:
         self.clearances.append((t_ns, clearance(self.obstacles, self.sim.pose)))
         if not self.on or (t_ns // TICK_NS) % SCAN_EVERY:
@@ -139,13 +153,10 @@ def make_rig(node_processes: Any, probe: TestNode, **params: Any) -> Rig:
     return rig
 
 
-def driving(node_processes: Any, probe: TestNode) -> tuple[Rig, Laser]:
-    """Start a controller and the probe's laser (no obstacles); drive along a 40 m line."""
-    rig = make_rig(node_processes, probe)
-    laser = Laser(rig)
-    assert rig.sim.wait_ticks(3), rig.proc.output()
+def drive(rig: Rig, laser: Laser) -> tuple[Rig, Laser]:
+    """Drive along a 40 m line (no obstacles) steadily."""
     rig.publish_path(straight_line(length=40.0, points=400))
-    assert wait_steady(probe, rig.cmds, is_moving), rig.log()
+    assert wait_steady(rig.probe, rig.cmds, is_moving), rig.log()
     return rig, laser
 
 
@@ -154,6 +165,37 @@ def probe_fixture(domain_id) -> Iterator[TestNode]:
     """Yield the probe node."""
     with TestNode(domain_id) as probe:
         yield probe
+
+
+def shared_rig(module_domain_id: int, module_node_processes: Any,
+               **params: Any) -> Iterator[tuple[Rig, Laser]]:
+    """Yield a controller with collision detection, its rig and laser, for a module."""
+    with TestNode(module_domain_id) as probe:
+        rig = make_rig(module_node_processes, probe, **params)
+        yield rig, Laser(rig)
+
+
+def reset_rig(rig: Rig, laser: Laser) -> tuple[Rig, Laser]:
+    """Start a test on a shared rig: no path, the robot at the origin, the laser afresh."""
+    assert rig.proc.running(), rig.proc.describe()
+    rig.begin()
+    laser.reset()
+    rig.stop_following()
+    rig.sim.pose = np.zeros(3)
+    assert rig.sim.wait_ticks(SCAN_EVERY + 2), rig.proc.output()
+    return rig, laser
+
+
+@pytest.fixture(name='shared_collision', scope='module')
+def shared_collision_fixture(module_domain_id, module_node_processes):
+    """Yield the module's controller (default collision parameters), rig and laser."""
+    yield from shared_rig(module_domain_id, module_node_processes)
+
+
+@pytest.fixture(name='collision')
+def collision_fixture(shared_collision) -> tuple[Rig, Laser]:
+    """Yield the shared default rig and laser, reset for this test."""
+    return reset_rig(*shared_collision)
 
 
 def status(rig: Rig) -> dict[str, str]:
@@ -214,11 +256,10 @@ def test_no_scan_then_stop_before_an_obstacle_and_finish_after_it_is_removed(
     assert rig.proc.running()
 
 
-def test_an_obstacle_appearing_at_the_stopping_distance_is_not_touched(node_processes, probe):
+def test_an_obstacle_appearing_at_the_stopping_distance_is_not_touched(collision):
     """At full speed a circle appears just after a scan, as close as braking allows."""
-    rig = make_rig(node_processes, probe)
-    laser = Laser(rig)
-    assert rig.sim.wait_ticks(3), rig.proc.output()
+    rig, laser = collision
+    probe = rig.probe
     rig.publish_path(straight_line(length=12.0, points=600))
     assert probe.wait_for(lambda: rig.cmds.last is not None and
                           cmd(rig.cmds.last)[0] >= SPEED - 0.01, WAIT), rig.log()
@@ -269,11 +310,9 @@ def bend(length: float = 5.0, radius: float = 4.0) -> np.ndarray:
                       end])
 
 
-def test_corridors_0_15_m_beyond_the_disc_do_not_slow_the_robot(node_processes, probe):
+def test_corridors_0_15_m_beyond_the_disc_do_not_slow_the_robot(collision):
     """Straight and gently bent corridors: no stop, time to the goal within 10 % of free."""
-    rig = make_rig(node_processes, probe)
-    laser = Laser(rig)
-    assert rig.sim.wait_ticks(3), rig.proc.output()
+    rig, laser = collision
     for name, path in (('straight', straight_line(length=5.0, points=250)), ('bent', bend())):
         times = {}
         for walls in (False, True):
@@ -299,9 +338,10 @@ def test_corridors_0_15_m_beyond_the_disc_do_not_slow_the_robot(node_processes, 
     assert rig.proc.running()
 
 
-def test_a_dead_scan_stops_within_scan_timeout_and_a_live_one_resumes(node_processes, probe):
+def test_a_dead_scan_stops_within_scan_timeout_and_a_live_one_resumes(collision):
     """The scans stop: zero within scan_timeout plus a tick of the last one; back: moving."""
-    rig, laser = driving(node_processes, probe)
+    rig, laser = drive(*collision)
+    probe = rig.probe
     laser.on = False
     last = laser.last_ns
     stale = wait_reaction(probe, rig.cmds, last, is_zero)
@@ -320,9 +360,10 @@ def test_a_dead_scan_stops_within_scan_timeout_and_a_live_one_resumes(node_proce
     assert rig.proc.running()
 
 
-def test_a_malformed_scan_is_refused_logged_and_stops(node_processes, probe):
+def test_a_malformed_scan_is_refused_logged_and_stops(collision):
     """angle_increment 0: refused with the reason, zero until a valid scan, no crash."""
-    rig, laser = driving(node_processes, probe)
+    rig, laser = drive(*collision)
+    probe = rig.probe
     laser.malformed = True
     assert probe.wait_for(lambda: not laser.malformed, WAIT)
     t_bad = laser.last_ns
