@@ -454,8 +454,13 @@ def driving_fixture(shared: Rig) -> Rig:
 # --------------------------------------------------------------------------- behaviours
 
 
-def test_idle_zero_commands_every_tick_and_diagnostics_every_other(rig):
-    """Before any odometry or path: zero at the controller rate, diagnostics at 10 Hz."""
+def test_idle_zeros_and_diagnostics_then_a_foreign_path_refused_once_odometry_comes(rig):
+    """
+    Before any odometry or path: zero at the controller rate, diagnostics at 10 Hz.
+
+    Then, on the same node, still without odometry: a path in 'map' gets a TF error when
+    odometry (in 'odom') comes; zero commands throughout.
+    """
     assert rig.sim.wait_ticks(50), rig.proc.output()
     assert all(is_zero(m) for m in rig.cmds.messages)
     stamps = np.array([stamp_ns(m) for m in rig.cmds.messages])[2:]
@@ -473,9 +478,7 @@ def test_idle_zero_commands_every_tick_and_diagnostics_every_other(rig):
     report('diagnostics per simulated second', 1.0 / (2 * TICK), 'Hz')
     rig.assert_alive()
 
-
-def test_foreign_path_is_refused_once_odometry_says_its_frame(rig):
-    """A path in 'map' before odometry: a TF error when odometry (in 'odom') comes; zero."""
+    # A foreign path: no verdict while odometry's frame is unknown, a TF error once known.
     t_path = rig.publish_path(LINE, frame_id='map')
     # Ten ticks after the path was taken in, still no verdict: odometry's frame is unknown.
     assert rig.sim.wait_ticks(10), rig.proc.output()
