@@ -308,9 +308,11 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
 
     # A node just started is in topic mode (zeros): the goal's ticks run from the first
     # motion. The goal's last command, a zero, may reach the probe after the result: wait for it.
+    # Then a second of simulated time from its stamp (the probe's odometry may lag it).
     assert nav2.probe.wait_for(
         lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT)
-    nav2.wait_sim(1.0)
+    t_zero = stamp_s(nav2.cmds.last)
+    assert nav2.probe.wait_for(lambda: nav2.now() >= t_zero + 1.0, WAIT)
     t, u = nav2.commands()
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0), 'the goal ends with a zero command'
@@ -423,7 +425,12 @@ def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
     nav2.wait_result(goal)
     assert goal.status == CANCELED, goal.result
     assert goal.result.error_code == 0
-    nav2.wait_sim(1.0)
+    # The zero, then a second of simulated time from its stamp (the probe's odometry may
+    # lag the command: a second from the odometry's stamp could end short of it).
+    assert nav2.probe.wait_for(lambda: stamp_s(nav2.cmds.last) > t_cancel, WAIT)
+    t_zero = stamp_s(nav2.cmds.last)
+    assert nav2.probe.wait_for(lambda: nav2.now() >= t_zero + 1.0, WAIT), \
+        nav2.processes.describe()
     t, u = nav2.commands()
     after = np.nonzero(t > t_cancel)[0]
     assert after.size == 1, (t[after], u[after])     # one zero, then nothing (action mode)
