@@ -18,8 +18,8 @@ The controller's ``follow_path`` action over DDS, as Nav2's controller_server an
 ``sim`` (lockstep, stamped ``cmd_vel``) and ``controller`` run as processes on simulated
 time; the probe is an rclpy ``ActionClient`` on the nav2_msgs built here (interfaces/), with
 deep queues for feedback and ``cmd_vel``. A lockstep hold lasts at most ``IDLE_HOLD`` s of
-wall time: in action mode the controller publishes nothing while idle, and the sim then
-steps on after each hold. Everything is asserted on simulated time, message counts and
+wall time: in action mode the controller publishes nothing while idle; after two such holds
+the sim runs at real time until the next command. Everything is asserted on simulated time, message counts and
 order, never on wall-clock durations.
 
 Most tests share one sim and one controller (``nav2``, started once per module and xdist
@@ -56,7 +56,7 @@ SpeedLimit = pytest.importorskip('nav2_msgs.msg').SpeedLimit
 
 WAIT = 60.0           # s of wall time: deadline of every wait (the machine may be loaded)
 DT = 0.05             # s: controller period (20 Hz) and lockstep period
-IDLE_HOLD = 0.25      # s of wall time: the longest lockstep hold
+IDLE_HOLD = 1.0       # s of wall time: the longest lockstep hold (quiet: real time after two)
 DEEP = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER = {'use_sim_time': True, 'enable_stamped_cmd_vel': True,
               'use_collision_detection': False, 'desired_linear_vel': 0.5,

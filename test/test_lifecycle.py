@@ -58,7 +58,7 @@ bondpy = pytest.importorskip('bondpy.bondpy')
 
 WAIT = 60.0           # s of wall time: deadline of every wait (the machine may be loaded)
 DT = 0.05             # s: controller period (20 Hz) and lockstep period
-IDLE_HOLD = 0.25      # s of wall time: the longest lockstep hold (nothing on cmd_vel idle)
+IDLE_HOLD = 1.0       # s of wall time: the longest lockstep hold (quiet: real time after two)
 NAME = 'controller_server'
 DEEP = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER = {'use_sim_time': True, 'enable_stamped_cmd_vel': True,

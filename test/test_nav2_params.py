@@ -104,7 +104,7 @@ def test_the_shipped_nav2_file_configures_the_controller(domain_id, node_process
         cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
         client = ActionClient(probe.node, FollowPath, 'follow_path')
         node_processes.start('sim', params=lockstep_sim((0.0, 0.0, 0.0), DT, 1.0 / DT,
-                                                        lockstep_timeout=0.25))
+                                                        lockstep_timeout=1.0))
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), node_processes.describe()
         controller = node_processes.start('controller', ros_args=[
             *NODE, '--params-file', str(SHIPPED), '-p', 'use_sim_time:=true',

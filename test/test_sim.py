@@ -489,6 +489,50 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
             (boundary * 1e-9, v, [odometry_to_twist(m) for m in steps])
 
 
+def test_sim_node_lockstep_runs_on_while_its_controller_is_quiet(domain_id, node_processes):
+    """
+    A controller that goes quiet (Nav2's between goals) is not waited for tick after tick.
+
+    Two holds in a row time out (counted), then the sim runs at real time (logged, nothing
+    counted) until a command comes; that restores lockstep: every tick after it is held
+    again. Without it, 20 quiet ticks would take 20 lockstep timeouts (40 s here).
+    """
+    sim = node_processes.start('sim', params={
+        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
+        'lockstep_timeout': 2.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0})
+    with TestNode(domain_id) as probe:
+        clock = probe.subscribe(Clock, '/clock', 1000)
+        pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
+        assert probe.wait_for_subscribers(pub, 1, 30), sim.describe()
+        answered = [0]
+
+        def clock_ns() -> int:
+            return stamp_ns_of(clock.last.clock) if clock.last is not None else -1
+
+        def answer_next() -> None:
+            assert probe.wait_for(lambda: clock_ns() % PERIOD_NS == 0 and
+                                  clock_ns() > answered[0], 30), sim.describe()
+            answered[0] = clock_ns()
+            pub.publish(cmd_to_twist_stamped(0.1, 0.0, Time(nanoseconds=answered[0]),
+                                             'base_link'))
+
+        while 'lockstep: first command at' not in sim.output():
+            answer_next()
+        # Quiet: two timeouts, then real time.
+        assert sim.wait_for_output('the controller is quiet', 30), sim.describe()
+        quiet_at = clock_ns()
+        assert probe.wait_for(lambda: clock_ns() >= quiet_at + 20 * PERIOD_NS, 30), \
+            sim.describe()
+        # A command again: lockstep again, each tick held for its command.
+        answered[0] = clock_ns() - 1
+        while 'lockstep: commands again at' not in sim.output():
+            answer_next()
+        for _ in range(5):
+            answer_next()
+    assert sim.stop() == 0, sim.describe()
+    assert 'holds, 2 timeouts, 1 quiet stretches at real time' in sim.output(), sim.describe()
+
+
 # --------------------------------------------------------------------------- dead time, lags
 
 STEP_S = STEP_NS * 1e-9

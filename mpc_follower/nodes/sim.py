@@ -76,7 +76,7 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ('lockstep_period', 0.05, 'period of the lockstep holds (s, simulated time): the '
      "controller's period, 1 / controller_frequency; > 0"),
     ('lockstep_timeout', 1.0, 'longest lockstep hold (s, wall clock), then step on (logged '
-     'and counted); > 0'),
+     'and counted; after two in a row, at real time until the next command); > 0'),
     ('command_pacing', 0.0, 'hold /clock while the latest cmd_vel is this old or older (s, '
      'simulated time), so that a late controller slows the clock instead of falling behind '
      'it; 0 = off; with publish_clock, not with lockstep'),

@@ -68,7 +68,12 @@ the hold. A hold ends anyway after ``lockstep_timeout`` s of wall time: logged (
 and counted; the count is logged at exit. Until the first command ever came (the controller
 is not up yet), a hold lasts one period of wall time divided by ``real_time_factor`` and is
 not counted; that first command ends the hold it comes in whatever its stamp (on a loaded
-machine it may come a hold late, for the tick before: lockstep starts there). Between holds
+machine it may come a hold late, for the tick before: lockstep starts there). A controller
+that goes quiet (Nav2's, between goals) would slow the clock to one tick per
+``lockstep_timeout``: after ``QUIET_TIMEOUTS`` holds in a row timed out, the sim runs as before
+the first command (a hold lasts one period of wall time divided by ``real_time_factor``, not
+counted) until a command comes, which ends the hold whatever its stamp and restores lockstep
+(both logged). A single late tick is still waited for, as before. Between holds
 the sim does not wait. While it holds it sleeps: it wakes for a command, or for the timer
 that ends the hold (restarted at each hold), never to poll.
 
@@ -115,6 +120,8 @@ MAX_CATCH_UP_STEPS = 5
 # s: a lockstep hold ends on the timer restarted with it; it fires at the hold's timeout,
 # on the same monotonic clock, give or take rounding.
 HOLD_SLACK = 1e-3
+# Lockstep holds in a row that time out before the sim takes its controller for quiet.
+QUIET_TIMEOUTS = 2
 
 
 def _axis_tau(value: float) -> float | None:
@@ -211,8 +218,12 @@ class UnicycleSimNode(Node):
         self._hold_since = 0.0
         self._held_k = 0
         self._commanded = False
+        # The controller is quiet (held at real time), and the timed-out holds in a row.
+        self._quiet = False
+        self._timeouts_in_a_row = 0
         self.lockstep_holds = 0
         self.lockstep_timeouts = 0
+        self.quiet_stretches = 0
         # Command pacing: when the current hold began (monotonic; None: not holding),
         # whether pacing is on (off until a command came, and after a hold timed out).
         self._pace_since: float | None = None
@@ -291,17 +302,20 @@ class UnicycleSimNode(Node):
         self._timed_out = False
         self._pacing_on = self._pacing > 0.0
         if self._hold_ns is not None and self._ends_hold(msg):
-            if not self._commanded:
+            if not self._commanded or self._quiet:
+                what = 'commands again' if self._commanded else 'first command'
                 self.get_logger().info(
-                    f'lockstep: first command at {self._hold_ns * 1e-9:.3f} s of sim time')
+                    f'lockstep: {what} at {self._hold_ns * 1e-9:.3f} s of sim time')
                 self._timer.timer_period_ns = int(round(self._lockstep_timeout * 1e9))
             self._commanded = True
+            self._quiet = False
+            self._timeouts_in_a_row = 0
             self._hold_ns = None
             self._advance()
 
     def _ends_hold(self, msg: Twist | TwistStamped) -> bool:
         """Return whether ``msg`` is the command for the tick held at (or the first one)."""
-        if not self._cmd_stamped or not self._commanded:
+        if not self._cmd_stamped or not self._commanded or self._quiet:
             return True
         stamp = msg.header.stamp
         ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
@@ -324,17 +338,26 @@ class UnicycleSimNode(Node):
         if self._hold_ns is None:
             self._advance()     # the first period
             return
-        # Until the first command, at real_time_factor (no controller to wait for yet).
-        timeout = self._lockstep_timeout if self._commanded else \
-            self._period_ns * 1e-9 / self._rtf
+        # Until the first command, and while the controller is quiet, at real_time_factor.
+        waiting = self._commanded and not self._quiet
+        timeout = self._lockstep_timeout if waiting else self._period_ns * 1e-9 / self._rtf
         if time.monotonic() - self._hold_since < timeout - HOLD_SLACK:
             return
-        if self._commanded:
+        if waiting:
             self.lockstep_timeouts += 1
+            self._timeouts_in_a_row += 1
             self.get_logger().warning(
                 f'lockstep: no cmd_vel for the tick at {self._hold_ns * 1e-9:.3f} s of sim '
                 f'time within {self._lockstep_timeout:g} s: stepping on '
                 f'({self.lockstep_timeouts} so far)', throttle_duration_sec=1.0)
+            if self._timeouts_in_a_row >= QUIET_TIMEOUTS:
+                self._quiet = True
+                self.quiet_stretches += 1
+                self._timer.timer_period_ns = int(round(self._period_ns / self._rtf))
+                self.get_logger().info(
+                    f'lockstep: no cmd_vel for {QUIET_TIMEOUTS} ticks in a row: the '
+                    f'controller is quiet; stepping at {self._rtf:g}x real time until a '
+                    f'command comes')
         self._hold_ns = None
         self._advance()
 
@@ -385,6 +408,7 @@ class UnicycleSimNode(Node):
     def lockstep_summary(self) -> str:
         """Return the lockstep counts (for the log at exit)."""
         return (f'lockstep: {self.lockstep_holds} holds, {self.lockstep_timeouts} timeouts, '
+                f'{self.quiet_stretches} quiet stretches at real time, '
                 f'sim time {self.sim_time:.3f} s')
 
     def _command(self) -> np.ndarray:
