@@ -19,8 +19,8 @@ The controller's ``follow_path`` action over DDS, as Nav2's controller_server an
 time; the probe is an rclpy ``ActionClient`` on the nav2_msgs built here (interfaces/), with
 deep queues for feedback and ``cmd_vel``. A lockstep hold lasts at most ``IDLE_HOLD`` s of
 wall time: in action mode the controller publishes nothing while idle; after two such holds
-the sim runs at real time until the next command. Everything is asserted on simulated time, message counts and
-order, never on wall-clock durations.
+the sim runs at real time until the next command. Everything is asserted on simulated time,
+message counts and order, never on wall-clock durations.
 
 Most tests share one sim and one controller (``nav2``, started once per module and xdist
 worker): each sends its goals from where the robot stands (paths laid out ahead of it with
