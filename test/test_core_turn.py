@@ -176,6 +176,44 @@ def test_the_final_turn_lands_on_the_goal_heading_with_the_lag_told():
     assert abs(result.commands[first - 1, 0]) <= 0.05
 
 
+#: Drive trains the stop must land through (plant, then the controller told it): 0.4 s dead
+#: time and 0.4 s lags; RPP's legged robot without its noise (0.3 s + 0.3 s, angular gain 0.8,
+#: deadbands 0.05 m/s and 0.1 rad/s) at 0.5 m/s.
+_LAGGED = {'input_delay': 0.4, 'linear_time_constant': 0.4, 'angular_time_constant': 0.4}
+_LEGGED = {'linear_delay': 0.3, 'angular_delay': 0.3, 'linear_time_constant': 0.3,
+           'angular_time_constant': 0.3, 'angular_gain': 0.8, 'linear_deadband': 0.05,
+           'angular_deadband': 0.1}
+
+
+@pytest.mark.parametrize('drive, speed', [(_LAGGED, None), (_LEGGED, 0.5)],
+                         ids=['0.4s+0.4s', 'legged'])
+def test_the_stop_lands_on_the_goal_through_the_dead_time_and_the_lag(drive, speed):
+    """
+    The robot comes to rest on the path's end, not past it, the drive train told.
+
+    Before the stop allowed for the lag's coast (main at 9c73a31) it came to rest 48 mm past
+    the goal at 0.4 s + 0.4 s and 22 mm past it on the legged robot (the final turn then
+    turned there).
+    """
+    plant = SimParams(max_angular_vel=2.5, **drive)
+    cfg = MpcConfig(**drive) if speed is None else MpcConfig(
+        desired_linear_vel=speed, max_angular_vel=2.5, max_angular_accel=3.2, **drive)
+    length = 3.0
+    result = run_closed_loop(cfg, paths.straight_line(length=length), (0.0, 0.0, 0.0), 40.0,
+                             sim=plant, substeps=5, goal_yaw=math.pi / 2,
+                             stop_at_goal=False)
+    assert result.goal_reached
+    along = result.states[:, 0] - length
+    turn = np.array([s is Status.ROTATING_TO_GOAL for s in result.statuses])
+    first = int(np.argmax(turn))
+    assert turn.any() and first > 0
+    # Never past the goal by more than 2 mm, at rest within 1 cm of it when the turn starts,
+    # and within 5 mm at the end.
+    assert float(np.max(along)) <= 0.002
+    assert abs(float(along[first])) <= 0.01
+    assert math.hypot(float(along[-1]), float(result.states[-1, 1])) <= 0.005
+
+
 def _start_figures(cfg):
     """Return the seed start's largest v and, once v first passed half the desired, its least."""
     result = run_scenario(SEED, config=cfg)

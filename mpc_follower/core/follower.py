@@ -56,6 +56,9 @@ _STILL_TURN = 0.05
 _REACH_SHARE = 0.2
 # The window start leads a standing robot by at most this much (m).
 _MAX_LEAD = 0.1
+# With a linear lag, the stop at the section's end is planned braking at this share of the
+# deceleration bound (the rest is left for a robot ahead of its plan).
+_STOP_SHARE = 0.8
 
 
 def _empty() -> FloatArray:
@@ -171,6 +174,9 @@ class PathFollower:
         self._still_w = _STILL_TURN * cfg.max_angular_vel
         # The distance to the goal is worked out within this of the path's end (m).
         self._goal_reach = max(cfg.xy_goal_tolerance, cfg.required_movement_radius)
+        # The lag-aware stop (``_stop_bound``): the lag, the planned braking a tick (m/s).
+        brake_v = dv if self._brake is None else self._brake[0]
+        self._stop_lag = (cfg.linear_time_constant, _STOP_SHARE * brake_v, brake_v)
         self._turn = turn_limits(cfg)
         self._turn_to_path = replace(
             self._turn, top=min(self._turn.top, cfg.rotate_to_heading_angular_vel))
@@ -484,6 +490,9 @@ class PathFollower:
         cfg = self._cfg
         x0, proj, ref, limit = tick.x0, tick.proj, tick.ref, tick.limit
         brake = self._limits[0] if self._brake is None else self._brake[0]
+        stop = self._stop_bound(x0, proj.s, ref)
+        if stop is not None and (limit is None or stop < limit):
+            limit = stop
         if limit is not None and abs(float(self._u_prev[0])) > limit + brake:
             # Emergency braking: the limit wins over the deceleration bound (the QP and the
             # guard start from the last command brought within one step of the limit).
@@ -527,6 +536,28 @@ class PathFollower:
                        cross_track_error=proj.cross_track, progress=proj.s,
                        path_length=ref.length, iterations=sol.iterations,
                        predicted_twist=twist_plan, in_flight=tick.in_flight, phase=phase)
+
+    def _stop_bound(self, x0: FloatArray, s: float, ref: PathReference) -> float | None:
+        """
+        Return the bound on |v| (m/s) that stops the lagging robot at the section's end, or None.
+
+        With a linear lag tau (and no lag: None), from the state ``x0`` predicted to when the
+        command takes effect (the dead time is in it) at progress ``s``: commands u, u - b,
+        u - 2b, ... down to 0 (b: ``_STOP_SHARE`` of the braking bound a tick) move a
+        first-order lag by dt * (their sum) + tau * v_a, v_a the actual speed at ``x0`` (the
+        lag's coast: what the robot still travels once commanded to zero). The bound is the
+        largest u that travels the distance d left to the end of the section (the goal, or a
+        cusp), dt (u^2 / 2b + u / 2) = d - tau |v_a|, so the robot comes to rest on the end
+        rather than past it; never below braking one full step from the last command (the
+        guard's bound), and 0 once the coast alone reaches the end.
+        """
+        tau, b, brake = self._stop_lag
+        if tau <= 0.0:
+            return None
+        left = float(ref.sections[self._section + 1]) - s - tau * abs(float(x0[3]))
+        dt = self._cfg.dt
+        u = 0.5 * (math.sqrt(b * b + 8.0 * b * left / dt) - b) if left > 0.0 else 0.0
+        return max(u, abs(float(self._u_prev[0])) - brake)
 
     def _approach(self, x0: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> FloatArray:
         """
