@@ -298,3 +298,26 @@ def main() -> None:
 
 if __name__ == '__main__':
     main()
+
+
+@pytest.mark.parametrize('lag', [0.3, 0.4])
+def test_the_re_approach_lands_on_the_goal_through_the_dead_time_and_the_lag(lag):
+    """
+    From 0.6 m past the goal, facing away, it turns and drives back once, and stops on it.
+
+    Before the re-approach allowed for the lag (main at 9c73a31) it drove back 8 to 13 cm
+    past the goal, four times over, and took 11.5 to 12.4 s.
+    """
+    drive = {'input_delay': lag, 'linear_time_constant': lag, 'angular_time_constant': lag}
+    length = 2.0
+    result = run_closed_loop(MpcConfig(**drive), paths.straight_line(length=length),
+                             (length + 0.6, 0.0, 0.0), 20.0, sim=SimParams(**drive),
+                             substeps=5)
+    assert result.goal_reached
+    assert Status.RE_APPROACHING in result.statuses
+    along = result.states[:, 0] - length
+    assert float(np.min(along)) >= -0.005
+    assert math.hypot(float(along[-1]), float(result.states[-1, 1])) <= 0.005
+    driving = (result.commands[:, 0] > 0.01).astype(int)
+    assert int(np.sum(np.diff(driving) == 1)) <= 2
+    assert len(result.statuses) * MpcConfig().dt <= 8.0

@@ -664,7 +664,12 @@ class PathFollower:
                        path_length=ref.length, phase=phase)
 
     def _re_approach(self, tick: _Tick, start: float) -> Command:
-        """Run the RE_APPROACH step: stop, turn to the goal, drive to it (``re_approach``)."""
+        """
+        Run the RE_APPROACH step: stop, turn to the goal, drive to it (``re_approach``).
+
+        With a lag, the turn stops early by the turn it still has in it and the drive by the
+        coast, as the final turn and the stop do.
+        """
         cfg, x0, proj, ref = self._cfg, tick.x0, tick.proj, tick.ref
         pv, pw = (float(c) for c in self._u_prev.tolist())
         goal = ref.points[-1]
@@ -673,9 +678,11 @@ class PathFollower:
         if tick.limit is not None:
             v_cap = min(v_cap, tick.limit)
         moving = tick.situation.moving or abs(pv) > self._limits[0] + 1e-9
+        lag = (cfg.linear_time_constant * float(x0[3]),
+               cfg.angular_time_constant * float(x0[4])) if cfg.lag_states else (0.0, 0.0)
         v, w, predicted = re_approach(
             x0, g, pv, pw, self._turn, (v_cap, cfg.max_linear_accel, cfg.allow_reversing),
-            _REACH_SHARE * cfg.xy_goal_tolerance, moving, cfg.horizon)
+            _REACH_SHARE * cfg.xy_goal_tolerance, moving, cfg.horizon, lag)
         reference = np.tile([g[0], g[1], float(x0[2])], (cfg.horizon + 1, 1))
         v, w = self._sent(v, w)
         self._predicted = predicted

@@ -430,7 +430,8 @@ _ALIGNED = 0.1
 
 def re_approach_step(x: FloatArray, goal: tuple[float, float], pv: float, pw: float,
                      lim: TurnLimits, drive: tuple[float, float, bool], stop_at: float,
-                     moving: bool) -> tuple[float, float]:
+                     moving: bool, lag: tuple[float, float] = (0.0, 0.0)
+                     ) -> tuple[float, float]:
     """
     Return the next (v, w) of the re-approach from the pose ``x`` to the point ``goal``.
 
@@ -440,7 +441,11 @@ def re_approach_step(x: FloatArray, goal: tuple[float, float], pv: float, pw: fl
     allowed and the goal is behind), then drives to it: |v| = min(v_cap, sqrt(2 a d),
     d / dt) of the distance d (a = TURN_ACCEL * the linear acceleration), steering with the
     turn profile, until within ``stop_at`` of it. ``drive``: (v_cap, linear acceleration,
-    reversing allowed).
+    reversing allowed). ``lag`` (m, rad; signed): what the lagging actual twist still moves
+    and turns once commanded to zero (each time constant times the actual v and w predicted
+    for when this command takes effect): the turn in place stops early by the turn
+    (``turn_step``'s ``lag``), and d is less the coast along the way it drives, so that the
+    robot comes to rest on the goal.
     """
     v_cap, accel, reverse_ok = drive
     dx, dy = goal[0] - float(x[0]), goal[1] - float(x[1])
@@ -456,8 +461,9 @@ def re_approach_step(x: FloatArray, goal: tuple[float, float], pv: float, pw: fl
             max(min(0.0, pw + lim.dw), pw - lim.dw)
         return brake_v, w
     if abs(e) > _ALIGNED:
-        return turn_step(e, pv, pw, lim)
-    speed = min(v_cap, math.sqrt(2.0 * TURN_ACCEL * accel * dist), dist / lim.dt)
+        return turn_step(e, pv, pw, lim, lag[1])
+    left = max(0.0, dist - sign * lag[0])
+    speed = min(v_cap, math.sqrt(2.0 * TURN_ACCEL * accel * left), left / lim.dt)
     v = min(max(sign * speed, pv - lim.dv), pv + lim.dv)
     mag = min(lim.top, math.sqrt(lim.brake * abs(e)), abs(e) / lim.dt)
     w = min(max(math.copysign(mag, e), pw - lim.dw), pw + lim.dw)
@@ -470,14 +476,15 @@ def re_approach_step(x: FloatArray, goal: tuple[float, float], pv: float, pw: fl
 
 def re_approach(x0: FloatArray, goal: tuple[float, float], pv: float, pw: float,
                 lim: TurnLimits, drive: tuple[float, float, bool], stop_at: float,
-                moving: bool, horizon: int) -> tuple[float, float, FloatArray]:
+                moving: bool, horizon: int, lag: tuple[float, float] = (0.0, 0.0)
+                ) -> tuple[float, float, FloatArray]:
     """
     Return the RE_APPROACH step: its command and its plan (``re_approach_step``).
 
     The plan (N+1, 3) continues the step law over the horizon from ``x0``, the robot taken
-    as stopped after the first step.
+    as stopped after the first step; ``lag``: ``re_approach_step``'s, for the first step.
     """
-    v, w = re_approach_step(x0, goal, pv, pw, lim, drive, stop_at, moving)
+    v, w = re_approach_step(x0, goal, pv, pw, lim, drive, stop_at, moving, lag)
     predicted = np.empty((horizon + 1, 3))
     predicted[0] = x0[:3]
     vk, wk = v, w
