@@ -174,9 +174,11 @@ class PathFollower:
         self._still_w = _STILL_TURN * cfg.max_angular_vel
         # The distance to the goal is worked out within this of the path's end (m).
         self._goal_reach = max(cfg.xy_goal_tolerance, cfg.required_movement_radius)
-        # The lag-aware stop (``_stop_bound``): the lag, the planned braking a tick (m/s).
+        # The lag-aware stop (``_stop_bound``): the lag, the planned and the most braking a
+        # tick (m/s), and the speed bound (m/s) at and above which it binds nothing.
         brake_v = dv if self._brake is None else self._brake[0]
-        self._stop_lag = (cfg.linear_time_constant, _STOP_SHARE * brake_v, brake_v)
+        self._stop_lag = (cfg.linear_time_constant, _STOP_SHARE * brake_v, brake_v,
+                          max(cfg.max_linear_vel, abs(cfg.v_lower)))
         self._turn = turn_limits(cfg)
         self._turn_to_path = replace(
             self._turn, top=min(self._turn.top, cfg.rotate_to_heading_angular_vel))
@@ -549,15 +551,17 @@ class PathFollower:
         largest u that travels the distance d left to the end of the section (the goal, or a
         cusp), dt (u^2 / 2b + u / 2) = d - tau |v_a|, so the robot comes to rest on the end
         rather than past it; never below braking one full step from the last command (the
-        guard's bound), and 0 once the coast alone reaches the end.
+        guard's bound), and 0 once the coast alone reaches the end. None too where it binds
+        nothing (at or above the speed bounds: far from the end).
         """
-        tau, b, brake = self._stop_lag
+        tau, b, brake, top = self._stop_lag
         if tau <= 0.0:
             return None
         left = float(ref.sections[self._section + 1]) - s - tau * abs(float(x0[3]))
         dt = self._cfg.dt
         u = 0.5 * (math.sqrt(b * b + 8.0 * b * left / dt) - b) if left > 0.0 else 0.0
-        return max(u, abs(float(self._u_prev[0])) - brake)
+        u = max(u, abs(float(self._u_prev[0])) - brake)
+        return None if u >= top else u
 
     def _approach(self, x0: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> FloatArray:
         """
