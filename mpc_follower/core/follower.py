@@ -492,9 +492,6 @@ class PathFollower:
         cfg = self._cfg
         x0, proj, ref, limit = tick.x0, tick.proj, tick.ref, tick.limit
         brake = self._limits[0] if self._brake is None else self._brake[0]
-        stop = self._stop_bound(x0, proj.s, ref)
-        if stop is not None and (limit is None or stop < limit):
-            limit = stop
         if limit is not None and abs(float(self._u_prev[0])) > limit + brake:
             # Emergency braking: the limit wins over the deceleration bound (the QP and the
             # guard start from the last command brought within one step of the limit).
@@ -528,6 +525,9 @@ class PathFollower:
         v, w = self._guard(u)
         if limit is not None:
             v = min(max(v, -limit), limit)
+        stop = self._stop_bound(x0, proj.s, ref)
+        if stop is not None:
+            v = min(max(v, -stop), stop)
         v, w = self._sent(v, w)
         twist_plan = _no_twist()
         if cfg.lag_states:
@@ -552,7 +552,9 @@ class PathFollower:
         cusp), dt (u^2 / 2b + u / 2) = d - tau |v_a|, so the robot comes to rest on the end
         rather than past it; never below braking one full step from the last command (the
         guard's bound), and 0 once the coast alone reaches the end. None too where it binds
-        nothing (at or above the speed bounds: far from the end).
+        nothing (at or above the speed bounds: far from the end). It clamps the QP's answer
+        after the guard (given to the QP and its window as a speed limit instead, it slowed
+        the approach to a cusp more than it needs).
         """
         tau, b, brake, top = self._stop_lag
         if tau <= 0.0:
