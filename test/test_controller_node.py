@@ -752,11 +752,12 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
     """
     The diagnostics name the bounds in use; analyze takes them from a recorded bag.
 
-    With allow_reversing the lower bound on v is -max_linear_vel (not min_linear_vel).
+    With allow_reversing the lower bound on v is -max_linear_vel (not min_linear_vel). The
+    commands are sent over the linear gain, and so are analyze's bounds on them.
     """
     params = {'desired_linear_vel': 0.3, 'max_linear_vel': 0.4, 'min_linear_vel': 0.1,
               'allow_reversing': True, 'max_angular_vel': 1.5, 'max_linear_accel': 0.8,
-              'max_angular_accel': 3.0}
+              'max_angular_accel': 3.0, 'linear_gain': 0.8}
     cfg = MpcConfig(**params)
     bag = tmp_path / 'bounds'
     with TestNode(domain_id) as probe:
@@ -776,7 +777,8 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
             proc.output()
         values = diagnostics_of(diag.last)[2]
         expected = {'max_linear_vel': 0.4, 'min_linear_vel': -0.4, 'max_angular_vel': 1.5,
-                    'max_linear_accel': 0.8, 'max_angular_accel': 3.0}
+                    'max_linear_accel': 0.8, 'max_angular_accel': 3.0, 'linear_gain': 0.8,
+                    'angular_gain': 1.0}
         assert cfg.v_lower == expected['min_linear_vel']
         assert {k: float(values[k]) for k in expected} == expected, values
         # The footprint benchmark's floor node publishes as many key/value pairs.
@@ -789,8 +791,8 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
     result = analyze.analyze_bag(bag, output=tmp_path / 'analysis', plots=False)
     found = result.metrics['bounds']
     assert found['source'] == 'diagnostics', found
-    assert {k: found[k] for k in analyze.BOUND_KEYS} == \
-        {k: expected[k] for k in analyze.BOUND_KEYS}
+    assert {k: found[k] for k in analyze.BOUND_KEYS} == pytest.approx(
+        {'max_linear_vel': 0.5, 'min_linear_vel': -0.5, 'max_angular_vel': 1.5})
     assert result.metrics['bound_violations']['total'] == 0
 
 

@@ -577,6 +577,9 @@ class ControllerNode(Node):
             'max_angular_vel': self._cfg.max_angular_vel,
             'max_linear_accel': self._cfg.max_linear_accel,
             'max_angular_accel': self._cfg.max_angular_accel,
+            # Commands are sent over these (so are the bounds on them, for analyze).
+            'linear_gain': self._cfg.linear_gain,
+            'angular_gain': self._cfg.angular_gain,
             **self._collision_values(),
             **self._drive_train.values(self._follower),
         }

@@ -60,7 +60,7 @@ from mpc_follower.tools.processes import allocate_domain_id, localhost_dds, Node
 CLK_TCK = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
 PROFILE_ENV = 'MPC_FOLLOWER_PROFILE'    # as nodes/runner.py (not imported: no rclpy here)
 FLOOR_NAME = 'footprint_floor'
-DIAGNOSTIC_VALUES = 46                  # key/value pairs of the controller's /diagnostics
+DIAGNOSTIC_VALUES = 48                  # key/value pairs of the controller's /diagnostics
 
 
 @dataclass(frozen=True)

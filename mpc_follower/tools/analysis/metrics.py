@@ -43,6 +43,9 @@ FloatArray = NDArray[np.float64]
 # Bounds checked, by the names of the controller's diagnostics keys (min_linear_vel: the
 # lower bound it applies, -max_linear_vel when reversing) and of the options.
 BOUND_KEYS = ('max_linear_vel', 'min_linear_vel', 'max_angular_vel')
+# The drive train's gains (controller parameters and diagnostics keys): commands are sent
+# over them, so are their bounds.
+GAIN_KEYS = ('linear_gain', 'angular_gain')
 # Diagnostics statuses of ticks without a solve (the controller's Status values).
 IDLE_STATUSES = frozenset({'no_path', 'no_odometry', 'stale_odometry', 'controller_error',
                            'invalid_pose', 'goal_reached', 'blocked', 'rotating_to_goal',
@@ -200,24 +203,35 @@ def command_stats(cmd_t: FloatArray) -> dict[str, Any]:
 def resolve_bounds(diag_values: Sequence[Mapping[str, str]],
                    given: Mapping[str, Optional[float]]) -> dict[str, Any]:
     """
-    Return the velocity bounds: given values first, else the diagnostics' last values.
+    Return the bounds on the commands sent: given values first, else the diagnostics' last.
 
-    Keys ``BOUND_KEYS`` (v in m/s, |w| in rad/s; None where unknown) and ``source``
-    ('options', 'diagnostics', both joined by ' + ', or 'unknown').
+    Keys ``BOUND_KEYS`` (v in m/s, |w| in rad/s; None where unknown), ``GAIN_KEYS`` and
+    ``source`` ('options', 'diagnostics', both joined by ' + ', or 'unknown'). The
+    controller bounds the planned motion and sends it over the drive train's gain (a base
+    that does 0.8 of what it is told is told 1/0.8 of the motion), so each velocity bound
+    here is the planned one over its axis's gain (1 where none is known).
     """
     bounds: dict[str, Any] = {}
     sources = set()
-    for key in BOUND_KEYS:
+
+    def last(key: str) -> Optional[float]:
         value = given.get(key)
         if value is not None:
-            bounds[key] = float(value)
             sources.add('options')
-            continue
+            return float(value)
         found = [_float(v[key]) for v in diag_values if key in v]
         found = [f for f in found if math.isfinite(f)]
-        bounds[key] = found[-1] if found else None
         if found:
             sources.add('diagnostics')
+        return found[-1] if found else None
+
+    gains = {key: last(key) for key in GAIN_KEYS}
+    gains = {key: g if g is not None and g > 0.0 else 1.0 for key, g in gains.items()}
+    for key in BOUND_KEYS:
+        value = last(key)
+        gain = gains['angular_gain' if 'angular' in key else 'linear_gain']
+        bounds[key] = value / gain if value is not None else None
+    bounds.update(gains)
     bounds['source'] = ' + '.join(sorted(sources)) or 'unknown'
     return bounds
 
