@@ -201,13 +201,74 @@ class AxisProblem:
         return self.fit(delay, tau, width)[0]
 
     def costs(self, delays: FloatArray, taus: FloatArray, width: float) -> FloatArray:
-        """Return the cost on the grid ``delays`` x ``taus`` (the delayed command once each)."""
-        out = np.empty((delays.size, taus.size))
+        """
+        Return the cost on the grid ``delays`` x ``taus`` (as ``cost`` at each point).
+
+        Delays evenly spaced by a whole number of grid steps (as ``identify`` searches)
+        delay one held command by whole steps: per tau, one lag of the command held over
+        the longest span serves every delay whose command is still zero before its start
+        (the lag of zeros is exactly zero, so its slice is that delay's lag from rest).
+        The other points are simulated one by one.
+        """
+        delays = np.asarray(delays, dtype=float)
+        out = np.full((delays.size, taus.size), np.nan)
+        fast = self._shifted_costs(delays, taus, width, out)
         for k, d in enumerate(delays):
+            if fast[k] and np.all(taus > 0.0):
+                continue
             u_mid = self.held_mid(d)
             for j, tau in enumerate(taus):
-                out[k, j] = self.fit(d, tau, width, u_mid)[0]
+                if not (fast[k] and tau > 0.0):
+                    out[k, j] = self.fit(d, tau, width, u_mid)[0]
         return out
+
+    def _shifted_costs(self, delays: FloatArray, taus: FloatArray, width: float,
+                       out: FloatArray) -> NDArray[np.bool_]:
+        """Fill ``out`` where the shifted lag applies (taus > 0); return those delays."""
+        fast = np.zeros(delays.size, dtype=bool)
+        if delays.size < 2:
+            return fast
+        step = float(delays[1] - delays[0]) / self.h
+        shift = int(round(step))
+        spacing = np.diff(delays)
+        if shift < 1 or not np.allclose(spacing, shift * self.h, rtol=0.0, atol=1e-9 * self.h):
+            return fast
+        size = self.grid.size
+        starts = shift * (delays.size - 1 - np.arange(delays.size))
+        longest = self.grid[0] + self.h / 2.0 - float(delays[-1]) + \
+            self.h * np.arange(size + starts[0])
+        u = deadband(held_command(self.cmd_t, self.cmd, longest, self.cmd_timeout), width)
+        moving = np.flatnonzero(u)
+        first = int(moving[0]) if moving.size else u.size
+        fast = starts <= first
+        rows = np.flatnonzero(fast)
+        if not rows.size:
+            return fast
+        # np.interp's arithmetic at the odometry times, on every delay's slice at once.
+        j = np.clip(np.searchsorted(self.grid, self.t, side='right') - 1, 0, size - 2)
+        dx = self.t - self.grid[j]
+        span = self.grid[j + 1] - self.grid[j]
+        index = starts[rows][:, None] + j[None, :]
+        for c, tau in enumerate(taus):
+            if tau <= 0.0:
+                continue
+            a = math.exp(-self.h / tau)
+            lagged = np.empty(u.size)
+            lagged[0] = 0.0
+            lagged[1:] = lfilter([1.0 - a], [1.0, -a], u[:-1])
+            low, high = lagged[index], lagged[index + 1]
+            responses = (high - low) / span * dx + low
+            decay = self._decay.get(tau)
+            if decay is None:
+                decay = self._decay.setdefault(
+                    tau, self.y0 * np.exp(-(self.t - self.grid[0]) / tau))
+            r = self.y - decay
+            for row, response in zip(rows, responses):
+                norm = float(response @ response)
+                gain = float(response @ r) / norm if norm > 0.0 else 0.0
+                e = r - gain * response
+                out[row, c] = float(e @ e)
+        return fast
 
     def predict(self, delay: float, tau: float, gain: float, width: float) -> FloatArray:
         """Return the model's twist at the odometry times, without acceleration limit."""
