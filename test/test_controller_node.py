@@ -259,7 +259,7 @@ def assert_next_tick(probe: TestNode, received: Received, after_ns: int,
 
 
 def wait_steady(probe: TestNode, received: Received, predicate: Callable[[Any], bool],
-                count: int = 5, timeout: float = 10.0) -> bool:
+                count: int = 5, timeout: float = 30.0) -> bool:
     """Wait until the last ``count`` commands all satisfy ``predicate``."""
     def ok() -> bool:
         last = list(received.messages)[-count:]

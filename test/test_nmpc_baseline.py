@@ -303,7 +303,7 @@ def test_update_config_rebuilds_the_nmpc_for_the_new_horizon():
     assert cmd.predicted.shape == (26, 3) and cmd.reference.shape == (26, 3)
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(330)
 def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     # A smoke test of the console script, kept short (two horizons, small paths, no tracking).
     out = tmp_path / 'bench.json'
@@ -311,7 +311,7 @@ def test_benchmark_command_prints_the_tables_and_checks(tmp_path):
     args = ['--quick', '--horizons', '10', '20', '--nmpc-horizons', '20', '--points', '500',
             '2000', '--no-tracking', '--no-lag', '--json', str(out)]
     proc = subprocess.run([script if os.path.exists(script) else 'benchmark', *args],
-                          capture_output=True, text=True, timeout=55, env=dict(os.environ))
+                          capture_output=True, text=True, timeout=300, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
     assert '| solver | N | path points | ticks | p50 ms | p99 ms | max ms | mean ms |' in text

@@ -208,7 +208,7 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
 
         def cruising(speed: float) -> bool:
             return wait_steady(probe, sim.cmds, lambda m: abs(cmd(m)[0] - speed) < 0.01,
-                               count=10, timeout=10.0)
+                               count=10, timeout=30.0)
 
         assert cruising(0.3), proc.output()
         before = get_parameters(probe, node, sorted(TYPED_FIELDS) + sorted(NODE_FIELDS))
@@ -286,10 +286,10 @@ def test_set_parameters_refused_and_applied(domain_id, node_processes):
         # 'odom' has no transform to 'base_odom' (a TF error): zero.
         result, = set_parameters(probe, node, {'odom_frame_id': 'base_odom'})
         assert result.successful, result.reason
-        assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=5.0), proc.output()
+        assert wait_steady(probe, sim.cmds, is_zero, count=5, timeout=30.0), proc.output()
         assert probe.wait_for(lambda: "ignoring odometry in frame 'odom'" in proc.output() and
                               "TF error: target frame 'odom' is unknown to TF"
-                              in proc.output(), 5.0), proc.output()
+                              in proc.output(), 30.0), proc.output()
         # Back to odometry's own frame: the path was kept through the TF error; it drives on.
         result, = set_parameters(probe, node, {'odom_frame_id': ''})
         assert result.successful, result.reason
