@@ -46,7 +46,6 @@ from mpc_follower.core.transforms import Transform
 tf2_msgs = pytest.importorskip('tf2_msgs.msg')
 from mpc_follower.nodes.tf_listener import TF_QOS, TF_STATIC_QOS  # noqa: E402
 
-LOCKSTEP_TIMEOUT = 10.0    # s of wall time a lockstep hold waits: only a stuck controller
 WORLD_MAP = (0.5, -0.2, 0.1)          # static world -> map [x, y, yaw]
 MAP_ODOM = (1.0, 0.5, 0.3)            # map -> odom before the correction
 CORRECTION = (0.0, 0.05, math.radians(2.0))   # 5 cm, 2 degrees
@@ -65,16 +64,8 @@ def world_pose(odom_pose, world_odom: Transform) -> np.ndarray:
 
 def test_path_in_world_through_a_static_and_a_dynamic_edge_with_a_correction(
         domain_id, node_processes):
-    """
-    A chain world -> map (static) -> odom (path_publisher) is followed; a correction too.
-
-    The sim runs in lockstep with the controller's ticks (at most real time): on a loaded
-    machine a controller behind a free-running sim clock missed ticks and had not come back
-    onto the path 6 s after the correction (seen twice beside other tests at a load of 20).
-    """
-    node_processes.start('sim', params=sim_params(
-        rate=100.0, lockstep=True, lockstep_period=TICK, clock_period=TICK,
-        lockstep_timeout=LOCKSTEP_TIMEOUT))
+    """A chain world -> map (static) -> odom (path_publisher) is followed; a correction too."""
+    node_processes.start('sim', params=sim_params())
     node_processes.start('path_publisher', params={
         'frame_id': 'map', 'publish_map_to_odom': True, 'map_to_odom': list(MAP_ODOM),
         'use_sim_time': True, 'correction_time': 9.0, 'correction': list(CORRECTION)},
