@@ -13,20 +13,20 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' EXIT
 
-# The stages and what they take on 2 cores (stage 1 measured 2026-12-23 with 806 tests:
-# 850 s at a load of 2-10, 911 s beside two CPU hogs; 612 tests took 570 s idle, 1,172 s
-# beside the hogs before issue 15).
+# The stages and what they take on 2 cores (measured 2026-12-24 with 865 tests: stage 1 733 s
+# idle, 1,000 s beside two CPU hogs; stage 2 106 s idle, 227 s beside the hogs. Before issue
+# 15, 612 tests took 570 s idle and 1,172 s beside the hogs).
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 15 min on" \
-    "2 cores (14 min at a load of 2-10, 15 beside two CPU hogs; more on a busier machine)"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 12 min on" \
+    "2 idle cores (17 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min (.venv312," \
-      "the first time, is made meanwhile)"
+    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
+      "beside two hogs (.venv312, the first time, is made while stage 1 runs)"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
   fi

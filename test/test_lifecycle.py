@@ -270,7 +270,9 @@ def test_the_bond_forms_at_activate_beats_breaks_at_deactivate(manager):
                 for m in ours} == {(0.1, 4.0)}
         manager.transition(Transition.TRANSITION_DEACTIVATE)
         assert probe.wait_for(peer.broken.is_set, WAIT), manager.processes.describe()
-        assert not manager.ours(peer)[-1].active, 'no break message'
+        # The peer (bondpy, a subscription of its own) may see it before the probe's does.
+        assert probe.wait_for(lambda: any(not m.active for m in manager.ours(peer, beats)),
+                              WAIT), 'no break message'
         assert manager.probe.wait_for(lambda: manager.bond_msgs.subscription
                                       .get_publisher_count() == 1, WAIT), 'the bond stays'
 

@@ -146,12 +146,17 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
                 trials = load(tmp_path, 1).get_trials(deepcopy=False)
             except KeyError:            # the storage is there, not the study yet
                 trials = []
-            if trials:
-                if any(t.state == TrialState.COMPLETE for t in trials):
-                    running = [t for t in trials if t.state == TrialState.RUNNING]
-                    if running:
-                        os.kill(worker.pid, signal.SIGKILL)
-                        killed = running[0].number
+            if any(t.state == TrialState.COMPLETE for t in trials):
+                # Frozen first, so that the trial seen running is the one in flight at the
+                # kill (a loaded machine let one finish between the look and the kill).
+                os.kill(worker.pid, signal.SIGSTOP)
+                running = [t for t in load(tmp_path, 1).get_trials(deepcopy=False)
+                           if t.state == TrialState.RUNNING]
+                if running:
+                    os.kill(worker.pid, signal.SIGKILL)
+                    killed = running[0].number
+                else:                       # between two trials: let it go on
+                    os.kill(worker.pid, signal.SIGCONT)
             time.sleep(0.05)
     finally:
         if worker.poll() is None:
