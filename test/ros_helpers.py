@@ -139,6 +139,16 @@ class NodeProcesses:
         return '\n'.join(f'--- {p.name} ---\n{p.describe()}' for p in self.processes)
 
 
+def _stopped_at_the_end(procs: NodeProcesses) -> Iterator[NodeProcesses]:
+    """Yield ``procs``, then stop every process and print their output (a fixture's body)."""
+    try:
+        yield procs
+    finally:
+        procs.stop_all()
+        if procs.processes:
+            sys.stdout.write('\n' + procs.describe() + '\n')
+
+
 @pytest.fixture(name='node_processes')
 def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProcesses]:
     """
@@ -148,12 +158,7 @@ def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProces
     printed at teardown, so a failing test shows it (with the domain the nodes really got).
     """
     procs = NodeProcesses(domain_id, str(tmp_path))
-    try:
-        yield procs
-    finally:
-        procs.stop_all()
-        if procs.processes:
-            sys.stdout.write('\n' + procs.describe() + '\n')
+    yield from _stopped_at_the_end(procs)
 
 
 @pytest.fixture(name='module_node_processes', scope='module')
@@ -170,12 +175,7 @@ def module_node_processes_fixture(module_domain_id: int,
     """
     folder = tmp_path_factory.mktemp(request.module.__name__.rpartition('.')[2])
     procs = NodeProcesses(module_domain_id, str(folder))
-    try:
-        yield procs
-    finally:
-        procs.stop_all()
-        if procs.processes:
-            sys.stdout.write('\n' + procs.describe() + '\n')
+    yield from _stopped_at_the_end(procs)
 
 
 # --------------------------------------------------------------------------- probe node
