@@ -138,6 +138,21 @@ class Nav2Probe:
         """Return the latest odometry pose."""
         return conversions.odometry_to_pose(self.odom.last)
 
+    def settled_pose(self) -> np.ndarray:
+        """
+        Return the pose at rest after a goal: the final zero came, and odometry from then.
+
+        The result can reach the probe before the odometry of the robot at rest does (seen:
+        the pose read at the result 0.1-0.4 m back along the path, on a busy probe).
+        """
+        assert self.probe.wait_for(
+            lambda: len(self.cmds) and conversions.twist_to_cmd(self.cmds.last) == (0.0, 0.0),
+            WAIT), self.processes.describe()
+        t_zero = stamp_s(self.cmds.last)
+        assert self.probe.wait_for(lambda: self.now() >= t_zero, WAIT), \
+            self.processes.describe()
+        return self.pose()
+
     def wait_sim(self, seconds: float) -> None:
         """Wait until ``seconds`` of simulated time have passed."""
         until = self.now() + seconds
@@ -304,7 +319,7 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     goal = nav2.wait_result(nav2.send(points))
     assert goal.status == SUCCEEDED, goal.result
     assert goal.result.error_code == FollowPath.Result.NONE
-    assert np.hypot(*(nav2.pose()[:2] - points[-1])) < 0.1
+    assert np.hypot(*(nav2.settled_pose()[:2] - points[-1])) < 0.1
 
     # A node just started is in topic mode (zeros): the goal's ticks run from the first
     # motion. The goal's last command, a zero, may reach the probe after the result: wait for it.
@@ -364,7 +379,7 @@ def test_a_different_path_preempts_without_a_stop(nav2):
     assert first_goal.status == ABORTED and first_goal.result.error_code == 0
     nav2.wait_result(second)
     assert second.status == SUCCEEDED, second.result
-    assert np.hypot(*(nav2.pose()[:2] - other[-1])) < 0.1
+    assert np.hypot(*(nav2.settled_pose()[:2] - other[-1])) < 0.1
     _, u = nav2.commands()
     first, last = moving_span(u)
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
