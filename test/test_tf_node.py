@@ -140,7 +140,7 @@ def test_path_in_world_through_a_static_and_a_dynamic_edge_with_a_correction(
 
 def test_tf_error_stops_and_clears_with_a_drifting_map_to_odom(domain_id, node_processes):
     """A drifting map -> odom is followed; stale: zero and tf_error; back: the robot moves."""
-    timeout = 1.0     # s: the probe publishes map -> odom; on a loaded machine it lags
+    timeout = 2.0     # s: the probe publishes map -> odom; beside two hogs it lagged 1 s
     node_processes.start('sim', params=sim_params())
     ctl = node_processes.start('controller', params=controller_params(
         transform_timeout=timeout))
