@@ -19,6 +19,7 @@ import math
 import re
 import signal
 import time
+from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -407,6 +408,13 @@ PERIOD_NS = 50_000_000      # lockstep_period 0.05 s: five 10 ms steps a tick
 STEP_NS = 10_000_000
 
 
+def lockstep_params(timeout: float = 3.0, **extra: Any) -> dict[str, Any]:
+    """Return the parameters of a 100 Hz lockstep sim held every PERIOD_NS, stamped cmd_vel."""
+    return {'rate': 100.0, 'publish_clock': True, 'lockstep': True,
+            'lockstep_period': 0.05, 'lockstep_timeout': timeout,
+            'cmd_vel_stamped': True, 'cmd_timeout': 0.0, **extra}
+
+
 def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, node_processes):
     """
     In lockstep the clock waits at each tick for the command stamped for it.
@@ -421,9 +429,7 @@ def test_sim_node_lockstep_holds_the_clock_until_the_tick_command(domain_id, nod
     older /clock messages. So the probe answers (warm-up) until that line is in the sim's
     log, and the scripted ticks all come after it: every one of them is held.
     """
-    sim = node_processes.start('sim', params={
-        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
-        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0})
+    sim = node_processes.start('sim', params=lockstep_params())
     with TestNode(domain_id) as probe:
         clock = probe.subscribe(Clock, '/clock', 1000)
         odom = probe.subscribe(Odometry, 'odom', 1000)
@@ -497,9 +503,7 @@ def test_sim_node_lockstep_runs_on_while_its_controller_is_quiet(domain_id, node
     counted) until a command comes; that restores lockstep: every tick after it is held
     again. Without it, 20 quiet ticks would take 20 lockstep timeouts (40 s here).
     """
-    sim = node_processes.start('sim', params={
-        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
-        'lockstep_timeout': 2.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0})
+    sim = node_processes.start('sim', params=lockstep_params(timeout=2.0))
     with TestNode(domain_id) as probe:
         clock = probe.subscribe(Clock, '/clock', 1000)
         pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
@@ -576,10 +580,7 @@ def lockstep_step_response(probe, sim, v: float, w: float, ticks_before: int = 1
 
 def test_sim_node_input_delay_over_dds(domain_id, node_processes):
     """A velocity step shows in odometry's twist input_delay s of sim time later."""
-    sim = node_processes.start('sim', params={
-        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
-        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0,
-        'input_delay': 0.2})
+    sim = node_processes.start('sim', params=lockstep_params(input_delay=0.2))
     with TestNode(domain_id) as probe:
         t_cmd, stamps, twists = lockstep_step_response(probe, sim, 0.4, 0.3)
     assert sim.stop() == 0, sim.describe()
@@ -597,11 +598,8 @@ def test_sim_node_input_delay_over_dds(domain_id, node_processes):
 
 def test_sim_node_per_axis_lags_over_dds(domain_id, node_processes):
     """Per-axis time constants: each axis rises to 63 % after its own tau."""
-    sim = node_processes.start('sim', params={
-        'rate': 100.0, 'publish_clock': True, 'lockstep': True, 'lockstep_period': 0.05,
-        'lockstep_timeout': 3.0, 'cmd_vel_stamped': True, 'cmd_timeout': 0.0,
-        'actuator_time_constant': 0.5, 'linear_time_constant': 0.25,
-        'angular_time_constant': 0.1})
+    sim = node_processes.start('sim', params=lockstep_params(
+        actuator_time_constant=0.5, linear_time_constant=0.25, angular_time_constant=0.1))
     with TestNode(domain_id) as probe:
         t_cmd, stamps, twists = lockstep_step_response(probe, sim, 1.0, 2.0)
     assert sim.stop() == 0, sim.describe()
