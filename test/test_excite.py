@@ -106,12 +106,14 @@ def test_another_publisher_on_cmd_vel_is_refused_by_name(domain_id: int,
         other = probe.create_publisher(Twist, 'cmd_vel')
         cmd = probe.subscribe(Twist, 'cmd_vel')
         odom = probe.subscribe(Odometry, 'odom')
-        node_processes.start('sim', params={'rate': 50.0})
-        assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT)
+        # excite is refusing before the odometry comes: had it seen the odometry first, it
+        # would have started (and been stopped by the publisher it then found, a case below).
         excite = node_processes.start('excite', params=SHORT_PLAN)
         assert probe.wait_for_publishers(cmd, count=2, timeout=WAIT), excite.describe()
         assert excite.wait_for_output('another publisher on /cmd_vel: /left_running',
                                       timeout=WAIT), excite.describe()
+        node_processes.start('sim', params={'rate': 50.0})
+        assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT)
         # It keeps refusing (a second throttled error), and commands nothing meanwhile.
         assert excite.wait_for_output('not driving while it is there', timeout=WAIT)
         assert probe.wait_for(lambda: excite.output().count('not driving') >= 2,

@@ -75,6 +75,18 @@ from mpc_follower.nodes.parameters import float_overrides
 STOP_TICKS = 5          # zero commands sent before the node ends on its own
 
 
+# What rmw reports for an endpoint whose node's name has not been discovered yet (DDS finds
+# the endpoint before the node's name, which comes on ROS's own discovery topic).
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+
+
+def _node_name(namespace: str, name: str) -> str:
+    """Return a publisher's node's full name, or say that it is not known yet."""
+    if name == _UNKNOWN_NODE:
+        return 'a node not discovered yet'
+    return f'{namespace.rstrip("/")}/{name}'
+
+
 class ExciteNode(Node):
     """ROS adapter of the excitation plan: odom (and scan) in, cmd_vel out."""
 
@@ -139,7 +151,7 @@ class ExciteNode(Node):
         """Return the nodes (full names) other than this one publishing on cmd_vel."""
         topic = self.resolve_topic_name('cmd_vel')
         mine = (self.get_name(), self.get_namespace())
-        return sorted({f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+        return sorted({_node_name(info.node_namespace, info.node_name)
                        for info in self.get_publishers_info_by_topic(topic)
                        if (info.node_name, info.node_namespace) != mine})
 
