@@ -31,6 +31,7 @@ from mpc_follower.core.drivetrain_monitor import (applied_config, AxisEstimate,
                                                   DriveTrainEstimate, DriveTrainMonitor,
                                                   mismatches, MonitoredDriveTrain,
                                                   MonitorSettings)
+from mpc_follower.core.follow_path import speed_limited
 from mpc_follower.core.follower import PathFollower
 from mpc_follower.core.latency_benchmark import (CONTROL_DT, LEGGED, PLANT_SUBSTEPS, run,
                                                  s_curve_path, scenarios)
@@ -183,3 +184,60 @@ def test_a_twist_that_does_not_follow_the_commands_identifies_nothing():
         command = (0.5 + 0.3 * math.sin(t), math.cos(2.0 * t))
         estimate = monitor.step(t, command, (0.4 + 0.01 * rng.normal(), 0.0), t)
     assert not estimate.known, estimate
+
+
+class CountingFollower(PathFollower):
+    """A follower that counts its rebuilds (a new configuration: a new QP, no warm start)."""
+
+    rebuilds = 0
+
+    def update_config(self, cfg: MpcConfig) -> None:
+        if cfg != self.config:
+            self.rebuilds += 1
+        super().update_config(cfg)
+
+
+def test_the_estimate_goes_on_top_of_a_speed_limit_and_rebuilds_only_when_it_changes():
+    """
+    The controller node's tick: the speed-limited base, with the estimate put in, each tick.
+
+    Before the estimate and the speed limit were put in together, each undid the other: two
+    QP rebuilds a tick (the warm start lost each time), and 30-60 ms of CPU at N = 20; and
+    told per-axis dead times, the applied configuration put them back every second tick.
+    """
+    # Told per-axis dead times, which the one applied input_delay replaces.
+    cfg = benchmark_config().replace(linear_delay=0.2, angular_delay=0.25)
+    base = speed_limited(cfg, 0.3)
+    assert base.desired_linear_vel == 0.3 < cfg.desired_linear_vel
+    sim = UnicycleSim(LEGGED.sim_params())
+    plan = s_curve_path()
+    sim.reset((plan[0, 0], plan[0, 1], 0.0))
+    follower = CountingFollower(base)
+    follower.set_path(plan[:, :2])
+    monitor = MonitoredDriveTrain(cfg)
+    h = CONTROL_DT / PLANT_SUBSTEPS
+    ticks = 600
+    for k in range(ticks):
+        t = k * CONTROL_DT
+        # The start of the node's tick: the follower's configuration from the same two.
+        target = monitor.applied(base, follower.config)
+        if target is not follower.config:
+            follower.update_config(target)
+        state = sim.state
+        cmd = follower.compute(np.array(state.pose), twist=np.array(state.twist), stamp=t,
+                               now=t)
+        monitor.step(follower, t, cmd.u, state.twist, t, base=base)
+        for _ in range(PLANT_SUBSTEPS):
+            sim.step(cmd.u, h)
+    applied = follower.config
+    assert applied.desired_linear_vel == 0.3                     # the limit stays
+    assert within(applied.input_delay, 0.3) and within(applied.linear_time_constant, 0.3)
+    assert applied.delays == (applied.input_delay, applied.input_delay)
+    # A rebuild where the estimate moves beyond its tolerance (26 in these 600 ticks, as it
+    # converges), not one or two a tick.
+    assert 1 <= follower.rebuilds <= ticks / 10, follower.rebuilds
+    # The same base and estimate: the same object (nothing validated, nothing rebuilt).
+    assert monitor.applied(base, applied) is applied
+    # Not applied: the base as it is.
+    off = base.replace(apply_drive_train_estimate=False)
+    assert monitor.applied(off, applied) is off

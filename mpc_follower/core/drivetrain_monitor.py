@@ -325,8 +325,10 @@ def _applied_values(cfg: MpcConfig, estimate: DriveTrainEstimate, current: MpcCo
     if math.isfinite(source.delay):
         changes['input_delay'] = _settled(min(source.delay, 2.0), current.input_delay)
         # The one dead time applied to both axes: per-axis ones configured give way to it.
+        # (Those of ``cfg``: ``current`` has them at -1 once applied; asked of it, every
+        # second tick put them back, and each tick rebuilt the QP.)
         changes.update({f'{axis}_delay': -1.0 for axis in ('linear', 'angular')
-                        if getattr(current, f'{axis}_delay') >= 0.0})
+                        if getattr(cfg, f'{axis}_delay') >= 0.0})
     if math.isfinite(lin.time_constant):
         changes['linear_time_constant'] = _settled(lin.time_constant,
                                                    current.linear_time_constant)
@@ -371,8 +373,10 @@ class MonitoredDriveTrain:
     The monitor beside a follower: each tick it takes the tick, and applies the estimate.
 
     Where ``cfg.apply_drive_train_estimate`` is true, the follower (anything with ``config``
-    and ``update_config``, a ``PathFollower``) is given ``applied_config`` of the configured
-    ``cfg`` each tick; ``update_config`` does nothing while that does not change.
+    and ``update_config``, a ``PathFollower``) is given ``applied`` of a base configuration
+    each tick: the configured ``cfg``, or the one given (the controller node's, with a
+    speed limit in it). The same base and estimate give the same object, so
+    ``update_config`` (a new QP, its warm start lost) runs only when the result changes.
     """
 
     def __init__(self, cfg: MpcConfig, settings: MonitorSettings | None = None) -> None:
@@ -380,24 +384,47 @@ class MonitoredDriveTrain:
         self.cfg = cfg
         self.monitor = DriveTrainMonitor(
             settings if settings is not None else MonitorSettings(period=cfg.dt))
-        self._given: MpcConfig | None = None     # the configuration last applied
+        self.estimate = DriveTrainEstimate()
+        # The last applied: (base, the values put in, the configuration they made).
+        self._applied: tuple[MpcConfig, dict[str, float], MpcConfig] | None = None
 
     def configure(self, cfg: MpcConfig) -> None:
         """Take a new configured ``cfg`` (the estimate is kept)."""
         self.cfg = cfg
-        self._given = None
+
+    def applied(self, base: MpcConfig, current: MpcConfig) -> MpcConfig:
+        """
+        Return ``base`` with the estimate put in (``applied_config``; ``current``: in force).
+
+        ``base`` itself where the estimate is not applied (``apply_drive_train_estimate``
+        false) or not known yet. A base and values equal to the last call's return the same
+        object as then (no validation a tick).
+        """
+        if not base.apply_drive_train_estimate or not self.estimate.known:
+            return base
+        values = _applied_values(base, self.estimate, current)
+        if self._applied is not None:
+            last_base, last_values, last = self._applied
+            if (last_base is base or last_base == base) and last_values == values:
+                return last
+        result = base.replace(**values) if values else base
+        self._applied = (base, values, result)
+        return result
 
     def step(self, follower: object, t: float, command: ArrayLike,
-             twist: ArrayLike | None = None, stamp: float | None = None) -> DriveTrainEstimate:
-        """Take the tick (``DriveTrainMonitor.step``); apply the estimate to ``follower``."""
-        estimate = self.monitor.step(t, command, twist, stamp)
-        if self.cfg.apply_drive_train_estimate and estimate.known:
+             twist: ArrayLike | None = None, stamp: float | None = None,
+             base: MpcConfig | None = None) -> DriveTrainEstimate:
+        """
+        Take the tick (``DriveTrainMonitor.step``); apply the estimate to ``follower``.
+
+        ``base``: the configuration to put the estimate in (default: the configured one).
+        Where the estimate is not applied or not known yet, the follower is left as it is.
+        """
+        self.estimate = self.monitor.step(t, command, twist, stamp)
+        base = self.cfg if base is None else base
+        if base.apply_drive_train_estimate and self.estimate.known:
             current = follower.config                        # type: ignore[attr-defined]
-            values = _applied_values(self.cfg, estimate, current)
-            same = all(getattr(current, k) == v for k, v in values.items())
-            if current is self._given and same:
-                return estimate          # nothing changes (and no validation a tick)
-            self._given = self.cfg.replace(**values) if values else self.cfg
-            follower.update_config(self._given)              # type: ignore[attr-defined]
-            self._given = follower.config                    # type: ignore[attr-defined]
-        return estimate
+            target = self.applied(base, current)
+            if target is not current:
+                follower.update_config(target)               # type: ignore[attr-defined]
+        return self.estimate

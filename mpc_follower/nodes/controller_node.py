@@ -309,8 +309,15 @@ class ControllerNode(Node):
         prepared = self._intake.take()
         if prepared is not None and self._inputs.take_path(prepared, self._cfg):
             self._goal_logged = self._turn_logged = False
-        if self._follow_path.take(prepared):   # a goal's path, and the speed limit
+        if self._follow_path.take(prepared):   # a goal's path
             self._goal_logged = self._turn_logged = False
+        # The follower's configuration: the node's, with the speed limit (follow_path) and
+        # the drive-train estimate (the monitor) in it. A change rebuilds the QP, so the
+        # two are put in together, each tick the same object while neither changes.
+        follower = self._follower
+        cfg = self._drive_train.applied(self._follow_path.limited_config(), follower.config)
+        if cfg is not follower.config:
+            follower.update_config(cfg)
 
     def _on_path_qos(self, event: Any) -> None:
         kind = getattr(event.last_policy_kind, 'value', event.last_policy_kind)
@@ -396,7 +403,8 @@ class ControllerNode(Node):
             self._inputs.sent(now.nanoseconds * 1e-9, v, w,
                               answer=cmd is not None and (v, w) == (cmd.v, cmd.w))
             self._drive_train.step(self._follower, now.nanoseconds * 1e-9, v, w,
-                                   self._inputs.odom if fresh else None)
+                                   self._inputs.odom if fresh else None,
+                                   self._follow_path.limited_config())
         self._follow_path.after_publish(cmd, idle, message, (v, w) if publish else None)
         self._publish_predictions(cmd, now)
         self._publish_diagnostics(level, message, cmd, odom_age, now, idle, where)

@@ -18,7 +18,9 @@ The controller node's drive-train monitor: fed each tick, on /diagnostics, warne
 ``core.drivetrain_monitor.MonitoredDriveTrain`` takes each published command with the latest
 odometry twist (at its stamp where that is within ``STAMP_TRUST`` of its reception, else at its
 reception: the node clock of the commands), and applies its estimate to the follower where
-``apply_drive_train_estimate`` is true. ``values`` gives the diagnostics; a difference from the
+``apply_drive_train_estimate`` is true, on top of the node's configuration with the speed
+limit in it (``applied``: the node's tick sets the follower's configuration from the same two,
+so neither undoes the other). ``values`` gives the diagnostics; a difference from the
 configured drive train is warned at most every ``WARN_PERIOD``.
 """
 
@@ -53,9 +55,18 @@ class DriveTrainWatch:
         """Take a new configuration (a parameter update)."""
         self._monitored.configure(cfg)
 
+    def applied(self, base: MpcConfig, current: MpcConfig) -> MpcConfig:
+        """Return the configuration for the follower: ``base`` with the estimate, if applied."""
+        return self._monitored.applied(base, current)
+
     def step(self, follower: PathFollower, t: float, v: float, w: float,
-             odom: Odom | None) -> None:
-        """Take the command (v, w) published at ``t`` (s, node clock) and the latest odometry."""
+             odom: Odom | None, base: MpcConfig | None = None) -> None:
+        """
+        Take the command (v, w) published at ``t`` (s, node clock) and the latest odometry.
+
+        ``base``: the configuration the estimate is put in (the node's, with the speed limit
+        in it; default the configured one).
+        """
         twist = stamp = None
         if odom is not None and odom is not self._last_odom:
             self._last_odom = odom
@@ -65,7 +76,7 @@ class DriveTrainWatch:
                 stamp = odom.stamp_ns * 1e-9
             twist = odom.twist
         cfg = self._monitored.cfg
-        self.estimate = self._monitored.step(follower, t, (v, w), twist, stamp)
+        self.estimate = self._monitored.step(follower, t, (v, w), twist, stamp, base)
         self.mismatch = mismatches(self.estimate, cfg)
         now = time.monotonic()
         if self.mismatch and now - self._warned >= WARN_PERIOD:

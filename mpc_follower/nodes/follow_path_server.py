@@ -263,7 +263,10 @@ class FollowPathServer:
 
     def take(self, topic_path: PreparedPath | None) -> bool:
         """
-        At the start of a tick, after the topic's path: swap in a new goal, apply the limit.
+        At the start of a tick, after the topic's path: swap in a new goal.
+
+        The speed limit is ``limited_config``, which the node's tick then gives the follower
+        (with the drive-train estimate in it).
 
         ``topic_path``: what the path intake handed the tick (None: nothing); a new path on
         the topic ends the running goal and the action mode. Returns whether a goal's path
@@ -280,10 +283,6 @@ class FollowPathServer:
                 goal, self._pending = self._pending, None
             if goal is not None:
                 started = self._start(goal)
-        cfg = self.limited_config()
-        follower = self._inputs.follower
-        if follower.config != cfg:
-            follower.update_config(cfg)
         return started
 
     def _start(self, goal: _Goal) -> bool:
