@@ -28,6 +28,10 @@ encapsulation header, then every primitive aligned to its size from the payload'
   ``PoseWithCovariance`` (8-aligned: 7 ``float64`` position x y z, orientation x y z w;
   36 covariance), ``TwistWithCovariance`` (6 ``float64`` linear x y z, angular x y z;
   36 covariance);
+* ``tf2_msgs/msg/TFMessage`` (read, ``tf_message_from_cdr``): ``sequence<TransformStamped>``
+  (``uint32`` count; per transform the Header, ``string child_frame_id``, 8-aligned 7
+  ``float64`` translation x y z, rotation x y z w); the controller reads every ``/tf``
+  message, one per odometry from a base that publishes both;
 * ``geometry_msgs/msg/Twist`` and ``TwistStamped`` (written, ``twist_cdr``): 6 ``float64``,
   after the Header for the stamped one;
 * ``diagnostic_msgs/msg/DiagnosticArray`` (written, ``diagnostic_array_cdr``): Header, then
@@ -79,6 +83,42 @@ def odometry_from_cdr(data: bytes | bytearray | memoryview) -> OdometryCdr:
     return OdometryCdr(sec, nanosec, frame_id, child,
                        _POSE[order].unpack_from(reader.payload, pos),
                        _TWIST[order].unpack_from(reader.payload, twist_at))
+
+
+_TRANSFORM = {o: struct.Struct(o + '7d') for o in PLAIN_CDR_ORDERS.values()}   # t, q
+
+
+@dataclass(frozen=True)
+class TransformCdr:
+    """A TransformStamped read from CDR: header, child frame, translation, rotation."""
+
+    stamp_sec: int
+    stamp_nanosec: int
+    frame_id: str
+    child_frame_id: str
+    translation: tuple[float, float, float]
+    rotation: tuple[float, float, float, float]     # x y z w
+
+
+def tf_message_from_cdr(data: bytes | bytearray | memoryview) -> list[TransformCdr]:
+    """Return the transforms of a serialized ``tf2_msgs/TFMessage``, in order."""
+    reader = CdrReader(data, 'tf2_msgs/TFMessage')
+    order = reader.order
+    head, values = _HEAD[order], _TRANSFORM[order]
+    count = reader.uint32(0, 'transforms length')
+    out = []
+    pos = 4
+    for k in range(count):
+        reader.need(pos, 8, f'transforms[{k}].header.stamp')
+        sec, nanosec = head.unpack_from(reader.payload, pos)
+        frame_id, pos = reader.text(pos + 8, f'transforms[{k}].header.frame_id')
+        child, pos = reader.text(align(pos, 4), f'transforms[{k}].child_frame_id')
+        pos = align(pos, 8)
+        reader.need(pos, values.size, f'transforms[{k}].transform')
+        v = values.unpack_from(reader.payload, pos)
+        out.append(TransformCdr(sec, nanosec, frame_id, child, v[:3], v[3:]))
+        pos = align(pos + values.size, 4)
+    return out
 
 
 # --------------------------------------------------------------------------- writing

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -44,7 +44,8 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_follower.cdr import diagnostic_array_cdr, odometry_from_cdr, twist_cdr
+from mpc_follower.cdr import (diagnostic_array_cdr, odometry_from_cdr, tf_message_from_cdr,
+                              twist_cdr)
 from mpc_follower.core.transforms import Transform, TransformBuffer
 from mpc_follower.pathcdr import path_array_from_cdr, path_array_to_cdr
 
@@ -484,9 +485,21 @@ def transform_msg_to_transform(msg: Any) -> Transform:
     at least its minimum) are normalized the way its constructor does, without its array
     round trips; any other is left to the constructor, which raises the ValueError.
     """
-    t, r = msg.translation, msg.rotation
-    tx, ty, tz = float(t.x), float(t.y), float(t.z)
-    x, y, z, w = float(r.x), float(r.y), float(r.z), float(r.w)
+    return _transform(_xyz(msg.translation), _xyzw(msg.rotation))
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return float(v.x), float(v.y), float(v.z)
+
+
+def _xyzw(q: Any) -> tuple[float, float, float, float]:
+    return float(q.x), float(q.y), float(q.z), float(q.w)
+
+
+def _transform(t: Sequence[float], r: Sequence[float]) -> Transform:
+    """Return the ``Transform`` of a translation (x y z) and a rotation (x y z w)."""
+    tx, ty, tz = t
+    x, y, z, w = r
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if _isfinite(tx + ty + tz) and _isfinite(norm) and norm >= _MIN_QUATERNION_NORM:
         return Transform._of((tx, ty, tz), (x, y, z, w))   # what the constructor gives
@@ -511,16 +524,39 @@ def add_tf_message(buffer: TransformBuffer, msg: Any, static: bool = False) -> l
     refused (its sentence names the edge), like the edges ``TransformBuffer.add`` refuses;
     the others are added.
     """
+    return _add_transforms(buffer, (
+        (ts.header.frame_id, ts.child_frame_id, time_msg_to_seconds(ts.header.stamp),
+         _xyz(ts.transform.translation), _xyzw(ts.transform.rotation))
+        for ts in msg.transforms), static)
+
+
+def add_tf_cdr(buffer: TransformBuffer, data: bytes | bytearray | memoryview,
+               static: bool = False) -> list[str]:
+    """
+    Add every transform of a serialized ``tf2_msgs/TFMessage`` (``cdr``) to ``buffer``.
+
+    As ``add_tf_message``, without making the message's Python objects (a ValueError for
+    data that is not a TFMessage in plain CDR).
+    """
+    return _add_transforms(buffer, (
+        (ts.frame_id, ts.child_frame_id,
+         float(ts.stamp_sec) + 1e-9 * float(ts.stamp_nanosec), ts.translation, ts.rotation)
+        for ts in tf_message_from_cdr(data)), static)
+
+
+def _add_transforms(buffer: TransformBuffer,
+                    transforms: Iterable[tuple[str, str, float, Sequence[float],
+                                               Sequence[float]]],
+                    static: bool) -> list[str]:
+    """Add (parent, child, stamp s, translation, rotation) edges; return the refusals."""
     errors = []
-    for ts in msg.transforms:
-        parent, child = ts.header.frame_id, ts.child_frame_id
+    for parent, child, stamp, translation, rotation in transforms:
         try:
-            transform = transform_msg_to_transform(ts.transform)
+            transform = _transform(translation, rotation)
         except ValueError as exc:
             errors.append(f'transform {parent!r} -> {child!r}: {exc}')
             continue
-        error = buffer.add(parent, child, time_msg_to_seconds(ts.header.stamp), transform,
-                           static)
+        error = buffer.add(parent, child, stamp, transform, static)
         if error:
             errors.append(error)
     return errors

@@ -368,3 +368,44 @@ def test_commands_and_diagnostics_written_as_rclpy_serializes_them():
                                               vals, RclpyTime(nanoseconds=stamp_ns), 'hw'))
     with pytest.raises(ValueError, match='level'):
         conversions.diagnostic_array_bytes(4, 'x', '', {})
+
+
+def _random_tf_message(rng: np.random.Generator, i: int) -> Any:
+    tf2_msgs = pytest.importorskip('tf2_msgs.msg')
+    msg = tf2_msgs.TFMessage()
+    for k in range(i % 4):
+        ts = pose_to_transform([float(v) for v in rng.normal(size=3)], 1.0 + i + 0.1 * k,
+                               'f' * (1 + (i + k) % 6) + 'é' * (k % 2), f'c{i}_{k}' + 'x' * k)
+        ts.header.stamp.sec = int(rng.integers(0, 2_000_000_000))
+        ts.header.stamp.nanosec = int(rng.integers(0, 1_000_000_000))
+        t, q = ts.transform.translation, ts.transform.rotation
+        t.x, t.y, t.z = (float(v) for v in rng.normal(size=3) * 10)
+        q.x, q.y, q.z, q.w = (float(v) for v in rng.normal(size=4) * (0.0 if k == 2 else 1.0))
+        msg.transforms.append(ts)
+    return msg
+
+
+def _edges(buffer: Any) -> dict:
+    """Return every edge a buffer holds: child -> (parent, stamps, transforms as matrices)."""
+    return {child: (edge.parent, list(edge.stamps), [t.matrix().tolist() for t in edge.transforms])
+            for child, edge in buffer._edges.items()}
+
+
+def test_tf_message_from_cdr_reads_what_rclpy_reads():
+    """The controller's raw /tf reading adds what the typed one adds, refusals too."""
+    from mpc_follower.conversions import add_tf_cdr, add_tf_message
+    from mpc_follower.core.transforms import TransformBuffer
+
+    rng = np.random.default_rng(11)
+    for i in range(60):
+        msg = _random_tf_message(rng, i)
+        typed, raw = TransformBuffer(), TransformBuffer()
+        errors = add_tf_message(typed, msg)
+        assert add_tf_cdr(raw, serialize_message(msg)) == errors
+        assert _edges(raw) == _edges(typed)
+        data = serialize_message(msg)
+        for cut in range(4, len(data) - 1, 7):   # truncated: a ValueError saying so
+            with pytest.raises(ValueError, match='TFMessage CDR truncated'):
+                add_tf_cdr(TransformBuffer(), data[:cut] if msg.transforms else b'')
+            if not msg.transforms:
+                break

@@ -20,8 +20,9 @@ names, the speed limit's arithmetic) are in ``core/follow_path.py``, the behavio
 docs/nav2.md.
 
 Threads. The action server and the ``speed_limit`` subscription live on a node of their own
-(``<node>_follow_path``, in the controller's namespace, with its ``use_sim_time``; the
-names are the controller's resolved ones) in a reentrant callback group, spun by a
+(``<node>_follow_path``, in the controller's namespace, on the system clock even with
+``use_sim_time``: it reads no time, and a ``/clock`` subscription there made the executor
+spin; the names are the controller's resolved ones) in a reentrant callback group, spun by a
 multi-threaded executor on a thread of its own: a goal is accepted, and a cancel request
 answered, without waiting on the control loop, while the controller node stays on its
 single-threaded executor (cheaper: a multi-threaded executor there costs 1.2x the floor's
@@ -137,11 +138,14 @@ class FollowPathServer:
         # The controller's own command-line remappings and namespace resolve the names.
         action = node.resolve_topic_name(ACTION_NAME)
         topic = node.resolve_topic_name(speed_limit_topic)
+        # On the system clock whatever use_sim_time is: nothing here reads its clock, and a
+        # /clock subscription in the multi-threaded executor cost about 25 ms of CPU per
+        # message (it spins while the message waits for a worker thread).
         self._side = rclpy.create_node(
             f'{node.get_name()}_follow_path', namespace=node.get_namespace(),
             context=node.context, use_global_arguments=False,
             start_parameter_services=False, parameter_overrides=[Parameter(
-                'use_sim_time', value=node.get_parameter('use_sim_time').value)])
+                'use_sim_time', value=False)])
         group = ReentrantCallbackGroup()
         self._server = ActionServer(
             self._side, FollowPath, action, execute_callback=self._execute,

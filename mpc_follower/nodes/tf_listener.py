@@ -17,7 +17,8 @@ The controller's TF listener: ``/tf`` and ``/tf_static`` into a ``core.Transform
 
 Two subscriptions with tf2_ros' QoS (``/tf``: reliable, volatile, depth 100;
 ``/tf_static``: reliable, transient local, depth 100, so static transforms published before
-the node started arrive too) feed every transform to the buffer (``conversions.add_tf_message``);
+the node started arrive too) feed every transform to the buffer (``conversions.add_tf_cdr``,
+from the serialized bytes: a ``/tf`` message as rclpy's objects took 0.2-0.4 ms to make);
 the buffer does the rest (history, interpolation, chaining, staleness). No tf2 copy: the
 buffer is ``mpc_follower.core.transforms``. Both are taken by the controller's tick
 (``take``, ``nodes/polled.py``): static transforms first, then ``/tf``, oldest first.
@@ -29,12 +30,11 @@ sentence saying what is missing, and ``TfListener`` cannot be made.
 
 from __future__ import annotations
 
-from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from mpc_follower.conversions import add_tf_message
+from mpc_follower.conversions import add_tf_cdr
 from mpc_follower.core.transforms import TransformBuffer
 from mpc_follower.nodes.polled import PolledSubscription, QosWatch, TakenByTheTick
 
@@ -66,9 +66,11 @@ class TfListener:
         self.buffer = buffer
         self.messages = 0          # TFMessages taken in (both topics)
         self._log = node.get_logger()
+        # Raw: the bytes are read as they are (``cdr``), with no message objects made.
         self._static = watch.add(PolledSubscription(node, TFMessage, '/tf_static',
-                                                    TF_STATIC_QOS, group))
-        self._dynamic = watch.add(PolledSubscription(node, TFMessage, '/tf', TF_QOS, group))
+                                                    TF_STATIC_QOS, group, raw=True))
+        self._dynamic = watch.add(PolledSubscription(node, TFMessage, '/tf', TF_QOS, group,
+                                                     raw=True))
 
     def take(self) -> None:
         """Feed every transform that came since the last call to the buffer."""
@@ -81,9 +83,12 @@ class TfListener:
                                 f'{type(error).__name__}: {error}',
                                 throttle_duration_sec=REFUSAL_LOG_PERIOD)
 
-    def _take(self, msg: Any, static: bool) -> None:
+    def _take(self, data: bytes, static: bool) -> None:
         self.messages += 1
-        errors = add_tf_message(self.buffer, msg, static)
+        try:
+            errors = add_tf_cdr(self.buffer, data, static)
+        except ValueError as exc:   # not a TFMessage in plain CDR
+            errors = [str(exc)]
         if errors:
             self._log.warning(f"ignoring transforms on {'/tf_static' if static else '/tf'}: "
                               + '; '.join(errors), throttle_duration_sec=REFUSAL_LOG_PERIOD)
