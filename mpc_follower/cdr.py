@@ -34,6 +34,8 @@ encapsulation header, then every primitive aligned to its size from the payload'
   message, one per odometry from a base that publishes both;
 * ``geometry_msgs/msg/Twist`` and ``TwistStamped`` (written, ``twist_cdr``): 6 ``float64``,
   after the Header for the stamped one;
+* ``nav_msgs/msg/Odometry`` and ``tf2_msgs/msg/TFMessage`` of one planar pose (written,
+  ``planar_odometry_cdr``, ``planar_tf_cdr``: the sim publishes both at every step);
 * ``diagnostic_msgs/msg/DiagnosticArray`` (written, ``diagnostic_array_cdr``): Header, then
   ``sequence<DiagnosticStatus>`` (``uint32`` count; per status ``byte level``, ``string``
   name, message, hardware_id, ``sequence<KeyValue>`` of two strings each).
@@ -46,6 +48,7 @@ saying where. This module imports no ROS package.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import struct
 from typing import Sequence
 
@@ -173,4 +176,45 @@ def diagnostic_array_cdr(level: int, name: str, message: str,
     for key, value in values:
         _put_string(out, key)
         _put_string(out, value)
+    return _LE_HEADER + bytes(out)
+
+
+_SEVEN = struct.Struct('<7d')
+_COVARIANCE = struct.Struct('<36d')
+
+
+def _planar_pose(x: float, y: float, yaw: float) -> bytes:
+    """Return position (x, y, 0) and orientation (the yaw's quaternion) as 7 float64."""
+    half = 0.5 * float(yaw)
+    return _SEVEN.pack(float(x), float(y), 0.0, 0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def planar_odometry_cdr(pose: Sequence[float], twist: Sequence[float], stamp_ns: int,
+                        frame_id: str, child_frame_id: str,
+                        pose_covariance: Sequence[float],
+                        twist_covariance: Sequence[float]) -> bytes:
+    """
+    Return a serialized Odometry of pose ``[x, y, yaw]`` and twist ``(v, w)``.
+
+    As ``conversions.pose_twist_to_odometry`` makes it (z, roll and pitch zero; the yaw's
+    quaternion), with the 36 row-major values of each covariance.
+    """
+    out = _header(stamp_ns, frame_id)
+    _put_string(out, child_frame_id)
+    out += bytes(-len(out) % 8)
+    out += _planar_pose(pose[0], pose[1], pose[2])
+    out += _COVARIANCE.pack(*pose_covariance)
+    out += _SIX.pack(float(twist[0]), 0.0, 0.0, 0.0, 0.0, float(twist[1]))
+    out += _COVARIANCE.pack(*twist_covariance)
+    return _LE_HEADER + bytes(out)
+
+
+def planar_tf_cdr(pose: Sequence[float], stamp_ns: int, frame_id: str,
+                  child_frame_id: str) -> bytes:
+    """Return a serialized TFMessage of one transform ``frame_id -> child_frame_id``."""
+    out = bytearray(_U32.pack(1))
+    out += _header(stamp_ns, frame_id)
+    _put_string(out, child_frame_id)
+    out += bytes(-len(out) % 8)
+    out += _planar_pose(pose[0], pose[1], pose[2])
     return _LE_HEADER + bytes(out)

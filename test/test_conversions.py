@@ -409,3 +409,29 @@ def test_tf_message_from_cdr_reads_what_rclpy_reads():
                 add_tf_cdr(TransformBuffer(), data[:cut] if msg.transforms else b'')
             if not msg.transforms:
                 break
+
+
+def test_the_sims_odometry_and_tf_bytes_are_rclpys_messages():
+    """What the sim writes (``cdr``) reads back as the messages conversions makes."""
+    from mpc_follower.cdr import planar_odometry_cdr, planar_tf_cdr
+    tf2_msgs = pytest.importorskip('tf2_msgs.msg')
+
+    rng = np.random.default_rng(5)
+    for i in range(40):
+        pose = [float(v) for v in rng.normal(size=3) * 10]
+        twist = [float(v) for v in rng.normal(size=2)]
+        stamp_ns = int(rng.integers(0, 2_000_000_000_000_000_000))
+        frame, child = 'odom'[:i % 5] + 'é' * (i % 2), 'base_link'[:i % 10]
+        pose_cov = rng.normal(size=36)
+        twist_cov = rng.normal(size=36)
+        stamp = RclpyTime(nanoseconds=stamp_ns)
+        expected = pose_twist_to_odometry(pose, twist, stamp, frame, child, pose_cov, twist_cov)
+        data = planar_odometry_cdr(pose, twist, stamp_ns, frame, child, tuple(pose_cov),
+                                   tuple(twist_cov))
+        assert deserialize_message(data, Odometry) == expected
+        assert len(data) == len(serialize_message(expected))
+        tf_expected = tf2_msgs.TFMessage(transforms=[pose_to_transform(pose, stamp, frame,
+                                                                       child)])
+        tf_data = planar_tf_cdr(pose, stamp_ns, frame, child)
+        assert deserialize_message(tf_data, tf2_msgs.TFMessage) == tf_expected
+        assert len(tf_data) == len(serialize_message(tf_expected))

@@ -103,8 +103,8 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mpc_follower.conversions import (pose_to_transform, pose_twist_to_odometry,
-                                      to_time_msg, twist_to_cmd)
+from mpc_follower.cdr import planar_odometry_cdr, planar_tf_cdr
+from mpc_follower.conversions import to_time_msg, twist_to_cmd
 from mpc_follower.core.sim import SimParams, UnicycleSim
 from mpc_follower.nodes.parameters import float_overrides
 from mpc_follower.nodes.sim import PARAMETERS
@@ -114,6 +114,12 @@ try:  # tf2_msgs comes with a ROS install, not with the PyPI wheels.
     from tf2_msgs.msg import TFMessage
 except ImportError:  # pragma: no cover - depends on the installation
     TFMessage = None
+
+
+def _covariance_values(diagonal: Any) -> tuple[float, ...]:
+    """Return the 36 row-major values of the 6x6 covariance with ``diagonal``."""
+    return tuple(float(v) for v in np.diag(np.asarray(diagonal, dtype=float)).ravel())
+
 
 # At most this many steps are run in one timer callback to catch up after a late tick.
 MAX_CATCH_UP_STEPS = 5
@@ -203,8 +209,9 @@ class UnicycleSimNode(Node):
         self._clock_k = 0       # the last multiple of clock_period published (0: the start)
         self._odom_frame = str(p['odom_frame_id'])
         self._base_frame = str(p['base_frame_id'])
-        self._pose_cov = params.pose_covariance
-        self._twist_cov = params.twist_covariance
+        # 36 row-major values each (Odometry's covariances), written as they are each step.
+        self._pose_cov = _covariance_values(params.pose_covariance)
+        self._twist_cov = _covariance_values(params.twist_covariance)
 
         self._target = np.zeros(2)
         self._last_cmd_step: int | None = None
@@ -281,14 +288,16 @@ class UnicycleSimNode(Node):
         """Return the simulated time of the current step (ns)."""
         return int(round(self._steps * 1e9 / self._rate))
 
-    def _stamp(self) -> Any:
-        """Return the stamp of the current step: simulated or ROS time."""
+    def _stamp_ns(self) -> int:
+        """Return the stamp of the current step (ns): simulated or ROS time."""
         if self._publish_clock:
-            ns = self._step_ns()
-        else:
-            ns = self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9
-                                               / self._rate))
-        return to_time_msg(Time(nanoseconds=ns))
+            return self._step_ns()
+        return self._base_ros_ns + int(round((self._steps - self._base_steps) * 1e9
+                                             / self._rate))
+
+    def _stamp(self) -> Any:
+        """Return the stamp of the current step as a message: simulated or ROS time."""
+        return to_time_msg(Time(nanoseconds=self._stamp_ns()))
 
     def _on_cmd(self, msg: Twist | TwistStamped) -> None:
         cmd = np.array(twist_to_cmd(msg))
@@ -443,14 +452,16 @@ class UnicycleSimNode(Node):
     def _run_step(self) -> None:
         self._sim.step(self._command(), self._dt)
         self._steps += 1
-        stamp = self._stamp()
+        stamp_ns = self._stamp_ns()
         measured = self._sim.measure()
-        self._odom_pub.publish(pose_twist_to_odometry(
-            measured.pose, measured.twist, stamp, self._odom_frame, self._base_frame,
+        # Both written as their bytes (``cdr``): made as messages, they were most of a step.
+        self._odom_pub.publish(planar_odometry_cdr(
+            measured.pose, measured.twist, stamp_ns, self._odom_frame, self._base_frame,
             self._pose_cov, self._twist_cov))
         if self._tf_pub is not None:
-            self._tf_pub.publish(TFMessage(transforms=[pose_to_transform(
-                measured.pose, stamp, self._odom_frame, self._base_frame)]))
+            self._tf_pub.publish(planar_tf_cdr(measured.pose, stamp_ns, self._odom_frame,
+                                               self._base_frame))
+        stamp = to_time_msg(Time(nanoseconds=stamp_ns))
         self._world.step(self._step_ns(), stamp, self._sim.state.pose)
         if self._clock_pub is not None and self._clock_due():
             self._clock_pub.publish(ClockMsg(clock=stamp))
