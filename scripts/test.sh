@@ -13,8 +13,8 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' EXIT
 
-# The stages and what they take on 2 cores (measured 2026-12-24 with 865 tests: stage 1 733 s
-# idle, 1,000 s beside two CPU hogs; stage 2 106 s idle, 227 s beside the hogs. Before issue
+# The stages and what they take on 2 cores (measured 2026-12-24 with 867 tests: stage 1 704 s
+# idle, 918 s beside two CPU hogs; stage 2 106 s idle, 227 s beside the hogs. Before issue
 # 15, 612 tests took 570 s idle and 1,172 s beside the hogs).
 py312=""
 if [ "$#" -eq 0 ]; then
@@ -23,7 +23,7 @@ if [ "$#" -eq 0 ]; then
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
   echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 12 min on" \
-    "2 idle cores (17 beside two CPU hogs; more on a busier machine)"
+    "2 idle cores (15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
     echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
       "beside two hogs (.venv312, the first time, is made while stage 1 runs)"
