@@ -579,6 +579,9 @@ def test_a_topic_path_and_a_goal_supersede_each_other(fresh_nav2):
     path_pub = nav2.probe.create_publisher(Path, 'path', PATH_QOS)
     assert nav2.probe.wait_for_subscribers(path_pub, timeout=WAIT)
     path_pub.publish(path_msg(line(6.0)))
+    # Moving first: in lockstep the sim can run seconds ahead while the path is on its way.
+    assert nav2.probe.wait_for(
+        lambda: any(conversions.twist_to_cmd(m)[0] > 0.0 for m in nav2.cmds.messages), WAIT)
     nav2.wait_sim(1.5)
     assert nav2.pose()[0] > 0.2
     goal = nav2.send(line(3.0, heading=0.3, start=tuple(nav2.pose()[:2])))

@@ -155,13 +155,20 @@ def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
                 replan()
             # The sim waits for the controller, not for this probe: a starved probe replans
             # less often than every fourth command, so the run goes on until it has replanned
-            # 20 times (or the line is nearly done).
-            return (replans[0] >= 20 and stamp_s(cmds.last) > t0 + 8.0) or \
-                stamp_s(cmds.last) > t0 + 26.0
+            # 20 times, or the probe sees the robot near the line's end (not a time: beside
+            # two hogs the probe once saw commands 26 s past the start before its first look).
+            near_end = odom.last is not None and \
+                conversions.odometry_to_pose(odom.last)[0] > 10.0
+            return (replans[0] >= 20 and stamp_s(cmds.last) > t0 + 8.0) or near_end
 
         assert probe.wait_for(replanning, WAIT), ctl.describe()
         n_replans = replans[0]
+        t_end = stamp_s(cmds.last)
+    # Up to where the probe had looked: the sim waits for the controller, not for the probe,
+    # so a starved probe can be far behind the sim when it stops (once, beside two hogs, the
+    # sim was at 87 s, past the line's end, where the later replans ended at once).
     rows = commands(cmds)[i_move:]
+    rows = rows[rows[:, 0] <= t_end]
     print(f'[replan] {n_replans} replans; speed {rows[-40:, 1].mean():.3f} m/s')
     assert n_replans >= 20
     assert np.all(rows[:, 1] > 0.0), 'a stop between replans'
