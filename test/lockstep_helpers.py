@@ -97,8 +97,9 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
     """
     Run the three nodes in lockstep until the goal; return what the probe recorded.
 
-    ``budget``: s of wall time for the run. ``duration``: s of simulated time after which a
-    run that has not reached the goal ends too (``t_goal`` None); None: the goal is a must.
+    ``budget``: s of wall time for the run. ``duration``: s of simulated time from the first
+    motion after which a run that has not reached the goal ends too (``t_goal`` None); None:
+    the goal is a must.
     """
     with TestNode(domain_id) as probe:
         odom = probe.subscribe(Odometry, 'odom', 10_000)
@@ -118,13 +119,28 @@ def run_lockstep(domain_id: int, node_processes: Any, *, start: tuple[float, flo
             node_processes.describe()
         points, _ = conversions.path_to_array(received.last)
 
-        t_path = stamp_s(odom.last)
+        # ``duration`` counts from the first motion: until the path reaches the controller
+        # (the path_publisher's start-up, seconds of wall time beside CPU hogs) the sim runs
+        # on the controller's zeros as fast as it answers them (once: 100 s of sim time).
+        first_move = {'seen': 0, 't': None}
+
+        def t_moving() -> float | None:
+            messages = cmds.messages
+            while first_move['t'] is None and first_move['seen'] < len(messages):
+                msg = messages[first_move['seen']]
+                first_move['seen'] += 1
+                if msg.twist.linear.x != 0.0 or msg.twist.angular.z != 0.0:
+                    first_move['t'] = stamp_s(msg)
+            return first_move['t']
 
         def goal() -> bool:
             return diag.last is not None and status_of(diag.last) == 'goal_reached'
 
         def over() -> bool:
-            return duration is not None and stamp_s(odom.last) > t_path + duration
+            if duration is None:
+                return False
+            t0 = t_moving()
+            return t0 is not None and stamp_s(odom.last) > t0 + duration
 
         ended = probe.wait_for(lambda: goal() or over() or
                                not all(p.running() for p in procs), budget)
