@@ -611,6 +611,9 @@ def test_a_robot_held_in_place_ends_with_105_when_the_allowance_runs_out(
         assert goal.status == ABORTED, goal.result
         assert goal.result.error_code == FollowPath.Result.FAILED_TO_MAKE_PROGRESS, goal.result
         assert 'movement_time_allowance' in goal.result.error_msg, goal.result
+        # The final zero can reach the probe after the result and the odometry (seen beside
+        # two hogs): at rest first, then half a second of sim time for anything after it.
+        nav2.settled_pose()
         nav2.wait_sim(0.5)
         t, u = nav2.commands()
         first, last = moving_span(u)
