@@ -48,6 +48,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import module_domain_id_fixture, module_node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
+from stream_helpers import is_moving
 
 from mpc_follower import conversions
 
@@ -581,7 +582,7 @@ def test_a_topic_path_and_a_goal_supersede_each_other(fresh_nav2):
     path_pub.publish(path_msg(line(6.0)))
     # Moving first: in lockstep the sim can run seconds ahead while the path is on its way.
     assert nav2.probe.wait_for(
-        lambda: any(conversions.twist_to_cmd(m)[0] > 0.0 for m in nav2.cmds.messages), WAIT)
+        lambda: any(is_moving(m) for m in nav2.cmds.messages), WAIT)
     nav2.wait_sim(1.5)
     assert nav2.pose()[0] > 0.2
     goal = nav2.send(line(3.0, heading=0.3, start=tuple(nav2.pose()[:2])))
