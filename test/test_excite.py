@@ -25,13 +25,16 @@ from pathlib import Path
 import signal
 import subprocess
 
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
+from lockstep_helpers import lockstep_sim, stamp_s
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import find_executable, TestNode
 import yaml
+
+from mpc_follower.core.excitation import excitation_plan, plan_duration
 
 WAIT = 60.0
 SHORT_PLAN = {'step_duration': 1.0, 'rest_duration': 0.5}
@@ -83,21 +86,45 @@ def test_stale_odometry_stops_with_zero(domain_id: int, node_processes) -> None:
 
 
 def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None:
-    radius = 0.3
+    radius, rtf = 0.3, 4.0
     with TestNode(domain_id) as probe:
-        sim, excite, odom, cmd = start_driving(
-            node_processes, probe,
-            params={'area_radius': radius, 'stop_latency': 4.0, 'max_linear_vel': 0.5})
+        # excite on the clock of a sim running 4x faster than real time (stamped commands):
+        # the plan takes its duration of simulated time, a quarter of it of wall time.
+        sim = node_processes.start('sim', params={
+            'rate': 100.0, 'publish_clock': True, 'real_time_factor': rtf,
+            'clock_period': 0.01, 'cmd_vel_stamped': True})
+        odom = probe.subscribe(Odometry, 'odom', 10_000)
+        cmd = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
+        assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT), sim.describe()
+        # excite waits while another publisher is on cmd_vel: the probe's, until the probe
+        # hears excite's, so that it gets every command from the first on.
+        other = probe.create_publisher(TwistStamped, 'cmd_vel')
+        excite = node_processes.start('excite', params={
+            **SHORT_PLAN, 'area_radius': radius, 'stop_latency': 4.0, 'max_linear_vel': 0.5,
+            'use_sim_time': True, 'enable_stamped_cmd_vel': True})
+        assert probe.wait_for_publishers(cmd, count=2, timeout=WAIT), excite.describe()
+        probe.node.destroy_publisher(other)
         assert excite.wait_for_output('would leave the area', timeout=WAIT), \
             excite.describe()
         assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
             excite.describe()
+        # Every odometry message up to a second after the last command.
+        assert probe.wait_for(lambda: cmd.last is not None and
+                              stamp_s(odom.last) >= stamp_s(cmd.last) + 1.0, timeout=WAIT)
     assert excite.poll() == 0, excite.describe()
+    assert 'plan done' in excite.output()
+    assert is_zero(cmd.last.twist)
+    # The plan ran on simulated time: from its first command (excite sends none before it
+    # starts) to its last it lasted the plan (on the steady clock it would have lasted up to
+    # 4 times that in simulated time).
+    plan_s = plan_duration(excitation_plan(0.5, 1.0, SHORT_PLAN['step_duration'],
+                                           SHORT_PLAN['rest_duration'], radius))
+    span = stamp_s(cmd.last) - stamp_s(cmd.messages[0])
+    print(f'the plan: {plan_s:.2f} s; excite commanded for {span:.2f} s of simulated time')
+    assert plan_s <= span <= 1.1 * plan_s, (span, plan_s)
     xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom.messages])
     distance = np.hypot(*(xy - xy[0]).T)
     assert distance.max() <= radius, distance.max()
-    assert 'plan done' in excite.output()
-    assert is_zero(cmd.last)
 
 
 def test_another_publisher_on_cmd_vel_is_refused_by_name(domain_id: int,
@@ -145,21 +172,26 @@ def test_full_chain_identifies_the_sim(domain_id: int, node_processes,
                                        tmp_path: Path) -> None:
     tau = 0.2
     with TestNode(domain_id) as probe:
+        # The sim in lockstep with excite on its clock, recorded on it: excite stamps each
+        # command with its tick, and the sim holds its clock at every tick until that command
+        # has come. The run goes as fast as the machine allows; a loaded machine slows it.
         odom = probe.subscribe(Odometry, 'odom')
-        node_processes.start('sim', params={'rate': 50.0, 'actuator_time_constant': tau,
-                                            'odom_twist_noise_std': [0.01, 0.02],
-                                            'noise_seed': 3})
+        node_processes.start('sim', params=lockstep_sim(
+            (0.0, 0.0, 0.0), 0.05, 100.0, actuator_time_constant=tau,
+            odom_twist_noise_std=[0.01, 0.02], noise_seed=3))
         recorder = node_processes.start('recorder', params={
-            'topics': ['cmd_vel', 'odom'], 'output_dir': str(tmp_path), 'bag_name': 'ex'})
+            'topics': ['cmd_vel', 'odom'], 'output_dir': str(tmp_path), 'bag_name': 'ex',
+            'use_sim_time': True})
         assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT)
         # The sim and the recorder both take cmd_vel before excite starts sending it.
-        listener = probe.create_publisher(Twist, 'cmd_vel')
+        listener = probe.create_publisher(TwistStamped, 'cmd_vel')
         assert probe.wait_for_subscribers(listener, count=2, timeout=WAIT), \
             recorder.describe()
         # Gone before excite starts: excite does not drive beside another publisher.
         probe.node.destroy_publisher(listener)
         excite = node_processes.start('excite', params={
-            'step_duration': 1.5, 'rest_duration': 1.0, 'area_radius': 2.0})
+            'step_duration': 1.5, 'rest_duration': 1.0, 'area_radius': 2.0, 'rate': 20.0,
+            'use_sim_time': True, 'enable_stamped_cmd_vel': True})
         assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
             excite.describe()
         assert excite.poll() == 0, excite.describe()
@@ -172,6 +204,6 @@ def test_full_chain_identifies_the_sim(domain_id: int, node_processes,
     params = yaml.safe_load(text)['mpc_follower']['ros__parameters']
     assert params['linear_time_constant'] == pytest.approx(tau, rel=0.2)
     assert params['angular_time_constant'] == pytest.approx(tau, rel=0.2)
-    # The sim applies a command from the start of its 20 ms step on and has no dead time:
+    # The sim applies a command from the start of its 10 ms step on and has no dead time:
     # the fit finds a small negative one (clipped to 0 for the controller).
     assert 0.0 <= params['input_delay'] <= 0.03

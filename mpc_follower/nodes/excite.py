@@ -59,9 +59,9 @@ INFO = NodeInfo(
     summary=('Drives a short excitation run (speed steps and turns in place within the given '
              'limits and area) to record for `identify`. It stops with a zero command on '
              'Ctrl-C, on stale odometry, at the edge of the area and for near scan points; it '
-             'does not drive while another node publishes on cmd_vel. '
-             'Record it with `recorder --ros-args -p topics:="[cmd_vel, odom]" -p '
-             'bag_name:=excite`, then run `identify bags/excite`.'),
+             'does not drive while another node publishes on cmd_vel. With use_sim_time the '
+             'plan runs on the simulated clock. Record it with `recorder --ros-args -p '
+             'topics:="[cmd_vel, odom]" -p bag_name:=excite`, then run `identify bags/excite`.'),
     topics=(Topic('out', 'cmd_vel', 'geometry_msgs/msg/Twist',
                   'or TwistStamped with enable_stamped_cmd_vel'),
             Topic('in', 'odom', 'nav_msgs/msg/Odometry', 'stops when stale'),

@@ -44,8 +44,12 @@ while any other than itself is there, naming it (an error every 2 s; it starts o
 publisher is gone). One that appears during the run stops it (zero command, the run is
 aborted). Two senders would make the run tell nothing about the base.
 
-Timing is on the steady clock (a stalled /clock cannot hide stale odometry). When it ends,
-it prints how to record and identify: run ``recorder`` alongside, then ``identify BAG``.
+Timing: the plan runs on the steady clock, or with ``use_sim_time`` on the simulated one (in a
+simulator the steps last their durations of simulated time, whatever its speed; each command
+is stamped with the tick's time, so a ``sim`` in ``lockstep`` at ``1 / rate`` holds its clock
+for each one and the run goes as fast as the machine). The age of the odometry is always
+measured on the steady clock (a stalled /clock cannot hide stale odometry). When it ends, it
+prints how to record and identify: run ``recorder`` alongside, then ``identify BAG``.
 
 Its parameters, ``--help`` and ``main`` (no rclpy): the console script's module ``excite``.
 """
@@ -111,6 +115,9 @@ class ExciteNode(Node):
         self._p = p
         self._dt = 1.0 / p['rate']
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # The plan's clock: simulated with use_sim_time (its timer waits for /clock).
+        self._plan_clock = self.get_clock() if self.get_parameter('use_sim_time').value \
+            else self._steady
         self._stamped = bool(p['enable_stamped_cmd_vel'])
         self._cmd_pub = self.create_publisher(
             TwistStamped if self._stamped else Twist, 'cmd_vel', 10)
@@ -120,20 +127,25 @@ class ExciteNode(Node):
         self._odom_time: Optional[float] = None   # steady s
         self._scan: Optional[LaserScan] = None
         self._start_pose = None
-        self._start_time: Optional[float] = None
+        self._start_time: Optional[float] = None   # s on the plan's clock
         self._segment: Optional[int] = None
         self._skipped: set[int] = set()
         self._cmd = (0.0, 0.0)
         self._stop_ticks: Optional[int] = None
         self.outcome: Optional[str] = None
-        self.create_timer(self._dt, self._on_timer, clock=self._steady)
+        self.create_timer(self._dt, self._on_timer, clock=self._plan_clock)
         self.get_logger().info(
             f'excitation plan: {len(self._plan)} segments, {plan_duration(self._plan):.1f} s, '
             f'area radius {p["area_radius"]:g} m; waiting for odometry on '
             f'{self.resolve_topic_name("odom")}\n{HINT}')
 
     def _now(self) -> float:
+        """Return the steady time (s): the odometry's age is measured on it."""
         return time.monotonic()
+
+    def _plan_now(self) -> float:
+        """Return the time of the plan's clock (s): steady, or simulated with use_sim_time."""
+        return self._plan_clock.now().nanoseconds * 1e-9
 
     def _on_odom(self, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
@@ -160,7 +172,7 @@ class ExciteNode(Node):
         return self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def publish(self, v: float, w: float) -> None:
-        """Publish one command."""
+        """Publish one command (stamped with the node's clock: simulated with use_sim_time)."""
         self._cmd = (v, w)
         if self._stamped:
             self._cmd_pub.publish(cmd_to_twist_stamped(
@@ -213,7 +225,7 @@ class ExciteNode(Node):
                 self.get_logger().info('waiting for odometry before moving',
                                        throttle_duration_sec=2.0)
                 return
-            self._start_time, self._start_pose = now, self._pose
+            self._start_time, self._start_pose = self._plan_now(), self._pose
             self.get_logger().info(f'odometry came: starting at pose ({self._pose[0]:.3f}, '
                                    f'{self._pose[1]:.3f}, {self._pose[2]:.3f})')
         if now - self._odom_time > self._p['odom_timeout']:
@@ -222,7 +234,7 @@ class ExciteNode(Node):
                 f'{self._p["odom_timeout"]:g} s): stopping, the run is aborted')
             self.stop('stale odometry')
             return
-        t = now - self._start_time
+        t = self._plan_now() - self._start_time
         index = plan_segment(self._plan, t)
         if index is None:
             self.get_logger().info('plan done')
