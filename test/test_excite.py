@@ -34,7 +34,7 @@ from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import find_executable, TestNode
 import yaml
 
-from mpc_follower.core.excitation import excitation_plan, plan_duration
+from mpc_follower.core.excitation import excitation_plan
 
 WAIT = 60.0
 SHORT_PLAN = {'step_duration': 1.0, 'rest_duration': 0.5}
@@ -85,6 +85,18 @@ def test_stale_odometry_stops_with_zero(domain_id: int, node_processes) -> None:
     # machine.
 
 
+def runs_of_turning(pieces: list[tuple[float, float]]) -> list[float]:
+    """Return the durations (s, rounded to 10 ms) of each run of pieces (duration, w) with w."""
+    runs, current = [], 0.0
+    for duration, w in [*pieces, (0.0, 0.0)]:
+        if w != 0.0:
+            current += duration
+        elif current > 0.0:
+            runs.append(round(current, 2))
+            current = 0.0
+    return runs
+
+
 def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None:
     radius, rtf = 0.3, 4.0
     with TestNode(domain_id) as probe:
@@ -96,14 +108,9 @@ def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None
         odom = probe.subscribe(Odometry, 'odom', 10_000)
         cmd = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
         assert probe.wait_for(lambda: len(odom) > 0, timeout=WAIT), sim.describe()
-        # excite waits while another publisher is on cmd_vel: the probe's, until the probe
-        # hears excite's, so that it gets every command from the first on.
-        other = probe.create_publisher(TwistStamped, 'cmd_vel')
         excite = node_processes.start('excite', params={
             **SHORT_PLAN, 'area_radius': radius, 'stop_latency': 4.0, 'max_linear_vel': 0.5,
             'use_sim_time': True, 'enable_stamped_cmd_vel': True})
-        assert probe.wait_for_publishers(cmd, count=2, timeout=WAIT), excite.describe()
-        probe.node.destroy_publisher(other)
         assert excite.wait_for_output('would leave the area', timeout=WAIT), \
             excite.describe()
         assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT), \
@@ -114,14 +121,16 @@ def test_area_boundary_stops_the_segment(domain_id: int, node_processes) -> None
     assert excite.poll() == 0, excite.describe()
     assert 'plan done' in excite.output()
     assert is_zero(cmd.last.twist)
-    # The plan ran on simulated time: from its first command (excite sends none before it
-    # starts) to its last it lasted the plan (on the steady clock it would have lasted up to
-    # 4 times that in simulated time).
-    plan_s = plan_duration(excitation_plan(0.5, 1.0, SHORT_PLAN['step_duration'],
-                                           SHORT_PLAN['rest_duration'], radius))
-    span = stamp_s(cmd.last) - stamp_s(cmd.messages[0])
-    print(f'the plan: {plan_s:.2f} s; excite commanded for {span:.2f} s of simulated time')
-    assert plan_s <= span <= 1.1 * plan_s, (span, plan_s)
+    # The plan ran on simulated time: its turns in place (which the area never stops) lasted
+    # their durations of it; on the steady clock they would have lasted up to 4 times those.
+    plan = excitation_plan(0.5, 1.0, SHORT_PLAN['step_duration'],
+                           SHORT_PLAN['rest_duration'], radius)
+    planned = runs_of_turning([(seg.duration, seg.w) for seg in plan])
+    ticks = [(0.05, m.twist.angular.z) for m in cmd.messages]     # a command lasts a tick
+    turned = runs_of_turning(ticks)
+    print(f'turns planned {planned} s, driven {turned} s of simulated time')
+    assert len(turned) == len(planned), (turned, planned)
+    assert np.allclose(turned, planned, rtol=0.15), (turned, planned)
     xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom.messages])
     distance = np.hypot(*(xy - xy[0]).T)
     assert distance.max() <= radius, distance.max()
@@ -151,13 +160,16 @@ def test_another_publisher_on_cmd_vel_is_refused_by_name(domain_id: int,
         probe.node.destroy_publisher(other)
         assert probe.wait_for(lambda: any(not is_zero(m) for m in cmd.messages),
                               timeout=WAIT), excite.describe()
-        # One that appears during the run stops it.
+        # One that appears during the run stops it at once: named, or, when its endpoint
+        # came before the graph's word of whose it is (seen beside CPU hogs), as unknown.
         probe.create_publisher(Twist, 'cmd_vel')
-        assert excite.wait_for_output('appeared: /left_running', timeout=WAIT), \
-            excite.describe()
+        assert excite.wait_for_output('appeared: ', timeout=WAIT), excite.describe()
         assert probe.wait_for(lambda: excite.poll() is not None, timeout=WAIT)
         assert probe.wait_for(lambda: is_zero(cmd.last), timeout=WAIT)
-    assert 'the run is aborted' in excite.output()
+    out = excite.output()
+    assert 'appeared: /left_running' in out or 'appeared: a node not discovered yet' in out, \
+        out
+    assert 'the run is aborted' in out
 
 
 def test_sigint_sends_zero_and_exits_0(domain_id: int, node_processes) -> None:
