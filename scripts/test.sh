@@ -13,17 +13,21 @@ cd "$here"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' EXIT
 
-# The stages and what they take on 2 cores (measured 2026-12-24 with 867 tests: stage 1 704 s
-# idle, 918 s beside two CPU hogs; stage 2 106 s idle, 227 s beside the hogs. Before issue
-# 15, 612 tests took 570 s idle and 1,172 s beside the hogs).
+# Stage 1 runs TEST_WORKERS pytest workers (default 3): a third of its time the node tests
+# wait on simulated or real time, and a third worker fills it on 2 cores (2026-12-24, 867
+# tests, idle: 598 s with 2 workers, 513 s with 3). More cores: more workers.
+workers="${TEST_WORKERS:-3}"
+# The stages and what they take on 2 cores (measured 2026-12-24 with 867 tests: stage 1 513 s
+# idle with 3 workers, 892 s beside two CPU hogs with 2; stage 2 106 s idle, 171-227 s beside
+# the hogs. Before issue 15, 612 tests took 570 s idle and 1,172 s beside the hogs).
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n 2): about 12 min on" \
-    "2 idle cores (15 beside two CPU hogs; more on a busier machine)"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 9" \
+    "min on 2 idle cores (15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
     echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
       "beside two hogs (.venv312, the first time, is made while stage 1 runs)"
@@ -94,7 +98,7 @@ fi
 
 status=0
 run_stage 'Python 3.11' \
-  python -m pytest -n 2 --dist worksteal --timeout=600 -q -p no:cacheprovider "$@" || status=1
+  python -m pytest -n "$workers" --dist worksteal --timeout=600 -q -p no:cacheprovider "$@" || status=1
 
 if [ -n "$interrupted" ]; then
   echo "[test] Python 3.12 core tests: not run (SIG$interrupted)" >> "$summary"
