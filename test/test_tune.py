@@ -165,7 +165,8 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
     assert killed is not None, 'the worker finished before it could be killed mid-trial'
     study = load(tmp_path, 1)
     assert study.trials[killed].state == TrialState.RUNNING   # readable, the trial in flight
-    # Its heartbeat goes stale: Optuna fails it (any worker does this before its next trial).
+    # Its heartbeat goes stale (or, killed before its first beat, it has none past the grace
+    # period, as beside CPU hogs): it is failed (any worker does this before its next trial).
     end = time.monotonic() + DEADLINE
     while study.trials[killed].state == TrialState.RUNNING and time.monotonic() < end:
         optuna.storages.fail_stale_trials(study)
@@ -181,6 +182,28 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
     retried = [t for t in trials if retry.retried_trial_number(t) == killed]
     assert len(retried) == 1 and retried[0].state == TrialState.COMPLETE
     assert retried[0].params == study.trials[killed].params
+
+
+@pytest.mark.filterwarnings('ignore:Heartbeat of storage is supposed to be used')
+def test_a_trial_whose_worker_died_before_its_first_heartbeat_is_failed_and_retried(tmp_path):
+    # study.ask() makes a running trial and beats nothing: a worker killed right after it.
+    storage = make_storage(f'sqlite:///{tmp_path / "study.db"}', 1)    # grace period 2 s
+    study = optuna.create_study(storage=storage, study_name='tune')
+    silent = study.ask({'x': optuna.distributions.FloatDistribution(0.0, 1.0)})
+    beating = study.ask({'x': optuna.distributions.FloatDistribution(0.0, 1.0)})
+    optuna.storages.fail_stale_trials(study)
+    assert study.trials[silent.number].state == TrialState.RUNNING    # within its grace
+    end = time.monotonic() + DEADLINE
+    while study.trials[silent.number].state == TrialState.RUNNING and time.monotonic() < end:
+        storage.record_heartbeat(beating._trial_id)       # alive: beats on
+        optuna.storages.fail_stale_trials(study)
+        time.sleep(0.2)
+    trials = study.trials
+    assert trials[silent.number].state == TrialState.FAIL
+    assert trials[beating.number].state == TrialState.RUNNING
+    # Retried once, with its parameters: the retry waits for the next worker.
+    waiting = [t for t in trials if t.state == TrialState.WAITING]
+    assert len(waiting) == 1 and waiting[0].params == trials[silent.number].params
 
 
 def test_without_optuna_one_line_says_how_to_install_it():

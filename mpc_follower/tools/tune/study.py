@@ -31,7 +31,10 @@ The Optuna study: storage, the problem it holds, workers, the shared budget, res
 * **Resilience.** Finished trials are in the storage the moment they finish; Ctrl-C fails the
   trials running then and keeps the rest. Each running trial beats a heartbeat; a worker that
   dies (SIGKILL, a lost machine) leaves its trial running with a stale heartbeat, which the
-  next trial of any worker marks failed, and retries once with the same parameters.
+  next trial of any worker marks failed, and retries once with the same parameters. A worker
+  killed between making its trial and the trial's first heartbeat leaves a running trial with
+  no heartbeat at all, which Optuna's stale check never sees (it would count against the
+  budget for ever): such a trial is stale once it started more than the grace period ago.
 * **Seed.** One worker and ``--seed``: the same trials in the same order, and the same scores
   (the plants are drawn from the seed; the score is on sim time). Several workers: every
   score is still reproducible from its parameters, but which parameters are proposed depends
@@ -42,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+import datetime
 import hashlib
 import json
 import multiprocessing
@@ -102,8 +106,47 @@ def _changed(plant: Any) -> dict[str, Any]:
             if getattr(plant, f.name) != f.default}
 
 
+_STORAGE_CLASS: Any = None
+
+
+def storage_class() -> Any:
+    """
+    Return Optuna's ``RDBStorage`` with a stale check that also sees silent trials.
+
+    A silent trial is running, has no heartbeat and started more than the grace period ago:
+    its worker died before the first beat. Optuna leaves such a trial running (its check
+    only compares the heartbeats there are); here it is stale like one whose beats stopped,
+    so ``fail_stale_trials`` fails it and the retry callback runs it again.
+    """
+    global _STORAGE_CLASS
+    if _STORAGE_CLASS is not None:
+        return _STORAGE_CLASS
+    optuna = import_optuna()
+    import sqlalchemy
+    from optuna.storages._rdb import models      # the heartbeat table: no public reader
+    from optuna.trial import TrialState
+
+    class TuneStorage(optuna.storages.RDBStorage):
+        def _get_stale_trial_ids(self, study_id: int) -> list[int]:
+            stale = list(super()._get_stale_trial_ids(study_id))
+            since = datetime.datetime.now() - datetime.timedelta(seconds=self.grace_period)
+            old = [t._trial_id for t in self.get_all_trials(
+                study_id, deepcopy=False, states=(TrialState.RUNNING,))
+                if t.datetime_start is not None and t.datetime_start < since]
+            if not old:
+                return stale
+            table = models.TrialHeartbeatModel.__table__
+            with self.engine.connect() as connection:
+                beating = set(connection.execute(sqlalchemy.select(table.c.trial_id).where(
+                    table.c.trial_id.in_(old))).scalars())
+            return stale + [i for i in old if i not in beating and i not in stale]
+
+    _STORAGE_CLASS = TuneStorage
+    return TuneStorage
+
+
 def make_storage(url: str, heartbeat: int) -> Any:
-    """Return Optuna's RDB storage at ``url``, with heartbeats and one retry of a stale trial."""
+    """Return the RDB storage at ``url``, with heartbeats and one retry of a stale trial."""
     optuna = import_optuna()
     kwargs: dict[str, Any] = {}
     if url.startswith('sqlite'):
@@ -115,8 +158,8 @@ def make_storage(url: str, heartbeat: int) -> Any:
             storages.RetryHeartbeatStaleTrialCallback(max_retry=1)
     else:
         kwargs['failed_trial_callback'] = storages.RetryFailedTrialCallback(max_retry=1)
-    return storages.RDBStorage(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
-                               **kwargs)
+    return storage_class()(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
+                           **kwargs)
 
 
 def open_study(problem: Problem) -> Any:
