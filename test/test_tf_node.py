@@ -221,13 +221,19 @@ def test_tf_error_stops_and_clears_with_a_drifting_map_to_odom(domain_id, node_p
         bad = acceleration_violations(commands(cmds)[n_back:])
         assert not bad, bad[:5]
 
-        # A path in a frame TF does not know: zero, the lookup's message.
+        # A path in a frame TF does not know: zero, the lookup's message. The commands from
+        # the diagnostics' tick on are read once they have come (DDS does not order topics).
         path_pub.publish(conversions.array_to_path(line, 'nowhere'))
         n_unknown = len(diag)
-        assert probe.wait_for(lambda: any(
-            "'nowhere' is unknown to TF" in diagnostics_of(m)[1]
-            for m in diag.messages[n_unknown:]), WAIT), ctl.describe()
-        assert is_zero(cmds.last)
+
+        def unknown() -> DiagnosticArray | None:
+            return next((m for m in diag.messages[n_unknown:]
+                         if "'nowhere' is unknown to TF" in diagnostics_of(m)[1]), None)
+        assert probe.wait_for(lambda: unknown() is not None, WAIT), ctl.describe()
+        t_unknown = stamp_s(unknown())
+        assert probe.wait_for(lambda: stamp_s(cmds.last) >= t_unknown + 10 * TICK, WAIT)
+        after = [m for m in cmds.messages if stamp_s(m) >= t_unknown]
+        assert after and all(is_zero(m) for m in after), [m.twist for m in after[:3]]
 
 
 def test_without_tf2_msgs_a_path_in_another_frame_is_refused_naming_it(
