@@ -69,19 +69,25 @@ def load(out: Path, heartbeat: int = 10) -> optuna.Study:
                              storage=make_storage(f'sqlite:///{out / "study.db"}', heartbeat))
 
 
-@pytest.fixture(scope='module', name='tuned')
-def tuned_fixture(tmp_path_factory) -> Path:
-    """Tune 10 trials on two short paths and a plant the defaults handle poorly."""
-    out = tmp_path_factory.mktemp('tuned')
+def tune_ten_trials(out: Path) -> None:
+    """Tune 10 trials on two short paths and a plant the defaults handle poorly, into ``out``."""
     space = out / 'space.yaml'
     space.write_text(yaml.safe_dump(SPACE))
     proc = tune([*TUNING_PATHS, '--check-path', UNSEEN_PATH, *PLANT, '--space', str(space),
                  '--trials', '10', '--seed', '0', '--output', str(out)])
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out
 
 
-def test_a_small_budget_beats_the_defaults_also_on_a_path_not_tuned_on(tuned):
+def test_a_small_budget_beats_the_defaults_and_its_fragment_loads_into_the_controller(
+        tmp_path, domain_id, node_processes):
+    """
+    Ten trials beat the defaults on every path; the node fragment loads into a controller.
+
+    One test, not two on a shared study: pytest-xdist may run two tests of a module on two
+    workers, and each would tune its own (about 20 s of CPU).
+    """
+    tuned = tmp_path
+    tune_ten_trials(tuned)
     doc = json.loads((tuned / 'result.json').read_text())
     assert doc['trials']['complete'] == 10, doc['trials']
     defaults, best = doc['defaults_figures'], doc['tuned_figures']
@@ -101,8 +107,7 @@ def test_a_small_budget_beats_the_defaults_also_on_a_path_not_tuned_on(tuned):
     assert nav2['controller_server']['ros__parameters']['FollowPath'] == \
         node['mpc_follower']['ros__parameters'] == doc['tuned']
 
-
-def test_the_fragment_loads_into_the_controller(tuned, domain_id, node_processes):
+    # The fragment loads into the controller as it is.
     fragment = tuned / 'best.yaml'
     values = yaml.safe_load(fragment.read_text())['mpc_follower']['ros__parameters']
     assert set(values) == {'state_weights', 'input_weights', 'terminal_weight', 'horizon',
