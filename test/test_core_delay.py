@@ -177,3 +177,17 @@ def test_told_the_drive_train_it_tracks_within_twice_the_ideal(name):
     steps = np.abs(np.diff(np.vstack([[0.0, 0.0], commands]), axis=0))
     assert np.all(steps[:, 0] <= cfg.max_linear_accel * cfg.dt + 1e-9)
     assert np.all(steps[:, 1] <= cfg.max_angular_accel * cfg.dt + 1e-9)
+
+
+def test_told_values_20_percent_too_large_it_keeps_most_of_the_gain():
+    """A dead time and lags told 20 % too large: far better than not told at all."""
+    sc = make_scenario('figure_eight')
+    plant = SimParams(input_delay=DELAY, actuator_time_constant=TAU)
+    told = sc.config.replace(input_delay=1.2 * DELAY, linear_time_constant=1.2 * TAU,
+                             angular_time_constant=1.2 * TAU)
+    perturbed = run_scenario(sc, config=told, sim=plant, substeps=SUBSTEPS)
+    unaware = run_scenario(sc, sim=plant, substeps=SUBSTEPS)
+    assert perturbed.goal_reached
+    # 2.8 mm against 161 mm RMS after settling (over DDS, where the node test once ran this
+    # too: 2.34 mm against 17.6 mm).
+    assert settled_cross_track(sc, perturbed)[0] <= 0.2 * settled_cross_track(sc, unaware)[0]

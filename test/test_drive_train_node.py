@@ -20,9 +20,11 @@ The figure-eight (``core.scenarios``) in lockstep (``lockstep_helpers``) with th
 both axes (``input_delay``, ``linear_time_constant``, ``angular_time_constant`` of the sim).
 The controller told the true values (the same three parameters) must track within twice the
 cross-track RMS of the same harness without delay and lag (after the scenario's settling
-time, to the goal); not told (the parameters 0) it does worse; told values 20 % too large
-it keeps most of the gain (within a fifth of the unaware run's RMS). The figures of the five
-runs are printed side by side (``pytest -s``).
+time, to the goal); not told (the parameters 0) it does worse. The figures of the three runs
+are printed side by side (``pytest -s``). What the drive-train model does with values that
+are off is a property of the core, tested in process where a run costs a tenth: told the
+values ``identify`` finds (test_core_identified_tracking.py), told values 20 % too large
+(test_core_delay.py).
 
 The run without delay and lag has the drive-train monitor on (the controller's default), and
 is also the monitor's ideal base of test_drive_train_monitor_node.py: no mismatch, nothing
@@ -36,15 +38,12 @@ from lockstep_helpers import LockstepRun, run_lockstep
 import numpy as np
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from test_controller_closed_loop import config_params
-from test_core_identified_tracking import excite_and_record
 from test_drive_train_monitor_node import assert_nothing_applied
 
 from mpc_follower.core import MpcConfig, PathFollower
-from mpc_follower.core.identification import identify
 from mpc_follower.core.metrics import tracking_errors
 from mpc_follower.core.paths import straight_line
 from mpc_follower.core.scenarios import make_scenario
-from mpc_follower.core.sim import SimParams
 from mpc_follower.nodes.controller_inputs import ControllerInputs
 from mpc_follower.nodes.parameters import NodeSettings
 from mpc_follower.nodes.path_intake import PreparedPath
@@ -57,7 +56,6 @@ SIM_RATE = 200.0              # Hz of simulated time
 # s of wall time a run may take: a deadline only (on a loaded machine a run went at 0.17x
 # real time: 21 s of simulated time in the 120 s of the default budget).
 BUDGET = 600.0
-PERTURBED = 1.2               # the controller's values 20 % off
 
 
 def drive_train(delay: float, lag: float) -> dict[str, float]:
@@ -82,20 +80,9 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     monitored = config_params(scenario.config)
     assert monitored['apply_drive_train_estimate'] is True
     lagging = drive_train(DELAY, LAG)
-    # The values identify finds for this base from an excitation run (in process: the
-    # excitation plan on a noisy UnicycleSim with the same dead time and lags).
-    found = identify(*excite_and_record(SimParams(
-        input_delay=DELAY, linear_time_constant=LAG, angular_time_constant=LAG,
-        twist_noise_std=(0.01, 0.02), seed=7)))
-    assert found.identified, found
-    identified = {'input_delay': max(0.0, float(found.delay)),
-                  'linear_time_constant': float(found.linear.time_constant),
-                  'angular_time_constant': float(found.angular.time_constant)}
     runs = {
         'no delay/lag': (monitored, {}),
         'aware': ({**base, **lagging}, lagging),
-        'identified': ({**base, **identified}, lagging),
-        'aware +20 %': ({**base, **drive_train(DELAY * PERTURBED, LAG * PERTURBED)}, lagging),
         'unaware': (base, lagging),
     }
     results: dict[str, tuple[LockstepRun, float]] = {}
@@ -121,16 +108,8 @@ def test_the_node_compensates_delay_and_lag(domain_id, node_processes):
     aware = results['aware'][1]
     assert results['no delay/lag'][0].t_goal is not None
     assert results['aware'][0].t_goal is not None
-    perturbed, unaware = results['aware +20 %'][1], results['unaware'][1]
     assert aware <= 2.0 * ideal, (aware, ideal)
-    assert results['identified'][0].t_goal is not None
-    assert results['identified'][1] <= 3.0 * ideal, (results['identified'][1], ideal, identified)
-    assert unaware > aware, (unaware, aware)
-    # Told values 20 % too large, it keeps most of the gain: the ideal's 0.2 mm is too
-    # small a yardstick for a wrong model (about 2.5 mm here, 2.3 mm in process; the same
-    # run as the aware one otherwise), the unaware run's error is the one to beat.
-    assert results['aware +20 %'][0].t_goal is not None
-    assert perturbed <= 0.2 * unaware, (perturbed, unaware)
+    assert results['unaware'][1] > aware, (results['unaware'][1], aware)
 
 
 class _Log:
