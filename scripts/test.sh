@@ -15,18 +15,21 @@ trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' 
 
 # Stage 1 runs TEST_WORKERS pytest workers (default 3): a third of its time the node tests
 # wait on simulated or real time, and a third worker fills it on 2 cores (2026-12-24, 867
-# tests, idle: 598 s with 2 workers, 513 s with 3). More cores: more workers.
+# tests, idle: 598 s with 2 workers, 513 s with 3, on a slower machine). More cores: more
+# workers.
 workers="${TEST_WORKERS:-3}"
-# The stages and what they take on 2 cores (measured 2026-12-24 with 867 tests: stage 1 513 s
-# idle with 3 workers, 892 s beside two CPU hogs with 2; stage 2 106 s idle, 171-227 s beside
-# the hogs. Before issue 15, 612 tests took 570 s idle and 1,172 s beside the hogs).
+# The stages and what they take on 2 cores, measured 2026-12-24 on two machines: stage 1
+# (869 tests) 338 s idle on the faster, 513 s on the slower, and 856-892 s beside two CPU
+# hogs there; stage 2 106 s idle, 171-227 s beside the hogs. Before issue 15 (e8e6c74, 615
+# tests, pytest -n 2) stage 1 took 252 s idle on the faster machine, 570 s idle and 1,172 s
+# beside the hogs on the slower.
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 9" \
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6-9" \
     "min on 2 idle cores (15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
     echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
