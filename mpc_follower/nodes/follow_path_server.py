@@ -51,6 +51,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 import threading
+import time
 from typing import Any, Callable
 
 import rclpy
@@ -77,6 +78,11 @@ except ImportError as exc:   # the PyPI wheels have no nav2_msgs: scripts/setup.
 
 ACTION_NAME = 'follow_path'
 # As controller_server's speed_limit subscription (rclcpp::QoS(10)): reliable, volatile.
+# The feedback, one a tick, reliable and deep: a client slow to acknowledge (a starved
+# process) gets each one up to 1,000 behind (50 s at 20 Hz). With rclpy's default depth of 10,
+# a client beside two CPU hogs received 58 of 297 ticks' feedback.
+FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE)
 SPEED_LIMIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
@@ -85,6 +91,10 @@ SUCCEEDED, CANCELED, ABORTED = 'succeeded', 'canceled', 'aborted'
 # one to spare.
 THREADS = 4
 SPIN_PERIOD = 0.1   # s: the side executor's longest wait, to notice the end
+# At close: the longest wait (s) for the goals' execute calls to return, and the executor's
+# spin periods after the last return (rclpy sends a result from a task its executor runs
+# after the call; a starved process beside CPU hogs once lost a result at shutdown).
+DRAIN_TIMEOUT, DRAIN_SPINS = 2.0, 3
 
 
 @dataclass(eq=False)
@@ -125,6 +135,10 @@ class FollowPathServer:
         self._pending: _Goal | None = None     # accepted and checked, for the next tick
         self._active: _Goal | None = None      # the goal the tick follows (tick thread only)
         self._closed = False
+        self._spinning = True                  # the side executor spins (False at close)
+        self._executing = 0                    # execute calls in flight (``_lock``)
+        self._returned = threading.Condition(self._lock)
+        self._last_return = -math.inf          # time.monotonic() of the last execute's return
         self._zero = False                     # a goal ended at this tick: publish a zero
         self._limit: tuple[float, bool] | None = None   # the latest SpeedLimit (value, %)
         # ((configuration, limit), the configuration limited): the last one worked out.
@@ -150,7 +164,7 @@ class FollowPathServer:
         self._server = ActionServer(
             self._side, FollowPath, action, execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
-            callback_group=group)
+            feedback_pub_qos_profile=FEEDBACK_QOS, callback_group=group)
         self._side.create_subscription(SpeedLimit, topic, self._on_speed_limit,
                                        SPEED_LIMIT_QOS, callback_group=group)
         self._executor = MultiThreadedExecutor(num_threads=THREADS, context=node.context)
@@ -161,7 +175,7 @@ class FollowPathServer:
     def _spin(self) -> None:
         """Spin the side node until ``close``."""
         try:
-            while not self._closed and self._executor.context.ok():
+            while self._spinning and self._executor.context.ok():
                 self._executor.spin_once(timeout_sec=SPIN_PERIOD)
         except ExternalShutdownException:
             pass
@@ -208,6 +222,18 @@ class FollowPathServer:
 
     def _execute(self, handle: Any) -> Any:
         """Check and prepare the goal, leave it to the tick, wait until it ends."""
+        with self._lock:
+            self._executing += 1
+        try:
+            return self._execute_goal(handle)
+        finally:
+            with self._lock:
+                self._executing -= 1
+                self._last_return = time.monotonic()
+                self._returned.notify_all()
+
+    def _execute_goal(self, handle: Any) -> Any:
+        """Run ``_execute``'s goal: return its result when it has ended."""
         goal = _Goal(handle)
         request = handle.request
         goal.refused = rules.plugin_error(request.controller_id, request.goal_checker_id,
@@ -400,7 +426,13 @@ class FollowPathServer:
             self._end(pending, ABORTED, stopped)
         if self._active is not None:
             self._finish(ABORTED, stopped, forget=False)
-        # The results go out before the server goes (a client waiting for one gets it).
+        # The results go out before the server goes (a client waiting for one gets it):
+        # every execute call returns, then the executor spins on to send their results.
+        with self._lock:
+            self._returned.wait_for(lambda: self._executing == 0, DRAIN_TIMEOUT)
+            last_return = self._last_return
+        time.sleep(max(0.0, last_return + DRAIN_SPINS * SPIN_PERIOD - time.monotonic()))
+        self._spinning = False
         self._spinner.join(2.0 * SPIN_PERIOD + 1.0)
         self._executor.shutdown(timeout_sec=1.0)
         self._server.destroy()
