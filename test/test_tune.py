@@ -37,6 +37,7 @@ from optuna.trial import TrialState
 import pytest
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import find_executable, TestNode
+import sqlalchemy.exc
 from test_params import get_parameters
 import yaml
 
@@ -155,12 +156,15 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
                 # Frozen first, so that the trial seen running is the one in flight at the
                 # kill (a loaded machine let one finish between the look and the kill).
                 os.kill(worker.pid, signal.SIGSTOP)
-                running = [t for t in load(tmp_path, 1).get_trials(deepcopy=False)
-                           if t.state == TrialState.RUNNING]
+                try:
+                    running = [t for t in load(tmp_path, 1).get_trials(deepcopy=False)
+                               if t.state == TrialState.RUNNING]
+                except sqlalchemy.exc.OperationalError:   # frozen in a write: locked
+                    running = []
                 if running:
                     os.kill(worker.pid, signal.SIGKILL)
                     killed = running[0].number
-                else:                       # between two trials: let it go on
+                else:                       # between two trials or in a write: go on
                     os.kill(worker.pid, signal.SIGCONT)
             time.sleep(0.05)
     finally:
