@@ -77,12 +77,12 @@ except ImportError as exc:   # the PyPI wheels have no nav2_msgs: scripts/setup.
     NAV2_MISSING = f'no follow_path action: the nav2_msgs package is not installed ({exc})'
 
 ACTION_NAME = 'follow_path'
-# As controller_server's speed_limit subscription (rclcpp::QoS(10)): reliable, volatile.
 # The feedback, one a tick, reliable and deep: a client slow to acknowledge (a starved
 # process) gets each one up to 1,000 behind (50 s at 20 Hz). With rclpy's default depth of 10,
 # a client beside two CPU hogs received 58 of 297 ticks' feedback.
 FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                           reliability=ReliabilityPolicy.RELIABLE)
+# As controller_server's speed_limit subscription (rclcpp::QoS(10)): reliable, volatile.
 SPEED_LIMIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
