@@ -353,9 +353,12 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
 
 def test_a_path_resent_every_second_never_stops_the_robot(nav2):
     """As bt_navigator replans at 1 Hz: each goal aborts the one before (code 0), no zero."""
-    points = nav2.ahead(line(4.0))
+    points = nav2.ahead(line(6.0))
     goals = [nav2.send(points)]
-    while np.hypot(*(nav2.pose()[:2] - points[-1])) > 0.8:
+    # The probe's odometry may lag the lockstep sim by seconds of simulated time beside CPU
+    # hogs: the resending stops 3 m (6 s) short, so that every goal but the last is resent
+    # while it still runs (once, stopping 0.8 m short, a goal ended before the next came).
+    while np.hypot(*(nav2.pose()[:2] - points[-1])) > 3.0:
         nav2.wait_sim(1.0)
         goals.append(nav2.send(points))
     nav2.wait_result(goals[-1])
