@@ -77,6 +77,7 @@ from mpc_follower.nodes.excite import HINT, PARAMETERS
 from mpc_follower.nodes.parameters import float_overrides
 
 STOP_TICKS = 5          # zero commands sent before the node ends on its own
+CMD_DEPTH = 1000        # the cmd_vel publisher's history (see the publisher)
 
 
 # What rmw reports for an endpoint whose node's name has not been discovered yet (DDS finds
@@ -119,8 +120,12 @@ class ExciteNode(Node):
         self._plan_clock = self.get_clock() if self.get_parameter('use_sim_time').value \
             else self._steady
         self._stamped = bool(p['enable_stamped_cmd_vel'])
+        # Every command is the experiment's input: 1,000 deep (the whole plan at 20 Hz), so
+        # that a recorder slow to acknowledge still gets each one (a subscriber keeps only as
+        # many as its own depth). At 10, a recorder beside two CPU hogs lost enough of a
+        # lockstep run's commands that identify could not tell the linear axis.
         self._cmd_pub = self.create_publisher(
-            TwistStamped if self._stamped else Twist, 'cmd_vel', 10)
+            TwistStamped if self._stamped else Twist, 'cmd_vel', CMD_DEPTH)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
         self._pose = None
