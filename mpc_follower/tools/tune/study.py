@@ -23,9 +23,7 @@ The Optuna study: storage, the problem it holds, workers, the shared budget, res
 * **Workers.** ``--workers K`` starts K processes, each with its own connection to the
   storage and its own sampler (TPE, seeded ``seed + 7919 k`` plus the trials already made, so
   that workers and resumed runs do not repeat each other's proposals); machines sharing a
-  storage are workers too. Trial numbers come from the storage, so none is duplicated. The K
-  processes start their trials together, once each has opened the study (or after a minute):
-  a worker slow to import on a busy machine would otherwise find a small budget spent.
+  storage are workers too. Trial numbers come from the storage, so none is duplicated.
 * **Budget.** ``--trials N`` is the study's total, shared by every worker and machine: a worker
   starts a trial only while fewer than N are complete or running, and a trial that finds N
   trials before it (two workers starting at the same instant) is pruned unrun, flagged
@@ -54,7 +52,6 @@ import multiprocessing
 import os
 import signal
 import socket
-import threading
 import time
 from typing import Any, Callable, Optional
 import warnings
@@ -65,7 +62,6 @@ from mpc_follower.tools.tune.space import apply, SearchSpace, values_of
 
 INSTALL_HINT = "tune needs Optuna: pip install 'mpc_follower[tune]' (or pip install optuna)"
 WORKER_SEED_STRIDE = 7919
-READY_TIMEOUT = 60.0   # s: the longest a worker waits for the others to start
 
 
 def import_optuna() -> Any:
@@ -261,13 +257,9 @@ def budget_left(problem: Problem, study: Any) -> bool:
 
 
 def work(problem: Problem, index: int = 0,
-         progress: Optional[Callable[[Any], None]] = None, ready: Any = None) -> int:
+         progress: Optional[Callable[[Any], None]] = None) -> int:
     """
     Run trials until the budget is spent (one worker); return how many this worker ran.
-
-    ``ready``: a barrier of the workers started together; each waits there (at most
-    ``READY_TIMEOUT`` s) with its study open, so that a worker slow to start (imports on a
-    busy machine) still takes its share of a small budget.
 
     Ctrl-C (SIGINT) raises KeyboardInterrupt here once Optuna has failed the running trial;
     the finished trials are in the storage already.
@@ -280,11 +272,6 @@ def work(problem: Problem, index: int = 0,
     startup = 10 if problem.trials is None else max(3, min(10, problem.trials // 4))
     study.sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=startup,
                                                multivariate=True)
-    if ready is not None:
-        try:
-            ready.wait(READY_TIMEOUT)
-        except threading.BrokenBarrierError:   # a worker did not come in time: go on
-            pass
     interrupt = _Interrupt()
     objective = _objective(problem, study, interrupt)
     callbacks = [] if progress is None else [lambda s, t: progress(s)]
@@ -301,9 +288,9 @@ def work(problem: Problem, index: int = 0,
     return ran
 
 
-def _work_in_process(problem: Problem, index: int, ready: Any) -> None:
+def _work_in_process(problem: Problem, index: int) -> None:
     try:
-        work(problem, index, ready=ready)
+        work(problem, index)
     except KeyboardInterrupt:   # Optuna has failed the running trial; the others are kept
         pass
 
@@ -323,8 +310,7 @@ def run_workers(problem: Problem, workers: int, progress: Callable[[Any], None],
             return False
         return True
     ctx = multiprocessing.get_context('spawn')
-    ready = ctx.Barrier(workers)
-    procs = [ctx.Process(target=_work_in_process, args=(problem, k, ready), daemon=False)
+    procs = [ctx.Process(target=_work_in_process, args=(problem, k), daemon=False)
              for k in range(workers)]
     for p in procs:
         p.start()
