@@ -132,7 +132,10 @@ def test_two_workers_share_one_study(tmp_path):
     assert all(t.state == TrialState.PRUNED and t.user_attrs.get('over_budget')
                for t in trials if t.state != TrialState.COMPLETE)
     assert sorted(t.number for t in trials) == list(range(len(trials)))
-    assert len({t.user_attrs['worker'] for t in complete}) == 2
+    # Both workers took part. Beside CPU hogs one may complete the whole budget while the
+    # other waits for SQLite's lock; its trial is then the one pruned over the budget.
+    assert len({t.user_attrs['worker'] for t in trials}) == 2, \
+        [(t.number, t.state, t.user_attrs['worker']) for t in trials]
     assert sum(bool(t.user_attrs.get('defaults')) for t in complete) == 1
     # The same command again continues the study: the budget is spent, nothing is added.
     again = tune([*QUICK, '--trials', '6', '--workers', '2', '--output', str(tmp_path)])

@@ -233,6 +233,7 @@ def _objective(problem: Problem, study: Any, interrupt: _Interrupt) -> Callable[
             interrupt.in_trial = False
 
     def scored(trial: Any) -> float:
+        trial.set_user_attr('worker', worker)      # on every trial: pruned and failed too
         if problem.trials is not None:
             ahead = [t for t in counted(study) if t.number < trial.number]
             if len(ahead) >= problem.trials:
@@ -244,7 +245,6 @@ def _objective(problem: Problem, study: Any, interrupt: _Interrupt) -> Callable[
         for name, value in evaluation.summary().items():
             trial.set_user_attr(name, value)
         trial.set_user_attr('paths', {p.path: p.score for p in evaluation.paths})
-        trial.set_user_attr('worker', worker)
         return evaluation.score
     return objective
 
