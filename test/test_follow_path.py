@@ -333,6 +333,9 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0), 'the goal ends with a zero command'
     ticks = last - first          # the goal's ticks before the succeeding one (a zero)
+    # The last ticks' feedback may still wait in the probe's queue (another topic than the
+    # result and the commands): wait for it; a missing one shows as more or fewer than ticks.
+    nav2.probe.wait_for(lambda: len(goal.feedback) >= ticks, WAIT)
     speeds = np.array([f.speed for f in goal.feedback])
     distances = np.array([f.distance_to_goal for f in goal.feedback])
     assert len(goal.feedback) == ticks, (len(goal.feedback), ticks)
