@@ -14,8 +14,13 @@
 
 """The linearized MPC's QP, checked against an independent solve and known optima."""
 
+import os
+import signal
+import threading
+
 import numpy as np
 import pytest
+from scipy import sparse
 from scipy.optimize import minimize
 
 from mpc_follower.core import LinearMpc, MpcConfig, MpcProblem
@@ -198,6 +203,38 @@ def test_direct_and_public_osqp_paths_agree():
         (second.ok, second.status, second.iterations) == (True, 'solved', first.iterations)
     np.testing.assert_allclose(first.x, second.x, atol=1e-12)
     np.testing.assert_allclose(first.y, second.y, atol=1e-12)
+
+
+@pytest.mark.parametrize('direct', [True, False])
+def test_a_sigint_during_a_solve_reaches_the_process_handler(direct):
+    """OSQP catches SIGINT while it solves; the handler of the process gets it all the same."""
+    # A QP that OSQP does not finish for a long time (a tolerance it cannot reach): the
+    # signal, 50 ms after the solves begin, lands inside one.
+    n = 300
+    m = sparse.random(n, n, 0.05, random_state=1)
+    p = sparse.triu(m @ m.T + sparse.eye(n)).tocsc()
+    a = sparse.vstack([sparse.eye(n), sparse.random(n, n, 0.05, random_state=2)]).tocsc()
+    q, lo, hi = np.random.default_rng(0).normal(size=n), -np.ones(2 * n), np.ones(2 * n)
+    qp = OsqpQp(p, q, a, lo, hi, eps=1e-15, max_iter=10**8, direct=direct)
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    landed = 0
+    try:
+        for _ in range(5):
+            got.clear()
+            sender = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+            sender.start()
+            results = []
+            while not got and not any(r.status == 'interrupted' for r in results):
+                results.append(qp.solve(q, lo, hi, a.data, np.zeros(n), None))
+            sender.join()
+            assert got == [signal.SIGINT], [r.status for r in results]
+            if results and results[-1].status == 'interrupted':
+                landed += 1
+                assert not results[-1].ok
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert landed >= 1, 'no signal came during a solve'
 
 
 def test_equilibration_evens_out_a_badly_scaled_kkt_matrix():

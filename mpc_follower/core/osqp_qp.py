@@ -18,12 +18,19 @@ One QP solved by OSQP, set up once and updated every tick, with its own Ruiz equ
 The QP is OSQP's: minimize 0.5 x'Px + q'x subject to l <= Ax <= u. ``OsqpQp`` holds it, with
 the equilibration (``equilibrate``) done once at setup and applied to each tick's data, and
 ``accepted`` is the one place an OSQP answer is judged usable.
+
+Ctrl-C: OSQP's C solver catches SIGINT while it solves (it prints "Solver interrupted" and
+ends with status ``OSQP_SIGINT``), so the process's own handler never sees it: a node stopped
+by SIGINT during a solve went on following its path (test_lifecycle, beside two CPU hogs).
+``OsqpQp`` raises the signal again after such a solve, for whatever handler the process has:
+a node's stop flag, or Python's KeyboardInterrupt in a plain script.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import signal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +40,7 @@ from scipy import sparse
 FloatArray = NDArray[np.float64]
 
 _ACCEPTED = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
+_INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT   # a SIGINT came during the solve (see above)
 
 
 def accepted(status_val: int, x: FloatArray | None) -> bool:
@@ -225,5 +233,7 @@ class OsqpQp:
             y = None if res.y is None else np.array(res.y)
             status_val, status, iterations = (int(res.info.status_val), str(res.info.status),
                                               res.info.iter)
+        if status_val == _INTERRUPTED:
+            signal.raise_signal(signal.SIGINT)   # OSQP took it: for the process's own handler
         return QpResult(ok=accepted(status_val, x), status=status, iterations=int(iterations),
                         x=x, y=y)
