@@ -15,10 +15,11 @@
 """
 Paths as a planner sends them, over DDS: a 100,000-pose path, and replans at 5 Hz.
 
-The sim publishes ``/clock``; the controller and the probe run on it, commands are stamped:
-both tests run in lockstep (every tick has its command, applied over its tick, however
-loaded the machine), and what is asserted is in simulated time or in the order of events,
-never in wall-clock time.
+Both run in lockstep on simulated time, with stamped commands: every tick has its command,
+applied over its tick, however loaded the machine. The long path runs with the sim node,
+which publishes ``/clock``; the replans with the probe as the robot and the clock
+(``ProbeSim`` of test_controller_node.py), so that the replans keep pace with the robot.
+What is asserted is in simulated time or in the order of events, never in wall-clock time.
 """
 
 from __future__ import annotations
@@ -26,22 +27,23 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from lockstep_helpers import lockstep_sim
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 import numpy as np
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
-from stream_helpers import (acceleration_violations, commands, COMMANDS_QOS,
-                            controller_params, diagnostics_of, first_index, is_moving, LATCHED,
-                            stamp_s, TICK, WAIT)
+from stream_helpers import (acceleration_violations, commands, controller_params,
+                            diagnostics_of, first_index, is_moving, LATCHED, TICK, WAIT)
+from test_controller_node import ProbeSim
 
 from mpc_follower import conversions
 from mpc_follower.core.paths import straight_line
 from mpc_follower.pathcdr import path_array_to_cdr
 
 POSES = 100_000
-REPLAN_TICKS = 4          # a replan every fourth command: 5 Hz of simulated time
+REPLAN_TICKS = 4          # a replan every fourth tick: 5 Hz of simulated time
+REPLANS = 20
 # The lockstep run is as fast as the machine: deep reader queues keep every message.
 DEEP_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -116,66 +118,49 @@ def test_replans_at_5_hz_neither_stop_nor_jump_back(domain_id, node_processes):
     """
     The remaining path and a shifted replan re-sent at 5 Hz: no zero, bounded, onwards.
 
-    In lockstep, and 5 Hz of simulated time: a replan every fourth command (the probe takes
-    one message a spin, so it sees each command), from the latest odometry it has.
+    The probe plays the robot and owns the clock (``ProbeSim``, lockstep with the
+    controller): a replan every fourth step, 5 Hz of simulated time, from the robot's pose
+    at that step. The run goes as fast as the slower of the two, so a starved probe cannot
+    fall behind the robot (with the sim node in lockstep, beside two hogs, the robot once
+    reached the line's end before the probe had replanned 20 times).
     """
-    node_processes.start('sim', params=lockstep_sim(
-        (0.0, 0.0, 0.0), TICK, 1.0 / TICK, publish_tf=False, publish_scan=False))
     ctl = node_processes.start('controller', params=controller_params())
-    with sim_probe(domain_id) as probe:
-        cmds = probe.subscribe(TwistStamped, 'cmd_vel', COMMANDS_QOS)
-        odom = probe.subscribe(Odometry, 'odom', COMMANDS_QOS)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe)
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
         assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
         line = straight_line(length=12.0, points=1201)
         path_pub.publish(conversions.array_to_path(line, 'odom'))
-        assert probe.wait_for(lambda: any(is_moving(m) for m in cmds.messages), WAIT)
-        i_move = first_index(cmds.messages, 0, is_moving)
-        replans = [0]
+        assert probe.wait_for(lambda: any(is_moving(m) for m in sim.cmds.messages), WAIT), \
+            ctl.describe()
+        i_move = first_index(sim.cmds.messages, 0, is_moving)
+        replans, steps = [0], [0]
 
-        def replan() -> None:
-            if odom.last is None:
+        def replan(t_ns: int) -> None:
+            steps[0] += 1
+            if steps[0] % REPLAN_TICKS or replans[0] >= REPLANS:
                 return
-            x = conversions.odometry_to_pose(odom.last)[0]
-            ahead = line[line[:, 0] >= x]
-            if ahead.shape[0] < 10:
-                return
+            ahead = line[line[:, 0] >= sim.pose[0]]
             shifted = ahead.copy()
             if replans[0] % 2:   # every other one a planner's slightly different answer
                 shifted[:, 1] += 0.02
             path_pub.publish(conversions.array_to_path(shifted, 'odom'))
             replans[0] += 1
 
-        t0 = stamp_s(cmds.messages[i_move])
-        replanned_at = [len(cmds)]
-
-        def replanning() -> bool:
-            if len(cmds) >= replanned_at[0] + REPLAN_TICKS:
-                replanned_at[0] = len(cmds)
-                replan()
-            # The sim waits for the controller, not for this probe: a starved probe replans
-            # less often than every fourth command, so the run goes on until it has replanned
-            # 20 times, or the probe sees the robot near the line's end (not a time: beside
-            # two hogs the probe once saw commands 26 s past the start before its first look).
-            near_end = odom.last is not None and \
-                conversions.odometry_to_pose(odom.last)[0] > 10.0
-            return (replans[0] >= 20 and stamp_s(cmds.last) > t0 + 8.0) or near_end
-
-        assert probe.wait_for(replanning, WAIT), ctl.describe()
-        n_replans = replans[0]
-        t_end = stamp_s(cmds.last)
-    # Up to where the probe had looked: the sim waits for the controller, not for the probe,
-    # so a starved probe can be far behind the sim when it stops (once, beside two hogs, the
-    # sim was at 87 s, past the line's end, where the later replans ended at once).
-    rows = commands(cmds)[i_move:]
+        sim.on_step = replan
+        # Twenty replans, then two seconds on the last one (the robot still short of the end).
+        assert probe.wait_for(lambda: replans[0] >= REPLANS, WAIT), ctl.describe()
+        assert sim.wait_sim(2.0), ctl.describe()
+        sim.on_step = None
+        t_end = sim.now
+    rows = commands(sim.cmds)[i_move:]
     rows = rows[rows[:, 0] <= t_end]
-    print(f'[replan] {n_replans} replans; speed {rows[-40:, 1].mean():.3f} m/s')
-    assert n_replans >= 20
+    xs = np.array([pose[0] for pose in sim.poses])
+    print(f'[replan] {replans[0]} replans; speed {rows[-40:, 1].mean():.3f} m/s, '
+          f'x {xs[-1]:.2f} m at {t_end:.2f} s, {sim.timeouts} hold timeouts')
+    assert xs[-1] < line[-1, 0] - 1.0, 'at the end of the line: the replans were not tested'
     assert np.all(rows[:, 1] > 0.0), 'a stop between replans'
     bad = acceleration_violations(rows)
     assert not bad, bad[:5]
-    xs = np.array([conversions.odometry_to_pose(m)[0] for m in odom.messages])
     assert np.all(np.diff(xs) > -1e-3), 'the robot went back'
-    # From the start pose (x = 0), not from the probe's first odometry: under load its
-    # subscription can match late (seen: first received at x = 2.1 m, 8 s into the run).
     assert xs[-1] > 2.0
