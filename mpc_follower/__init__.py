@@ -14,10 +14,22 @@
 
 """mpc_follower: linearized model predictive path following for differential-drive robots."""
 
-from importlib import metadata
+from typing import Any
 
-# package.xml holds the version (setup.py reads it); the installed metadata carries it here.
-try:
-    __version__ = metadata.version('mpc_follower')
-except metadata.PackageNotFoundError:   # a source tree on sys.path, never installed
-    __version__ = '0+unknown'
+
+def __getattr__(name: str) -> Any:
+    """
+    Return ``__version__``, read from the installed metadata when first asked for.
+
+    package.xml holds the version (setup.py reads it). Read lazily: ``importlib.metadata``
+    costs about 40 ms of every node's start-up, and only the recorder and the tests ask.
+    """
+    if name != '__version__':
+        raise AttributeError(f"module 'mpc_follower' has no attribute {name!r}")
+    from importlib import metadata
+    try:
+        version = metadata.version('mpc_follower')
+    except metadata.PackageNotFoundError:   # a source tree on sys.path, never installed
+        version = '0+unknown'
+    globals()['__version__'] = version
+    return version
