@@ -113,9 +113,13 @@ class Nav2Probe:
         self.odom = probe.subscribe(Odometry, 'odom', 10_000)
         self.cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
         self.limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
-        self.client = ActionClient(probe.node, FollowPath, 'follow_path',
-                                   feedback_sub_qos_profile=DEEP)
+        self.client = ActionClient(probe.node, FollowPath, 'follow_path')
+        # The feedback from the topic itself: rclpy's client drops a goal's feedback callback
+        # when it takes the result, and a starved probe still had feedback queued then (it
+        # got 270 of 297 beside two hogs).
         self._feedback: dict[bytes, list[Any]] = {}
+        probe.node.create_subscription(FollowPath.Impl.FeedbackMessage,
+                                       'follow_path/_action/feedback', self._on_feedback, DEEP)
         self.goals: list[Goal] = []
         self.limited = False          # a speed limit is set (``limit``)
         self.sim = node_processes.start('sim', params=lockstep_sim(
@@ -163,7 +167,7 @@ class Nav2Probe:
              **ids: str) -> Goal:
         """Send a goal; wait for it to be accepted; return it."""
         msg = FollowPath.Goal(path=path if path is not None else path_msg(points, frame), **ids)
-        future = self.client.send_goal_async(msg, feedback_callback=self._on_feedback)
+        future = self.client.send_goal_async(msg)
         assert self.probe.wait_for(future.done, WAIT), self.processes.describe()
         handle = future.result()
         assert handle.accepted
