@@ -301,8 +301,9 @@ def test_sigint_while_following_deactivates_first(manager):
     with BondPeer(probe) as peer:
         assert probe.wait_for(peer.formed.is_set, WAIT), manager.processes.describe()
         # Long enough to be running at the SIGINT: the lockstep sim runs as fast as the
-        # controller answers, and once beside two hogs a 6 m goal had ended before it came.
-        handle = manager.send(line(60.0))
+        # controller answers (in CI once 60 m in 5 s of wall time: 25x real time), and once
+        # beside two hogs a 6 m goal had ended before it came.
+        handle = manager.send(line(400.0))
         assert handle.accepted
         result = handle.get_result_async()   # asked now: the server ends with the process
         assert probe.wait_for(lambda: manager.commands()[:, 0].max(initial=0.0) > 0.3, WAIT)
