@@ -158,16 +158,20 @@ def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
             if any(t.state == TrialState.COMPLETE for t in trials):
                 # Frozen first, so that the trial seen running is the one in flight at the
                 # kill (a loaded machine let one finish between the look and the kill).
+                # The trial killed has all its parameters drawn, so that its retry must draw
+                # the same (beside two hogs one was killed before it had any, and its retry
+                # drew new ones).
+                drawn = len(next(t for t in trials if t.state == TrialState.COMPLETE).params)
                 os.kill(worker.pid, signal.SIGSTOP)
                 try:
                     running = [t for t in load(tmp_path, 1).get_trials(deepcopy=False)
-                               if t.state == TrialState.RUNNING]
+                               if t.state == TrialState.RUNNING and len(t.params) == drawn]
                 except sqlalchemy.exc.OperationalError:   # frozen in a write: locked
                     running = []
                 if running:
                     os.kill(worker.pid, signal.SIGKILL)
                     killed = running[0].number
-                else:                       # between two trials or in a write: go on
+                else:     # between two trials, before its parameters, or in a write: go on
                     os.kill(worker.pid, signal.SIGCONT)
             time.sleep(0.05)
     finally:
