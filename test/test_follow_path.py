@@ -27,7 +27,9 @@ worker): each sends its goals from where the robot stands (paths laid out ahead 
 ``ahead``), and before each test the shared pair is reset (goals still running cancelled, the
 final zero awaited, what was received forgotten); after a failed test, or one that left a
 speed limit set, the pair is started afresh. Tests that need their own parameters, or that
-leave the controller in topic mode, start their own (``fresh_nav2``).
+leave the controller in topic mode, start their own (``fresh_nav2``). The 1 Hz resends run
+with a controller of their own and the probe as the robot and the clock (``ProbeSim`` of
+test_controller_node.py): each goal is sent while the clock is held.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import module_domain_id_fixture, module_node_processes_fixture  # noqa: F401
 from ros_helpers import TestNode
 from stream_helpers import is_moving
+from test_controller_node import ProbeSim
 
 from mpc_follower import conversions
 
@@ -358,23 +361,50 @@ def test_a_path_is_followed_to_succeeded_with_feedback_each_tick_then_quiet(nav2
     assert again.status == SUCCEEDED and again.result.error_code == 0
 
 
-def test_a_path_resent_every_second_never_stops_the_robot(nav2):
-    """As bt_navigator replans at 1 Hz: each goal aborts the one before (code 0), no zero."""
-    points = nav2.ahead(line(6.0))
-    goals = [nav2.send(points)]
-    # The probe's odometry may lag the lockstep sim by seconds of simulated time beside CPU
-    # hogs: the resending stops 3 m (6 s) short, so that every goal but the last is resent
-    # while it still runs (once, stopping 0.8 m short, a goal ended before the next came).
-    while np.hypot(*(nav2.pose()[:2] - points[-1])) > 3.0:
-        nav2.wait_sim(1.0)
-        goals.append(nav2.send(points))
-    nav2.wait_result(goals[-1])
+def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_processes):
+    """
+    As bt_navigator replans at 1 Hz: each goal aborts the one before (code 0), no zero.
+
+    The probe plays the robot and owns the clock (``ProbeSim``), and holds the clock while it
+    sends a goal: every goal but the last is resent while it runs, 3 m or more short of the
+    end, however far a loaded machine leaves the probe behind. With the sim node in
+    lockstep, beside two hogs, the probe's odometry lagged the sim so far that a goal
+    resent "3 m short" had ended before the next came.
+    """
+    ctl = node_processes.start('controller', params=CONTROLLER)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe, period=DT)
+        client = ActionClient(probe.node, FollowPath, 'follow_path')
+        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        points = line(6.0)
+
+        def send() -> Goal:
+            sim.paused = True     # no tick, so no end of the goal running, until accepted
+            try:
+                future = client.send_goal_async(FollowPath.Goal(path=path_msg(points)))
+                assert probe.wait_for(future.done, WAIT), ctl.describe()
+            finally:
+                sim.paused = False
+            assert future.result().accepted
+            return Goal(future.result(), future.result().get_result_async())
+
+        goals = [send()]
+        while np.hypot(*(sim.pose[:2] - points[-1])) > 3.0:
+            assert sim.wait_sim(1.0), ctl.describe()
+            goals.append(send())
+        for goal in goals:
+            assert probe.wait_for(lambda: goal.done, WAIT), ctl.describe()
+        # The goal's last command, a zero, may reach the probe after the result.
+        assert probe.wait_for(
+            lambda: conversions.twist_to_cmd(sim.cmds.last) == (0.0, 0.0), WAIT)
+    print(f'[resend] {len(goals)} goals; statuses {[g.status for g in goals]}; '
+          f'{len(sim.cmds)} commands, {sim.timeouts} hold timeouts')
     assert goals[-1].status == SUCCEEDED, goals[-1].result
+    assert np.hypot(*(sim.pose[:2] - points[-1])) < 0.1
     assert len(goals) >= 3
     for goal in goals[:-1]:
-        nav2.wait_result(goal)
         assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
-    _, u = nav2.commands()
+    u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
     first, last = moving_span(u)
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
     assert np.all(u[first:last, 0] > 0.0)
