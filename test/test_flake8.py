@@ -12,19 +12,29 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""ROS's flake8 check: ament_flake8 with its own rules (setup.cfg adds our module names)."""
+"""
+ROS's flake8 check: ament_flake8 with its own rules (setup.cfg adds our module names).
+
+It runs in a fresh interpreter, not in the pytest worker as in ros2/examples: flake8 forks
+a pool of processes, and a worker that has run node tests has rclpy's and DDS's threads; a
+child forked beside them once waited for ever on a lock that one of them held.
+"""
 
 import pathlib
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SETUP_CFG = ROOT / 'setup.cfg'
+DEADLINE = 600.0    # s: generous, for a loaded machine
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=['--config', str(SETUP_CFG), str(ROOT)])
-    assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
+    proc = subprocess.run([sys.executable, '-m', 'ament_flake8.main', '--config',
+                           str(SETUP_CFG), str(ROOT)], capture_output=True, text=True,
+                          timeout=DEADLINE)
+    assert proc.returncode == 0, f'code style errors / warnings:\n{proc.stdout}{proc.stderr}'
