@@ -19,10 +19,10 @@ trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' 
 # workers.
 workers="${TEST_WORKERS:-3}"
 # The stages and what they take on 2 cores, measured 2026-12-24 on two machines: stage 1
-# (869 tests) 338 s idle on the faster, 513 s on the slower, and 856-892 s beside two CPU
-# hogs there; stage 2 106 s idle, 171-227 s beside the hogs. Before issue 15 (e8e6c74, 615
-# tests, pytest -n 2) stage 1 took 252 s idle on the faster machine, 570 s idle and 1,172 s
-# beside the hogs on the slower.
+# (869 tests) 338 s idle on the faster, 558 s beside two CPU hogs there; 513 s idle on the
+# slower, 856-892 s beside the hogs; stage 2 106 s idle, 90-227 s beside the hogs. Before
+# issue 15 (e8e6c74, 615 tests, pytest -n 2) stage 1 took 252 s idle and 422 s beside the
+# hogs on the faster machine, 570 s idle and 1,172 s beside the hogs on the slower.
 py312=""
 if [ "$#" -eq 0 ]; then
   if python3.12 -c pass >/dev/null 2>&1; then py312=python3.12; fi
