@@ -21,7 +21,7 @@ the equilibration (``equilibrate``) done once at setup and applied to each tick'
 
 Ctrl-C: OSQP's C solver catches SIGINT while it solves (it prints "Solver interrupted" and
 ends with status ``OSQP_SIGINT``), so the process's own handler never sees it: a node stopped
-by SIGINT during a solve went on following its path (test_lifecycle, beside two CPU hogs).
+by SIGINT during a solve went on following its path (test_lifecycle, once in CI).
 ``OsqpQp`` raises the signal again after such a solve, for whatever handler the process has:
 a node's stop flag, or Python's KeyboardInterrupt in a plain script.
 """
