@@ -17,10 +17,12 @@ The controller's ``follow_path`` action over DDS, as Nav2's controller_server an
 
 ``sim`` (lockstep, stamped ``cmd_vel``) and ``controller`` run as processes on simulated
 time; the probe is an rclpy ``ActionClient`` on the nav2_msgs built here (interfaces/), with
-deep queues for feedback and ``cmd_vel``. A lockstep hold lasts at most ``IDLE_HOLD`` s of
-wall time: in action mode the controller publishes nothing while idle; after two such holds
-the sim runs at real time until the next command. Everything is asserted on simulated time,
-message counts and order, never on wall-clock durations.
+deep queues for ``cmd_vel`` and for the feedback topic, which it reads with a subscription of
+its own (rclpy's client drops feedback still queued when it takes the result). A lockstep
+hold lasts at most ``IDLE_HOLD`` s of wall time: in action mode the controller publishes
+nothing while idle; after two such holds the sim runs at real time until the next command.
+Everything is asserted on simulated time, message counts and order, never on wall-clock
+durations.
 
 Most tests share one sim and one controller (``nav2``, started once per module and xdist
 worker): each sends its goals from where the robot stands (paths laid out ahead of it with
