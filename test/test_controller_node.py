@@ -30,6 +30,7 @@ The helpers here are shared with test_params.py and test_controller_closed_loop.
 from __future__ import annotations
 
 import math
+import pathlib
 import signal
 import sys
 import time
@@ -748,6 +749,13 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         assert_signal_stops_with_zero(probe, proc, sim, signal.SIGTERM)
 
 
+def bag_topic_counts(bag: pathlib.Path) -> dict[str, int]:
+    """Return the message count of each topic in a bag's metadata (written as it records)."""
+    info = bagio.read_metadata(bag) or {}
+    return {t['topic_metadata']['name']: t['message_count']
+            for t in info.get('topics_with_message_count') or []}
+
+
 def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_processes, tmp_path):
     """
     The diagnostics name the bounds in use; analyze takes them from a recorded bag.
@@ -783,9 +791,11 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
         assert {k: float(values[k]) for k in expected} == expected, values
         # The footprint benchmark's floor node publishes as many key/value pairs.
         assert len(values) == footprint.DIAGNOSTIC_VALUES, sorted(values)
-        # Let the recorder see the diagnostics of the run, then finish the bag.
-        assert probe.wait_for(lambda: (bagio.read_metadata(bag) or {}).get(
-            'message_count', 0) > 200, WAIT), recorder.output()
+        # Let the recorder record diagnostics of the run, then finish the bag. It subscribes
+        # to a topic when it discovers it, which beside a busy machine can be seconds after
+        # the odometry: wait on the diagnostics' own count.
+        assert probe.wait_for(lambda: bag_topic_counts(bag).get('/diagnostics', 0) >= 5,
+                              WAIT), recorder.output()
         assert proc.stop() == 0, proc.describe()
         assert recorder.stop() == 0, recorder.describe()
     result = analyze.analyze_bag(bag, output=tmp_path / 'analysis', plots=False)
