@@ -90,7 +90,8 @@ def test_a_killed_run_leaves_no_process(case, tmp_path):
     ready = tmp_path / 'ready'
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(('PYTEST_', 'KILLED_RUN_'))}
-    env.update({MARKER_ENV: marker, READY_ENV: str(ready)})
+    # One xdist worker: the target is one test, and two idle workers would only start up.
+    env.update({MARKER_ENV: marker, READY_ENV: str(ready), 'TEST_WORKERS': '1'})
     args = [str(TARGET), '-q', '-p', 'no:cacheprovider', '--basetemp', str(tmp_path / 'run')]
     log = open(tmp_path / 'run.log', 'wb')
     run = subprocess.Popen(command + args, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
