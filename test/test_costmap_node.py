@@ -231,6 +231,11 @@ def test_a_dead_costmap_stops_within_costmap_timeout_and_a_malformed_one_is_refu
                if stamp_ns(m) < last + stale * 1e9 - TICK_NS / 2)
     assert rig.wait_diagnostics(lambda v: v['status'] == 'stale_costmap'), rig.log()
     assert laser.last_ns is not None and laser.last_ns > last   # the scan lives on
+    # The costmap binds, and the scan's age is still reported (a scan comes every PERIOD).
+    v = values(rig)
+    assert v['collision_source'] == 'costmap', v
+    assert 0.0 <= float(v['scan_age']) <= PERIOD + TICK + EPS, v
+    assert float(v['costmap_age']) > TIMEOUT, v
     t_back = rig.sim.t_ns
     costmap.on = True
     resume = wait_reaction(probe, rig.cmds, t_back, is_moving)

@@ -607,14 +607,20 @@ class ControllerNode(Node):
             'free_distance': result.free_distance if result is not None else nan,
             'allowed_speed': result.allowed_speed if result is not None else nan,
             'unseen': result.unseen if result is not None else False,
-            'scan_age': check.scan_age if check.scan_age is not None and
-            check.source == 'scan' else nan,
+            'scan_age': self._scan_age(),
             'scan_period': self._scan.period,
             'robot_radius': shape.radius,
             'footprint': shape.footprint,
             'collision_margin': shape.collision_margin,
             **self._costmap_values(),
         }
+
+    def _scan_age(self) -> float:
+        """Return the latest scan's age (s; NaN: none yet, or the scan is no source)."""
+        if not self._settings.uses('scan'):
+            return math.nan
+        age = self._scan.age(self.get_clock().now().nanoseconds * 1e-9)
+        return age if age is not None else math.nan
 
     def _costmap_values(self) -> dict[str, Any]:
         """Return the costmap source's diagnostics (with 'costmap' in observation_sources)."""

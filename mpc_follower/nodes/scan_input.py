@@ -203,7 +203,7 @@ class ScanInput(SensorIntake):
             return ScanCheck(DISABLED)
         scan = self.scan
         if self.invalid:
-            return ScanCheck(INVALID_SCAN, self.invalid, scan_age=self._age(now_s))
+            return ScanCheck(INVALID_SCAN, self.invalid, scan_age=self.age(now_s))
         if scan is None:
             return ScanCheck(NO_SCAN, 'waiting for a first scan on the scan topic (set '
                              'use_collision_detection false on a robot without a laser)')
@@ -228,7 +228,8 @@ class ScanInput(SensorIntake):
         return ScanCheck(BLOCKED if result.blocked else LIMITED,
                          speed_limit=result.allowed_speed, result=result, scan_age=age)
 
-    def _age(self, now_s: float) -> float | None:
+    def age(self, now_s: float) -> float | None:
+        """Return how long ago the latest scan came (node clock, s; None: none yet)."""
         return None if self.scan is None else now_s - self.scan.received
 
     def _odom_points(self, scan: Scan, now_s: float,
