@@ -274,6 +274,24 @@ class TestNode:
         sub = getattr(subscription, 'subscription', subscription)
         return self.wait_for(lambda: sub.get_publisher_count() >= count, timeout)
 
+    def call(self, client: Any, request: Any, timeout: float = HARD_TIMEOUT,
+             attempts: int = 4) -> Any:
+        """
+        Call a service with ``request`` and return the response (idempotent services only).
+
+        A request that comes while the server has not yet matched the client's response
+        reader is answered into the void (a DDS discovery race seen under load: "failed to
+        send response (timeout)" in the server's log): the call is sent again, up to
+        ``attempts`` times within ``timeout``.
+        """
+        assert self.wait_for(client.service_is_ready, timeout), f'{client.srv_name} not ready'
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if self.wait_for(future.done, timeout / attempts):
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f'{client.srv_name}: no response in {attempts} attempts')
+
     def close(self) -> None:
         """Destroy the node and executor and shut the private context down."""
         with contextlib.suppress(Exception):

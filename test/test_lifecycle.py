@@ -57,6 +57,15 @@ sys.path[:0] = [os.path.join(os.path.dirname(__file__), 'third_party', 'bond_cor
 bondpy = pytest.importorskip('bondpy.bondpy')
 
 WAIT = 60.0           # s of wall time: deadline of every wait (the machine may be loaded)
+ATTEMPTS = 4          # ChangeState requests sent before a transition counts as unanswered
+# The primary state each transition of these tests ends in.
+TARGET = {Transition.TRANSITION_CONFIGURE: State.PRIMARY_STATE_INACTIVE,
+          Transition.TRANSITION_ACTIVATE: State.PRIMARY_STATE_ACTIVE,
+          Transition.TRANSITION_DEACTIVATE: State.PRIMARY_STATE_INACTIVE,
+          Transition.TRANSITION_CLEANUP: State.PRIMARY_STATE_UNCONFIGURED,
+          Transition.TRANSITION_ACTIVE_SHUTDOWN: State.PRIMARY_STATE_FINALIZED,
+          Transition.TRANSITION_INACTIVE_SHUTDOWN: State.PRIMARY_STATE_FINALIZED,
+          Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: State.PRIMARY_STATE_FINALIZED}
 DT = 0.05             # s: controller period (20 Hz) and lockstep period
 IDLE_HOLD = 1.0       # s of wall time: the longest lockstep hold (quiet: real time after two)
 NAME = 'controller_server'
@@ -96,17 +105,28 @@ class Manager:
                               self.get.service_is_ready(), WAIT), node_processes.describe()
 
     def state(self) -> int:
-        """Return the controller's primary state id (GetState)."""
-        future = self.get.call_async(GetState.Request())
-        assert self.probe.wait_for(future.done, WAIT), self.processes.describe()
-        return future.result().current_state.id
+        """Return the controller's primary state id (GetState, sent again if unanswered)."""
+        return self.probe.call(self.get, GetState.Request(), WAIT).current_state.id
 
     def transition(self, transition: int) -> None:
-        """Ask for ``transition`` (ChangeState) and check it succeeded."""
-        future = self.change.call_async(ChangeState.Request(
-            transition=Transition(id=transition)))
-        assert self.probe.wait_for(future.done, WAIT), self.processes.describe()
-        assert future.result().success, (transition, self.processes.describe())
+        """
+        Ask for ``transition`` (ChangeState) and check it succeeded.
+
+        A response can be lost to a discovery race (``TestNode.call``); ChangeState is not
+        idempotent, so an unanswered request is sent again only if the state shows that it
+        did not take effect.
+        """
+        request = ChangeState.Request(transition=Transition(id=transition))
+        for _ in range(ATTEMPTS):
+            future = self.change.call_async(request)
+            if self.probe.wait_for(future.done, WAIT / ATTEMPTS):
+                assert future.result().success, (transition, self.processes.describe())
+                return
+            self.change.remove_pending_request(future)
+            if self.state() == TARGET[transition]:
+                return      # done: only the response was lost
+        raise AssertionError(f'no response to transition {transition}\n'
+                             f'{self.processes.describe()}')
 
     def now(self) -> float:
         """Return the latest odometry stamp (s of simulated time)."""

@@ -79,13 +79,8 @@ controller_server:
 def get_parameters(probe: TestNode, node: str, names: list[str]) -> dict[str, Any]:
     """Return the values of ``names`` on ``node`` through its get_parameters service."""
     client = probe.node.create_client(GetParameters, f'/{node}/get_parameters')
-    assert probe.wait_for(client.service_is_ready, WAIT), f'{node}: no get_parameters'
-    for _ in range(4):    # a request sent before the reply reader matched is lost: resend
-        future = client.call_async(GetParameters.Request(names=names))
-        if probe.wait_for(future.done, WAIT / 4):
-            break
-    assert future.done(), 'get_parameters: no response'
-    return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+    response = probe.call(client, GetParameters.Request(names=names), WAIT)
+    return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
 
 
 def send_goal(probe: TestNode, client: ActionClient, points: np.ndarray, **ids: str) -> Any:

@@ -64,28 +64,10 @@ def load_params_file(path: str = PARAMS_FILE) -> dict[str, Any]:
     return doc['/**']['ros__parameters']
 
 
-def call(probe: TestNode, client: Any, request: Any, timeout: float = WAIT,
-         attempts: int = 4) -> Any:
-    """
-    Call a service from the probe and return the response.
-
-    A request sent while the server has not yet matched the client's response reader can be
-    answered into the void (a DDS discovery race seen under load): the call is sent again,
-    up to ``attempts`` times within ``timeout``.
-    """
-    assert probe.wait_for(client.service_is_ready, timeout), f'{client.srv_name} not ready'
-    for _ in range(attempts):
-        future = client.call_async(request)
-        if probe.wait_for(future.done, timeout / attempts):
-            break
-    assert future.done(), f'{client.srv_name}: no response in {attempts} attempts'
-    return future.result()
-
-
 def get_parameters(probe: TestNode, node: str, names: list[str]) -> dict[str, Any]:
     """Return the values of ``names`` on ``node`` via its get_parameters service."""
     client = probe.node.create_client(GetParameters, f'/{node}/get_parameters')
-    response = call(probe, client, GetParameters.Request(names=names))
+    response = probe.call(client, GetParameters.Request(names=names))
     return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
 
 
@@ -97,7 +79,7 @@ def set_parameters(probe: TestNode, node: str, values: dict[str, Any],
     client = probe.node.create_client(srv, f'/{node}/{suffix}')
     request = srv.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                       for k, v in values.items()])
-    response = call(probe, client, request)
+    response = probe.call(client, request)
     return [response.result] if atomically else list(response.results)
 
 
@@ -170,7 +152,7 @@ def test_params_file_loads_and_descriptors(domain_id, node_processes, tmp_path):
 
         client = probe.node.create_client(DescribeParameters,
                                           '/mpc_follower/describe_parameters')
-        descriptors = call(probe, client, DescribeParameters.Request(names=names)).descriptors
+        descriptors = probe.call(client, DescribeParameters.Request(names=names)).descriptors
     for d in descriptors:
         assert d.description, d.name
         if d.name in NODE_FIELDS:
