@@ -94,7 +94,9 @@ class ProbeSim:
     or, for Twist, any command during the hold. Until the first command (the controller is
     not up yet) it steps every ``period`` of wall time; a hold that outlasts
     ``HOLD_TIMEOUT`` ends anyway and is counted in ``timeouts``. ``paused`` holds the clock
-    even when the command came (``publish_between_ticks``). It runs in the probe's
+    even when the command came (``publish_between_ticks``); ``hold`` False steps every
+    ``period`` of wall time without waiting for commands (a controller that should be
+    silent, as one between goals in action mode). It runs in the probe's
     callbacks, so it steps whenever the test spins the probe (``wait_for``).
 
     ``mode``: 'ok' publishes the pose, 'silent' publishes nothing (odometry stops), 'nan'
@@ -113,6 +115,7 @@ class ProbeSim:
         self.stamped = stamped
         self.t_ns = 0
         self.paused = False
+        self.hold = True
         self.timeouts = 0
         self.last_valid_odom: int | None = None   # sim time (ns) of the last 'ok' odometry
         # Replaces the odometry stamp (sim time in ns -> header.stamp) when set.
@@ -144,7 +147,7 @@ class ProbeSim:
 
     def _on_timer(self) -> None:
         waited = time.monotonic() - self._since
-        if not self._commanded:
+        if not self._commanded or not self.hold:
             if waited >= self.period_ns * 1e-9:
                 self._answered = True
         elif not self._answered and waited >= HOLD_TIMEOUT:

@@ -27,11 +27,12 @@ durations.
 Most tests share one sim and one controller (``nav2``, started once per module and xdist
 worker): each sends its goals from where the robot stands (paths laid out ahead of it with
 ``ahead``), and before each test the shared pair is reset (goals still running cancelled, the
-final zero awaited, what was received forgotten); after a failed test, or one that left a
-speed limit set, the pair is started afresh. Tests that need their own parameters, or that
-leave the controller in topic mode, start their own (``fresh_nav2``). The 1 Hz resends run
-with a controller of their own and the probe as the robot and the clock (``ProbeSim`` of
-test_controller_node.py): each goal is sent while the clock is held.
+final zero awaited, what was received forgotten); after a failed test the pair is started
+afresh. Tests that need their own parameters, or that leave the controller in topic mode,
+start their own (``fresh_nav2``). The 1 Hz resends and the speed limits run with a
+controller of their own and the probe as the robot and the clock (``ProbeSim`` of
+test_controller_node.py): each goal and each limit is sent while the clock is held, so a
+starved probe cannot fall behind the robot.
 """
 
 from __future__ import annotations
@@ -108,7 +109,7 @@ class Goal:
 
 
 class Nav2Probe:
-    """The probe: a FollowPath action client, odometry, commands, a SpeedLimit publisher."""
+    """The probe: a FollowPath action client, odometry and commands."""
 
     def __init__(self, probe: TestNode, node_processes: Any, controller: dict | None = None,
                  start: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -117,7 +118,6 @@ class Nav2Probe:
         self.processes = node_processes
         self.odom = probe.subscribe(Odometry, 'odom', 10_000)
         self.cmds = probe.subscribe(TwistStamped, 'cmd_vel', 10_000)
-        self.limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
         self.client = ActionClient(probe.node, FollowPath, 'follow_path')
         # The feedback from the topic itself: rclpy's client drops a goal's feedback callback
         # when it takes the result, and a starved probe still had feedback queued then (it
@@ -126,7 +126,6 @@ class Nav2Probe:
         probe.node.create_subscription(FollowPath.Impl.FeedbackMessage,
                                        'follow_path/_action/feedback', self._on_feedback, DEEP)
         self.goals: list[Goal] = []
-        self.limited = False          # a speed limit is set (``limit``)
         self.sim = node_processes.start('sim', params=lockstep_sim(
             start, DT, 1.0 / DT, lockstep_timeout=IDLE_HOLD, **(sim or {})))
         assert probe.wait_for(lambda: len(self.odom) > 0, WAIT), node_processes.describe()
@@ -137,8 +136,6 @@ class Nav2Probe:
         # The controller ticks (topic mode: zeros), and the probe has caught up with the sim.
         assert probe.wait_for(lambda: len(self.cmds) > 0, WAIT), node_processes.describe()
         assert probe.wait_for(lambda: self.now() >= stamp_s(self.cmds.last), WAIT)
-        assert probe.wait_for_subscribers(self.limit_pub, timeout=WAIT), \
-            node_processes.describe()
 
     def now(self) -> float:
         """Return the latest odometry stamp (s of simulated time)."""
@@ -195,11 +192,6 @@ class Nav2Probe:
         u = np.array([conversions.twist_to_cmd(m) for m in self.cmds.messages]).reshape(-1, 2)
         keep = t > after
         return t[keep], u[keep]
-
-    def limit(self, value: float, percentage: bool) -> None:
-        """Publish a speed limit; a zero lifts it."""
-        self.limit_pub.publish(SpeedLimit(percentage=percentage, speed_limit=float(value)))
-        self.limited = value != 0.0
 
     def ahead(self, points: Any) -> np.ndarray:
         """Return ``points`` given in the robot's frame (x ahead) in odom, from its pose."""
@@ -274,12 +266,12 @@ def nav2_fixture(shared_nav2, request):
     """
     Yield the shared Nav2Probe (default parameters), reset for this test.
 
-    After a test that failed, or left a speed limit set, the next one gets a new pair.
+    After a test that failed, the next one gets a new pair.
     """
     nav2 = shared_nav2.get()
     yield nav2
     report = getattr(request.node, 'rep_call', None)
-    if report is None or not report.passed or nav2.limited:
+    if report is None or not report.passed:
         shared_nav2.dirty = True
 
 
@@ -501,58 +493,85 @@ def test_cancel_is_a_zero_within_one_control_period_and_canceled(nav2):
     assert nav2.now() >= t[last] + 1.0             # and nothing since
 
 
-def test_speed_limit_in_percent_and_m_s_and_zero_restores(nav2):
-    """50 % of desired_linear_vel, then 0.15 m/s, then none: reached within the accel bound."""
-    points = nav2.ahead(line(9.0))
-    heading = nav2.pose()[2]
-    goal = nav2.send(points)
-    a_max = CONTROLLER['max_linear_accel']
+def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_processes):
+    """
+    50 % of desired_linear_vel, then 0.15 m/s, then none: reached within the accel bound.
 
-    def settle_at(speed: float) -> float:
-        """
-        Wait until the commands are at ``speed`` for a second; return when that began.
+    The probe plays the robot and owns the clock (``ProbeSim``): each limit is published
+    while the clock is held, and each phase is judged in simulated time. With the sim node in
+    lockstep, a probe starved beside two hogs saw a phase settle tens of seconds of sim time
+    late, and the run ended on a 9 m line (and on a 200 m one) before the limit was lifted.
+    """
+    ctl = node_processes.start('controller', params=CONTROLLER)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe, period=DT)
+        client = ActionClient(probe.node, FollowPath, 'follow_path')
+        limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
+        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_subscribers(limit_pub, timeout=WAIT), ctl.describe()
+        a_max = CONTROLLER['max_linear_accel']
 
-        A second of ticks: the last 1 / DT commands (on a loaded machine a lockstep hold may
-        time out and the sim step on without a tick: a second of sim time can hold fewer).
-        """
-        since = [math.nan]
-        ticks = int(round(1.0 / DT))
+        def send(points: np.ndarray) -> Any:
+            sim.paused = True     # no tick before the goal is accepted
+            try:
+                future = client.send_goal_async(FollowPath.Goal(path=path_msg(points)))
+                assert probe.wait_for(future.done, WAIT), ctl.describe()
+            finally:
+                sim.paused = False
+            assert future.result().accepted
+            return future.result()
 
-        def settled() -> bool:
-            t, u = nav2.commands()
-            if len(u) < ticks:
-                return False
-            since[0] = float(t[-ticks])
-            return bool(np.all(np.abs(u[-ticks:, 0] - speed) < 0.02))
-        assert nav2.probe.wait_for(settled, WAIT), nav2.commands()[1][-20:]
-        return since[0]
+        def commands(after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
+            t = np.array([stamp_s(m) for m in sim.cmds.messages])
+            u = np.array([conversions.twist_to_cmd(m)
+                          for m in sim.cmds.messages]).reshape(-1, 2)
+            return t[t > after], u[t > after]
 
-    settle_at(0.5)
-    nav2.limit(50.0, percentage=True)
-    t_half = settle_at(0.25)
-    # The limit holds across goals: a new goal (the rest of the way) keeps it.
-    rest = line(9.0 - float(np.hypot(*(nav2.pose()[:2] - points[0]))), heading=heading,
-                start=tuple(nav2.pose()[:2]))
-    goal = nav2.send(rest)
-    nav2.wait_sim(1.0)
-    t, u = nav2.commands(after=nav2.now() - 1.0)
-    assert np.all(np.abs(u[:, 0] - 0.25) < 0.02), u[:, 0]
-    nav2.limit(0.15, percentage=False)
-    t_slow = settle_at(0.15)
-    nav2.limit(0.0, percentage=False)
-    t_free = settle_at(0.5)
-    cancel = goal.handle.cancel_goal_async()
-    assert nav2.probe.wait_for(cancel.done, WAIT)
-    nav2.wait_result(goal)
-    # The zero and the result travel on two topics: the zero may come second. Then nothing
-    # more on cmd_vel (the action mode's idle).
-    assert nav2.probe.wait_for(
-        lambda: conversions.twist_to_cmd(nav2.cmds.last) == (0.0, 0.0), WAIT), \
-        [(stamp_s(m), conversions.twist_to_cmd(m)) for m in list(nav2.cmds.messages)[-5:]]
-    count = len(nav2.cmds.messages)
-    nav2.wait_sim(0.5)
-    assert len(nav2.cmds.messages) == count
-    t, u = nav2.commands()
+        def limit(value: float, percentage: bool) -> float:
+            """Publish a limit while the clock is held; return that sim time (s)."""
+            return sim.publish_between_ticks(limit_pub, SpeedLimit(
+                percentage=percentage, speed_limit=float(value))) * 1e-9
+
+        def settle_at(speed: float, since: float) -> float:
+            """Wait for a second of ticks at ``speed`` after ``since``; return its start."""
+            ticks = int(round(1.0 / DT))
+
+            def settled() -> bool:
+                t, u = commands(after=since)
+                return len(u) >= ticks and bool(np.all(np.abs(u[-ticks:, 0] - speed) < 0.02))
+            assert probe.wait_for(settled, WAIT), (commands()[1][-3:], ctl.describe())
+            t, _ = commands(after=since)
+            return float(t[-ticks])
+
+        points = line(9.0)
+        goal = send(points)
+        settle_at(0.5, 0.0)
+        t_half = settle_at(0.25, limit(50.0, percentage=True))
+        # The limit holds across goals: a new goal (the rest of the way) keeps it.
+        rest = line(9.0 - float(np.hypot(*sim.pose[:2])), start=tuple(sim.pose[:2]))
+        goal = send(rest)
+        t_rest = sim.now
+        assert sim.wait_sim(1.0), ctl.describe()
+        t, u = commands(after=t_rest)
+        assert len(u) and np.all(np.abs(u[:, 0] - 0.25) < 0.02), u[:, 0]
+        t_slow = settle_at(0.15, limit(0.15, percentage=False))
+        t_free = settle_at(0.5, limit(0.0, percentage=False))
+        assert np.hypot(*(sim.pose[:2] - points[-1])) > 1.0, 'the line ended too soon'
+        cancel = goal.cancel_goal_async()
+        assert probe.wait_for(cancel.done, WAIT), ctl.describe()
+        result = goal.get_result_async()
+        assert probe.wait_for(result.done, WAIT), ctl.describe()
+        # The zero and the result travel on two topics: the zero may come second. Then
+        # nothing more on cmd_vel (the action mode's idle).
+        assert probe.wait_for(
+            lambda: conversions.twist_to_cmd(sim.cmds.last) == (0.0, 0.0), WAIT), \
+            [(stamp_s(m), conversions.twist_to_cmd(m)) for m in list(sim.cmds.messages)[-5:]]
+        count = len(sim.cmds.messages)
+        sim.hold = False      # no command is awaited: a step every tick of wall time
+        assert sim.wait_sim(0.5), ctl.describe()
+        assert len(sim.cmds.messages) == count
+    assert result.result().status == CANCELED
+    t, u = commands()
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0)      # the cancel: a zero at once (as Nav2's)
     # Before it, no step beyond the acceleration bound, and never faster than the limit.
