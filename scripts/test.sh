@@ -36,8 +36,8 @@ if [ "$#" -eq 0 ]; then
   echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6-9" \
     "min on 2 idle cores (15 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2), beside stage 1 at low" \
-      "priority: about 1 min on its own, mostly in stage 1's idle time"
+    echo "[test] stage 2: Python 3.12, the core tests (one pytest), beside stage 1: about 1" \
+      "min of CPU, mostly in stage 1's idle time"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
   fi
@@ -91,23 +91,23 @@ run_stage() {
   return "$code"
 }
 
-# Stage 2 runs beside stage 1, at low priority (nice 10): stage 1's node tests leave part of
-# the two cores idle while they wait on simulated or real time, and stage 2 fills it. The
-# 3.12 venv is made first where it is missing (pip: downloads and unpacking, mostly waiting).
-# Its output is kept in a file and shown once stage 1 has ended.
+# Stage 2 runs beside stage 1, one pytest process at the normal priority: stage 1's node
+# tests leave part of the two cores idle while they wait on simulated or real time, and
+# stage 2 fills it (at nice 10, beside two CPU hogs, it was still running 26 min after it
+# began). The 3.12 venv is made first where it is missing (pip: downloads and unpacking,
+# mostly waiting). Its output is kept in a file and shown once stage 1 has ended.
 venv312="$here/.venv312"
 stage2_log="$summary.stage2"
-stage2_pid=""
 if [ -n "$py312" ]; then
   if "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
     echo "[test] stage 2: the core tests with $("$venv312/bin/python" --version), beside stage 1" \
-      "(nice 10; its output follows stage 1's)"
+      "(its output follows stage 1's)"
   else
     echo "[test] stage 2: making $venv312 with $("$py312" --version) while stage 1 runs" \
       "(numpy, scipy, osqp, pytest, pytest-xdist, hypothesis: about 1.5 min), then the core" \
-      "tests beside it (nice 10; the output follows stage 1's)"
+      "tests beside it (the output follows stage 1's)"
   fi
-  # The exit code goes to a file: the bare wait for a tee below may reap this job first.
+  # The exit code goes to a file ("venv N": making the venv failed).
   ( code=0
     if ! "$venv312/bin/python" -c 'import xdist' >/dev/null 2>&1; then
       { [ -x "$venv312/bin/python" ] || "$py312" -m venv "$venv312"; } &&
@@ -120,8 +120,8 @@ if [ -n "$py312" ]; then
         exit 0
       fi
     fi
-    PYTHONPATH="$here" nice -n 10 "$venv312/bin/python" -m pytest -n 2 --dist worksteal -q \
-      -p no:cacheprovider test/test_core_*.py test/test_metrics.py || code=$?
+    PYTHONPATH="$here" "$venv312/bin/python" -m pytest -q -p no:cacheprovider \
+      test/test_core_*.py test/test_metrics.py || code=$?
     echo "$code" > "$stage2_log.rc" ) > "$stage2_log" 2>&1 &
   stage2_pid=$!
 fi
@@ -132,19 +132,24 @@ run_stage 'Python 3.11' \
 
 if [ -n "$py312" ]; then
   name="$("$venv312/bin/python" --version 2>/dev/null || echo "$py312"), core tests"
+  if [ -z "$interrupted" ] && kill -0 "$stage2_pid" 2>/dev/null; then
+    echo "[test] stage 2: waiting for the core tests with Python 3.12 (pid $stage2_pid)"
+  fi
+  # wait returns early when a trapped signal comes (forward stops stage 2): wait again.
+  while [ -z "$interrupted" ] && kill -0 "$stage2_pid" 2>/dev/null; do
+    wait "$stage2_pid" 2>/dev/null || true
+  done
   if [ -n "$interrupted" ]; then
     kill -s TERM -- "-$stage2_pid" 2>/dev/null || true
     wait "$stage2_pid" 2>/dev/null || true
     echo "[test] $name: not run to the end (SIG$interrupted)" >> "$summary"
   else
-    if kill -0 "$stage2_pid" 2>/dev/null; then
-      echo "[test] stage 2: waiting for the core tests with Python 3.12 (pid $stage2_pid)"
-    fi
     wait "$stage2_pid" 2>/dev/null || true
     echo "[test] stage 2: the core tests with Python 3.12 (run beside stage 1):"
     cat "$stage2_log"
     code="$(cat "$stage2_log.rc" 2>/dev/null || echo 'none: it was stopped')"
-    last="$(grep -E '(passed|failed|error|no tests ran)' "$stage2_log" | tail -n 1 | tr -d '=')"
+    last="$({ grep -E '(passed|failed|error|no tests ran)' "$stage2_log" || true; } |
+      tail -n 1 | tr -d '=')"
     if [ "$code" = 0 ]; then
       echo "[test] ${name}: ok: ${last:-no result line}" >> "$summary"
     elif [ "${code%% *}" = venv ]; then
