@@ -23,7 +23,7 @@ workers="${TEST_WORKERS:-3}"
 # slower, 856-892 s beside the hogs; stage 2 106 s idle, 90-227 s beside the hogs. Before
 # issue 15 (e8e6c74, 615 tests, pytest -n 2) stage 1 took 252 s idle and 422 s beside the
 # hogs on the faster machine, 570 s idle and 1,172 s beside the hogs on the slower. The whole
-# script, warm and idle, back to back (2026-12-24, 17:14-17:43): e8e6c74 374 s, 4797b78 418 s.
+# script, warm and idle, back to back (2026-12-24, 17:14-17:43): e8e6c74 374 s, 92bb8d5 418 s.
 # Stage 2 beside stage 1 was tried and left out: at nice 10 it starved beside two CPU hogs
 # (still running 26 min on); at the normal priority it saved nothing (419 s against 418 s).
 py312=""
