@@ -282,6 +282,19 @@ def fresh_nav2_fixture(domain_id, node_processes):
         yield Nav2Probe(probe, node_processes)
 
 
+def send_held(probe: TestNode, sim: ProbeSim, client: ActionClient, points: np.ndarray,
+              ctl: Any) -> Goal:
+    """Send a goal while ``sim`` holds the clock (no tick until it is accepted); return it."""
+    sim.paused = True
+    try:
+        future = client.send_goal_async(FollowPath.Goal(path=path_msg(points)))
+        assert probe.wait_for(future.done, WAIT), ctl.describe()
+    finally:
+        sim.paused = False
+    assert future.result().accepted
+    return Goal(future.result(), future.result().get_result_async())
+
+
 def moving_span(u: np.ndarray) -> tuple[int, int]:
     """Return the index of the first non-zero command and of the last command."""
     moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
@@ -371,21 +384,11 @@ def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_proces
         client = ActionClient(probe.node, FollowPath, 'follow_path')
         assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
         points = line(6.0)
-
-        def send() -> Goal:
-            sim.paused = True     # no tick, so no end of the goal running, until accepted
-            try:
-                future = client.send_goal_async(FollowPath.Goal(path=path_msg(points)))
-                assert probe.wait_for(future.done, WAIT), ctl.describe()
-            finally:
-                sim.paused = False
-            assert future.result().accepted
-            return Goal(future.result(), future.result().get_result_async())
-
-        goals = [send()]
+        # No tick, so no end of the goal running, until a goal is accepted.
+        goals = [send_held(probe, sim, client, points, ctl)]
         while np.hypot(*(sim.pose[:2] - points[-1])) > 3.0:
             assert sim.wait_sim(1.0), ctl.describe()
-            goals.append(send())
+            goals.append(send_held(probe, sim, client, points, ctl))
         for goal in goals:
             assert probe.wait_for(lambda: goal.done, WAIT), ctl.describe()
         # The goal's last command, a zero, may reach the probe after the result.
@@ -511,16 +514,6 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         assert probe.wait_for_subscribers(limit_pub, timeout=WAIT), ctl.describe()
         a_max = CONTROLLER['max_linear_accel']
 
-        def send(points: np.ndarray) -> Any:
-            sim.paused = True     # no tick before the goal is accepted
-            try:
-                future = client.send_goal_async(FollowPath.Goal(path=path_msg(points)))
-                assert probe.wait_for(future.done, WAIT), ctl.describe()
-            finally:
-                sim.paused = False
-            assert future.result().accepted
-            return future.result()
-
         def commands(after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
             t = np.array([stamp_s(m) for m in sim.cmds.messages])
             u = np.array([conversions.twist_to_cmd(m)
@@ -544,12 +537,12 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
             return float(t[-ticks])
 
         points = line(9.0)
-        goal = send(points)
+        goal = send_held(probe, sim, client, points, ctl)
         settle_at(0.5, 0.0)
         t_half = settle_at(0.25, limit(50.0, percentage=True))
         # The limit holds across goals: a new goal (the rest of the way) keeps it.
         rest = line(9.0 - float(np.hypot(*sim.pose[:2])), start=tuple(sim.pose[:2]))
-        goal = send(rest)
+        goal = send_held(probe, sim, client, rest, ctl)
         t_rest = sim.now
         assert sim.wait_sim(1.0), ctl.describe()
         t, u = commands(after=t_rest)
@@ -557,10 +550,9 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         t_slow = settle_at(0.15, limit(0.15, percentage=False))
         t_free = settle_at(0.5, limit(0.0, percentage=False))
         assert np.hypot(*(sim.pose[:2] - points[-1])) > 1.0, 'the line ended too soon'
-        cancel = goal.cancel_goal_async()
+        cancel = goal.handle.cancel_goal_async()
         assert probe.wait_for(cancel.done, WAIT), ctl.describe()
-        result = goal.get_result_async()
-        assert probe.wait_for(result.done, WAIT), ctl.describe()
+        assert probe.wait_for(lambda: goal.done, WAIT), ctl.describe()
         # The zero and the result travel on two topics: the zero may come second. Then
         # nothing more on cmd_vel (the action mode's idle).
         assert probe.wait_for(
@@ -570,7 +562,7 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         sim.hold = False      # no command is awaited: a step every tick of wall time
         assert sim.wait_sim(0.5), ctl.describe()
         assert len(sim.cmds.messages) == count
-    assert result.result().status == CANCELED
+    assert goal.status == CANCELED
     t, u = commands()
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0)      # the cancel: a zero at once (as Nav2's)
