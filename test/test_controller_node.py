@@ -30,7 +30,6 @@ The helpers here are shared with test_params.py and test_controller_closed_loop.
 from __future__ import annotations
 
 import math
-import pathlib
 import signal
 import sys
 import time
@@ -50,8 +49,9 @@ from rclpy.time import Time
 from ros_helpers import allocate_domain_id, HARD_TIMEOUT, NodeProcess, Received, TestNode
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from rosgraph_msgs.msg import Clock
+from test_recorder import metadata_counts
 
-from mpc_follower import bagio, conversions
+from mpc_follower import conversions
 from mpc_follower.core import MpcConfig, PathFollower
 from mpc_follower.core.model import exact_step
 from mpc_follower.core.paths import straight_line
@@ -752,13 +752,6 @@ def test_sigterm_stamped_cmd_vel_latched_path(domain_id, node_processes):
         assert_signal_stops_with_zero(probe, proc, sim, signal.SIGTERM)
 
 
-def bag_topic_counts(bag: pathlib.Path) -> dict[str, int]:
-    """Return the message count of each topic in a bag's metadata (written as it records)."""
-    info = bagio.read_metadata(bag) or {}
-    return {t['topic_metadata']['name']: t['message_count']
-            for t in info.get('topics_with_message_count') or []}
-
-
 def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_processes, tmp_path):
     """
     The diagnostics name the bounds in use; analyze takes them from a recorded bag.
@@ -797,7 +790,7 @@ def test_diagnostics_carry_the_bounds_that_analyze_reads(domain_id, node_process
         # Let the recorder record diagnostics of the run, then finish the bag. It subscribes
         # to a topic when it discovers it, which beside a busy machine can be seconds after
         # the odometry: wait on the diagnostics' own count.
-        assert probe.wait_for(lambda: bag_topic_counts(bag).get('/diagnostics', 0) >= 5,
+        assert probe.wait_for(lambda: metadata_counts(bag).get('/diagnostics', 0) >= 5,
                               WAIT), recorder.output()
         assert proc.stop() == 0, proc.describe()
         assert recorder.stop() == 0, recorder.describe()
