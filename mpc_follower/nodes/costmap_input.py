@@ -105,8 +105,7 @@ class CostmapInput(SensorIntake):
             return ScanCheck(DISABLED, source=SOURCE)
         costmap = self.costmap
         if self.invalid:
-            return ScanCheck(INVALID_COSTMAP, self.invalid, scan_age=self.age(now_s),
-                             source=SOURCE)
+            return ScanCheck(INVALID_COSTMAP, self.invalid, source=SOURCE)
         if costmap is None:
             return ScanCheck(NO_COSTMAP, 'waiting for a first costmap on '
                              f'{settings.local_costmap_topic} (observation_sources '
@@ -115,13 +114,12 @@ class CostmapInput(SensorIntake):
         if not 0.0 <= age <= settings.costmap_timeout:
             why = 'received after the node clock time (the clock jumped back)' if age < 0 \
                 else f'{age:.2f} s old (costmap_timeout {settings.costmap_timeout:g} s)'
-            return ScanCheck(STALE_COSTMAP, f'the latest costmap is {why}', scan_age=age,
-                             source=SOURCE)
+            return ScanCheck(STALE_COSTMAP, f'the latest costmap is {why}', source=SOURCE)
         target = (path_frame or odom_frame).lstrip('/')
         try:
             cells = self._cells_in(costmap, target, odom_frame, settings, now_s)
         except LookupError as exc:
-            return ScanCheck(COSTMAP_ERROR, f'cannot place the costmap: {exc}', scan_age=age,
+            return ScanCheck(COSTMAP_ERROR, f'cannot place the costmap: {exc}',
                              source=SOURCE)
         checker = self._checker(costmap.grid.resolution)
         period = min(self.period, settings.costmap_timeout)
@@ -134,10 +132,9 @@ class CostmapInput(SensorIntake):
         h = half_diagonal(costmap.grid.resolution)
         result = replace(result, clearance=max(result.clearance - h, 0.0))
         if result.clear:
-            return ScanCheck(CLEAR, result=result, scan_age=age, source=SOURCE)
+            return ScanCheck(CLEAR, result=result, source=SOURCE)
         return ScanCheck(BLOCKED if result.blocked else LIMITED,
-                         speed_limit=result.allowed_speed, result=result, scan_age=age,
-                         source=SOURCE)
+                         speed_limit=result.allowed_speed, result=result, source=SOURCE)
 
     def _checker(self, resolution: float) -> CollisionChecker:
         """Return the checker of cells of ``resolution`` (the margin grown by h)."""

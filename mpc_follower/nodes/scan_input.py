@@ -94,7 +94,6 @@ class ScanCheck:
     message: str = ''                   # why the robot stops ('' when it may drive)
     speed_limit: float | None = None    # the bound on |v| for compute (None: none)
     result: CollisionResult | None = None
-    scan_age: float | None = None       # s since the latest scan (or costmap) came
     source: str = 'scan'                # the obstacle source checked: 'scan' or 'costmap'
 
     @property
@@ -203,7 +202,7 @@ class ScanInput(SensorIntake):
             return ScanCheck(DISABLED)
         scan = self.scan
         if self.invalid:
-            return ScanCheck(INVALID_SCAN, self.invalid, scan_age=self.age(now_s))
+            return ScanCheck(INVALID_SCAN, self.invalid)
         if scan is None:
             return ScanCheck(NO_SCAN, 'waiting for a first scan on the scan topic (set '
                              'use_collision_detection false on a robot without a laser)')
@@ -211,12 +210,12 @@ class ScanInput(SensorIntake):
         if not 0.0 <= age <= settings.scan_timeout:
             why = 'received after the node clock time (the clock jumped back)' if age < 0 \
                 else f'{age:.2f} s old (scan_timeout {settings.scan_timeout:g} s)'
-            return ScanCheck(STALE_SCAN, f'the latest scan is {why}', scan_age=age)
+            return ScanCheck(STALE_SCAN, f'the latest scan is {why}')
         try:
             points, coverage = self._odom_points(scan, now_s, settings.robot_base_frame)
             points = self._into_path_frame(points, odom_frame, path_frame, now_s)
         except LookupError as exc:
-            return ScanCheck(SCAN_ERROR, f'cannot place the scan: {exc}', scan_age=age)
+            return ScanCheck(SCAN_ERROR, f'cannot place the scan: {exc}')
         period = min(self.period, settings.scan_timeout)
         way, ahead = way_ahead(pose, follower, cfg, speed, period, self.config)
         result = self.checker.check(
@@ -224,9 +223,9 @@ class ScanInput(SensorIntake):
             scan_period=period, tick_period=cfg.dt,
             extra_delay=cfg.input_delay + max(cfg.time_constants), coverage=coverage)
         if result.clear:
-            return ScanCheck(CLEAR, result=result, scan_age=age)
+            return ScanCheck(CLEAR, result=result)
         return ScanCheck(BLOCKED if result.blocked else LIMITED,
-                         speed_limit=result.allowed_speed, result=result, scan_age=age)
+                         speed_limit=result.allowed_speed, result=result)
 
     def age(self, now_s: float) -> float | None:
         """Return how long ago the latest scan came (node clock, s; None: none yet)."""
