@@ -37,6 +37,11 @@ Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mo
   unbuffered logs); its domain wins over the shell's and over any ``env`` given.
 * ROS log files: a node process's go to its test's ``tmp_path/ros_log``; everything else's
   to the session's folder (``conftest.py`` sets ``ROS_LOG_DIR``), never ``~/.ros/log``.
+* ``node_processes.start``: this package's nodes are forked by the worker's fork server
+  (``node_forkserver``: the imports, about 1 s of CPU a node on a slow machine, are done once;
+  ``ForkedNodeProcess``); a node with an ``env`` of its own, a path, or in a test module with
+  ``EXEC_NODES = True`` (start-up is its subject) is exec'd as users start it, and every node
+  is with ``MPC_FOLLOWER_EXEC_NODES=1`` in the environment.
 * ``NodeProcess`` / ``start_node``: an installed console script run as its own process with
   ``--ros-args``, stdout and stderr captured to a file; ``stop()`` sends SIGINT, waits, then
   SIGKILLs, and returns the exit code. Use it as a context manager or through the
@@ -60,16 +65,19 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import subprocess
 import sys
 import time
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+import node_forkserver
 import pytest
 
 from mpc_follower.tools.processes import (allocate_domain_id, die_with_parent_hook,
                                           DOMAIN_IDS, DOMAIN_LOCK_DIR, find_executable,
                                           format_param, HARD_TIMEOUT, localhost_dds,
-                                          NodeProcess, ros_env)
+                                          NodeProcess, ros_env, STOP_TIMEOUT)
 
 __all__ = ['allocate_domain_id', 'DIE_WITH_PARENT', 'domain_id_fixture', 'DOMAIN_IDS',
            'DOMAIN_LOCK_DIR', 'find_executable', 'format_param', 'HARD_TIMEOUT',
@@ -78,6 +86,10 @@ __all__ = ['allocate_domain_id', 'DIE_WITH_PARENT', 'domain_id_fixture', 'DOMAIN
 
 # preexec_fn of a subprocess a test starts: the kernel SIGTERMs it should the test die.
 DIE_WITH_PARENT = die_with_parent_hook()
+# The console scripts node_forkserver forks (by name, as the tests start them); none with
+# MPC_FOLLOWER_EXEC_NODES=1 in the environment (every node exec'd, as before the server).
+FORKABLE = set() if os.environ.get('MPC_FOLLOWER_EXEC_NODES') == '1' else \
+    node_forkserver.scripts()
 
 
 # --------------------------------------------------------------------------- domains
@@ -109,21 +121,73 @@ def start_node(executable: str, domain_id: int, args: Sequence[str] = (),
                        log_dir=log_dir, env=env, cwd=cwd, die_with_parent=True).start()
 
 
-class NodeProcesses:
-    """The processes of one test; ``stop_all()`` ends each (the fixture calls it)."""
+class ForkedNodeProcess(NodeProcess):
+    """
+    A NodeProcess forked by this worker's ``node_forkserver`` instead of exec'd.
 
-    def __init__(self, domain_id: int, log_dir: str) -> None:
+    The same command line, environment, working folder, log file, own session and death
+    with the test process; the imports were done once, in the server. The signals go
+    through the server, which is the node's parent (``ForkedChild``).
+    """
+
+    def start(self) -> 'NodeProcess':
+        """Fork the node (output to ``log_path``) and return self."""
+        self._log_file = open(self.log_path, 'wb')
+        self.process = node_forkserver.SERVER.spawn(self.cmd, self.env, self.cwd,
+                                                    self._log_file.fileno())
+        return self
+
+    def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the process group (the server: only while it runs)."""
+        if self.process is not None and self.returncode is None:
+            self.process.signal_group(sig)
+
+    def _wait_unreaped(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for the node to end (the server SIGKILLs its group)."""
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return False
+        return True
+
+    def stop(self, timeout: float = STOP_TIMEOUT, sig: int = signal.SIGINT,
+             group: bool = False) -> int:
+        """End the node: ``sig``, wait ``timeout`` s, then SIGKILL; return the exit code."""
+        if self.process is None:
+            return self.returncode if self.returncode is not None else 0
+        if self.returncode is None and not self._wait_unreaped(0.0):
+            if group:
+                self.signal_group(sig)
+            else:
+                self.process.send_signal(sig)
+            self._wait_unreaped(timeout)
+        return self.kill()
+
+
+class NodeProcesses:
+    """
+    The processes of one test; ``stop_all()`` ends each (the fixture calls it).
+
+    ``fork``: this package's nodes started without an ``env`` of their own are forked by the
+    worker's ``node_forkserver`` (``ForkedNodeProcess``: the imports are done once); the
+    rest, and every node of a module with ``EXEC_NODES = True``, are exec'd as users start
+    them.
+    """
+
+    def __init__(self, domain_id: int, log_dir: str, fork: bool = True) -> None:
         self.domain_id = domain_id
         self.log_dir = log_dir
+        self.fork = fork
         self.processes: list[NodeProcess] = []
 
     def start(self, executable: str, args: Sequence[str] = (),
               params: Mapping[str, Any] | None = None, ros_args: Sequence[str] = (),
               env: Mapping[str, str] | None = None, cwd: str | None = None) -> NodeProcess:
         """Start ``executable`` on this test's domain and remember it for teardown."""
-        proc = NodeProcess(executable, self.domain_id, args=args, params=params,
-                           ros_args=ros_args, log_dir=self.log_dir, env=env, cwd=cwd,
-                           die_with_parent=True)
+        forked = self.fork and not env and executable in FORKABLE
+        proc = (ForkedNodeProcess if forked else NodeProcess)(
+            executable, self.domain_id, args=args, params=params, ros_args=ros_args,
+            log_dir=self.log_dir, env=env, cwd=cwd, die_with_parent=True)
         self.processes.append(proc)
         return proc.start()
 
@@ -150,14 +214,16 @@ def _stopped_at_the_end(procs: NodeProcesses) -> Iterator[NodeProcesses]:
 
 
 @pytest.fixture(name='node_processes')
-def node_processes_fixture(domain_id: int, tmp_path: Any) -> Iterator[NodeProcesses]:
+def node_processes_fixture(domain_id: int, tmp_path: Any,
+                           request: pytest.FixtureRequest) -> Iterator[NodeProcesses]:
     """
     Yield a NodeProcesses on the test's domain; every process is stopped on teardown.
 
     The processes' output and ROS logs go to the test's ``tmp_path``; the output is
     printed at teardown, so a failing test shows it (with the domain the nodes really got).
     """
-    procs = NodeProcesses(domain_id, str(tmp_path))
+    procs = NodeProcesses(domain_id, str(tmp_path),
+                          fork=not getattr(request.module, 'EXEC_NODES', False))
     yield from _stopped_at_the_end(procs)
 
 
@@ -174,7 +240,8 @@ def module_node_processes_fixture(module_domain_id: int,
     printed then.
     """
     folder = tmp_path_factory.mktemp(request.module.__name__.rpartition('.')[2])
-    procs = NodeProcesses(module_domain_id, str(folder))
+    procs = NodeProcesses(module_domain_id, str(folder),
+                          fork=not getattr(request.module, 'EXEC_NODES', False))
     yield from _stopped_at_the_end(procs)
 
 

@@ -36,6 +36,9 @@ from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 
 from mpc_follower.nodes import STARTUP_PAUSE_ENV, STARTUP_PHASES, STARTUP_REPORT
 
+# The start-up itself is the subject: every node exec'd as users start it (not forked by
+# ros_helpers' node_forkserver, whose nodes have imported already).
+EXEC_NODES = True
 DELAYS = (0.0, 0.05, 0.1, 0.2, 0.3)   # s after the handlers are in
 READY = {'controller': 'ready:', 'sim': 'unicycle sim at', 'path_publisher': 'published',
          'recorder': 'recording'}
