@@ -94,6 +94,22 @@ def exact_step(x: ArrayLike, u: ArrayLike, dt: float) -> FloatArray:
                      yaw + dyaw], axis=-1)
 
 
+def exact_pose_step(x: float, y: float, yaw: float, v: float, w: float,
+                    dt: float) -> tuple[float, float, float]:
+    """
+    Return ``exact_step`` of one state in floats: ``(x, y, yaw)`` after ``dt``, yaw unwrapped.
+
+    The simulator's step (ten a tick, one pose each): on three numbers numpy's cost per call
+    is most of the work, so this is the same chord in ``math``, equal to ``exact_step`` to
+    rounding.
+    """
+    dyaw = w * dt
+    half = 0.5 * dyaw
+    chord = v * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+    mid = yaw + half
+    return x + chord * math.cos(mid), y + chord * math.sin(mid), yaw + dyaw
+
+
 def _clamp_speed(v: FloatArray, min_speed: float) -> FloatArray:
     """Return v with |v| >= min_speed (m/s), keeping its sign (+ for 0)."""
     out = np.maximum(np.abs(v), min_speed)

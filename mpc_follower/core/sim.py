@@ -32,7 +32,8 @@ the order of a Hammerstein drive train (as Nav2's RPP latency benchmark models o
    ``actuator_time_constant``);
 6. limit the change of the applied twist to ``max_*_accel * h`` (its shrinking towards zero
    to ``max_*_decel * h``, by default the acceleration's: a heavy base that brakes slower);
-7. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``).
+7. hold that twist over ``h`` and integrate the unicycle exactly (``core.model.exact_step``,
+   in floats: ``exact_pose_step``).
 
 (Stages 1-3 hold no state, so they act on the command in effect after the dead time, which is
 the same.) A plant closer to continuous time: several short steps a control period.
@@ -57,7 +58,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_follower.core.drivetrain import InFlight, merged_segments
-from mpc_follower.core.model import exact_step, wrap_angle
+from mpc_follower.core.model import exact_pose_step, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
@@ -244,6 +245,25 @@ def _stds(value: Any, name: str, n: int) -> tuple[float, ...]:
     return tuple(float(v) for v in a)
 
 
+def _axis(u_prev: float, cmd: float, dt: float,
+          consts: tuple[float, float, float, float, float, float]) -> float:
+    """
+    Return one axis's twist after ``dt`` s of command ``cmd`` from ``u_prev`` (the stages).
+
+    Deadband, gain and velocity limit (``SimParams.steady_state``), the first-order lag
+    towards that, the acceleration limit (the braking limit for a change towards zero),
+    the velocity limit again. ``consts``: ``UnicycleSim._axes``' entry of the axis.
+    """
+    deadband, gain, vel, tau, accel, brake = consts
+    target = 0.0 if abs(cmd) < deadband else cmd * gain
+    target = min(max(target, -vel), vel)
+    u = u_prev - math.expm1(-dt / tau) * (target - u_prev) if tau > 0.0 else target
+    lower = u_prev - (brake if u_prev > 0.0 else accel) * dt
+    upper = u_prev + (brake if u_prev < 0.0 else accel) * dt
+    u = min(max(u, lower), upper)
+    return min(max(u, -vel), vel)
+
+
 class UnicycleSim:
     """Exact unicycle under zero-order-hold commands, with limits, lag and odometry noise."""
 
@@ -254,15 +274,12 @@ class UnicycleSim:
         # The stages' constants, made once (read-only): a step is called ten times a tick.
         p = self._params
         self._delays = tuple(float(d) for d in p.delays)
-        self._tau = _frozen(p.time_constants, 2)
-        self._lagging = self._tau > 0.0
-        self._lagging.setflags(write=False)
-        self._any_lag = bool(np.any(self._lagging))
-        self._all_lag = bool(np.all(self._lagging))
-        self._accel_lim = _frozen(p.accel_limits, 2)
-        self._vel_lim = _frozen(p.velocity_limits, 2)
-        self._brake_lim = None if p.max_linear_decel == 0.0 and p.max_angular_decel == 0.0 \
-            else _frozen(p.decel_limits, 2)
+        # Per axis (v, w), in floats for _hold: (deadband, gain, |velocity| limit, lag time
+        # constant, |acceleration| limit, |braking| limit).
+        self._axes = tuple(
+            tuple(float(c) for c in consts) for consts in zip(
+                p.deadbands, p.gains, p.velocity_limits, p.time_constants, p.accel_limits,
+                p.decel_limits))
         self.reset(initial_pose)
 
     @property
@@ -352,34 +369,16 @@ class UnicycleSim:
 
         Moves ``_pose`` and the lag's state ``_lag``; ``_moved`` makes the step's state of
         them. ``noise``: the step's motion noise, added to the twist the pose moves with
-        while the robot moves; the twist kept (the lag's state) is without it.
+        while the robot moves; the twist kept (the lag's state) is without it. Per axis in
+        floats (``_axis``): ten steps a tick, on two numbers each.
         """
-        target = self._params.steady_state(u_cmd)
-        u_prev = self._lag
-        if not self._any_lag:
-            u = target  # exactly the command, no rounding through the lag update
-        elif self._all_lag:
-            u = u_prev - np.expm1(-dt / self._tau) * (target - u_prev)
-        else:
-            lag = self._lagging
-            alpha = np.ones(2)
-            alpha[lag] = -np.expm1(-dt / self._tau[lag])
-            u = u_prev + alpha * (target - u_prev)
-            u[~lag] = target[~lag]
-        max_change = self._accel_lim * dt
-        if self._brake_lim is None:
-            u = u.clip(u_prev - max_change, u_prev + max_change)
-        else:
-            brake = self._brake_lim * dt          # a change towards zero is braking
-            u = np.clip(u, u_prev - np.where(u_prev > 0.0, brake, max_change),
-                        u_prev + np.where(u_prev < 0.0, brake, max_change))
-        u = u.clip(-self._vel_lim, self._vel_lim)
-        self._lag = u
-        if noise is not None and np.any(np.abs(u) > MOVING):
-            u = u + noise          # the motion's noise moves the pose, the lag's state is kept
-        pose = exact_step(self._pose, u, dt)
-        pose[2] = wrap_angle(pose[2])
-        self._pose = pose
+        v, w = (_axis(float(u_prev), float(cmd), dt, consts)
+                for u_prev, cmd, consts in zip(self._lag, u_cmd, self._axes))
+        self._lag = np.array((v, w))
+        if noise is not None and (abs(v) > MOVING or abs(w) > MOVING):
+            v, w = v + float(noise[0]), w + float(noise[1])   # moves the pose, not kept
+        x, y, yaw = exact_pose_step(*(float(c) for c in self._pose), v, w, dt)
+        self._pose = np.array((x, y, wrap_angle(yaw)))
 
     def measure(self) -> SimState:
         """Return the state as odometry sees it: pose and twist plus gaussian noise."""
