@@ -10,6 +10,11 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$here/scripts/setup.sh"
 source "$here/scripts/env.sh"
 cd "$here"
+# Bytecode is cached, outside the checkout, even where the shell sets PYTHONDONTWRITEBYTECODE
+# (this machine's image does): each pytest worker would otherwise rewrite and compile every
+# test module afresh, 12 CPU s a worker against 4 from the cache (the suite's collection).
+unset PYTHONDONTWRITEBYTECODE
+export PYTHONPYCACHEPREFIX="$VIRTUAL_ENV/pycache"
 summary="$(mktemp)"
 trap 'rm -f "$summary" "$summary.out" "$summary.venv312" "$summary.venv312.rc"' EXIT
 
