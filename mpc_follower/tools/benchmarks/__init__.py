@@ -18,7 +18,8 @@ The benchmark suites of ``benchmark`` (``tools/benchmark.py`` is their command l
 One module per job: ``measure`` (the statistics and the machine every benchmark reports),
 ``tick_time`` (the follower's tick time in closed loop), ``tracking`` (cross-track error of
 the shared scenarios), ``checks`` (the targets, checked against one run's rows) and
-``versus`` (the tick time of several source trees, alternating). A new suite (the latency of
+``versus`` (the tick time of several source trees, alternating); ``sim_step`` times the
+simulator's step of several trees (its own command line). A new suite (the latency of
 another controller, say) is a module beside them that times with ``tick_time.drive`` or its
 own loop and reports through ``measure``.
 """
