@@ -247,9 +247,26 @@ def reaction(received: Received, after_ns: int, predicate: Callable[[Any], bool]
 
 def wait_reaction(probe: TestNode, received: Received, after_ns: int,
                   predicate: Callable[[Any], bool], timeout: float = WAIT) -> float | None:
-    """Spin until a command stamped after ``after_ns`` has ``predicate``; return the delay."""
-    probe.wait_for(lambda: reaction(received, after_ns, predicate) is not None, timeout)
-    return reaction(received, after_ns, predicate)
+    """
+    Spin until a command stamped after ``after_ns`` has ``predicate``; return the delay.
+
+    The same command as ``reaction`` finds; each message is read once (the commands of a
+    module's run are thousands, and the probe checks after every message).
+    """
+    seen: dict[str, Any] = {'count': 0, 'first': None}
+
+    def first() -> Any:
+        messages = received.messages
+        while seen['first'] is None and seen['count'] < len(messages):
+            msg = messages[seen['count']]
+            seen['count'] += 1
+            if stamp_ns(msg) > after_ns and predicate(msg):
+                seen['first'] = msg
+        return seen['first']
+
+    probe.wait_for(lambda: first() is not None, timeout)
+    found = first()
+    return None if found is None else (stamp_ns(found) - after_ns) * 1e-9
 
 
 def assert_next_tick(probe: TestNode, received: Received, after_ns: int,
@@ -266,7 +283,7 @@ def wait_steady(probe: TestNode, received: Received, predicate: Callable[[Any], 
                 count: int = 5, timeout: float = 30.0) -> bool:
     """Wait until the last ``count`` commands all satisfy ``predicate``."""
     def ok() -> bool:
-        last = list(received.messages)[-count:]
+        last = received.messages[-count:]
         return len(last) == count and all(predicate(m) for m in last)
     return probe.wait_for(ok, timeout)
 

@@ -205,9 +205,16 @@ def status(rig: Rig) -> dict[str, str]:
 
 def wait_goal(rig: Rig, after_ns: int, timeout: float = 4 * WAIT) -> int | None:
     """Wait for goal_reached in diagnostics stamped after ``after_ns``; return its stamp."""
+    seen = {'count': 0, 'goal': None}     # each message is read once (thousands per run)
+
     def first() -> int | None:
-        return next((stamp_ns(m) for m in list(rig.diag.messages) if stamp_ns(m) > after_ns
-                     and diagnostics_of(m)[2]['status'] == 'goal_reached'), None)
+        messages = rig.diag.messages
+        while seen['goal'] is None and seen['count'] < len(messages):
+            m = messages[seen['count']]
+            seen['count'] += 1
+            if stamp_ns(m) > after_ns and diagnostics_of(m)[2]['status'] == 'goal_reached':
+                seen['goal'] = stamp_ns(m)
+        return seen['goal']
     rig.probe.wait_for(lambda: first() is not None, timeout)
     return first()
 
