@@ -280,15 +280,25 @@ class TestNode:
 
     rclpy is initialized on a private Context with ``domain_id`` and without signal
     handlers (pytest keeps its own); ``close()`` destroys everything.
+
+    ``events``: the probe spins rclpy's EventsExecutor (``rclpy.experimental``, Jazzy; the
+    SingleThreadedExecutor where it is missing): a message costs the probe about 130 us of
+    CPU there against 210-350 us, and a lockstep test's probe takes thousands. False: the
+    SingleThreadedExecutor, which the nodes spin (test_polled.py: polled subscriptions, whose
+    never-called callback the EventsExecutor calls).
     """
 
     __test__ = False  # not a test class, despite the name
 
     def __init__(self, domain_id: int, name: str = 'test_probe',
-                 parameter_overrides: Sequence[Any] | None = None) -> None:
+                 parameter_overrides: Sequence[Any] | None = None, events: bool = True) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            EventsExecutor = None
 
         # rmw reads the discovery range at context creation: keep DDS on this machine.
         localhost_dds(os.environ)
@@ -298,7 +308,8 @@ class TestNode:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context,
                                       parameter_overrides=parameter_overrides)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = (EventsExecutor or SingleThreadedExecutor)(context=self.context) \
+            if events else SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def create_publisher(self, msg_type: Any, topic: str, qos: Any = 10) -> Any:

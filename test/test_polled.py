@@ -17,9 +17,11 @@ Subscriptions taken by the tick (nodes/polled.py), over DDS.
 
 The executor never runs them (no callback, no wake-up), ``take`` returns every message that
 came, oldest first, with its reception time, and ``QosWatch`` reports the publishers they
-cannot hear (another type, incompatible QoS) once each. The controller's own use of them is
-tested through its behaviour everywhere else (test_controller_node, test_tf_node, ...) and
-here: a wrong-typed odometry publisher and a volatile ``/tf_static`` publisher are reported.
+cannot hear (another type, incompatible QoS) once each. The probes spin the executor the nodes
+spin (``events=False``: the EventsExecutor would call the never-called callback). The
+controller's own use of them is tested through its behaviour everywhere else
+(test_controller_node, test_tf_node, ...) and here: a wrong-typed odometry publisher and a
+volatile ``/tf_static`` publisher are reported.
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ def take_until(probe: TestNode, polled: PolledSubscription, count: int,
 
 def test_taken_in_order_with_reception_times_and_never_called(domain_id):
     """Every message waits for take (the callback group never runs), oldest first."""
-    with TestNode(domain_id) as probe:
+    with TestNode(domain_id, events=False) as probe:
         polled = PolledSubscription(probe.node, Odometry, 'odom', QOS, TakenByTheTick())
         pub = probe.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         assert probe.wait_for_subscribers(pub, timeout=WAIT)
@@ -107,7 +109,7 @@ def test_undeserializable_bytes_lose_no_other_message(domain_id):
     Fast DDS drops what it cannot deserialize; where the take raises instead, the messages
     taken before are returned with the error and the rest come at the next take.
     """
-    with TestNode(domain_id) as probe:
+    with TestNode(domain_id, events=False) as probe:
         polled = PolledSubscription(probe.node, Odometry, 'odom', QOS, TakenByTheTick())
         pub = probe.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         assert probe.wait_for_subscribers(pub, timeout=WAIT)
@@ -139,7 +141,8 @@ def test_received_time_on_the_node_clock():
 
 def test_qos_watch_reports_each_unheard_publisher_once(domain_id):
     """Another type and incompatible QoS are reported once per publisher, then not again."""
-    with TestNode(domain_id) as probe, TestNode(domain_id, 'other_process') as other:
+    with TestNode(domain_id, events=False) as probe, \
+            TestNode(domain_id, 'other_process', events=False) as other:
         group = TakenByTheTick()
         watch = QosWatch(probe.node, period=0.0)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -165,7 +168,8 @@ def test_qos_watch_reports_each_unheard_publisher_once(domain_id):
 def test_controller_reports_publishers_its_tick_cannot_hear(domain_id, node_processes):
     """A Twist on odom and a volatile /tf_static are logged once each; the robot drives on."""
     tf2_msgs = pytest.importorskip('tf2_msgs.msg')
-    with TestNode(domain_id) as probe, TestNode(domain_id, 'other_process') as other:
+    with TestNode(domain_id, events=False) as probe, \
+            TestNode(domain_id, 'other_process', events=False) as other:
         path_pub = probe.create_publisher(Path, 'path', LATCHED)
         path_pub.publish(path_msg(LINE))
         sim = ProbeSim(probe)
