@@ -29,6 +29,9 @@ workers="${TEST_WORKERS:-3}"
 # issue 15 (e8e6c74, 615 tests, pytest -n 2) stage 1 took 252 s idle and 422 s beside the
 # hogs on the faster machine, 570 s idle and 1,172 s beside the hogs on the slower. The whole
 # script, warm and idle, back to back (2026-12-24, 17:14-17:43): e8e6c74 374 s, 92bb8d5 418 s.
+# With the nodes forked (test/node_forkserver.py), the faster sim step, the probe's
+# EventsExecutor and the bytecode cache, back to back in a slower hour: 19:25-19:42 e8e6c74
+# 510 s, e34b444 436 s (stage 1 357 s); 20:07-20:24 de6c277 468 s (stage 1 387 s), e8e6c74 516 s.
 # Stage 2 beside stage 1 was tried and left out: at nice 10 it starved beside two CPU hogs
 # (still running 26 min on); at the normal priority it saved nothing (419 s against 418 s).
 py312=""
@@ -37,8 +40,8 @@ if [ "$#" -eq 0 ]; then
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6-9" \
-    "min on 2 idle cores (15 beside two CPU hogs; more on a busier machine)"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6-7" \
+    "min on 2 idle cores (12 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
     echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
       "beside two hogs (.venv312, the first time, is made while stage 1 runs)"

@@ -40,8 +40,9 @@ after its reuse. When a child ends, the server SIGKILLs what is left of its proc
 before reaping it, so that nothing the node started outlives it.
 
 Nothing outlives the run: the server is SIGTERMed by the kernel when its pytest worker dies
-(``PR_SET_PDEATHSIG``), and then SIGKILLs every child's group; each child is SIGTERMed by
-the kernel when the server dies, even by SIGKILL.
+(``PR_SET_PDEATHSIG``), and then SIGTERMs every child, as the kernel does an exec'd node of a
+dead test process; each child is SIGTERMed by the kernel when the server dies, even by
+SIGKILL.
 """
 
 from __future__ import annotations
@@ -187,9 +188,11 @@ def serve(path: str) -> None:
     children: dict[int, _Child] = {}
 
     def end(signum: int, frame: Any) -> None:
+        # What the kernel does to an exec'd node when its test process dies (die_with_parent):
+        # SIGTERM, on which a node stops cleanly (the recorder closes its bag).
         for child in children.values():
             try:
-                os.killpg(child.pid, signal.SIGKILL)
+                os.kill(child.pid, signal.SIGTERM)
             except OSError:
                 pass
         os._exit(0)
@@ -242,6 +245,8 @@ def serve(path: str) -> None:
                     continue
                 pid = os.fork()
                 if pid == 0:
+                    os.close(wake_r)
+                    os.close(wake_w)
                     _run_child(request, log_fd, scripts, server_pid,
                                [sel, listener, conn, *[c.conn for c in children.values()]])
                 os.close(log_fd)

@@ -133,7 +133,9 @@ class ForkedNodeProcess(NodeProcess):
     def start(self) -> 'NodeProcess':
         """Fork the node (output to ``log_path``) and return self."""
         self._log_file = open(self.log_path, 'wb')
-        self.process = node_forkserver.SERVER.spawn(self.cmd, self.env, self.cwd,
+        # The working folder an exec'd node would get: the given one, else this process's now.
+        self.process = node_forkserver.SERVER.spawn(self.cmd, self.env,
+                                                    str(self.cwd or os.getcwd()),
                                                     self._log_file.fileno())
         return self
 

@@ -29,6 +29,7 @@ import time
 
 from nav_msgs.msg import Odometry
 import node_forkserver
+import pytest
 from ros_helpers import domain_id_fixture, node_processes_fixture  # noqa: F401
 from ros_helpers import ForkedNodeProcess, NodeProcess, TestNode
 
@@ -36,7 +37,7 @@ WAIT = 60.0
 
 
 def test_a_forked_node_runs_with_its_domain_parameters_folder_and_log(
-        domain_id, node_processes, tmp_path):
+        domain_id, node_processes, tmp_path, monkeypatch):
     """A forked sim publishes on its own domain with its parameters, from its folder."""
     sim = node_processes.start('sim', params={'rate': 50.0, 'initial_x': 1.5},
                                cwd=str(tmp_path))
@@ -46,6 +47,13 @@ def test_a_forked_node_runs_with_its_domain_parameters_folder_and_log(
         assert probe.wait_for(lambda: len(odom) > 0, WAIT), sim.describe()
         assert odom.last.pose.pose.position.x == 1.5
     assert os.readlink(f'/proc/{sim.pid}/cwd') == str(tmp_path)
+    # No cwd: the test process's folder at the start, as an exec'd node inherits it.
+    (tmp_path / 'here').mkdir()
+    monkeypatch.chdir(tmp_path / 'here')
+    other = node_processes.start('sim', params={'publish_clock': False})
+    assert other.wait_for_output('unicycle sim at', WAIT), other.describe()
+    assert os.readlink(f'/proc/{other.pid}/cwd') == str(tmp_path / 'here')
+    assert other.stop() == 0, other.describe()
     assert os.getpgid(sim.pid) == sim.pid            # a session and group of its own
     assert sim.stop() == 0, sim.describe()           # SIGINT: as exec'd
     assert 'unicycle sim at' in sim.output()
@@ -72,12 +80,18 @@ def test_exit_codes_match_an_execd_node(domain_id, node_processes, tmp_path):
             assert proc.wait(WAIT) == code, (sig, proc.describe())
 
 
-def test_the_servers_death_ends_its_nodes(domain_id, node_processes):
-    """SIGKILL to the server (the nodes' parent): the kernel SIGTERMs its nodes."""
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGKILL], ids=['SIGTERM', 'SIGKILL'])
+def test_the_servers_death_ends_its_nodes(domain_id, node_processes, sig):
+    """
+    The server's end ends its nodes: SIGTERM (its test process died) or SIGKILL.
+
+    SIGTERM: the server SIGTERMs each node, as the kernel does an exec'd node of a dead test
+    process; SIGKILL: the kernel SIGTERMs them (their parent died).
+    """
     sims = [node_processes.start('sim') for _ in range(2)]
     for sim in sims:
         assert sim.wait_for_output('unicycle sim at', WAIT), sim.describe()
-    os.kill(node_forkserver.SERVER.pid, signal.SIGKILL)
+    os.kill(node_forkserver.SERVER.pid, sig)
     deadline = time.monotonic() + WAIT
     while any(os.path.exists(f'/proc/{s.pid}') for s in sims) and time.monotonic() < deadline:
         time.sleep(0.05)
