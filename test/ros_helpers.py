@@ -65,7 +65,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -77,7 +76,7 @@ import pytest
 from mpc_follower.tools.processes import (allocate_domain_id, die_with_parent_hook,
                                           DOMAIN_IDS, DOMAIN_LOCK_DIR, find_executable,
                                           format_param, HARD_TIMEOUT, localhost_dds,
-                                          NodeProcess, ros_env, STOP_TIMEOUT)
+                                          NodeProcess, ros_env)
 
 __all__ = ['allocate_domain_id', 'DIE_WITH_PARENT', 'domain_id_fixture', 'DOMAIN_IDS',
            'DOMAIN_LOCK_DIR', 'find_executable', 'format_param', 'HARD_TIMEOUT',
@@ -152,18 +151,9 @@ class ForkedNodeProcess(NodeProcess):
             return False
         return True
 
-    def stop(self, timeout: float = STOP_TIMEOUT, sig: int = signal.SIGINT,
-             group: bool = False) -> int:
-        """End the node: ``sig``, wait ``timeout`` s, then SIGKILL; return the exit code."""
-        if self.process is None:
-            return self.returncode if self.returncode is not None else 0
-        if self.returncode is None and not self._wait_unreaped(0.0):
-            if group:
-                self.signal_group(sig)
-            else:
-                self.process.send_signal(sig)
-            self._wait_unreaped(timeout)
-        return self.kill()
+    def _signal_unreaped(self, sig: int) -> None:
+        """Send ``sig`` to the node (through the server, which has not reaped it)."""
+        self.process.send_signal(sig)
 
 
 class NodeProcesses:

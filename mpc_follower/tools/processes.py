@@ -481,10 +481,14 @@ class NodeProcess:
             if group:
                 self.signal_group(sig)
             else:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(self.process.pid, sig)    # our unreaped child: still its pid
+                self._signal_unreaped(sig)
             self._wait_unreaped(timeout)
         return self.kill()
+
+    def _signal_unreaped(self, sig: int) -> None:
+        """Send ``sig`` to the process, which ``_wait_unreaped`` found not yet reaped."""
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(self.process.pid, sig)    # our unreaped child: still its pid
 
     def _finish(self, code: int) -> None:
         self.returncode = code
