@@ -195,6 +195,11 @@ def serve(path: str) -> None:
                 os.kill(child.pid, signal.SIGTERM)
             except OSError:
                 pass
+        for remove, item in ((os.unlink, path), (os.rmdir, os.path.dirname(path))):
+            try:
+                remove(item)            # the client cannot, when its worker was killed
+            except OSError:
+                pass
         os._exit(0)
 
     signal.signal(signal.SIGTERM, end)
@@ -363,6 +368,7 @@ class ForkServer:
     def _start(self) -> None:
         import subprocess
         import tempfile
+        self._remove_socket()             # a server that died: its folder
         folder = tempfile.mkdtemp(prefix='mpc_follower_forkserver_')
         self._path = os.path.join(folder, 'socket')
         env = dict(os.environ, PYTHONUNBUFFERED='1')
@@ -373,7 +379,6 @@ class ForkServer:
         if ready != READY:
             raise RuntimeError(f'node fork server did not start ({ready!r}, exit '
                                f'{self._process.poll()})')
-        atexit.register(self.close)
 
     def spawn(self, argv: list[str], env: dict[str, str], cwd: str | None,
               log_fd: int) -> ForkedChild:
@@ -410,15 +415,20 @@ class ForkServer:
                 self._process.wait(timeout=10.0)
             except Exception:      # noqa: B902 - ends the session; nothing else to do
                 self._process.kill()
+        self._remove_socket()
+
+    def _remove_socket(self) -> None:
         if self._path:
-            for item in (self._path, os.path.dirname(self._path)):
+            for remove, item in ((os.unlink, self._path), (os.rmdir, os.path.dirname(self._path))):
                 try:
-                    (os.unlink if item == self._path else os.rmdir)(item)
+                    remove(item)
                 except OSError:
                     pass
+            self._path = ''
 
 
 SERVER = ForkServer()
+atexit.register(SERVER.close)      # the end of the pytest worker: the server (and any node)
 
 
 def scripts() -> set[str]:
