@@ -143,6 +143,35 @@ def test_two_workers_share_one_study(tmp_path):
     assert len(load(tmp_path).trials) == len(trials)
 
 
+def test_a_storage_set_up_by_another_process_at_the_same_moment_is_opened(
+        tmp_path, monkeypatch):
+    """
+    Two processes open a new SQLite file at once: both make the tables, one schema stamp fails.
+
+    (Seen beside two CPU hogs: the killed-worker test below read the study while its worker
+    created it.) The loser opens the storage the winner set up.
+    """
+    from mpc_follower.tools.tune import study as tune_study
+    real = tune_study.storage_class()
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    failures = []
+
+    class Loser(real):
+        def __init__(self, *args, **kwargs):
+            if not failures:
+                real(*args, **kwargs)           # the other process, first
+                failures.append(1)
+                raise sqlalchemy.exc.IntegrityError('INSERT INTO alembic_version', (),
+                                                    Exception('UNIQUE constraint failed'))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(tune_study, 'storage_class', lambda: Loser)
+    storage = make_storage(url, 1)
+    assert failures == [1] and isinstance(storage, Loser)
+    optuna.create_study(storage=storage, study_name='tune')
+    assert [s.study_name for s in optuna.get_all_study_summaries(storage)] == ['tune']
+
+
 def test_a_killed_worker_leaves_the_study_readable_and_resumable(tmp_path):
     args = [*QUICK, '--trials', '4', '--heartbeat', '1', '--output', str(tmp_path)]
     worker = subprocess.Popen([find_executable('tune'), *args], stdout=subprocess.DEVNULL,

@@ -107,6 +107,7 @@ def _changed(plant: Any) -> dict[str, Any]:
 
 
 _STORAGE_CLASS: Any = None
+STORAGE_ATTEMPTS = 3     # of opening a storage that other processes set up at the same time
 
 
 def storage_class() -> Any:
@@ -158,8 +159,17 @@ def make_storage(url: str, heartbeat: int) -> Any:
             storages.RetryHeartbeatStaleTrialCallback(max_retry=1)
     else:
         kwargs['failed_trial_callback'] = storages.RetryFailedTrialCallback(max_retry=1)
-    return storage_class()(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
-                           **kwargs)
+    import sqlalchemy
+    for attempt in range(STORAGE_ATTEMPTS):
+        try:
+            return storage_class()(url, heartbeat_interval=heartbeat,
+                                   grace_period=2 * heartbeat, **kwargs)
+        except sqlalchemy.exc.IntegrityError:
+            # A new file that another process set up at the same moment: both made the
+            # tables, both stamped the schema version, one stamp failed. It is there now.
+            if attempt + 1 == STORAGE_ATTEMPTS:
+                raise
+            time.sleep(0.1)
 
 
 def open_study(problem: Problem) -> Any:
