@@ -28,11 +28,12 @@ Most tests share one sim and one controller (``nav2``, started once per module a
 worker): each sends its goals from where the robot stands (paths laid out ahead of it with
 ``ahead``), and before each test the shared pair is reset (goals still running cancelled, the
 final zero awaited, what was received forgotten); after a failed test the pair is started
-afresh. Tests that need their own parameters, or that leave the controller in topic mode,
-start their own (``fresh_nav2``). The 1 Hz resends and the speed limits run with a
-controller of their own and the probe as the robot and the clock (``ProbeSim`` of
-test_controller_node.py): each goal and each limit is sent while the clock is held, so a
-starved probe cannot fall behind the robot.
+afresh. Tests that need their own parameters start their own ``Nav2Probe``. The 1 Hz
+resends, the speed limits and the topic-path supersede (it leaves the controller in topic
+mode) run with a controller of their own and the probe as the robot and the clock
+(``ProbeSim`` of test_controller_node.py): each path, goal and limit is sent while the clock
+is held, so a starved probe cannot fall behind the robot (one found the supersede test's goal
+over before it looked).
 """
 
 from __future__ import annotations
@@ -273,13 +274,6 @@ def nav2_fixture(shared_nav2, request):
     report = getattr(request.node, 'rep_call', None)
     if report is None or not report.passed:
         shared_nav2.dirty = True
-
-
-@pytest.fixture(name='fresh_nav2')
-def fresh_nav2_fixture(domain_id, node_processes):
-    """Yield a Nav2Probe of its own with sim and controller running (default parameters)."""
-    with TestNode(domain_id) as probe:
-        yield Nav2Probe(probe, node_processes)
 
 
 def send_held(probe: TestNode, sim: ProbeSim, client: ActionClient, points: np.ndarray,
@@ -622,35 +616,47 @@ def test_the_configured_names_are_accepted_and_the_robot_is_quiet_when_idle(nav2
     assert len(nav2.commands(after=t[-1])[0]) == 0
 
 
-def test_a_topic_path_and_a_goal_supersede_each_other(fresh_nav2):
+def test_a_topic_path_and_a_goal_supersede_each_other(domain_id, node_processes):
     """
     Topic path followed; a goal takes over; a topic path ends the goal (ABORTED, 0).
 
-    A pair of its own: the controller ends in topic mode (zeros while idle).
+    A controller of its own (it ends in topic mode: zeros while idle), with the probe as the
+    robot and the clock (``ProbeSim``): each path and the goal are sent while the clock is
+    held. With the sim node in lockstep, a probe starved beside two hogs looked 1.5 s into
+    the 6 s goal and found it had already succeeded.
     """
-    nav2 = fresh_nav2
     from mpc_follower.nodes.path_publisher import PATH_QOS
-    path_pub = nav2.probe.create_publisher(Path, 'path', PATH_QOS)
-    assert nav2.probe.wait_for_subscribers(path_pub, timeout=WAIT)
-    path_pub.publish(path_msg(line(6.0)))
-    # Moving first: in lockstep the sim can run seconds ahead while the path is on its way.
-    assert nav2.probe.wait_for(
-        lambda: any(is_moving(m) for m in nav2.cmds.messages), WAIT)
-    nav2.wait_sim(1.5)
-    assert nav2.pose()[0] > 0.2
-    goal = nav2.send(line(3.0, heading=0.3, start=tuple(nav2.pose()[:2])))
-    nav2.wait_sim(1.5)
-    assert not goal.done
-    path_pub.publish(path_msg(line(1.0, heading=0.3, start=tuple(nav2.pose()[:2]))))
-    nav2.wait_result(goal)
-    assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
-    # Topic mode again: the path is followed to its end, and zeros come while not following.
-    nav2.wait_sim(4.0)
-    t, u = nav2.commands(after=nav2.now() - 1.0)
-    assert len(u) >= 15 and np.all(u == 0.0)
-    _, u = nav2.commands()
-    moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
-    assert np.all(np.any(u[moving[0]:moving[-1]] != 0.0, axis=1)), 'a stop on the way'
+    ctl = node_processes.start('controller', params=CONTROLLER)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe, period=DT)
+        client = ActionClient(probe.node, FollowPath, 'follow_path')
+        path_pub = probe.create_publisher(Path, 'path', PATH_QOS)
+        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
+        ticks = int(round(1.5 / DT))                    # 1.5 s of simulated time
+
+        sim.publish_between_ticks(path_pub, path_msg(line(6.0)))
+        assert probe.wait_for(lambda: any(is_moving(m) for m in sim.cmds.messages), WAIT), \
+            ctl.describe()
+        assert sim.wait_ticks(ticks), ctl.describe()
+        assert sim.pose[0] > 0.2
+        goal = send_held(probe, sim, client, line(3.0, heading=0.3, start=tuple(sim.pose[:2])),
+                         ctl)
+        assert sim.wait_ticks(ticks), ctl.describe()
+        assert not goal.done                            # 3 m: 6 s and more
+        sim.publish_between_ticks(path_pub, path_msg(line(1.0, heading=0.3,
+                                                          start=tuple(sim.pose[:2]))))
+        assert probe.wait_for(lambda: goal.done, WAIT), ctl.describe()
+        assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
+        # Topic mode again: the path is followed to its end, and zeros come while not
+        # following.
+        assert sim.wait_ticks(int(round(4.0 / DT))), ctl.describe()
+        stamps = np.array([stamp_s(m) for m in sim.cmds.messages])
+        u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
+        last_second = u[stamps > stamps[-1] - 1.0]
+        assert len(last_second) >= 15 and np.all(last_second == 0.0), last_second
+        moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
+        assert np.all(np.any(u[moving[0]:moving[-1]] != 0.0, axis=1)), 'a stop on the way'
 
 
 def test_a_robot_held_in_place_ends_with_105_when_the_allowance_runs_out(
