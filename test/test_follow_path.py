@@ -29,11 +29,11 @@ worker): each sends its goals from where the robot stands (paths laid out ahead 
 ``ahead``), and before each test the shared pair is reset (goals still running cancelled, the
 final zero awaited, what was received forgotten); after a failed test the pair is started
 afresh. Tests that need their own parameters start their own ``Nav2Probe``. The 1 Hz
-resends, the speed limits and the topic-path supersede (it leaves the controller in topic
-mode) run with a controller of their own and the probe as the robot and the clock
-(``ProbeSim`` of test_controller_node.py): each path, goal and limit is sent while the clock
-is held, so a starved probe cannot fall behind the robot (one found the supersede test's goal
-over before it looked).
+resends, the speed limits, the preemption and the topic-path supersede (it leaves the
+controller in topic mode) run with a controller of their own and the probe as the robot and
+the clock (``ProbeSim`` of test_controller_node.py): each path, goal and limit is sent while
+the clock is held, so a starved probe cannot fall behind the robot (starved beside two hogs,
+one found a goal over before it looked).
 """
 
 from __future__ import annotations
@@ -401,18 +401,30 @@ def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_proces
     assert np.all(u[first:last, 0] > 0.0)
 
 
-def test_a_different_path_preempts_without_a_stop(nav2):
-    """A new goal on another path: the old one ABORTED (code 0), the new one to its end."""
-    first_goal = nav2.send(nav2.ahead(line(4.0)))
-    nav2.wait_sim(1.5)
-    other = nav2.ahead(line(2.5, heading=0.35))
-    second = nav2.send(other)
-    nav2.wait_result(first_goal)
-    assert first_goal.status == ABORTED and first_goal.result.error_code == 0
-    nav2.wait_result(second)
-    assert second.status == SUCCEEDED, second.result
-    assert np.hypot(*(nav2.settled_pose()[:2] - other[-1])) < 0.1
-    _, u = nav2.commands()
+def test_a_different_path_preempts_without_a_stop(domain_id, node_processes):
+    """
+    A new goal on another path: the old one ABORTED (code 0), the new one to its end.
+
+    With the probe as robot and clock (``ProbeSim``), both goals sent while the clock is held:
+    on the shared lockstep pair, a probe starved beside two hogs sent the second goal after
+    the first had already succeeded.
+    """
+    ctl = node_processes.start('controller', params=CONTROLLER)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe, period=DT)
+        client = ActionClient(probe.node, FollowPath, 'follow_path')
+        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        first_goal = send_held(probe, sim, client, line(4.0), ctl)
+        assert sim.wait_ticks(int(round(1.5 / DT))), ctl.describe()
+        assert not first_goal.done                      # 4 m: 8 s and more
+        other = line(2.5, heading=0.35, start=tuple(sim.pose[:2]))
+        second = send_held(probe, sim, client, other, ctl)
+        assert probe.wait_for(lambda: first_goal.done, WAIT), ctl.describe()
+        assert first_goal.status == ABORTED and first_goal.result.error_code == 0
+        assert probe.wait_for(lambda: second.done, WAIT), ctl.describe()
+        assert second.status == SUCCEEDED, second.result
+        assert np.hypot(*(sim.pose[:2] - other[-1])) < 0.1
+        u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
     first, last = moving_span(u)
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
 
