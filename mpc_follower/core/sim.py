@@ -146,13 +146,11 @@ class SimParams:
                     or self.seed < 0:
                 raise ValueError(f'seed: must be an integer >= 0 or None, got {self.seed!r}')
             object.__setattr__(self, 'seed', int(self.seed))
-        # What steady_state applies, made once (the sim calls it at every step): read-only.
-        object.__setattr__(self, '_steady_stages', (
-            _frozen(self.deadbands, 2) if self.linear_deadband > 0.0
-            or self.angular_deadband > 0.0 else None,
-            _frozen(self.gains, 2) if self.linear_gain != 1.0 or self.angular_gain != 1.0
-            else None,
-            _frozen(self.velocity_limits, 2)))
+        # What steady_state applies, per axis (v, w) in floats, made once: (deadband, gain,
+        # |velocity| limit). UnicycleSim's steps use the same (_axis).
+        object.__setattr__(self, '_steady_stages', tuple(
+            (float(d), float(g), float(v))
+            for d, g, v in zip(self.deadbands, self.gains, self.velocity_limits)))
 
     @property
     def time_constants(self) -> FloatArray:
@@ -185,12 +183,8 @@ class SimParams:
         (Before the accelerations limit it; without lag the twist it takes at once.)
         """
         u = np.array(cmd, dtype=float).reshape(2)
-        deadbands, gains, vel_lim = self._steady_stages
-        if deadbands is not None:
-            u[np.abs(u) < deadbands] = 0.0
-        if gains is not None:
-            u = u * gains
-        return u.clip(-vel_lim, vel_lim)
+        return np.array([_steady(float(c), *stages)
+                         for c, stages in zip(u, self._steady_stages)])
 
     @property
     def velocity_limits(self) -> FloatArray:
@@ -245,6 +239,12 @@ def _stds(value: Any, name: str, n: int) -> tuple[float, ...]:
     return tuple(float(v) for v in a)
 
 
+def _steady(cmd: float, deadband: float, gain: float, vel: float) -> float:
+    """Return one axis's steady twist for ``cmd``: deadband, gain, velocity limit."""
+    target = 0.0 if abs(cmd) < deadband else cmd * gain
+    return min(max(target, -vel), vel)
+
+
 def _axis(u_prev: float, cmd: float, dt: float,
           consts: tuple[float, float, float, float, float, float]) -> float:
     """
@@ -255,8 +255,7 @@ def _axis(u_prev: float, cmd: float, dt: float,
     the velocity limit again. ``consts``: ``UnicycleSim._axes``' entry of the axis.
     """
     deadband, gain, vel, tau, accel, brake = consts
-    target = 0.0 if abs(cmd) < deadband else cmd * gain
-    target = min(max(target, -vel), vel)
+    target = _steady(cmd, deadband, gain, vel)
     u = u_prev - math.expm1(-dt / tau) * (target - u_prev) if tau > 0.0 else target
     lower = u_prev - (brake if u_prev > 0.0 else accel) * dt
     upper = u_prev + (brake if u_prev < 0.0 else accel) * dt
@@ -277,9 +276,8 @@ class UnicycleSim:
         # Per axis (v, w), in floats for _hold: (deadband, gain, |velocity| limit, lag time
         # constant, |acceleration| limit, |braking| limit).
         self._axes = tuple(
-            tuple(float(c) for c in consts) for consts in zip(
-                p.deadbands, p.gains, p.velocity_limits, p.time_constants, p.accel_limits,
-                p.decel_limits))
+            (*stages, *(float(c) for c in consts)) for stages, consts in zip(
+                p._steady_stages, zip(p.time_constants, p.accel_limits, p.decel_limits)))
         self.reset(initial_pose)
 
     @property
