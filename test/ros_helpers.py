@@ -51,7 +51,9 @@ Usage (``test/`` is on ``sys.path`` under pytest's default ``prepend`` import mo
   directly, ``preexec_fn=DIE_WITH_PARENT`` to a ``subprocess`` call that runs long).
 * ``TestNode``: an rclpy node on a private Context (no global init, no signal handlers), with
   ``wait_for`` / ``wait_for_subscribers`` / ``wait_for_publishers`` that spin until a condition
-  holds or a deadline passes, and ``subscribe`` collecting messages with receive times.
+  holds or a deadline passes, ``subscribe`` collecting messages with receive times, ``call``
+  (an idempotent service, sent again if its answer is lost) and ``wait_for_action_server``
+  (before a first goal: until the server has matched the probe, so no goal is lost).
 
 The domains, ``ros_env`` and ``NodeProcess`` (and ``allocate_domain_id``,
 ``find_executable``, ``format_param``) come from ``mpc_follower.tools.processes``, which
@@ -68,6 +70,7 @@ import os
 import subprocess
 import sys
 import time
+import uuid
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import node_forkserver
@@ -361,6 +364,32 @@ class TestNode:
                 return future.result()
             client.remove_pending_request(future)
         raise AssertionError(f'{client.srv_name}: no response in {attempts} attempts')
+
+    def wait_for_action_server(self, client: Any, timeout: float = HARD_TIMEOUT) -> bool:
+        """
+        Wait until the server of the ActionClient ``client`` is ready and sees the probe.
+
+        ``server_is_ready()`` says that the probe sees the server's endpoints, not that the
+        server has matched the probe's response readers. A goal sent before then is
+        answered into the void ("failed to send response (timeout)" in the server's log,
+        seen under load), and a goal cannot be sent again. So the action's cancel service
+        is called through a client made after ``client``, for a goal id that nobody has (no
+        goal is touched), until it answers. The probe announces its readers to the server
+        in the order they were made, so an answer means ``client``'s are matched too.
+        """
+        from action_msgs.srv import CancelGoal
+
+        if not self.wait_for(client.server_is_ready, timeout):
+            return False
+        cancel = self.node.create_client(
+            CancelGoal, f'{client._action_name}/_action/cancel_goal')
+        try:
+            request = CancelGoal.Request()
+            request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+            self.call(cancel, request, timeout, attempts=8)
+        finally:
+            self.node.destroy_client(cancel)
+        return True
 
     def close(self) -> None:
         """Destroy the node and executor and shut the private context down."""

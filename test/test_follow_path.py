@@ -133,7 +133,7 @@ class Nav2Probe:
         self.controller = node_processes.start('controller',
                                                params={**CONTROLLER, **(controller or {})})
         assert probe.wait_for_publishers(self.cmds, timeout=WAIT), node_processes.describe()
-        assert probe.wait_for(self.client.server_is_ready, WAIT), node_processes.describe()
+        assert probe.wait_for_action_server(self.client, WAIT), node_processes.describe()
         # The controller ticks (topic mode: zeros), and the probe has caught up with the sim.
         assert probe.wait_for(lambda: len(self.cmds) > 0, WAIT), node_processes.describe()
         assert probe.wait_for(lambda: self.now() >= stamp_s(self.cmds.last), WAIT)
@@ -376,7 +376,7 @@ def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_proces
     with TestNode(domain_id) as probe:
         sim = ProbeSim(probe, period=DT)
         client = ActionClient(probe.node, FollowPath, 'follow_path')
-        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         points = line(6.0)
         # No tick, so no end of the goal running, until a goal is accepted.
         goals = [send_held(probe, sim, client, points, ctl)]
@@ -413,7 +413,7 @@ def test_a_different_path_preempts_without_a_stop(domain_id, node_processes):
     with TestNode(domain_id) as probe:
         sim = ProbeSim(probe, period=DT)
         client = ActionClient(probe.node, FollowPath, 'follow_path')
-        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         first_goal = send_held(probe, sim, client, line(4.0), ctl)
         assert sim.wait_ticks(int(round(1.5 / DT))), ctl.describe()
         assert not first_goal.done                      # 4 m: 8 s and more
@@ -516,7 +516,7 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         sim = ProbeSim(probe, period=DT)
         client = ActionClient(probe.node, FollowPath, 'follow_path')
         limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
-        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         assert probe.wait_for_subscribers(limit_pub, timeout=WAIT), ctl.describe()
         a_max = CONTROLLER['max_linear_accel']
 
@@ -643,7 +643,7 @@ def test_a_topic_path_and_a_goal_supersede_each_other(domain_id, node_processes)
         sim = ProbeSim(probe, period=DT)
         client = ActionClient(probe.node, FollowPath, 'follow_path')
         path_pub = probe.create_publisher(Path, 'path', PATH_QOS)
-        assert probe.wait_for(client.server_is_ready, WAIT), ctl.describe()
+        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
         ticks = int(round(1.5 / DT))                    # 1.5 s of simulated time
 

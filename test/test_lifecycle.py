@@ -140,6 +140,7 @@ class Manager:
 
     def send(self, points: np.ndarray) -> Any:
         """Send a goal; return its goal handle (accepted or not)."""
+        assert self.probe.wait_for_action_server(self.client, WAIT), self.processes.describe()
         future = self.client.send_goal_async(FollowPath.Goal(
             path=conversions.array_to_path(points, 'odom')))
         assert self.probe.wait_for(future.done, WAIT), self.processes.describe()
@@ -214,7 +215,7 @@ def test_transitions_goals_and_cmd_vel_as_controller_server(manager):
     # Inactive: the server is there and rejects goals; still nothing on cmd_vel.
     manager.transition(Transition.TRANSITION_CONFIGURE)
     assert manager.state() == State.PRIMARY_STATE_INACTIVE
-    assert manager.probe.wait_for(manager.client.server_is_ready, WAIT)
+    assert manager.probe.wait_for_action_server(manager.client, WAIT)
     assert not manager.send(line(3.0)).accepted
     manager.wait_sim(1.0)
     assert len(manager.cmds) == 0
@@ -340,7 +341,7 @@ def test_autostart_node_activates_without_a_manager(domain_id, node_processes):
     with TestNode(domain_id, name='lifecycle_manager_probe') as probe:
         manager = Manager(probe, node_processes, autostart_node=True)
         assert probe.wait_for(lambda: manager.state() == State.PRIMARY_STATE_ACTIVE, WAIT)
-        assert probe.wait_for(manager.client.server_is_ready, WAIT)
+        assert probe.wait_for_action_server(manager.client, WAIT)
         handle = manager.send(line(1.0))
         assert handle.accepted
         result = manager.result(handle)

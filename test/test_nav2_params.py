@@ -107,7 +107,7 @@ def test_the_shipped_nav2_file_configures_the_controller(domain_id, node_process
             '-p', 'FollowPath.use_collision_detection:=false',
             '-p', 'FollowPath.desired_linear_vel:=0.4',
             '-p', 'progress_checker.movement_time_allowance:=7.0'])
-        assert probe.wait_for(client.server_is_ready, WAIT), node_processes.describe()
+        assert probe.wait_for_action_server(client, WAIT), node_processes.describe()
         values = get_parameters(probe, 'controller_server', [
             'desired_linear_vel', 'xy_goal_tolerance', 'yaw_goal_tolerance',
             'movement_time_allowance', 'required_movement_radius', 'transform_timeout',
@@ -152,7 +152,7 @@ def test_a_typo_and_foreign_checkers_are_warnings_and_the_rest_lands(domain_id,
         client = ActionClient(probe.node, FollowPath, 'follow_path')
         controller = node_processes.start('controller',
                                           ros_args=[*NODE, '--params-file', str(params)])
-        assert probe.wait_for(client.server_is_ready, WAIT), controller.describe()
+        assert probe.wait_for_action_server(client, WAIT), controller.describe()
         values = get_parameters(probe, 'controller_server', [
             'desired_linear_vel', 'max_linear_vel', 'trans_stopped_velocity',
             'rot_stopped_velocity', 'xy_goal_tolerance', 'required_movement_radius'])
