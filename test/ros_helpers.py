@@ -70,8 +70,8 @@ import os
 import subprocess
 import sys
 import time
-import uuid
 from typing import Any, Callable, Iterator, Mapping, Sequence
+import uuid
 
 import node_forkserver
 import pytest
