@@ -15,6 +15,9 @@
 """
 The ``demo`` command end to end: every node as its own process, a bag, metrics, cleanup.
 
+The figure-eight demo, checked end to end (domain, bag, analysis, plots), runs beside two CPU
+hogs in ``test_demo_busy.py``: one run checks it all, on the harder machine.
+
 The bag is read back with rosbags (a reader we did not write); that no process outlives the
 demo is checked by the pids it reports and by scanning /proc for any process whose
 environment carries the run's own ROS log folder.
@@ -117,49 +120,10 @@ def stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def test_figure_eight_end_to_end(tmp_path):
-    with demo_process(tmp_path, '--scenario', 'figure_eight') as proc:
-        output, _ = proc.communicate(timeout=DEADLINE)
-    assert proc.returncode == 0, output
-    # Its own domain, never the shell's (exported on any ROS user's machine).
-    assert printed_domain(output) in processes.DOMAIN_IDS
-    assert printed_domain(output) != processes.shell_domain_id(), output
-    assert f'ROS_DOMAIN_ID={printed_domain(output)} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ' \
-        'ros2 topic echo /cmd_vel' in output
-    pids, bag, logs = run_name(output)
-    assert len(pids) == 4, output
-    assert survivors(pids, logs) == [], output
-    assert 'goal reached' in output and 'cross-track error RMS' in output
-    # The bag, as rosbags reads it: odometry along the whole run, commands, the path.
-    msgs = read_with_rosbags(bag)
-    assert len(msgs['/path']) >= 1 and len(msgs['/path'][-1].poses) > 100
-    odom = msgs['/odom']
-    assert len(odom) > 500 and len(msgs['/cmd_vel']) > 300
-    # On simulated time: odometry stamped by the sim's clock, steadily, and the goal within
-    # the scenario's duration of it.
-    stamps = [stamp(m) for m in odom]
-    assert all(b > a for a, b in zip(stamps, stamps[1:]))
-    assert 0.0 < stamps[-1] - stamps[0] < make_scenario('figure_eight').duration
-    # The whole run's commands: the recorder was subscribed before the controller had the
-    # path, so the bag starts with the zero commands sent while it waited for it.
-    first = msgs['/cmd_vel'][0]
-    assert first.linear.x == 0.0 and first.angular.z == 0.0
-    last = odom[-1].pose.pose.position
-    goal = msgs['/path'][-1].poses[-1].pose.position
-    assert math.hypot(last.x - goal.x, last.y - goal.y) < 0.1
-    # The analysis.
-    m = json.loads((bag / 'metrics.json').read_text())
-    assert m['tracking']['cross_track_rms'] < 0.02
-    assert m['tracking']['goal_reached'] and m['controller']['goal_reached']
-    assert m['bound_violations']['total'] == 0
-    assert m['commands']['rate_hz'] == pytest.approx(20.0, rel=0.1)
-    for name in ('trajectory.png', 'tracking_error.png', 'commands.png', 'solve_time.png'):
-        assert (bag / name).stat().st_size > 10_000
-
-
 def test_map_frame_with_a_correction_half_way(tmp_path):
     """The path in map, map -> odom corrected half-way: the robot ends at the map's goal."""
-    # The bag is read here: the analysis (metrics, plots) is test_figure_eight_end_to_end's.
+    # The bag is read here: the analysis (metrics, plots) is the figure-eight's, whose end to
+    # end run is beside two CPU hogs (test_demo_busy.py).
     with demo_process(tmp_path, '--scenario', 'map_frame', '--no-analyze') as proc:
         output, _ = proc.communicate(timeout=DEADLINE)
     assert proc.returncode == 0, output
