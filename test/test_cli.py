@@ -149,3 +149,29 @@ def test_out_of_range_value_in_a_params_file_is_one_line(domain_id, tmp_path):
     proc = run('controller', domain_id, tmp_path / 'log',
                ['--ros-args', '--params-file', str(params)])
     one_line_error(proc, 'controller', "parameter 'horizon' = 1 is out of range")
+
+
+def test_the_sim_s_executor_is_the_events_one_where_rclpy_has_it():
+    """make_executor: the EventsExecutor if asked for and rclpy has it, else single-threaded."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from mpc_follower.nodes import runner
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        EventsExecutor = None
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=0)
+    try:
+        plain = runner.make_executor(False, context)
+        assert isinstance(plain, SingleThreadedExecutor)
+        events = runner.make_executor(True, context)
+        if EventsExecutor is None:
+            assert isinstance(events, SingleThreadedExecutor)
+        else:
+            assert type(events).__name__ == 'EventsExecutor', type(events)
+        for executor in (plain, events):
+            executor.shutdown()
+    finally:
+        context.try_shutdown()

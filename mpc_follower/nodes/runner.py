@@ -48,7 +48,6 @@ from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence, TYPE_
 from mpc_follower.nodes import startup_pause, StopSignals
 
 if TYPE_CHECKING:   # rclpy is imported by run_node, after the help and the argument checks
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
 SPIN_PERIOD = 0.1   # s: longest wait for work, so a stop signal is acted on within it
@@ -175,7 +174,36 @@ def rcl_error_line(exc: BaseException) -> str:
     return f'cannot start: {text}'
 
 
-def spin_until_stopped(executor: SingleThreadedExecutor, stop: StopSignals,
+def make_executor(events: bool = False, context: Any = None) -> Any:
+    """
+    Return the executor a node spins: the SingleThreadedExecutor, or the EventsExecutor.
+
+    ``events``: rclpy's EventsExecutor (``rclpy.experimental``, in Jazzy's rclpy; the
+    SingleThreadedExecutor where it is missing). It dispatches each message, timer and
+    request from C++, where the SingleThreadedExecutor builds its wait set again in Python at
+    every wake-up: a lockstep ``sim`` (a wake-up per command, three messages out) takes about
+    half the CPU with it. It runs every subscription's callback, so the controller, whose
+    tick takes odometry, scans and TF itself (``polled.TakenByTheTick``), keeps the
+    SingleThreadedExecutor, and so does its action server's thread. So do the recorder (with
+    Jazzy's EventsExecutor, a raw subscription made while spinning ended the spin with
+    "SystemError: null argument to internal routine"), and the nodes with timers on simulated
+    time (``path_publisher``'s republish timer stopped firing in one run of two;
+    rclcpp's events executor has no simulated time either, ros2/rclcpp#2457): only ``sim``,
+    whose timers are on the steady clock and which publishes ``/clock`` itself, uses it.
+    ``context``: the executor's (rclpy's default one if None).
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    if events:
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_stopped(executor: Any, stop: StopSignals,
                        period: float = SPIN_PERIOD) -> None:
     """Spin ``executor`` until ``stop`` records a signal or its context shuts down."""
     from rclpy.executors import ExternalShutdownException
@@ -228,7 +256,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
              info: NodeInfo, errors: tuple[type[BaseException], ...] = (),
              error_prefix: str = '',
              on_stop: Callable[[Any, int | None], None] | None = None,
-             before_init: Callable[[], Any] | None = None) -> int:
+             before_init: Callable[[], Any] | None = None, events: bool = False) -> int:
     """
     Run the node ``make_node()`` builds until SIGINT or SIGTERM; return the exit code.
 
@@ -245,6 +273,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     the node module's imports (a console-script module that imports no rclpy). Imported
     after ``rclpy.init`` instead, they delay the node's discovery of the other participants:
     ``excite`` then missed a publisher that was already there (test_excite.py).
+
+    ``events``: spin rclpy's EventsExecutor where rclpy has it (``make_executor``).
     """
     argv = list(sys.argv if args is None else args)
 
@@ -266,7 +296,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
             if stop.requested is not None:
                 return 0    # stopped while the node module was imported
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        import rclpy.executors   # noqa: F401 (make_executor's, imported before rclpy.init)
+        import rclpy.logging
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.signals import SignalHandlerOptions
         # rcl logs its own "Failed to parse global arguments" before raising: the line here
@@ -295,7 +326,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         from mpc_follower.nodes.parameters import warn_unknown_parameters
         warn_unknown_parameters(node)   # a typo in a params file is not silently ignored
         startup_pause('node_built', lambda: stop.requested is not None)
-        executor = SingleThreadedExecutor()
+        executor = make_executor(events)
         executor.add_node(node)
         try:
             with profiled():

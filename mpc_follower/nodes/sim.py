@@ -157,7 +157,7 @@ def main(args: list[str] | None = None) -> int:
 
     return run_node(NODE.build, args, info=INFO, errors=(ValueError,),
                     error_prefix='invalid parameter: ', on_stop=stopped,
-                    before_init=NODE.load)
+                    before_init=NODE.load, events=True)
 
 
 if __name__ == '__main__':
