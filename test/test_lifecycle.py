@@ -341,8 +341,7 @@ def test_autostart_node_activates_without_a_manager(domain_id, node_processes):
     with TestNode(domain_id, name='lifecycle_manager_probe') as probe:
         manager = Manager(probe, node_processes, autostart_node=True)
         assert probe.wait_for(lambda: manager.state() == State.PRIMARY_STATE_ACTIVE, WAIT)
-        assert probe.wait_for_action_server(manager.client, WAIT)
-        handle = manager.send(line(1.0))
+        handle = manager.send(line(1.0))     # once the server has matched the probe
         assert handle.accepted
         result = manager.result(handle)
         assert result.status == GoalStatus.STATUS_SUCCEEDED, result

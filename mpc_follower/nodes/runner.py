@@ -181,13 +181,14 @@ def make_executor(events: bool = False, context: Any = None) -> Any:
     ``events``: rclpy's EventsExecutor (``rclpy.experimental``, in Jazzy's rclpy; the
     SingleThreadedExecutor where it is missing). It dispatches each message, timer and
     request from C++, where the SingleThreadedExecutor builds its wait set again in Python at
-    every wake-up: a lockstep ``sim`` (a wake-up per command, three messages out) takes about
-    half the CPU with it. It runs every subscription's callback, so the controller, whose
+    every wake-up (a lockstep ``sim`` wakes for each command and sends three messages: the
+    node processes of the closed-loop seed test over DDS took 19-23 CPU s with it, 26-28
+    without). It runs every subscription's callback, so the controller, whose
     tick takes odometry, scans and TF itself (``polled.TakenByTheTick``), keeps the
     SingleThreadedExecutor, and so does its action server's thread. So do the recorder (with
     Jazzy's EventsExecutor, a raw subscription made while spinning ended the spin with
     "SystemError: null argument to internal routine"), and the nodes with timers on simulated
-    time (``path_publisher``'s republish timer stopped firing in one run of two;
+    time (``path_publisher``'s republish timer stopped firing in two runs of three;
     rclcpp's events executor has no simulated time either, ros2/rclcpp#2457): only ``sim``,
     whose timers are on the steady clock and which publishes ``/clock`` itself, uses it.
     ``context``: the executor's (rclpy's default one if None).
