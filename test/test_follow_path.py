@@ -38,10 +38,11 @@ one found a goal over before it looked).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 import math
 import signal
-from typing import Any
+from typing import Any, Iterator
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import TwistStamped
@@ -189,10 +190,7 @@ class Nav2Probe:
 
     def commands(self, after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
         """Return the stamps (s) and (v, w) of the commands stamped after ``after``."""
-        t = np.array([stamp_s(m) for m in self.cmds.messages])
-        u = np.array([conversions.twist_to_cmd(m) for m in self.cmds.messages]).reshape(-1, 2)
-        keep = t > after
-        return t[keep], u[keep]
+        return commands_of(self.cmds, after)
 
     def ahead(self, points: Any) -> np.ndarray:
         """Return ``points`` given in the robot's frame (x ahead) in odom, from its pose."""
@@ -274,6 +272,31 @@ def nav2_fixture(shared_nav2, request):
     report = getattr(request.node, 'rep_call', None)
     if report is None or not report.passed:
         shared_nav2.dirty = True
+
+
+def commands_of(cmds: Any, after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Return the stamps (s) and (v, w) of the TwistStamped in ``cmds`` stamped after ``after``."""
+    t = np.array([stamp_s(m) for m in cmds.messages])
+    u = np.array([conversions.twist_to_cmd(m) for m in cmds.messages]).reshape(-1, 2)
+    keep = t > after
+    return t[keep], u[keep]
+
+
+@contextlib.contextmanager
+def held_controller(domain_id: int, node_processes: Any) -> Iterator[tuple[Any, ...]]:
+    """
+    Yield ``(probe, sim, client, ctl)``: a controller of its own, the probe as robot and clock.
+
+    ``sim`` is a ``ProbeSim`` (the controller ticks only when it steps), ``client`` a
+    FollowPath client that the server has matched (``wait_for_action_server``); goals go
+    through ``send_held``, so a starved probe cannot fall behind the robot.
+    """
+    ctl = node_processes.start('controller', params=CONTROLLER)
+    with TestNode(domain_id) as probe:
+        sim = ProbeSim(probe, period=DT)
+        client = ActionClient(probe.node, FollowPath, 'follow_path')
+        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
+        yield probe, sim, client, ctl
 
 
 def send_held(probe: TestNode, sim: ProbeSim, client: ActionClient, points: np.ndarray,
@@ -372,11 +395,7 @@ def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_proces
     lockstep, beside two hogs, the probe's odometry lagged the sim so far that a goal
     resent "3 m short" had ended before the next came.
     """
-    ctl = node_processes.start('controller', params=CONTROLLER)
-    with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, period=DT)
-        client = ActionClient(probe.node, FollowPath, 'follow_path')
-        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
+    with held_controller(domain_id, node_processes) as (probe, sim, client, ctl):
         points = line(6.0)
         # No tick, so no end of the goal running, until a goal is accepted.
         goals = [send_held(probe, sim, client, points, ctl)]
@@ -395,7 +414,7 @@ def test_a_path_resent_every_second_never_stops_the_robot(domain_id, node_proces
     assert len(goals) >= 3
     for goal in goals[:-1]:
         assert goal.status == ABORTED and goal.result.error_code == 0, goal.result
-    u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
+    _, u = commands_of(sim.cmds)
     first, last = moving_span(u)
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
     assert np.all(u[first:last, 0] > 0.0)
@@ -409,11 +428,7 @@ def test_a_different_path_preempts_without_a_stop(domain_id, node_processes):
     on the shared lockstep pair, a probe starved beside two hogs sent the second goal after
     the first had already succeeded.
     """
-    ctl = node_processes.start('controller', params=CONTROLLER)
-    with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, period=DT)
-        client = ActionClient(probe.node, FollowPath, 'follow_path')
-        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
+    with held_controller(domain_id, node_processes) as (probe, sim, client, ctl):
         first_goal = send_held(probe, sim, client, line(4.0), ctl)
         assert sim.wait_ticks(int(round(1.5 / DT))), ctl.describe()
         assert not first_goal.done                      # 4 m: 8 s and more
@@ -424,7 +439,7 @@ def test_a_different_path_preempts_without_a_stop(domain_id, node_processes):
         assert probe.wait_for(lambda: second.done, WAIT), ctl.describe()
         assert second.status == SUCCEEDED, second.result
         assert np.hypot(*(sim.pose[:2] - other[-1])) < 0.1
-        u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
+        _, u = commands_of(sim.cmds)
     first, last = moving_span(u)
     assert np.all(np.any(u[first:last] != 0.0, axis=1)), 'a zero command on the way'
 
@@ -511,20 +526,10 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
     lockstep, a probe starved beside two hogs saw a phase settle tens of seconds of sim time
     late, and the run ended on a 9 m line (and on a 200 m one) before the limit was lifted.
     """
-    ctl = node_processes.start('controller', params=CONTROLLER)
-    with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, period=DT)
-        client = ActionClient(probe.node, FollowPath, 'follow_path')
+    with held_controller(domain_id, node_processes) as (probe, sim, client, ctl):
         limit_pub = probe.create_publisher(SpeedLimit, 'speed_limit', 10)
-        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         assert probe.wait_for_subscribers(limit_pub, timeout=WAIT), ctl.describe()
         a_max = CONTROLLER['max_linear_accel']
-
-        def commands(after: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
-            t = np.array([stamp_s(m) for m in sim.cmds.messages])
-            u = np.array([conversions.twist_to_cmd(m)
-                          for m in sim.cmds.messages]).reshape(-1, 2)
-            return t[t > after], u[t > after]
 
         def limit(value: float, percentage: bool) -> float:
             """Publish a limit while the clock is held; return that sim time (s)."""
@@ -536,10 +541,10 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
             ticks = int(round(1.0 / DT))
 
             def settled() -> bool:
-                t, u = commands(after=since)
+                t, u = commands_of(sim.cmds, after=since)
                 return len(u) >= ticks and bool(np.all(np.abs(u[-ticks:, 0] - speed) < 0.02))
-            assert probe.wait_for(settled, WAIT), (commands()[1][-3:], ctl.describe())
-            t, _ = commands(after=since)
+            assert probe.wait_for(settled, WAIT), (commands_of(sim.cmds)[1][-3:], ctl.describe())
+            t, _ = commands_of(sim.cmds, after=since)
             return float(t[-ticks])
 
         points = line(9.0)
@@ -551,7 +556,7 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         goal = send_held(probe, sim, client, rest, ctl)
         t_rest = sim.now
         assert sim.wait_sim(1.0), ctl.describe()
-        t, u = commands(after=t_rest)
+        t, u = commands_of(sim.cmds, after=t_rest)
         assert len(u) and np.all(np.abs(u[:, 0] - 0.25) < 0.02), u[:, 0]
         t_slow = settle_at(0.15, limit(0.15, percentage=False))
         t_free = settle_at(0.5, limit(0.0, percentage=False))
@@ -569,7 +574,7 @@ def test_speed_limit_in_percent_and_m_s_and_zero_restores(domain_id, node_proces
         assert sim.wait_sim(0.5), ctl.describe()
         assert len(sim.cmds.messages) == count
     assert goal.status == CANCELED
-    t, u = commands()
+    t, u = commands_of(sim.cmds)
     first, last = moving_span(u)
     assert np.all(u[last] == 0.0)      # the cancel: a zero at once (as Nav2's)
     # Before it, no step beyond the acceleration bound, and never faster than the limit.
@@ -638,12 +643,8 @@ def test_a_topic_path_and_a_goal_supersede_each_other(domain_id, node_processes)
     the 6 s goal and found it had already succeeded.
     """
     from mpc_follower.nodes.path_publisher import PATH_QOS
-    ctl = node_processes.start('controller', params=CONTROLLER)
-    with TestNode(domain_id) as probe:
-        sim = ProbeSim(probe, period=DT)
-        client = ActionClient(probe.node, FollowPath, 'follow_path')
+    with held_controller(domain_id, node_processes) as (probe, sim, client, ctl):
         path_pub = probe.create_publisher(Path, 'path', PATH_QOS)
-        assert probe.wait_for_action_server(client, WAIT), ctl.describe()
         assert probe.wait_for_subscribers(path_pub, timeout=WAIT), ctl.describe()
         ticks = int(round(1.5 / DT))                    # 1.5 s of simulated time
 
@@ -663,8 +664,7 @@ def test_a_topic_path_and_a_goal_supersede_each_other(domain_id, node_processes)
         # Topic mode again: the path is followed to its end, and zeros come while not
         # following.
         assert sim.wait_ticks(int(round(4.0 / DT))), ctl.describe()
-        stamps = np.array([stamp_s(m) for m in sim.cmds.messages])
-        u = np.array([conversions.twist_to_cmd(m) for m in sim.cmds.messages]).reshape(-1, 2)
+        stamps, u = commands_of(sim.cmds)
         last_second = u[stamps > stamps[-1] - 1.0]
         assert len(last_second) >= 15 and np.all(last_second == 0.0), last_second
         moving = np.nonzero(np.any(u != 0.0, axis=1))[0]
