@@ -195,11 +195,7 @@ def serve(path: str) -> None:
                 os.kill(child.pid, signal.SIGTERM)
             except OSError:
                 pass
-        for remove, item in ((os.unlink, path), (os.rmdir, os.path.dirname(path))):
-            try:
-                remove(item)            # the client cannot, when its worker was killed
-            except OSError:
-                pass
+        remove_socket(path)             # the client cannot, when its worker was killed
         os._exit(0)
 
     signal.signal(signal.SIGTERM, end)
@@ -419,12 +415,17 @@ class ForkServer:
 
     def _remove_socket(self) -> None:
         if self._path:
-            for remove, item in ((os.unlink, self._path), (os.rmdir, os.path.dirname(self._path))):
-                try:
-                    remove(item)
-                except OSError:
-                    pass
+            remove_socket(self._path)
             self._path = ''
+
+
+def remove_socket(path: str) -> None:
+    """Remove the server's socket ``path`` and its folder, if they are still there."""
+    for remove, item in ((os.unlink, path), (os.rmdir, os.path.dirname(path))):
+        try:
+            remove(item)
+        except OSError:
+            pass
 
 
 SERVER = ForkServer()
