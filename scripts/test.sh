@@ -32,6 +32,8 @@ workers="${TEST_WORKERS:-3}"
 # With the nodes forked (test/node_forkserver.py), the faster sim step, the probe's
 # EventsExecutor and the bytecode cache, back to back in a slower hour: 19:25-19:42 e8e6c74
 # 510 s, e34b444 436 s (stage 1 357 s); 20:07-20:24 de6c277 468 s (stage 1 387 s), e8e6c74 516 s.
+# With the sim on the EventsExecutor: 22:34-22:49 82d9d91 395 s (stages 341 s, 52 s), e8e6c74
+# 484 s; beside two hogs 22:50-23:17 e8e6c74 615 s, 82d9d91 567 s (stages 465 s, 98 s).
 # Stage 2 beside stage 1 was tried and left out: at nice 10 it starved beside two CPU hogs
 # (still running 26 min on); at the normal priority it saved nothing (419 s against 418 s).
 py312=""
@@ -40,10 +42,10 @@ if [ "$#" -eq 0 ]; then
   for cand in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
     [ -z "$py312" ] && [ -x "$cand" ] && py312="$cand"
   done
-  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6-7" \
-    "min on 2 idle cores (12 beside two CPU hogs; more on a busier machine)"
+  echo "[test] stage 1: Python 3.11, every test under test/ (pytest -n $workers): about 6" \
+    "min on 2 idle cores (8-10 beside two CPU hogs; more on a busier machine)"
   if [ -n "$py312" ]; then
-    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 2 min idle, 4" \
+    echo "[test] stage 2: Python 3.12, the core tests (pytest -n 2): about 1 min idle, 2" \
       "beside two hogs (.venv312, the first time, is made while stage 1 runs)"
   else
     echo "[test] stage 2: Python 3.12, the core tests: skipped (no Python 3.12 here)"
